@@ -1,0 +1,1 @@
+//! BVH reading and writing.

@@ -1,0 +1,14 @@
+//! mocapd: markerless motion capture from one webcam, after Mizuno et al.
+//! (2009). See `README.md` for the pipeline and `../shared/DESIGN.md` for
+//! the contracts.
+//!
+//! The binary (`src/main.rs`) is a thin CLI over [`app`].
+
+pub mod app;
+pub mod bvh;
+pub mod capture;
+pub mod config;
+pub mod image;
+pub mod pipeline;
+pub mod skeleton;
+pub mod synth;

@@ -1,0 +1,9 @@
+//! The one integration-test binary (ripgrep style): helpers in `util`,
+//! one module per area.
+mod util;
+
+mod bvh;
+mod capture;
+mod cli;
+mod pipeline;
+mod synth;
