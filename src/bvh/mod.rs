@@ -18,7 +18,16 @@
 
 mod kinematics;
 mod parse;
+mod repair;
+#[cfg(test)]
+mod tests;
 mod text;
+mod writer;
+
+pub use repair::{repair, RepairReport};
+pub use writer::{
+    write_compact, TakeWriter, FLUSH_INTERVAL, FRAMES_FIELD_WIDTH, MOTION_DECIMALS, SYNC_INTERVAL,
+};
 
 use std::path::{Path, PathBuf};
 
@@ -201,6 +210,21 @@ pub enum BvhError {
         frame: u64,
         expected: usize,
         found: usize,
+    },
+    /// A frame handed to a writer holds NaN or infinity.
+    #[error("{path}: frame {frame}: value {index} is not finite")]
+    NonFiniteValue {
+        path: PathBuf,
+        frame: u64,
+        index: usize,
+    },
+    /// A take whose damage is not a cut-off end: a bad motion line before
+    /// the last one.
+    #[error("{path}: cannot repair: {cause}")]
+    Unrepairable {
+        path: PathBuf,
+        #[source]
+        cause: Box<BvhError>,
     },
 }
 

@@ -8,7 +8,6 @@ use super::{Bvh, BvhError, BvhJoint, Channel};
 /// One line of the text: 1-based number, byte offset of its start, content
 /// without the line terminator.
 #[derive(Debug, Clone, Copy)]
-#[allow(dead_code)] // `start` and `terminated` serve the take repair
 pub(crate) struct Line<'a> {
     pub number: usize,
     pub start: usize,
@@ -108,6 +107,18 @@ impl<'t, 'a> Cursor<'t, 'a> {
         self.pending.by_ref().collect()
     }
 
+    /// Byte range of a token of the current line in the whole text.
+    fn byte_range(&self, token: Token<'a>) -> std::ops::Range<usize> {
+        let line = self
+            .lines
+            .get(self.line_index)
+            .map_or(("", 0), |l| (l.text, l.start));
+        // The token is a sub-slice of its line; its address tells where.
+        let within = (token.text.as_ptr() as usize).saturating_sub(line.0.as_ptr() as usize);
+        let start = line.1 + within;
+        start..start + token.text.len()
+    }
+
     /// Index of the first line after the current one.
     fn next_line_index(&self) -> usize {
         self.line_index + 1
@@ -175,6 +186,8 @@ pub(crate) struct Header {
     pub frames_declared: usize,
     /// Line number of the `Frames:` value.
     pub frames_line: usize,
+    /// Byte range of the `Frames:` value in the text.
+    pub frames_value: std::ops::Range<usize>,
     /// Index into the split lines of the first line after `Frame Time:`.
     pub motion_first_line: usize,
 }
@@ -211,6 +224,7 @@ pub(crate) fn parse_header(lines: &[Line<'_>], origin: &str) -> Result<Header, B
         return Err(cursor.unexpected(frames, "Frames:"));
     }
     let (frames_declared, frames_token) = cursor.number::<usize>("frame count", |_| true)?;
+    let frames_value = cursor.byte_range(frames_token);
 
     cursor.keyword("Frame")?;
     let time = cursor.require("Time:")?;
@@ -240,6 +254,7 @@ pub(crate) fn parse_header(lines: &[Line<'_>], origin: &str) -> Result<Header, B
         frame_time_s,
         frames_declared,
         frames_line: frames_token.line,
+        frames_value,
         motion_first_line: cursor.next_line_index(),
     })
 }
