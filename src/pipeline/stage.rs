@@ -1,0 +1,107 @@
+//! The three kinds of pipeline node. Each is a plain struct with a
+//! per-frame function, so it is unit-tested by calling that function; the
+//! runtime (`runtime.rs`) owns the threads and the loops around them.
+
+use super::msg::Msg;
+
+/// A boxed error from a stage's own error type.
+pub type BoxError = Box<dyn std::error::Error + Send + Sync + 'static>;
+
+/// What a stage reports when a call fails. The kind decides what the
+/// runtime does next.
+#[derive(Debug, thiserror::Error)]
+pub enum StageError {
+    /// This one frame cannot be handled (e.g. a degenerate silhouette). The
+    /// runtime logs it, counts it as a `stage_error` drop and goes on with
+    /// the next frame.
+    #[error("frame skipped: {0}")]
+    Frame(#[source] BoxError),
+    /// The stage cannot go on (e.g. a decode error mid-stream, a disk
+    /// full). The runtime logs it, stops the source, drains everything
+    /// already queued and reports the failure from `PipelineHandle::wait`.
+    #[error("{0}")]
+    Fatal(#[source] BoxError),
+}
+
+impl StageError {
+    /// A per-frame error (the frame is skipped).
+    pub fn frame(error: impl Into<BoxError>) -> StageError {
+        StageError::Frame(error.into())
+    }
+
+    /// A fatal error (the run stops and drains).
+    pub fn fatal(error: impl Into<BoxError>) -> StageError {
+        StageError::Fatal(error.into())
+    }
+}
+
+/// One item produced by a [`Source`]: the payload and the source's own
+/// numbering and media time, from which the runtime builds the header.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sourced<T> {
+    /// The source's sequence number (replay: the 0-based input frame index).
+    pub source_seq: u64,
+    /// Media time in seconds.
+    pub frame_time_s: f64,
+    pub payload: T,
+}
+
+/// The start of a pipeline (a camera, a replayed file).
+pub trait Source: Send {
+    type Out: Send + 'static;
+
+    /// The next item; `Ok(None)` is the end of input. A source that paces
+    /// itself (realtime replay, a camera) blocks here until the frame is due.
+    fn next(&mut self) -> Result<Option<Sourced<Self::Out>>, StageError>;
+}
+
+/// A transform between the source and the sinks.
+pub trait Stage: Send {
+    type In: Send + 'static;
+    type Out: Send + 'static;
+
+    /// Handles one message. `Ok(None)` means "nothing to pass on for this
+    /// frame" (not an error, not counted as a drop).
+    fn process(&mut self, msg: Msg<Self::In>) -> Result<Option<Self::Out>, StageError>;
+}
+
+/// The end of a pipeline (a recorder, a network stream).
+pub trait Sink: Send {
+    type In: Send + 'static;
+
+    /// Handles one message.
+    fn consume(&mut self, msg: Msg<Self::In>) -> Result<(), StageError>;
+
+    /// Called once at the end: when the input is drained (end of input or
+    /// stop) or after a fatal error from `consume`, so that files get closed
+    /// either way. Not called when the run is aborted at the shutdown
+    /// deadline.
+    fn finish(&mut self) -> Result<(), StageError>;
+}
+
+// Boxed nodes are nodes, so that the application can wire trait objects
+// chosen at run time (e.g. the set of sinks from the config).
+impl<S: Source + ?Sized> Source for Box<S> {
+    type Out = S::Out;
+    fn next(&mut self) -> Result<Option<Sourced<Self::Out>>, StageError> {
+        (**self).next()
+    }
+}
+
+impl<S: Stage + ?Sized> Stage for Box<S> {
+    type In = S::In;
+    type Out = S::Out;
+    fn process(&mut self, msg: Msg<Self::In>) -> Result<Option<Self::Out>, StageError> {
+        (**self).process(msg)
+    }
+}
+
+impl<S: Sink + ?Sized> Sink for Box<S> {
+    type In = S::In;
+    fn consume(&mut self, msg: Msg<Self::In>) -> Result<(), StageError> {
+        (**self).consume(msg)
+    }
+    fn finish(&mut self) -> Result<(), StageError> {
+        (**self).finish()
+    }
+}
