@@ -60,3 +60,6 @@ pub fn install_signal_flag() -> Result<Arc<AtomicBool>, SignalError> {
     }
     Ok(flag)
 }
+
+#[cfg(test)]
+mod tests;
