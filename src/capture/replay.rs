@@ -1,0 +1,378 @@
+//! Replay of a recorded video file or a folder of numbered images as a
+//! stand-in camera.
+
+use std::path::{Path, PathBuf};
+
+use opencv::core::{Mat, CV_8UC3};
+use opencv::prelude::*;
+use opencv::{imgcodecs, videoio};
+
+use super::error::CaptureError;
+use super::folder::list_frames;
+use super::pacing::{Pacer, Pacing};
+use crate::image::ImageBgr8;
+use crate::pipeline::{Source, Sourced, StageError};
+
+/// Frame rate assumed for an image folder without `fps_override`, and for a
+/// video whose container states none: the common webcam rate.
+pub const DEFAULT_FPS: f64 = 30.0;
+
+/// FFmpeg's frame count is read from the container header and may be an
+/// estimate (duration × rate); a stream that ends this close to it is taken
+/// as a normal end, one that ends earlier as a decode error (a truncated or
+/// damaged file).
+const FRAME_COUNT_SLACK_FRAMES: u64 = 2;
+
+/// How to replay.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ReplayOptions {
+    /// Frame rate to use instead of the container's (required-ish for an
+    /// image folder, which has none: [`DEFAULT_FPS`] otherwise).
+    pub fps_override: Option<f64>,
+    pub pacing: Pacing,
+    /// Start again at the first frame after the last one, forever. The
+    /// numbering goes on across passes (pass × frame count + index), so
+    /// media time never goes back.
+    pub loop_playback: bool,
+}
+
+enum Reader {
+    Video {
+        capture: videoio::VideoCapture,
+    },
+    Folder {
+        files: Vec<PathBuf>,
+        /// Index in `files` of the next image to read.
+        next: usize,
+    },
+}
+
+/// A replayed file or image folder, yielding BGR frames.
+pub struct ReplaySource {
+    path: PathBuf,
+    reader: Reader,
+    fps: f64,
+    frame_size: (u32, u32),
+    frame_count_hint: Option<u64>,
+    options: ReplayOptions,
+    pacer: Pacer,
+    /// The first frame, read at open to validate the input.
+    pending: Option<ImageBgr8>,
+    /// Frames read in the current pass.
+    read_in_pass: u64,
+    /// Frames emitted so far, over all passes: the next source sequence.
+    emitted: u64,
+}
+
+impl std::fmt::Debug for ReplaySource {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ReplaySource")
+            .field("path", &self.path)
+            .field("fps", &self.fps)
+            .field("frame_size", &self.frame_size)
+            .field("frame_count_hint", &self.frame_count_hint)
+            .field("options", &self.options)
+            .field("emitted", &self.emitted)
+            .finish()
+    }
+}
+
+/// Opens a video file (anything OpenCV's FFmpeg backend reads: mp4/H.264,
+/// avi/MJPEG, y4m, …) or a folder of numbered png/jpg/bmp images. The
+/// first frame is decoded here, so a file that is not a video or has no
+/// frames fails now rather than mid-run.
+pub fn open_replay(
+    path: impl AsRef<Path>,
+    options: &ReplayOptions,
+) -> Result<ReplaySource, CaptureError> {
+    let path = path.as_ref();
+    if let Some(fps) = options.fps_override {
+        if !(fps.is_finite() && fps > 0.0) {
+            return Err(CaptureError::InvalidFps { fps });
+        }
+    }
+    let metadata = std::fs::metadata(path).map_err(|source| match source.kind() {
+        std::io::ErrorKind::NotFound => CaptureError::Missing {
+            path: path.to_path_buf(),
+        },
+        _ => CaptureError::Unreadable {
+            path: path.to_path_buf(),
+            source,
+        },
+    })?;
+    let (reader, container_fps, frame_count_hint) = if metadata.is_dir() {
+        open_folder(path)?
+    } else {
+        open_video(path)?
+    };
+    let fps = choose_fps(path, options.fps_override, container_fps);
+    let mut source = ReplaySource {
+        path: path.to_path_buf(),
+        reader,
+        fps,
+        frame_size: (0, 0),
+        frame_count_hint,
+        options: options.clone(),
+        pacer: Pacer::new(fps),
+        pending: None,
+        read_in_pass: 0,
+        emitted: 0,
+    };
+    let first = source.read_raw()?.ok_or_else(|| CaptureError::ZeroFrames {
+        path: path.to_path_buf(),
+    })?;
+    source.frame_size = (first.width, first.height);
+    source.pending = Some(first);
+    Ok(source)
+}
+
+fn choose_fps(path: &Path, fps_override: Option<f64>, container_fps: Option<f64>) -> f64 {
+    match (fps_override, container_fps) {
+        (Some(fps), _) => fps,
+        (None, Some(fps)) => fps,
+        (None, None) => {
+            tracing::warn!(
+                path = %path.display(),
+                "no frame rate in the input and no fps override: assuming {DEFAULT_FPS} fps"
+            );
+            DEFAULT_FPS
+        }
+    }
+}
+
+type Opened = (Reader, Option<f64>, Option<u64>);
+
+fn open_video(path: &Path) -> Result<Opened, CaptureError> {
+    // Tell "cannot read the file" (permissions) from "not a video".
+    std::fs::File::open(path).map_err(|source| CaptureError::Unreadable {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let not_video = || CaptureError::NotVideo {
+        path: path.to_path_buf(),
+    };
+    let capture = videoio::VideoCapture::from_file(path, videoio::CAP_FFMPEG).map_err(|e| {
+        tracing::debug!(path = %path.display(), "OpenCV refused the file: {e}");
+        not_video()
+    })?;
+    if !capture.is_opened().unwrap_or(false) {
+        return Err(not_video());
+    }
+    let fps = capture
+        .get(videoio::CAP_PROP_FPS)
+        .ok()
+        .filter(|f| f.is_finite() && *f > 0.0);
+    let count = capture
+        .get(videoio::CAP_PROP_FRAME_COUNT)
+        .ok()
+        .filter(|c| c.is_finite() && *c >= 1.0)
+        .map(|c| c.round() as u64);
+    Ok((Reader::Video { capture }, fps, count))
+}
+
+fn open_folder(path: &Path) -> Result<Opened, CaptureError> {
+    let files = list_frames(path)?;
+    let count = files.len() as u64;
+    Ok((Reader::Folder { files, next: 0 }, None, Some(count)))
+}
+
+/// Copies an 8-bit BGR `Mat` into an [`ImageBgr8`].
+fn image_from_mat(mat: &Mat) -> Result<ImageBgr8, String> {
+    if mat.typ() != CV_8UC3 {
+        return Err(format!(
+            "expected 8-bit BGR pixels, got OpenCV type {}",
+            mat.typ()
+        ));
+    }
+    let (width, height) = match (u32::try_from(mat.cols()), u32::try_from(mat.rows())) {
+        (Ok(w), Ok(h)) => (w, h),
+        _ => return Err("negative frame size".to_string()),
+    };
+    let data = if mat.is_continuous() {
+        mat.data_bytes().map_err(|e| e.to_string())?.to_vec()
+    } else {
+        let packed = mat.try_clone().map_err(|e| e.to_string())?;
+        packed.data_bytes().map_err(|e| e.to_string())?.to_vec()
+    };
+    Ok(ImageBgr8 {
+        width,
+        height,
+        data,
+    })
+}
+
+impl ReplaySource {
+    /// The frame rate used for pacing and media time (override, container,
+    /// or [`DEFAULT_FPS`]).
+    pub fn fps(&self) -> f64 {
+        self.fps
+    }
+
+    /// Width and height of the frames in pixels (of the first frame; every
+    /// later frame must match).
+    pub fn frame_size(&self) -> (u32, u32) {
+        self.frame_size
+    }
+
+    /// Frames in one pass, as the container states it (exact for an image
+    /// folder, an estimate for some video containers); `None` if unknown.
+    pub fn frame_count_hint(&self) -> Option<u64> {
+        self.frame_count_hint
+    }
+
+    /// The input's path.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    fn decode_error(&self, reason: impl Into<String>) -> CaptureError {
+        CaptureError::Decode {
+            path: self.path.clone(),
+            frame: self.read_in_pass,
+            reason: reason.into(),
+        }
+    }
+
+    /// Reads the next frame of the current pass, checking its size.
+    fn read_raw(&mut self) -> Result<Option<ImageBgr8>, CaptureError> {
+        let frame = match &mut self.reader {
+            Reader::Video { capture } => {
+                let mut mat = Mat::default();
+                let got = capture.read(&mut mat);
+                match got {
+                    Ok(true) if !mat.empty() => {
+                        Some(image_from_mat(&mat).map_err(|reason| self.decode_error(reason))?)
+                    }
+                    Ok(_) => {
+                        self.check_early_end()?;
+                        None
+                    }
+                    Err(e) => return Err(self.decode_error(e.to_string())),
+                }
+            }
+            Reader::Folder { files, next } => {
+                let Some(file) = files.get(*next).cloned() else {
+                    return Ok(None);
+                };
+                *next += 1;
+                Some(read_image(&file)?)
+            }
+        };
+        let Some(frame) = frame else { return Ok(None) };
+        self.check_size(&frame)?;
+        self.read_in_pass += 1;
+        Ok(Some(frame))
+    }
+
+    fn check_early_end(&self) -> Result<(), CaptureError> {
+        match self.frame_count_hint {
+            Some(count) if self.read_in_pass + FRAME_COUNT_SLACK_FRAMES < count => Err(self
+                .decode_error(format!(
+                    "the stream ended after {} of the {count} frames its header announces \
+                     (truncated or damaged file)",
+                    self.read_in_pass
+                ))),
+            _ => Ok(()),
+        }
+    }
+
+    fn check_size(&self, frame: &ImageBgr8) -> Result<(), CaptureError> {
+        let (width, height) = self.frame_size;
+        // (0, 0) until the first frame has fixed the size.
+        if (width, height) == (0, 0) || (frame.width, frame.height) == (width, height) {
+            return Ok(());
+        }
+        let path = match &self.reader {
+            Reader::Folder { files, next } => files
+                .get(next.saturating_sub(1))
+                .cloned()
+                .unwrap_or_else(|| self.path.clone()),
+            Reader::Video { .. } => self.path.clone(),
+        };
+        Err(CaptureError::FrameSizeChanged {
+            path,
+            frame: self.read_in_pass,
+            width,
+            height,
+            found_width: frame.width,
+            found_height: frame.height,
+        })
+    }
+
+    /// Back to the first frame for the next pass.
+    fn rewind(&mut self) -> Result<(), CaptureError> {
+        match &mut self.reader {
+            Reader::Video { capture } => {
+                // Reopening is reliable where seeking to frame 0 is not for
+                // every container.
+                let (reader, _, _) = open_video(&self.path)?;
+                *capture = match reader {
+                    Reader::Video { capture } => capture,
+                    Reader::Folder { .. } => {
+                        return Err(CaptureError::NotVideo {
+                            path: self.path.clone(),
+                        })
+                    }
+                };
+            }
+            Reader::Folder { next, .. } => *next = 0,
+        }
+        self.read_in_pass = 0;
+        Ok(())
+    }
+
+    /// The next frame and its source sequence number, paced as configured;
+    /// `None` at the end of input.
+    pub fn next_frame(&mut self) -> Result<Option<(u64, ImageBgr8)>, CaptureError> {
+        let frame = match self.pending.take() {
+            Some(first) => Some(first),
+            None => match self.read_raw()? {
+                Some(frame) => Some(frame),
+                None if self.options.loop_playback => {
+                    self.rewind()?;
+                    // A pass of zero frames would loop forever.
+                    Some(self.read_raw()?.ok_or_else(|| CaptureError::ZeroFrames {
+                        path: self.path.clone(),
+                    })?)
+                }
+                None => None,
+            },
+        };
+        let Some(frame) = frame else { return Ok(None) };
+        let seq = self.emitted;
+        if self.options.pacing == Pacing::Realtime {
+            self.pacer.wait_for(seq);
+        }
+        self.emitted += 1;
+        Ok(Some((seq, frame)))
+    }
+}
+
+fn read_image(file: &Path) -> Result<ImageBgr8, CaptureError> {
+    let bad = || CaptureError::BadImage {
+        path: file.to_path_buf(),
+    };
+    let mat = imgcodecs::imread(file, imgcodecs::IMREAD_COLOR).map_err(|_| bad())?;
+    if mat.empty() {
+        return Err(bad());
+    }
+    image_from_mat(&mat).map_err(|_| bad())
+}
+
+impl Source for ReplaySource {
+    type Out = ImageBgr8;
+
+    /// Every capture error mid-stream is fatal: a damaged file or a
+    /// resized image does not get better on the next frame.
+    fn next(&mut self) -> Result<Option<Sourced<ImageBgr8>>, StageError> {
+        let fps = self.fps;
+        Ok(self
+            .next_frame()
+            .map_err(StageError::fatal)?
+            .map(|(seq, payload)| Sourced {
+                source_seq: seq,
+                frame_time_s: seq as f64 / fps,
+                payload,
+            }))
+    }
+}
