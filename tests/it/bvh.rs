@@ -1,6 +1,7 @@
 //! Integration tests: bvh.
 
-use mocapd::bvh::{Bvh, Channel};
+use mocapd::bvh::{Bvh, Channel, TakeWriter};
+use mocapd::skeleton::{InitPoints, Joint, Pose, Skeleton, JOINT_COUNT, ROTATION_EULER};
 
 use crate::util::{shared_clip, shared_mocap_dir};
 
@@ -30,7 +31,8 @@ fn shared_clips() -> Option<Vec<std::path::PathBuf>> {
 #[test]
 fn every_shared_clip_parses_and_round_trips() {
     let Some(clips) = shared_clips() else { return };
-    assert_eq!(clips.len(), 20, "SOURCES.md lists 20 clips: {clips:?}");
+    // 4 CMU, 10 Bandai and 7 ACCAD clips.
+    assert_eq!(clips.len(), 21, "{clips:?}");
     for path in &clips {
         let bvh = Bvh::read_file(path).unwrap_or_else(|e| panic!("{e}"));
         assert!(
@@ -75,9 +77,23 @@ fn cmu_131_03_keeps_per_joint_rotation_orders() {
     );
     assert_eq!(bvh.frame_count(), 1102);
     assert!((bvh.frame_time_s - 0.0083333).abs() < 1e-9);
-    // The Head End Site has zero length (SOURCES.md).
-    let head = bvh.joint_index("Head").expect("Head joint");
-    assert_eq!(bvh.joints[head].end_site, Some(glam::Vec3::ZERO));
+}
+
+#[test]
+fn cmu_leeds_zero_length_end_sites_are_kept() {
+    let Some(path) = shared_clip("cmu/02_01_leeds.bvh") else {
+        return;
+    };
+    let bvh = Bvh::read_file(&path).expect("parses");
+    let zero_ends = bvh
+        .joints
+        .iter()
+        .filter(|j| j.end_site == Some(glam::Vec3::ZERO))
+        .count();
+    assert!(zero_ends >= 5, "{zero_ends} zero-length End Sites");
+    let with_ends = bvh.joints.iter().filter(|j| j.end_site.is_some()).count();
+    let ends = bvh.end_site_world_positions(0);
+    assert_eq!(ends.iter().flatten().count(), with_ends);
 }
 
 /// Why position channels replace the offset: in Bandai files (6 channels on
@@ -108,6 +124,225 @@ fn bandai_translation_channels_equal_the_offsets() {
         assert!(
             (bone_cm - offset.length()).abs() < 1e-3,
             "Hips-Spine {bone_cm} cm"
+        );
+    }
+}
+
+/// A plausible initial pose in a 640×480 image: standing, arms out.
+fn plausible_init_points() -> InitPoints {
+    use Joint::*;
+    let mut points = [glam::Vec2::ZERO; JOINT_COUNT];
+    let table = [
+        (Hips, 320.0, 230.0),
+        (Spine, 320.5, 193.0),
+        (Chest, 320.0, 157.0),
+        (Neck, 320.0, 120.0),
+        (Head, 321.0, 80.0),
+        (LeftUpperArm, 356.0, 128.0),
+        (LeftLowerArm, 410.0, 131.0),
+        (LeftHand, 460.0, 133.0),
+        (RightUpperArm, 285.0, 129.0),
+        (RightLowerArm, 232.0, 130.0),
+        (RightHand, 181.0, 132.0),
+        (LeftUpperLeg, 338.0, 238.0),
+        (LeftLowerLeg, 341.0, 320.0),
+        (LeftFoot, 342.0, 400.0),
+        (RightUpperLeg, 302.0, 238.0),
+        (RightLowerLeg, 299.0, 319.0),
+        (RightFoot, 298.0, 401.0),
+    ];
+    for (joint, x, y) in table {
+        points[joint.index()] = glam::Vec2::new(x, y);
+    }
+    InitPoints {
+        frame: 0,
+        points_in_image: points,
+    }
+}
+
+/// A nontrivial motion: the root wanders and every joint turns about all
+/// three axes with its own phase.
+fn wandering_pose(skeleton: &Skeleton, frame: usize) -> Pose {
+    let t = frame as f32;
+    let mut pose = Pose::rest(skeleton);
+    pose.root_position_cm +=
+        glam::Vec3::new(10.0 * (0.1 * t).sin(), 3.0 * (0.2 * t).cos(), 0.5 * t);
+    for (j, rotation) in pose.local_rotations.iter_mut().enumerate() {
+        let j = j as f32;
+        let z = 25.0 * (0.15 * t + j).sin();
+        let x = 20.0 * (0.11 * t + 2.0 * j).sin();
+        let y = 30.0 * (0.13 * t + 0.5 * j).sin();
+        *rotation = glam::Quat::from_euler(
+            ROTATION_EULER,
+            z.to_radians(),
+            x.to_radians(),
+            y.to_radians(),
+        );
+    }
+    pose
+}
+
+/// Blender script: imports each `path::f1,f2` argument with the stock BVH
+/// importer, keeping BVH axes and units, and prints frame count, bone names
+/// and world bone heads at the listed frames as one JSON line.
+const BLENDER_SCRIPT: &str = r#"
+import builtins, json, sys
+_open = builtins.open
+def _open_without_u(file, mode="r", *args, **kwargs):
+    # Python 3.11 rejects the importer's open(path, "rU").
+    if isinstance(mode, str):
+        mode = mode.replace("U", "")
+    return _open(file, mode, *args, **kwargs)
+builtins.open = _open_without_u
+import bpy
+results = []
+for spec in sys.argv[sys.argv.index("--") + 1:]:
+    path, frames = spec.rsplit("::", 1)
+    before = set(bpy.data.objects)
+    bpy.ops.import_anim.bvh(filepath=path, axis_forward="Y", axis_up="Z", global_scale=1.0,
+                            use_fps_scale=False, frame_start=1, update_scene_duration=True)
+    arm = [o for o in bpy.data.objects if o not in before and o.type == "ARMATURE"][0]
+    frame_count = len(arm.animation_data.action.fcurves[0].keyframe_points)
+    heads = {}
+    for f in [int(f) for f in frames.split(",")]:
+        bpy.context.scene.frame_set(1 + f)
+        heads[str(f)] = {pb.name: list(arm.matrix_world @ pb.head) for pb in arm.pose.bones}
+    results.append({"frames": frame_count, "bones": [b.name for b in arm.data.bones], "heads": heads})
+print("MOCAPD_JSON " + json.dumps(results))
+"#;
+
+/// Blender's world bone heads for `(path, frames)`; `None` when Blender is absent.
+fn blender_import(specs: &[(&std::path::Path, &[usize])]) -> Option<Vec<serde_json::Value>> {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let script = dir.path().join("import.py");
+    std::fs::write(&script, BLENDER_SCRIPT).expect("write script");
+    let mut command = std::process::Command::new("blender");
+    command.args([
+        "-b",
+        "--factory-startup",
+        "--python-exit-code",
+        "1",
+        "--python",
+    ]);
+    command.arg(&script).arg("--");
+    for (path, frames) in specs {
+        let frames: Vec<String> = frames.iter().map(|f| f.to_string()).collect();
+        command.arg(format!("{}::{}", path.display(), frames.join(",")));
+    }
+    let output = match command.output() {
+        Ok(output) => output,
+        Err(e) => {
+            eprintln!("SKIPPED: blender cannot run: {e}");
+            return None;
+        }
+    };
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    assert!(
+        output.status.success(),
+        "blender failed:\n{stdout}\n{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    let line = stdout
+        .lines()
+        .find_map(|l| l.strip_prefix("MOCAPD_JSON "))
+        .unwrap_or_else(|| panic!("no result line in blender output:\n{stdout}"));
+    Some(serde_json::from_str(line).expect("result JSON"))
+}
+
+fn head_at(result: &serde_json::Value, frame: usize, bone: &str) -> glam::Vec3 {
+    let xyz = &result["heads"][frame.to_string()][bone];
+    let c = |i: usize| {
+        xyz[i]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{bone} at {frame}: {xyz}")) as f32
+    };
+    glam::Vec3::new(c(0), c(1), c(2))
+}
+
+/// Largest accepted distance between Blender's bone heads and ours, cm
+/// (the brief's bound; the values are written with 1e-4 precision).
+const BLENDER_TOLERANCE_CM: f32 = 0.5;
+
+#[test]
+fn blender_imports_our_takes_and_agrees_on_positions() {
+    let skeleton = Skeleton::from_init_points(&plausible_init_points(), 170.0).expect("skeleton");
+    let dir = tempfile::tempdir().expect("temp dir");
+    let take = dir.path().join("take.bvh");
+    const FRAMES: usize = 36;
+    let mut writer =
+        TakeWriter::create(&take, &skeleton.to_bvh_hierarchy(1.0 / 30.0)).expect("create");
+    let poses: Vec<Pose> = (0..FRAMES).map(|f| wandering_pose(&skeleton, f)).collect();
+    for pose in &poses {
+        writer.write_frame(&pose.to_bvh_values()).expect("write");
+    }
+    assert_eq!(writer.finish().expect("finish"), FRAMES as u64);
+    let take_frames = [0, 17, FRAMES - 1];
+
+    // Reference clips: Bandai has translation channels on every joint (do
+    // they replace the offsets, as our forward kinematics assumes?); CMU
+    // 131_03 mixes ZYX and ZXY rotation orders.
+    let reference: Vec<std::path::PathBuf> = [
+        "bandai/dataset-1_walk_normal_001.bvh",
+        "cmu/131_03_3dsmax.bvh",
+    ]
+    .iter()
+    .filter_map(|clip| shared_clip(clip))
+    .collect();
+    let reference_frames = [0, 100];
+    let mut specs: Vec<(&std::path::Path, &[usize])> = vec![(&take, &take_frames)];
+    for path in &reference {
+        specs.push((path, &reference_frames));
+    }
+    let Some(results) = blender_import(&specs) else {
+        return;
+    };
+
+    let ours = &results[0];
+    assert_eq!(ours["frames"].as_u64(), Some(FRAMES as u64));
+    let names: Vec<&str> = ours["bones"]
+        .as_array()
+        .expect("bones")
+        .iter()
+        .filter_map(|b| b.as_str())
+        .collect();
+    let want: Vec<&str> = Joint::ALL.iter().map(|j| j.name()).collect();
+    assert_eq!(names, want);
+    let mut worst_cm = 0.0f32;
+    for frame in take_frames {
+        let expected = skeleton.forward_kinematics(&poses[frame]);
+        for joint in Joint::ALL {
+            let got = head_at(ours, frame, joint.name());
+            let error = got.distance(expected[joint.index()]);
+            worst_cm = worst_cm.max(error);
+            assert!(
+                error < BLENDER_TOLERANCE_CM,
+                "{joint} at frame {frame}: blender {got}, ours {}",
+                expected[joint.index()]
+            );
+        }
+    }
+    eprintln!("take vs Blender: worst joint error {worst_cm:.5} cm");
+
+    for (path, theirs) in reference.iter().zip(&results[1..]) {
+        let bvh = Bvh::read_file(path).expect("parses");
+        assert_eq!(theirs["frames"].as_u64(), Some(bvh.frame_count() as u64));
+        let mut worst = 0.0f32;
+        for frame in reference_frames {
+            let positions = bvh.world_positions(frame);
+            for (joint, position) in bvh.joints.iter().zip(&positions) {
+                let error = head_at(theirs, frame, &joint.name).distance(*position);
+                worst = worst.max(error);
+                assert!(
+                    error < BLENDER_TOLERANCE_CM,
+                    "{}: {} at frame {frame}: {error} file units",
+                    path.display(),
+                    joint.name
+                );
+            }
+        }
+        eprintln!(
+            "{} vs Blender: worst joint error {worst:.5} file units",
+            path.display()
         );
     }
 }
