@@ -26,7 +26,8 @@ mod writer;
 
 pub use repair::{repair, RepairReport};
 pub use writer::{
-    write_compact, TakeWriter, FLUSH_INTERVAL, FRAMES_FIELD_WIDTH, MOTION_DECIMALS, SYNC_INTERVAL,
+    motion_line, write_compact, TakeWriter, FLUSH_INTERVAL, FRAMES_FIELD_WIDTH, MOTION_DECIMALS,
+    SYNC_INTERVAL,
 };
 
 use std::path::{Path, PathBuf};
@@ -152,8 +153,8 @@ pub enum BvhError {
         line: usize,
         expected: &'static str,
     },
-    /// A token that should be a finite number is not.
-    #[error("{origin}:{line}: {what} {token:?} is not a finite number")]
+    /// A token that should be a number (of the kind `what` says) is not.
+    #[error("{origin}:{line}: {token:?} is not a valid {what}")]
     BadNumber {
         origin: String,
         line: usize,
@@ -270,6 +271,14 @@ impl Bvh {
             .take(joint)
             .map(|j| j.channels.len())
             .sum()
+    }
+
+    /// The HIERARCHY section alone (up to, not including, `MOTION`), as a
+    /// live BVH stream sends it before `MOTION`, `Frames: 0`, `Frame Time:`.
+    pub fn hierarchy_text(&self) -> String {
+        let mut out = String::new();
+        text::write_hierarchy(&mut out, &self.joints);
+        out
     }
 
     /// The full BVH text (hierarchy and motion). Values are printed in

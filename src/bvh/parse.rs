@@ -223,7 +223,8 @@ pub(crate) fn parse_header(lines: &[Line<'_>], origin: &str) -> Result<Header, B
     } else if !frames.text.eq_ignore_ascii_case("Frames:") {
         return Err(cursor.unexpected(frames, "Frames:"));
     }
-    let (frames_declared, frames_token) = cursor.number::<usize>("frame count", |_| true)?;
+    let (frames_declared, frames_token) =
+        cursor.number::<usize>("frame count (whole number)", |_| true)?;
     let frames_value = cursor.byte_range(frames_token);
 
     cursor.keyword("Frame")?;
@@ -233,7 +234,8 @@ pub(crate) fn parse_header(lines: &[Line<'_>], origin: &str) -> Result<Header, B
     } else if !time.text.eq_ignore_ascii_case("Time:") {
         return Err(cursor.unexpected(time, "Time:"));
     }
-    let (frame_time_s, time_token) = cursor.number::<f64>("frame time", f64::is_finite)?;
+    let (frame_time_s, time_token) =
+        cursor.number::<f64>("frame time (finite number)", f64::is_finite)?;
     if frame_time_s <= 0.0 {
         return Err(BvhError::BadFrameTime {
             origin: origin.to_owned(),
@@ -284,9 +286,10 @@ fn parse_joint(
     }
     cursor.keyword("{")?;
     cursor.keyword("OFFSET")?;
-    let offset = cursor.vec3("OFFSET value")?;
+    let offset = cursor.vec3("OFFSET value (finite number)")?;
     cursor.keyword("CHANNELS")?;
-    let (count, _) = cursor.number::<usize>("channel count", |n| n <= Channel::ALL.len())?;
+    let (count, _) =
+        cursor.number::<usize>("channel count (0 to 6)", |n| n <= Channel::ALL.len())?;
     let mut channels = Vec::with_capacity(count);
     for _ in 0..count {
         let token = cursor.require("a channel name")?;
@@ -321,7 +324,7 @@ fn parse_joint(
             cursor.rest_of_line();
             cursor.keyword("{")?;
             cursor.keyword("OFFSET")?;
-            let end_offset = cursor.vec3("End Site OFFSET value")?;
+            let end_offset = cursor.vec3("End Site OFFSET value (finite number)")?;
             cursor.keyword("}")?;
             joints[index].end_site = Some(end_offset);
         } else {
@@ -345,7 +348,7 @@ pub(crate) fn parse_motion_line(
                 return Err(BvhError::BadNumber {
                     origin: origin.to_owned(),
                     line: line.number,
-                    what: "motion value",
+                    what: "motion value (finite number)",
                     token: token.to_owned(),
                 })
             }

@@ -252,6 +252,29 @@ fn writer_rejects_frames_of_the_wrong_shape() {
         Err(BvhError::NonFiniteValue { index: 4, .. })
     ));
     assert_eq!(writer.finish().expect("finish"), 0);
+
+    let mut bad_rate = header();
+    bad_rate.frame_time_s = 0.0;
+    let bad = dir.path().join("bad.bvh");
+    let err = TakeWriter::create(&bad, &bad_rate).expect_err("zero frame time");
+    assert!(
+        matches!(err, BvhError::BadFrameTime { line: 18, .. }),
+        "{err:?}"
+    );
+    assert!(!bad.exists());
+}
+
+#[test]
+fn hierarchy_text_and_motion_lines_make_the_stream_format() {
+    let mut bvh = header();
+    bvh.motion = vec![frame(0), frame(1)];
+    let mut text = bvh.hierarchy_text();
+    text.push_str("MOTION\nFrames: 2\nFrame Time: 0.1\n");
+    for values in &bvh.motion {
+        text.push_str(&motion_line(values));
+    }
+    assert_eq!(text, bvh.to_text());
+    assert!(motion_line(&[1.0, -0.5]) == "1 -0.5\n");
 }
 
 #[test]

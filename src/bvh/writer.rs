@@ -66,6 +66,24 @@ pub fn write_compact(out: &mut String, value: f32) {
     }
 }
 
+/// One motion line of `values` in the take format (compact numbers, `\n`
+/// terminated), as the recorder and the live BVH stream send it.
+pub fn motion_line(values: &[f32]) -> String {
+    let mut line = String::with_capacity(values.len() * 8);
+    push_motion_line(&mut line, values);
+    line
+}
+
+fn push_motion_line(line: &mut String, values: &[f32]) {
+    for (i, &value) in values.iter().enumerate() {
+        if i > 0 {
+            line.push(' ');
+        }
+        write_compact(line, value);
+    }
+    line.push('\n');
+}
+
 impl TakeWriter {
     /// Creates (truncating) `path` and writes the header of `header` (its
     /// joints and `frame_time_s`; its motion is ignored). The header reaches
@@ -75,9 +93,17 @@ impl TakeWriter {
             path: path.to_path_buf(),
             source,
         };
-        let file = File::create(path).map_err(write_error)?;
         let mut text = String::new();
         write_hierarchy(&mut text, &header.joints);
+        if !(header.frame_time_s.is_finite() && header.frame_time_s > 0.0) {
+            return Err(BvhError::BadFrameTime {
+                origin: path.display().to_string(),
+                // The line `Frame Time:` would have been written on.
+                line: text.lines().count() + 3,
+                value: header.frame_time_s,
+            });
+        }
+        let file = File::create(path).map_err(write_error)?;
         text.push_str("MOTION\nFrames: ");
         let frames_field_at = text.len() as u64;
         let _ = write!(
@@ -147,13 +173,7 @@ impl TakeWriter {
             });
         }
         self.line.clear();
-        for (i, &value) in values.iter().enumerate() {
-            if i > 0 {
-                self.line.push(' ');
-            }
-            write_compact(&mut self.line, value);
-        }
-        self.line.push('\n');
+        push_motion_line(&mut self.line, values);
         if let Err(e) = self.out.write_all(self.line.as_bytes()) {
             return Err(self.write_error(e));
         }

@@ -181,6 +181,13 @@ impl Skeleton {
         }
     }
 
+    /// Length of the bone from `joint`'s parent to `joint` in the initial
+    /// image, pixels (the value the skeleton uses, after the left/right
+    /// choices of [`Skeleton::from_init_points`]).
+    pub fn bone_length_px(&self, joint: Joint) -> f32 {
+        self.bone_length_cm(joint) / self.cm_per_px
+    }
+
     /// World position of every joint in the rest pose, cm.
     pub fn rest_positions_cm(&self) -> [Vec3; JOINT_COUNT] {
         let mut positions = [Vec3::ZERO; JOINT_COUNT];

@@ -84,6 +84,7 @@ fn bone_lengths_come_from_the_image_scaled_to_cm() {
     let forearm_cm = skeleton.bone_length_cm(Joint::LeftHand);
     assert!((forearm_cm - forearm_px * skeleton.cm_per_px).abs() < 1e-3);
     assert_eq!(forearm_cm, skeleton.bone_length_cm(Joint::RightHand));
+    assert!((skeleton.bone_length_px(Joint::RightHand) - forearm_px).abs() < 1e-3);
     assert_eq!(skeleton.bone_length_cm(Joint::Hips), 0.0);
     // A plausible adult: forearm 20–35 cm.
     assert!((20.0..35.0).contains(&forearm_cm), "{forearm_cm}");
