@@ -278,6 +278,27 @@ fn blender_imports_our_takes_and_agrees_on_positions() {
     assert_eq!(writer.finish().expect("finish"), FRAMES as u64);
     let take_frames = [0, 17, FRAMES - 1];
 
+    // A take killed mid-line (Frames: never patched), then repaired.
+    let crashed = dir.path().join("crashed.bvh");
+    const CRASHED_FRAMES: usize = 20;
+    {
+        let mut writer =
+            TakeWriter::create(&crashed, &skeleton.to_bvh_hierarchy(1.0 / 30.0)).expect("create");
+        for pose in &poses[..CRASHED_FRAMES] {
+            writer.write_frame(&pose.to_bvh_values()).expect("write");
+        }
+        writer.flush().expect("flush");
+        let mut on_disk = std::fs::read_to_string(&crashed).expect("read");
+        on_disk.push_str("12.5 97.25 0.5 3.125 -4.");
+        std::mem::forget(writer); // a killed process runs no Drop
+        std::fs::write(&crashed, on_disk).expect("write the crash state");
+    }
+    let report = mocapd::bvh::repair(&crashed).expect("repairable");
+    assert_eq!(
+        (report.frames_declared, report.frames_kept),
+        (0, CRASHED_FRAMES)
+    );
+
     // Reference clips: Bandai has translation channels on every joint (do
     // they replace the offsets, as our forward kinematics assumes?); CMU
     // 131_03 mixes ZYX and ZXY rotation orders.
@@ -289,7 +310,9 @@ fn blender_imports_our_takes_and_agrees_on_positions() {
     .filter_map(|clip| shared_clip(clip))
     .collect();
     let reference_frames = [0, 100];
-    let mut specs: Vec<(&std::path::Path, &[usize])> = vec![(&take, &take_frames)];
+    let crashed_frames = [CRASHED_FRAMES - 1];
+    let mut specs: Vec<(&std::path::Path, &[usize])> =
+        vec![(&take, &take_frames), (&crashed, &crashed_frames)];
     for path in &reference {
         specs.push((path, &reference_frames));
     }
@@ -323,7 +346,19 @@ fn blender_imports_our_takes_and_agrees_on_positions() {
     }
     eprintln!("take vs Blender: worst joint error {worst_cm:.5} cm");
 
-    for (path, theirs) in reference.iter().zip(&results[1..]) {
+    let repaired = &results[1];
+    assert_eq!(repaired["frames"].as_u64(), Some(CRASHED_FRAMES as u64));
+    let last = CRASHED_FRAMES - 1;
+    let expected = skeleton.forward_kinematics(&poses[last]);
+    for joint in Joint::ALL {
+        let error = head_at(repaired, last, joint.name()).distance(expected[joint.index()]);
+        assert!(
+            error < BLENDER_TOLERANCE_CM,
+            "repaired take: {joint} off by {error} cm"
+        );
+    }
+
+    for (path, theirs) in reference.iter().zip(&results[2..]) {
         let bvh = Bvh::read_file(path).expect("parses");
         assert_eq!(theirs["frames"].as_u64(), Some(bvh.frame_count() as u64));
         let mut worst = 0.0f32;
