@@ -36,11 +36,17 @@ use std::path::{Path, PathBuf};
 /// joint's parent frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum Channel {
+    /// Translation along X, file units.
     Xposition,
+    /// Translation along Y, file units.
     Yposition,
+    /// Translation along Z, file units.
     Zposition,
+    /// Rotation about X, degrees.
     Xrotation,
+    /// Rotation about Y, degrees.
     Yrotation,
+    /// Rotation about Z, degrees.
     Zrotation,
 }
 
