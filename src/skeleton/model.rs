@@ -142,6 +142,9 @@ impl Skeleton {
         let offsets_px = rest_offsets_px(init, &length_px);
         let head_height_px = rest_position(&offsets_px, Joint::Head).y;
         let ankle_height_px = rest_position(&offsets_px, Joint::LeftFoot).y;
+        // Positive: by the triangle inequality the rest ankles sit no higher
+        // than the image feet, which are below the image head (checked
+        // above), which is no higher than the rest head.
         let stature_px = (head_height_px - ankle_height_px) / HEAD_CENTRE_TO_ANKLE_PER_STATURE;
         let cm_per_px = subject_height_cm / stature_px;
 
