@@ -1,1 +1,3 @@
-//! synth
+//! Synthetic webcam recordings of real motion capture (`mocapd synth`).
+pub mod camera;
+pub mod raycast;
