@@ -3,3 +3,4 @@ pub mod camera;
 pub mod raycast;
 pub mod body;
 pub mod scene;
+pub mod retarget;
