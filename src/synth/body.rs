@@ -161,19 +161,33 @@ pub fn body_parts(points: &BodyPoints, subject_height_cm: f32, sleeves: Sleeves)
     let head_radius = HEAD_RADIUS_H * h;
     let head_axis_top = points.head_top - head_up * head_radius;
     let head_axis_bottom = head - head_up * (HEAD_AXIS_BELOW_CENTRE_H * h);
-    parts.push(part(head_axis_bottom, head_axis_top, HEAD_RADIUS_H, Material::Skin));
+    parts.push(part(
+        head_axis_bottom,
+        head_axis_top,
+        HEAD_RADIUS_H,
+        Material::Skin,
+    ));
     parts.push(part(neck, head, NECK_RADIUS_H, Material::Skin));
 
     // Torso halves and pelvis.
     let hip_joints = [j(Joint::LeftUpperLeg), j(Joint::RightUpperLeg)];
     let shoulders = [j(Joint::LeftUpperArm), j(Joint::RightUpperArm)];
     for side in [LEFT, RIGHT] {
-        let top = neck + (shoulders[side] - neck) * TORSO_TOP_SPREAD - trunk_up * (TORSO_TOP_INSET_H * h);
+        let top =
+            neck + (shoulders[side] - neck) * TORSO_TOP_SPREAD - trunk_up * (TORSO_TOP_INSET_H * h);
         let bottom = hips
             + (hip_joints[side] - hips) * TORSO_BOTTOM_SPREAD
             + trunk_up * (TORSO_BOTTOM_INSET_H * h);
         parts.push(part(bottom, top, TORSO_RADIUS_H, Material::Upper));
     }
+    // A middle capsule fills the groove between the halves at the front
+    // and back.
+    parts.push(part(
+        hips + trunk_up * (TORSO_BOTTOM_INSET_H * h),
+        neck - trunk_up * (TORSO_TOP_INSET_H * h),
+        TORSO_RADIUS_H,
+        Material::Upper,
+    ));
     let lift = trunk_up * (PELVIS_LIFT_H * h);
     parts.push(part(
         hip_joints[LEFT] + lift,
@@ -191,8 +205,18 @@ pub fn body_parts(points: &BodyPoints, subject_height_cm: f32, sleeves: Sleeves)
     let elbows = [j(Joint::LeftLowerArm), j(Joint::RightLowerArm)];
     let hand_radius = HAND_RADIUS_H * h;
     for side in [LEFT, RIGHT] {
-        parts.push(part(shoulders[side], elbows[side], UPPER_ARM_RADIUS_H, upper_arm_material));
-        parts.push(part(elbows[side], points.wrists[side], FOREARM_RADIUS_H, forearm_material));
+        parts.push(part(
+            shoulders[side],
+            elbows[side],
+            UPPER_ARM_RADIUS_H,
+            upper_arm_material,
+        ));
+        parts.push(part(
+            elbows[side],
+            points.wrists[side],
+            FOREARM_RADIUS_H,
+            forearm_material,
+        ));
         let wrist = points.wrists[side];
         let hand_dir = (points.hand_tips[side] - wrist).normalize_or(Vec3::NEG_Y);
         let hand_end = points.hand_tips[side] - hand_dir * hand_radius;
@@ -204,8 +228,18 @@ pub fn body_parts(points: &BodyPoints, subject_height_cm: f32, sleeves: Sleeves)
     let ankles = [j(Joint::LeftFoot), j(Joint::RightFoot)];
     let foot_radius = foot_radius_cm(h);
     for side in [LEFT, RIGHT] {
-        parts.push(part(hip_joints[side], knees[side], THIGH_RADIUS_H, Material::Lower));
-        parts.push(part(knees[side], ankles[side], SHIN_RADIUS_H, Material::Lower));
+        parts.push(part(
+            hip_joints[side],
+            knees[side],
+            THIGH_RADIUS_H,
+            Material::Lower,
+        ));
+        parts.push(part(
+            knees[side],
+            ankles[side],
+            SHIN_RADIUS_H,
+            Material::Lower,
+        ));
         let foot_dir = (points.toe_tips[side] - ankles[side]).normalize_or(Vec3::Z);
         let toe_end = points.toe_tips[side] - foot_dir * foot_radius;
         parts.push(part(ankles[side], toe_end, FOOT_RADIUS_H, Material::Shoes));

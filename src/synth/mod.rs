@@ -1,6 +1,542 @@
 //! Synthetic webcam recordings of real motion capture (`mocapd synth`).
-pub mod camera;
-pub mod raycast;
+//!
+//! A BVH clip is retargeted to the 17 joints of DESIGN §2, scaled to the
+//! subject's height, turned to face the camera, pinned in depth and
+//! resampled to the video rate; it is then drawn as shaded capsules in front
+//! of a static room and filmed by a pinhole camera with optics blur, sensor
+//! noise, lighting flicker and lossy compression, following the seed paper's
+//! input conditions: background only first, then the person appears and
+//! holds the initial pose, then moves.
+//!
+//! Outputs in the output directory:
+//! - `video.mp4`: the recording (H.264 when OpenCV's FFmpeg has it, else
+//!   MPEG-4 part 2);
+//! - `init.json`: the true initial points at the first frame the person is
+//!   present (DESIGN §3);
+//! - `truth.jsonl`: one line per video frame, see [`TruthLine`];
+//! - `masks/NNNNN.png`: the person's silhouette (255 = person) per frame,
+//!   without the shadow;
+//! - `synth.json`: the [`SynthReport`] (camera intrinsics and pose, timing).
+//!
+//! Coordinates: pixels have x right, y down, origin at the top-left pixel
+//! corner. The 3D truth is in the camera frame in cm: x right, y down, z
+//! forward along the optical axis (OpenCV's convention), so that
+//! `u = cx + f x / z`, `v = cy + f y / z`.
+
 pub mod body;
-pub mod scene;
+pub mod camera;
+mod demo;
+pub mod motion;
+pub mod raycast;
 pub mod retarget;
+pub mod scene;
+mod sensor;
+mod writer;
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use glam::Vec3;
+use serde::{Deserialize, Serialize};
+
+pub use body::Sleeves;
+pub use demo::demo_motion;
+pub use scene::Background;
+
+use crate::bvh::{Bvh, BvhError};
+use crate::skeleton::{InitPoints, Joint, JOINT_COUNT};
+use body::{body_parts, BodyPoints};
+use camera::Camera;
+use scene::{build_room, FrameRenderer, Palette, PosedParts};
+
+/// Vertical field of view: a standing subject at the default 3.5 m fills
+/// about 70 % of the image height (the person fills most of the frame, as in
+/// the seed paper's setting), leaving room for raised hands above the head.
+pub const VERTICAL_FOV_DEG: f32 = 38.0;
+/// Camera height as a fraction of the subject's height: chest height.
+const CAMERA_HEIGHT_H: f32 = 0.72;
+/// The optical axis passes through this height (fraction of stature): a
+/// little above the body's middle, since hands rise above the head (to
+/// about 1.25 H) more than feet leave the floor.
+const AIM_HEIGHT_H: f32 = 0.56;
+
+/// Options of `mocapd synth`; every field has a default.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SynthOptions {
+    /// Image width in pixels (even; default 640).
+    pub width: u32,
+    /// Image height in pixels (even; default 480).
+    pub height: u32,
+    /// Video frame rate (default 30).
+    pub fps: f64,
+    /// Seconds of motion after the held initial pose; `None` renders to the
+    /// clip's end.
+    pub duration_s: Option<f64>,
+    /// Cap on the total number of video frames (including the
+    /// background-only and holding frames).
+    pub max_frames: Option<u64>,
+    /// Source frame (0-based) of the initial pose; `None` uses frame 0, or
+    /// frame 1 when frame 0 is a converter-inserted pose.
+    pub start_frame: Option<usize>,
+    /// Seconds of background only at the start (default 0.5).
+    pub background_s: f64,
+    /// Seconds the person holds the initial pose before moving (default 1).
+    pub hold_s: f64,
+    /// Upper garment colour, RGB (default a mid blue).
+    pub upper_rgb: [u8; 3],
+    /// Trousers colour, RGB (default dark denim).
+    pub lower_rgb: [u8; 3],
+    /// Shoes colour, RGB (default near black).
+    pub shoes_rgb: [u8; 3],
+    /// Skin colour, RGB (default a light-medium skin tone).
+    pub skin_rgb: [u8; 3],
+    /// Sleeve length (default long).
+    pub sleeves: Sleeves,
+    /// Room look (default plain).
+    pub background: Background,
+    /// Standard deviation of the Gaussian sensor noise, 8-bit levels
+    /// (default 2.5, a webcam in room light).
+    pub noise_sigma: f32,
+    /// Relative amplitude of the global brightness flicker (default 0.02).
+    pub flicker: f32,
+    /// Soft cast shadow of the person on the wall and floor (default on).
+    pub shadow: bool,
+    /// Seed of every random choice (room decor, noise, flicker); the same
+    /// seed and options give the same files.
+    pub seed: u64,
+    /// Subject's stature in cm (default 170).
+    pub subject_height_cm: f32,
+    /// Distance from the camera to the subject in cm (default 350).
+    pub camera_distance_cm: f32,
+}
+
+impl Default for SynthOptions {
+    fn default() -> SynthOptions {
+        SynthOptions {
+            width: 640,
+            height: 480,
+            fps: 30.0,
+            duration_s: None,
+            max_frames: None,
+            start_frame: None,
+            background_s: 0.5,
+            hold_s: 1.0,
+            upper_rgb: [40, 90, 170],
+            lower_rgb: [45, 55, 80],
+            shoes_rgb: [30, 28, 28],
+            skin_rgb: [224, 172, 140],
+            sleeves: Sleeves::Long,
+            background: Background::Plain,
+            noise_sigma: 2.5,
+            flicker: 0.02,
+            shadow: true,
+            seed: 1,
+            subject_height_cm: 170.0,
+            camera_distance_cm: 350.0,
+        }
+    }
+}
+
+/// Errors of [`synthesize`]. Each message names the file or option.
+#[derive(Debug, thiserror::Error)]
+pub enum SynthError {
+    /// The motion file could not be read or parsed.
+    #[error(transparent)]
+    Bvh(#[from] BvhError),
+    /// The skeleton lacks joints we need.
+    #[error("{origin}: cannot map the skeleton to mocapd's joints: no match for {}; the file's joints are: {}", .unmatched.join(", "), .available.join(", "))]
+    UnknownSkeleton {
+        origin: String,
+        unmatched: Vec<&'static str>,
+        available: Vec<String>,
+    },
+    /// The clip has no motion frames, or the start frame is past its end.
+    #[error("{origin}: {message}")]
+    Motion { origin: String, message: String },
+    /// An option is out of range.
+    #[error("synth option {key}: {message}")]
+    Option { key: &'static str, message: String },
+    /// A file or directory could not be written.
+    #[error("{path}: {message}")]
+    Write { path: PathBuf, message: String },
+}
+
+/// Camera intrinsics and pose as written to `synth.json`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CameraReport {
+    /// Focal length in pixels (fx = fy).
+    pub focal_px: f32,
+    /// Principal point `[cx, cy]` in pixels.
+    pub principal_point_px: [f32; 2],
+    /// Optical centre in the room frame (cm; Y up, floor y = 0, subject at
+    /// the origin facing +Z).
+    pub eye_in_room_cm: [f32; 3],
+    /// The room point on the optical axis (cm).
+    pub target_in_room_cm: [f32; 3],
+    /// Axes of the camera frame used by the 3D truth.
+    pub axes: &'static str,
+}
+
+/// What [`synthesize`] produced.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SynthReport {
+    /// Video frames written.
+    pub frames: u64,
+    /// First frame with the person (the init.json frame).
+    pub init_frame: u64,
+    /// First frame where the person moves.
+    pub motion_start_frame: u64,
+    pub fps: f64,
+    pub width: u32,
+    pub height: u32,
+    /// FourCC of the video codec used (`avc1` or `mp4v`).
+    pub codec: String,
+    /// Source frame of the initial pose.
+    pub source_start_frame: usize,
+    /// Source units → cm.
+    pub scale_cm_per_unit: f32,
+    /// Turn about the vertical applied so the subject faces the camera.
+    pub facing_turn_deg: f32,
+    pub camera: CameraReport,
+    /// Mean time to render one frame (body, shadow, room, sensor effects),
+    /// without encoding and file writing.
+    pub render_ms_per_frame: f64,
+    /// Mean wall time per frame including encoding and writing masks.
+    pub total_ms_per_frame: f64,
+}
+
+/// One line of `truth.jsonl`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TruthLine {
+    /// Video frame index.
+    pub frame: u64,
+    /// `frame / fps`.
+    pub time_s: f64,
+    /// Whether the person is in the scene (drawn) in this frame. Before the
+    /// person appears, the points are those of the initial pose.
+    pub present: bool,
+    /// Fractional source frame of the pose.
+    pub source_frame: f64,
+    /// Pixel positions of the 17 joints (may lie outside the image).
+    pub points: serde_json::Map<String, serde_json::Value>,
+    /// Camera-frame positions of the 17 joints, cm (x right, y down, z
+    /// forward).
+    pub points_3d_cm: serde_json::Map<String, serde_json::Value>,
+    /// Pixel positions of `HeadTop`, `LeftHandTip`, `RightHandTip`,
+    /// `LeftToeTip`, `RightToeTip`.
+    pub tips: serde_json::Map<String, serde_json::Value>,
+}
+
+/// Renders the BVH file `motion` into `out_dir` (created if needed).
+pub fn synthesize(
+    motion: &Path,
+    out_dir: &Path,
+    opts: &SynthOptions,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<SynthReport, SynthError> {
+    let bvh = Bvh::read_file(motion)?;
+    synthesize_bvh(&bvh, &motion.display().to_string(), out_dir, opts, progress)
+}
+
+/// Renders an in-memory clip; `origin` names it in errors.
+pub fn synthesize_bvh(
+    bvh: &Bvh,
+    origin: &str,
+    out_dir: &Path,
+    opts: &SynthOptions,
+    progress: &mut dyn FnMut(u64, u64),
+) -> Result<SynthReport, SynthError> {
+    validate(opts)?;
+    let skeleton = retarget::match_skeleton(bvh).map_err(|u| SynthError::UnknownSkeleton {
+        origin: origin.to_string(),
+        unmatched: u.joints,
+        available: bvh.joints.iter().map(|j| j.name.clone()).collect(),
+    })?;
+    let frame_count = bvh.frame_count();
+    if frame_count == 0 {
+        return Err(SynthError::Motion {
+            origin: origin.to_string(),
+            message: "the clip has no motion frames".into(),
+        });
+    }
+    if !(bvh.frame_time_s.is_finite() && bvh.frame_time_s > 0.0) {
+        return Err(SynthError::Motion {
+            origin: origin.to_string(),
+            message: format!("Frame Time {} is not a positive duration", bvh.frame_time_s),
+        });
+    }
+    let start_frame = match opts.start_frame {
+        Some(s) if s >= frame_count => {
+            return Err(SynthError::Motion {
+                origin: origin.to_string(),
+                message: format!("start frame {s} is past the last frame {}", frame_count - 1),
+            })
+        }
+        Some(s) => s,
+        None => motion::auto_start_frame(bvh, &skeleton),
+    };
+    let video_motion = motion::video_motion(
+        bvh,
+        &skeleton,
+        start_frame,
+        opts.fps,
+        opts.duration_s,
+        opts.subject_height_cm,
+    );
+    let timeline = Timeline::new(opts, video_motion.poses.len() as u64);
+
+    let h = opts.subject_height_cm;
+    let camera = Camera::looking_at(
+        opts.width,
+        opts.height,
+        VERTICAL_FOV_DEG,
+        Vec3::new(0.0, CAMERA_HEIGHT_H * h, opts.camera_distance_cm),
+        Vec3::new(0.0, AIM_HEIGHT_H * h, 0.0),
+    );
+    let room = build_room(&camera, opts.background, opts.seed);
+    let palette = Palette {
+        skin: opts.skin_rgb,
+        upper: opts.upper_rgb,
+        lower: opts.lower_rgb,
+        shoes: opts.shoes_rgb,
+    };
+    let mut renderer = FrameRenderer::new(&camera);
+    let mut sensor = sensor::Sensor::new(&camera, opts.noise_sigma, opts.flicker, opts.seed)
+        .map_err(|message| SynthError::Write {
+            path: out_dir.to_path_buf(),
+            message,
+        })?;
+    let mut out = writer::Outputs::create(out_dir, opts.width, opts.height, opts.fps)?;
+
+    let started = Instant::now();
+    let mut render_s = 0.0;
+    let mut init = None;
+    for frame in 0..timeline.total {
+        let present = frame >= timeline.init_frame;
+        let k = timeline.motion_index(frame);
+        let pose = &video_motion.poses[k];
+        let pose_in_camera = pose.map(|p| camera.camera_from_world(p));
+        let render_started = Instant::now();
+        let posed = present.then(|| PosedParts {
+            parts_in_world: body_parts(pose, h, opts.sleeves),
+            capsules_in_camera: body_parts(&pose_in_camera, h, opts.sleeves)
+                .iter()
+                .map(|p| p.capsule)
+                .collect(),
+        });
+        let mut blur = |shadow: &mut [u8]| sensor.soften_shadow(shadow);
+        let mut rendered = renderer.render(
+            &camera,
+            &room,
+            posed.as_ref(),
+            &palette,
+            opts.shadow,
+            &mut blur,
+        );
+        let time_s = frame as f64 / opts.fps;
+        sensor
+            .apply(&mut rendered.bgr, time_s)
+            .map_err(|message| SynthError::Write {
+                path: out_dir.join(writer::VIDEO_FILE),
+                message,
+            })?;
+        render_s += render_started.elapsed().as_secs_f64();
+        out.write_frame(frame, &rendered.bgr, &rendered.mask)?;
+        let line = truth_line(
+            &camera,
+            frame,
+            time_s,
+            present,
+            video_motion.source_frames[k],
+            &pose_in_camera,
+        );
+        out.write_truth(&line)?;
+        if frame == timeline.init_frame {
+            init = Some(InitPoints {
+                frame,
+                points_in_image: project_joints(&camera, &pose_in_camera),
+            });
+        }
+        progress(frame + 1, timeline.total);
+    }
+    let codec = out.finish()?;
+    if let Some(init) = &init {
+        writer::write_text(&out_dir.join(writer::INIT_FILE), &init.to_json())?;
+    }
+    let frames = timeline.total.max(1) as f64;
+    let report = SynthReport {
+        frames: timeline.total,
+        init_frame: timeline.init_frame,
+        motion_start_frame: timeline.motion_start_frame,
+        fps: opts.fps,
+        width: opts.width,
+        height: opts.height,
+        codec,
+        source_start_frame: start_frame,
+        scale_cm_per_unit: video_motion.scale_cm_per_unit,
+        facing_turn_deg: video_motion.facing_turn_deg,
+        camera: CameraReport {
+            focal_px: camera.focal_px,
+            principal_point_px: camera.principal_point_px.to_array(),
+            eye_in_room_cm: camera.eye_in_world.to_array(),
+            target_in_room_cm: [0.0, AIM_HEIGHT_H * h, 0.0],
+            axes: "camera frame in cm: x right, y down, z forward (optical axis)",
+        },
+        render_ms_per_frame: 1e3 * render_s / frames,
+        total_ms_per_frame: 1e3 * started.elapsed().as_secs_f64() / frames,
+    };
+    let json = serde_json::to_string_pretty(&report).map_err(|e| SynthError::Write {
+        path: out_dir.join(writer::REPORT_FILE),
+        message: e.to_string(),
+    })?;
+    writer::write_text(&out_dir.join(writer::REPORT_FILE), &json)?;
+    Ok(report)
+}
+
+/// Frame layout of the video: background only, then the held initial pose,
+/// then the motion.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Timeline {
+    init_frame: u64,
+    motion_start_frame: u64,
+    total: u64,
+}
+
+impl Timeline {
+    fn new(opts: &SynthOptions, motion_frames: u64) -> Timeline {
+        let init_frame = (opts.background_s * opts.fps).round() as u64;
+        let motion_start_frame = init_frame + (opts.hold_s * opts.fps).round() as u64;
+        let total = motion_start_frame + motion_frames.saturating_sub(1) + 1;
+        Timeline {
+            init_frame,
+            motion_start_frame,
+            total: opts.max_frames.map_or(total, |m| total.min(m)),
+        }
+    }
+
+    /// Index into the resampled motion for a video frame.
+    fn motion_index(&self, frame: u64) -> usize {
+        frame.saturating_sub(self.motion_start_frame) as usize
+    }
+}
+
+fn validate(opts: &SynthOptions) -> Result<(), SynthError> {
+    let bad = |key: &'static str, message: String| Err(SynthError::Option { key, message });
+    // Even sizes: H.264 and MPEG-4 encoders use 4:2:0 chroma.
+    for (key, v) in [("width", opts.width), ("height", opts.height)] {
+        if !(16..=8192).contains(&v) || v % 2 != 0 {
+            return bad(
+                key,
+                format!("{v} must be an even number of pixels in 16..=8192"),
+            );
+        }
+    }
+    if !(opts.fps.is_finite() && opts.fps > 0.0 && opts.fps <= 240.0) {
+        return bad("fps", format!("{} must be in (0, 240]", opts.fps));
+    }
+    for (key, v) in [("background_s", opts.background_s), ("hold_s", opts.hold_s)] {
+        if !(v.is_finite() && (0.0..=60.0).contains(&v)) {
+            return bad(key, format!("{v} must be 0..=60 seconds"));
+        }
+    }
+    if opts.background_s * opts.fps < 0.5 {
+        return bad(
+            "background_s",
+            "at least one background-only frame is needed (the seed method starts from it)".into(),
+        );
+    }
+    if let Some(d) = opts.duration_s {
+        if !(d.is_finite() && d >= 0.0) {
+            return bad(
+                "duration_s",
+                format!("{d} must be a non-negative number of seconds"),
+            );
+        }
+    }
+    let init_frame = (opts.background_s * opts.fps).round() as u64;
+    if let Some(m) = opts.max_frames {
+        if m <= init_frame {
+            return bad(
+                "max_frames",
+                format!("{m} ends before the person appears at frame {init_frame}"),
+            );
+        }
+    }
+    if !(opts.subject_height_cm.is_finite() && (50.0..=250.0).contains(&opts.subject_height_cm)) {
+        return bad(
+            "subject_height_cm",
+            format!("{} must be 50..=250 cm", opts.subject_height_cm),
+        );
+    }
+    let min_distance = opts.subject_height_cm;
+    if !(opts.camera_distance_cm.is_finite()
+        && opts.camera_distance_cm >= min_distance
+        && opts.camera_distance_cm <= 2000.0)
+    {
+        return bad(
+            "camera_distance_cm",
+            format!(
+                "{} must be {min_distance}..=2000 cm (at least the subject's height)",
+                opts.camera_distance_cm
+            ),
+        );
+    }
+    if !(opts.noise_sigma.is_finite() && (0.0..=50.0).contains(&opts.noise_sigma)) {
+        return bad(
+            "noise_sigma",
+            format!("{} must be 0..=50 levels", opts.noise_sigma),
+        );
+    }
+    if !(opts.flicker.is_finite() && (0.0..=0.5).contains(&opts.flicker)) {
+        return bad("flicker", format!("{} must be 0..=0.5", opts.flicker));
+    }
+    Ok(())
+}
+
+fn project_joints(camera: &Camera, pose_in_camera: &BodyPoints) -> [glam::Vec2; JOINT_COUNT] {
+    pose_in_camera
+        .joints
+        .map(|p| camera.project(p).unwrap_or(glam::Vec2::NAN))
+}
+
+fn truth_line(
+    camera: &Camera,
+    frame: u64,
+    time_s: f64,
+    present: bool,
+    source_frame: f64,
+    pose_in_camera: &BodyPoints,
+) -> TruthLine {
+    let pixel = |p: Vec3| match camera.project(p) {
+        Some(q) => serde_json::json!([q.x, q.y]),
+        None => serde_json::Value::Null,
+    };
+    let mut points = serde_json::Map::new();
+    let mut points_3d_cm = serde_json::Map::new();
+    for j in Joint::ALL {
+        let p = pose_in_camera.joint(j);
+        points.insert(j.name().to_string(), pixel(p));
+        points_3d_cm.insert(j.name().to_string(), serde_json::json!([p.x, p.y, p.z]));
+    }
+    let mut tips = serde_json::Map::new();
+    let named = [
+        ("HeadTop", pose_in_camera.head_top),
+        ("LeftHandTip", pose_in_camera.hand_tips[body::LEFT]),
+        ("RightHandTip", pose_in_camera.hand_tips[body::RIGHT]),
+        ("LeftToeTip", pose_in_camera.toe_tips[body::LEFT]),
+        ("RightToeTip", pose_in_camera.toe_tips[body::RIGHT]),
+    ];
+    for (name, p) in named {
+        tips.insert(name.to_string(), pixel(p));
+    }
+    TruthLine {
+        frame,
+        time_s,
+        present,
+        source_frame,
+        points,
+        points_3d_cm,
+        tips,
+    }
+}

@@ -212,7 +212,10 @@ impl SourceSkeleton {
     fn frame(bvh: &Bvh, frame: usize) -> SourceFrame {
         let world_from_joint = bvh.world_from_joint(frame);
         SourceFrame {
-            joints: world_from_joint.iter().map(|w| Vec3::from(w.translation)).collect(),
+            joints: world_from_joint
+                .iter()
+                .map(|w| Vec3::from(w.translation))
+                .collect(),
             world_from_joint,
         }
     }
@@ -224,7 +227,8 @@ impl SourceSkeleton {
         let f = Self::frame(bvh, frame);
         let p = |i: usize| f.joints.get(i).copied().unwrap_or(Vec3::ZERO);
         let leg = |s: usize| {
-            p(self.hips[s]).distance(p(self.knees[s])) + p(self.knees[s]).distance(p(self.ankles[s]))
+            p(self.hips[s]).distance(p(self.knees[s]))
+                + p(self.knees[s]).distance(p(self.ankles[s]))
         };
         let hips_centre = 0.5 * (p(self.hips[LEFT]) + p(self.hips[RIGHT]));
         let measured = 0.5 * (leg(LEFT) + leg(RIGHT))
@@ -275,7 +279,10 @@ impl SourceSkeleton {
         set(Joint::Spine, hips_centre.lerp(neck, 1.0 / 3.0));
         set(Joint::Chest, hips_centre.lerp(neck, 2.0 / 3.0));
         set(Joint::Neck, neck);
-        set(Joint::Head, skull_base + head_up * (HEAD_CENTRE_ABOVE_SKULL_BASE_H * stature));
+        set(
+            Joint::Head,
+            skull_base + head_up * (HEAD_CENTRE_ABOVE_SKULL_BASE_H * stature),
+        );
         set(Joint::LeftUpperArm, p(self.shoulders[LEFT]));
         set(Joint::LeftLowerArm, p(self.elbows[LEFT]));
         set(Joint::LeftHand, wrists[LEFT].lerp(hand_tips[LEFT], 0.5));

@@ -73,8 +73,16 @@ pub fn build_room(camera: &Camera, style: Background, seed: u64) -> Room {
         for x in 0..camera.width {
             let dir = world_from_camera_dir(camera.ray_through_pixel(x, y));
             let eye = camera.eye_in_world;
-            let t_floor = if dir.y < 0.0 { -eye.y / dir.y } else { f32::INFINITY };
-            let t_wall = if dir.z < 0.0 { (wall_z - eye.z) / dir.z } else { f32::INFINITY };
+            let t_floor = if dir.y < 0.0 {
+                -eye.y / dir.y
+            } else {
+                f32::INFINITY
+            };
+            let t_wall = if dir.z < 0.0 {
+                (wall_z - eye.z) / dir.z
+            } else {
+                f32::INFINITY
+            };
             let on_floor = t_floor < t_wall;
             let t = t_floor.min(t_wall).min(1e5);
             let p = eye + dir * t;
@@ -111,12 +119,23 @@ struct Decor {
 
 impl Decor {
     fn random(style: Background, rng: &mut ChaCha8Rng) -> Decor {
-        let mut jitter = |c: Rgb, amount: f32| c.map(|v| (v + rng.random_range(-amount..amount)).clamp(0.0, 1.0));
+        let mut jitter = |c: Rgb, amount: f32| {
+            c.map(|v| (v + rng.random_range(-amount..amount)).clamp(0.0, 1.0))
+        };
         let (wall, floor) = match style {
-            Background::Plain => (jitter([0.80, 0.80, 0.76], 0.04), jitter([0.48, 0.48, 0.50], 0.04)),
-            Background::Cluttered => (jitter([0.74, 0.76, 0.72], 0.05), jitter([0.42, 0.38, 0.34], 0.04)),
+            Background::Plain => (
+                jitter([0.80, 0.80, 0.76], 0.04),
+                jitter([0.48, 0.48, 0.50], 0.04),
+            ),
+            Background::Cluttered => (
+                jitter([0.74, 0.76, 0.72], 0.05),
+                jitter([0.42, 0.38, 0.34], 0.04),
+            ),
             // Warm light oak: hue and saturation of fair skin.
-            Background::Wood => (jitter([0.78, 0.56, 0.38], 0.03), jitter([0.62, 0.42, 0.27], 0.03)),
+            Background::Wood => (
+                jitter([0.78, 0.56, 0.38], 0.03),
+                jitter([0.62, 0.42, 0.27], 0.03),
+            ),
         };
         let mut panels = Vec::new();
         if style == Background::Cluttered {
@@ -172,7 +191,8 @@ fn wood(base: Rgb, across_cm: f32, along_cm: f32, phase: f32) -> Rgb {
     let in_plank = across_cm / PLANK_WIDTH_CM - plank;
     // Per-plank tone from a hash of its index; grain from a wavy stripe.
     let tone = 0.9 + 0.2 * ((plank * 12.9898 + phase).sin() * 43758.547).fract().abs();
-    let grain = 1.0 + 0.07 * ((across_cm * 2.3 + 3.0 * (along_cm * 0.05 + plank).sin()) + phase).sin();
+    let grain =
+        1.0 + 0.07 * ((across_cm * 2.3 + 3.0 * (along_cm * 0.05 + plank).sin()) + phase).sin();
     let seam = if in_plank < 0.04 { 0.75 } else { 1.0 };
     base.map(|v| (v * tone * grain * seam).clamp(0.0, 1.0))
 }
@@ -268,12 +288,19 @@ impl FrameRenderer {
                 let person = person.expect("mask is set only with a person");
                 let part = self.hits.part[i] as usize;
                 let capsule = &person.capsules_in_camera[part];
-                let (x, y) = ((i % camera.width as usize) as u32, (i / camera.width as usize) as u32);
+                let (x, y) = (
+                    (i % camera.width as usize) as u32,
+                    (i / camera.width as usize) as u32,
+                );
                 let hit = camera.ray_through_pixel(x, y) * self.hits.ray_length_cm[i];
                 let normal = capsule.normal_at(hit);
                 let shade = AMBIENT + (1.0 - AMBIENT) * normal.dot(light_in_camera).max(0.0);
                 let rgb = palette.rgb(person.parts_in_world[part].material);
-                [rgb[2] as f32 * shade, rgb[1] as f32 * shade, rgb[0] as f32 * shade]
+                [
+                    rgb[2] as f32 * shade,
+                    rgb[1] as f32 * shade,
+                    rgb[0] as f32 * shade,
+                ]
             } else {
                 let dark = 1.0 - SHADOW_DARKENING * self.shadow[i] as f32 / 255.0;
                 room.background_bgr[i].map(|c| c * dark)
@@ -302,7 +329,11 @@ impl FrameRenderer {
                     if mask[i] != 0 || self.shadow[i] != 0 {
                         continue;
                     }
-                    if part.capsule.intersect(room.surface_in_world[i], light).is_some() {
+                    if part
+                        .capsule
+                        .intersect(room.surface_in_world[i], light)
+                        .is_some()
+                    {
                         self.shadow[i] = 255;
                     }
                 }
@@ -324,7 +355,10 @@ fn shadow_bounds(camera: &Camera, capsule: &Capsule, light: Vec3) -> Option<Pixe
             on_surfaces.push(corner - light * (to_wall / light.z));
         }
     }
-    let in_camera: Vec<Vec3> = on_surfaces.iter().map(|p| camera.camera_from_world(*p)).collect();
+    let in_camera: Vec<Vec3> = on_surfaces
+        .iter()
+        .map(|p| camera.camera_from_world(*p))
+        .collect();
     if in_camera.is_empty() {
         return None;
     }

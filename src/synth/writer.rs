@@ -1,0 +1,145 @@
+//! Output files of a synthetic recording. OpenCV stays in here.
+
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+
+use opencv::core::{Mat, Scalar, Size, Vector, CV_8UC1, CV_8UC3};
+use opencv::prelude::MatTraitManual;
+use opencv::videoio::{VideoWriter, VideoWriterTrait, VideoWriterTraitConst};
+
+use super::{SynthError, TruthLine};
+
+pub const VIDEO_FILE: &str = "video.mp4";
+pub const INIT_FILE: &str = "init.json";
+pub const TRUTH_FILE: &str = "truth.jsonl";
+pub const MASK_DIR: &str = "masks";
+pub const REPORT_FILE: &str = "synth.json";
+/// Codecs tried in order: H.264 (what webcams and phones record), then
+/// MPEG-4 part 2, which every OpenCV FFmpeg build can write.
+const FOURCCS: [[char; 4]; 2] = [['a', 'v', 'c', '1'], ['m', 'p', '4', 'v']];
+
+fn write_error(path: &Path, message: impl std::fmt::Display) -> SynthError {
+    SynthError::Write {
+        path: path.to_path_buf(),
+        message: message.to_string(),
+    }
+}
+
+/// Writes `text` to `path`.
+pub fn write_text(path: &Path, text: &str) -> Result<(), SynthError> {
+    std::fs::write(path, text).map_err(|e| write_error(path, e))
+}
+
+/// Open output files of one recording.
+pub struct Outputs {
+    dir: PathBuf,
+    video: VideoWriter,
+    codec: String,
+    frame: Mat,
+    mask: Mat,
+    truth: BufWriter<File>,
+}
+
+impl std::fmt::Debug for Outputs {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Outputs({}, {})", self.dir.display(), self.codec)
+    }
+}
+
+impl Outputs {
+    /// Creates the directory, the video (first codec that opens) and the
+    /// truth file.
+    pub fn create(dir: &Path, width: u32, height: u32, fps: f64) -> Result<Outputs, SynthError> {
+        let masks = dir.join(MASK_DIR);
+        std::fs::create_dir_all(&masks).map_err(|e| write_error(&masks, e))?;
+        let video_path = dir.join(VIDEO_FILE);
+        let size = Size::new(width as i32, height as i32);
+        let mut opened = None;
+        for cc in FOURCCS {
+            let fourcc = VideoWriter::fourcc(cc[0], cc[1], cc[2], cc[3])
+                .map_err(|e| write_error(&video_path, e))?;
+            if let Ok(w) = VideoWriter::new(&video_path, fourcc, fps, size, true) {
+                if w.is_opened().unwrap_or(false) {
+                    opened = Some((w, cc.iter().collect::<String>()));
+                    break;
+                }
+            }
+            tracing::info!(
+                "video codec {} unavailable, trying the next",
+                cc.iter().collect::<String>()
+            );
+        }
+        let (video, codec) = opened.ok_or_else(|| {
+            write_error(
+                &video_path,
+                "OpenCV cannot open a video writer (tried avc1, mp4v)",
+            )
+        })?;
+        tracing::info!("writing {} with codec {codec}", video_path.display());
+        let truth_path = dir.join(TRUTH_FILE);
+        let truth = File::create(&truth_path).map_err(|e| write_error(&truth_path, e))?;
+        let mat = |typ| {
+            Mat::new_rows_cols_with_default(height as i32, width as i32, typ, Scalar::all(0.0))
+                .map_err(|e| write_error(&video_path, e))
+        };
+        Ok(Outputs {
+            dir: dir.to_path_buf(),
+            frame: mat(CV_8UC3)?,
+            mask: mat(CV_8UC1)?,
+            video,
+            codec,
+            truth: BufWriter::new(truth),
+        })
+    }
+
+    /// Appends a frame to the video and writes its mask PNG.
+    pub fn write_frame(&mut self, index: u64, bgr: &[u8], mask: &[u8]) -> Result<(), SynthError> {
+        let video_path = self.dir.join(VIDEO_FILE);
+        copy_into(&mut self.frame, bgr).map_err(|e| write_error(&video_path, e))?;
+        self.video
+            .write(&self.frame)
+            .map_err(|e| write_error(&video_path, e))?;
+        let mask_path = self.dir.join(MASK_DIR).join(format!("{index:05}.png"));
+        copy_into(&mut self.mask, mask).map_err(|e| write_error(&mask_path, e))?;
+        let written = opencv::imgcodecs::imwrite(&mask_path, &self.mask, &Vector::new())
+            .map_err(|e| write_error(&mask_path, e))?;
+        if !written {
+            return Err(write_error(&mask_path, "OpenCV could not write the PNG"));
+        }
+        Ok(())
+    }
+
+    /// Appends one truth line.
+    pub fn write_truth(&mut self, line: &TruthLine) -> Result<(), SynthError> {
+        let path = self.dir.join(TRUTH_FILE);
+        serde_json::to_writer(&mut self.truth, line).map_err(|e| write_error(&path, e))?;
+        self.truth
+            .write_all(b"\n")
+            .map_err(|e| write_error(&path, e))
+    }
+
+    /// Closes the video and the truth file; returns the codec used.
+    pub fn finish(mut self) -> Result<String, SynthError> {
+        self.video
+            .release()
+            .map_err(|e| write_error(&self.dir.join(VIDEO_FILE), e))?;
+        self.truth
+            .flush()
+            .map_err(|e| write_error(&self.dir.join(TRUTH_FILE), e))?;
+        Ok(self.codec)
+    }
+}
+
+fn copy_into(mat: &mut Mat, bytes: &[u8]) -> Result<(), String> {
+    let dst = mat.data_bytes_mut().map_err(|e| e.to_string())?;
+    if dst.len() != bytes.len() {
+        return Err(format!(
+            "image has {} bytes, expected {}",
+            bytes.len(),
+            dst.len()
+        ));
+    }
+    dst.copy_from_slice(bytes);
+    Ok(())
+}
