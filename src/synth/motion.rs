@@ -156,3 +156,57 @@ pub fn video_motion(
         facing_turn_deg: turn.to_degrees(),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::synth::{demo_motion, retarget::match_skeleton};
+
+    #[test]
+    fn demo_stature_scale_and_facing() {
+        let bvh = demo_motion();
+        let skeleton = match_skeleton(&bvh).expect("demo matches");
+        // The demo is built to Drillis & Contini proportions of 170 cm.
+        let stature = skeleton.stature(&bvh, 0);
+        assert!((stature - 170.0).abs() < 5.0, "{stature}");
+        let m = video_motion(&bvh, &skeleton, 0, 30.0, Some(1.0), 180.0);
+        assert_eq!(m.poses.len(), 31);
+        assert!((m.scale_cm_per_unit - 180.0 / stature).abs() < 1e-4);
+        let p = &m.poses[0];
+        // Facing +Z: the subject's left is +X; hips pinned at depth 0.
+        assert!(p.joint(Joint::LeftUpperArm).x > p.joint(Joint::RightUpperArm).x);
+        assert!(m.poses.iter().all(|p| p.joint(Joint::Hips).z.abs() < 1e-3));
+        let sole = p.joint(Joint::LeftFoot).y.min(p.toe_tips[LEFT].y) - foot_radius_cm(180.0);
+        assert!(sole.abs() < 0.5, "{sole}");
+    }
+
+    #[test]
+    fn a_converter_t_pose_first_frame_is_skipped() {
+        let mut bvh = demo_motion();
+        let skeleton = match_skeleton(&bvh).expect("demo matches");
+        assert_eq!(auto_start_frame(&bvh, &skeleton), 0);
+        // All rotations zero: the T-pose, arms up from hanging in one frame.
+        let first = &mut bvh.motion[0];
+        first.iter_mut().skip(3).for_each(|v| *v = 0.0);
+        assert_eq!(auto_start_frame(&bvh, &skeleton), 1);
+    }
+
+    #[test]
+    fn turns_a_subject_facing_sideways_to_the_camera() {
+        let mut bvh = demo_motion();
+        // Root Yrotation (channel 5) of 90 degrees: facing +X.
+        for line in &mut bvh.motion {
+            line[5] += 90.0;
+        }
+        let skeleton = match_skeleton(&bvh).expect("demo matches");
+        let m = video_motion(&bvh, &skeleton, 0, 30.0, Some(0.2), 170.0);
+        assert!(
+            (m.facing_turn_deg.abs() - 90.0).abs() < 5.0,
+            "{}",
+            m.facing_turn_deg
+        );
+        let p = &m.poses[0];
+        let left = p.joint(Joint::LeftUpperLeg) - p.joint(Joint::RightUpperLeg);
+        assert!(left.x > 0.0 && left.z.abs() < 0.1 * left.x, "{left}");
+    }
+}

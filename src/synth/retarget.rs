@@ -304,3 +304,189 @@ impl SourceSkeleton {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const CMU_131_LIKE: &str = "HIERARCHY
+ROOT Hips
+{ OFFSET 0 0 0
+CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation
+ 
+JOINT LHipJoint
+{ OFFSET 0 0 0
+CHANNELS 3 Zrotation Yrotation Xrotation
+   
+JOINT LeftHip
+{ OFFSET 1 -1 0
+CHANNELS 3 Zrotation Yrotation Xrotation
+     
+JOINT LeftKnee
+{ OFFSET 0 -7 0
+CHANNELS 3 Zrotation Yrotation Xrotation
+       
+JOINT LeftAnkle
+{ OFFSET 0 -7 0
+CHANNELS 3 Zrotation Yrotation Xrotation
+          End Site
+{ OFFSET 0 -0.5 2
+}
+}
+}
+}
+}
+ 
+JOINT RHipJoint
+{ OFFSET 0 0 0
+CHANNELS 3 Zrotation Yrotation Xrotation
+   
+JOINT RightHip
+{ OFFSET -1 -1 0
+CHANNELS 3 Zrotation Yrotation Xrotation
+     
+JOINT RightKnee
+{ OFFSET 0 -7 0
+CHANNELS 3 Zrotation Yrotation Xrotation
+       
+JOINT RightAnkle
+{ OFFSET 0 -7 0
+CHANNELS 3 Zrotation Yrotation Xrotation
+          End Site
+{ OFFSET 0 -0.5 2
+}
+}
+}
+}
+}
+ 
+JOINT lowerback
+{ OFFSET 0 0 0
+CHANNELS 3 Zrotation Yrotation Xrotation
+   
+JOINT Chest
+{ OFFSET 0 4 0
+CHANNELS 3 Zrotation Yrotation Xrotation
+     
+JOINT lowerneck
+{ OFFSET 0 2 0
+CHANNELS 3 Zrotation Yrotation Xrotation
+       
+JOINT Neck
+{ OFFSET 0 1.5 0
+CHANNELS 3 Zrotation Yrotation Xrotation
+         
+JOINT Head
+{ OFFSET 0 1.5 0
+CHANNELS 3 Zrotation Yrotation Xrotation
+            End Site
+{ OFFSET 0 0 0
+}
+}
+}
+       
+JOINT LeftCollar
+{ OFFSET 0 0 0
+CHANNELS 3 Zrotation Yrotation Xrotation
+         
+JOINT LeftShoulder
+{ OFFSET 3 1 0
+CHANNELS 3 Zrotation Xrotation Yrotation
+           
+JOINT LeftElbow
+{ OFFSET 0 -4 0
+CHANNELS 3 Zrotation Xrotation Yrotation
+             
+JOINT LeftWrist
+{ OFFSET 0 -3 0
+CHANNELS 3 Zrotation Xrotation Yrotation
+               
+JOINT lhand
+{ OFFSET 0 0 0
+CHANNELS 3 Zrotation Xrotation Yrotation
+                  End Site
+{ OFFSET 0 -1 0
+}
+}
+}
+}
+}
+}
+       
+JOINT RightCollar
+{ OFFSET 0 0 0
+CHANNELS 3 Zrotation Yrotation Xrotation
+         
+JOINT RightShoulder
+{ OFFSET -3 1 0
+CHANNELS 3 Zrotation Xrotation Yrotation
+           
+JOINT RightElbow
+{ OFFSET 0 -4 0
+CHANNELS 3 Zrotation Xrotation Yrotation
+             
+JOINT RightWrist
+{ OFFSET 0 -3 0
+CHANNELS 3 Zrotation Xrotation Yrotation
+                End Site
+{ OFFSET 0 -1 0
+}
+}
+}
+}
+}
+}
+}
+}
+}
+MOTION
+Frames: 1
+Frame Time: 0.0083333
+";
+
+    fn names(bvh: &Bvh, idx: &[usize]) -> Vec<String> {
+        idx.iter().map(|&i| bvh.joints[i].name.clone()).collect()
+    }
+
+    #[test]
+    fn maps_the_cmu_131_naming_by_structure() {
+        let line = vec!["0"; 6 + 3 * 22].join(" ");
+        let text = CMU_131_LIKE.replace(
+            "Frame Time: 0.0083333\n",
+            &format!("Frame Time: 0.0083333\n{line}\n"),
+        );
+        let bvh = Bvh::parse(&text, "cmu131.bvh").expect("parses");
+        let s = match_skeleton(&bvh).expect("matches");
+        // `LeftShoulder` is the shoulder joint here, not the clavicle.
+        assert_eq!(names(&bvh, &s.shoulders), ["LeftShoulder", "RightShoulder"]);
+        assert_eq!(names(&bvh, &s.elbows), ["LeftElbow", "RightElbow"]);
+        assert_eq!(names(&bvh, &s.wrists), ["LeftWrist", "RightWrist"]);
+        assert_eq!(names(&bvh, &s.hips), ["LeftHip", "RightHip"]);
+        assert_eq!(names(&bvh, &s.ankles), ["LeftAnkle", "RightAnkle"]);
+        assert_eq!(names(&bvh, &[s.neck, s.head]), ["lowerneck", "Head"]);
+        // The zero-length head End Site is not a usable tip.
+        assert_eq!(s.head_tip, None);
+        assert_eq!(names(&bvh, &[s.hand_tips[0].expect("tip")]), ["lhand"]);
+        let stature = s.stature(&bvh, 0);
+        let p = s.body_points(&bvh, 0, stature);
+        // Head top straight above the skull base, hand tips below wrists.
+        let top = p.head_top - Vec3::new(0.0, 9.0, 0.0);
+        assert!(top.x.abs() < 1e-4 && (top.y - HEAD_TOP_ABOVE_SKULL_BASE_H * stature).abs() < 1e-3);
+        assert!(p.hand_tips[LEFT].y < p.wrists[LEFT].y);
+        assert_eq!(p.joint(Joint::LeftUpperArm), Vec3::new(3.0, 7.0, 0.0));
+        assert_eq!(p.joint(Joint::Hips), Vec3::new(0.0, -1.0, 0.0));
+    }
+
+    #[test]
+    fn an_unknown_skeleton_lists_what_is_missing() {
+        let text = "HIERARCHY\nROOT pelvis\n{\nOFFSET 0 0 0\nCHANNELS 3 Xrotation Yrotation Zrotation\nJOINT Head\n{\nOFFSET 0 10 0\nCHANNELS 3 Xrotation Yrotation Zrotation\nEnd Site\n{\nOFFSET 0 1 0\n}\n}\n}\nMOTION\nFrames: 1\nFrame Time: 0.1\n0 0 0 0 0 0\n";
+        let bvh = Bvh::parse(text, "odd.bvh").expect("parses");
+        let missing = match_skeleton(&bvh).expect_err("cannot match").joints;
+        assert!(
+            missing.contains(&"LeftHand") && missing.contains(&"RightFoot"),
+            "{missing:?}"
+        );
+        assert!(missing.contains(&"Hips"), "{missing:?}");
+        assert!(!missing.contains(&"Head"), "{missing:?}");
+    }
+}
