@@ -5,7 +5,8 @@ use std::path::{Path, PathBuf};
 use mocapd::bvh::Bvh;
 use mocapd::skeleton::{InitPoints, Joint};
 use mocapd::synth::{
-    demo_motion, synthesize, synthesize_bvh, SynthError, SynthOptions, SynthReport, TruthLine,
+    demo_motion, synthesize, synthesize_bvh, Background, SynthError, SynthOptions, SynthReport,
+    TruthLine,
 };
 use opencv::core::{Mat, MatTraitConst};
 use opencv::prelude::{MatTraitConstManual, VideoCaptureTrait};
@@ -82,25 +83,210 @@ fn xy(v: &serde_json::Value) -> [f64; 2] {
     [a[0].as_f64().expect("x"), a[1].as_f64().expect("y")]
 }
 
+/// Checks every contract of a recording that holds for any clip; returns the
+/// truth lines.
+fn check_recording(dir: &Path, report: &SynthReport) -> Vec<TruthLine> {
+    let truth = read_truth(dir);
+    assert_eq!(truth.len() as u64, report.frames, "{}", dir.display());
+    let (f, c) = (
+        report.camera.focal_px as f64,
+        report.camera.principal_point_px,
+    );
+    for line in &truth {
+        assert_eq!(
+            line.present,
+            line.frame >= report.init_frame,
+            "frame {}",
+            line.frame
+        );
+        let mask = mask_bytes(dir, line.frame);
+        let area = mask.iter().filter(|&&m| m == 255).count();
+        assert!(mask.iter().all(|&m| m == 0 || m == 255), "binary mask");
+        if line.present {
+            assert!(area > 500, "frame {}: person area {area}", line.frame);
+        } else {
+            assert_eq!(
+                area, 0,
+                "frame {}: person drawn before appearing",
+                line.frame
+            );
+        }
+        for j in Joint::ALL {
+            // 2D truth is the pinhole projection of the 3D truth.
+            let p3 = line.points_3d_cm[j.name()].as_array().expect("xyz");
+            let [x, y, z] = [0, 1, 2].map(|i| p3[i].as_f64().expect("number"));
+            let [u, v] = xy(&line.points[j.name()]);
+            assert!(
+                (u - (c[0] as f64 + f * x / z)).abs() < 1e-2,
+                "{} {u}",
+                j.name()
+            );
+            assert!(
+                (v - (c[1] as f64 + f * y / z)).abs() < 1e-2,
+                "{} {v}",
+                j.name()
+            );
+            // Every joint lies inside a drawn body part.
+            let inside =
+                u >= 0.0 && v >= 0.0 && u < report.width as f64 && v < report.height as f64;
+            if line.present && inside {
+                let i = v as usize * report.width as usize + u as usize;
+                assert_eq!(
+                    mask[i],
+                    255,
+                    "frame {}: {} at [{u}, {v}] outside the mask",
+                    line.frame,
+                    j.name()
+                );
+            }
+        }
+    }
+    // init.json: the true points at the first frame with the person.
+    let init = InitPoints::read_file(&dir.join("init.json")).expect("init.json");
+    assert_eq!(init.frame, report.init_frame);
+    let at_init = &truth[report.init_frame as usize];
+    for j in Joint::ALL {
+        let [u, v] = xy(&at_init.points[j.name()]);
+        let p = init.points_in_image[j.index()];
+        assert!(
+            (p.x as f64 - u).abs() < 1e-3 && (p.y as f64 - v).abs() < 1e-3,
+            "{}",
+            j.name()
+        );
+    }
+    // Facing the camera: the subject's left appears on the image right.
+    let x_of = |j: Joint| xy(&at_init.points[j.name()])[0];
+    assert!(
+        x_of(Joint::LeftUpperArm) > x_of(Joint::RightUpperArm),
+        "{}",
+        dir.display()
+    );
+    assert!(
+        x_of(Joint::LeftUpperLeg) > x_of(Joint::RightUpperLeg),
+        "{}",
+        dir.display()
+    );
+    truth
+}
+
+/// Intersection over union of the truth masks with the person found in the
+/// decoded video by differencing against the mean background-only frame,
+/// over the frames with the person.
+fn video_mask_iou(dir: &Path, report: &SynthReport) -> f64 {
+    let frames = decode(dir);
+    assert_eq!(frames.len() as u64, report.frames, "decoded frame count");
+    let n = frames[0].len();
+    let bg_frames = &frames[..report.init_frame as usize];
+    let background: Vec<f32> = (0..n)
+        .map(|i| bg_frames.iter().map(|f| f[i] as f32).sum::<f32>() / bg_frames.len() as f32)
+        .collect();
+    let (mut inter, mut union) = (0u64, 0u64);
+    for frame in report.init_frame..report.frames {
+        let mask = mask_bytes(dir, frame);
+        let video = &frames[frame as usize];
+        for (p, &m) in mask.iter().enumerate() {
+            let changed = (0..3)
+                .any(|c| (video[3 * p + c] as f32 - background[3 * p + c]).abs() > DIFF_THRESHOLD);
+            let truth = m == 255;
+            inter += u64::from(changed && truth);
+            union += u64::from(changed || truth);
+        }
+    }
+    inter as f64 / union.max(1) as f64
+}
+
+/// A change of more than this many 8-bit levels in any channel marks a
+/// person pixel: ten times the default noise sigma (2.5), above flicker
+/// (2 % of 255 ≈ 5) and compression error.
+const DIFF_THRESHOLD: f32 = 25.0;
+
 #[test]
 fn demo_motion_renders_with_consistent_truth() {
     let dir = tempfile::tempdir().expect("tempdir");
     let mut calls = 0;
+    let opts = SynthOptions {
+        shadow: false,
+        ..small(1.0)
+    };
     let report = synthesize_bvh(
         &demo_motion(),
         "demo",
         dir.path(),
-        &small(1.0),
+        &opts,
         &mut |done, total| {
             calls += 1;
             assert!(done <= total);
         },
     )
     .expect("renders");
-    eprintln!("{report:?}");
     assert_eq!(calls, report.frames);
-    let truth = read_truth(dir.path());
-    assert_eq!(truth.len() as u64, report.frames);
+    // 0.5 s background, 1 s hold, 1 s of motion at 30 fps.
+    assert_eq!(
+        (report.init_frame, report.motion_start_frame, report.frames),
+        (15, 45, 76)
+    );
+    let truth = check_recording(dir.path(), &report);
+    // Holding still for the hold time, then moving.
+    let head = |f: usize| xy(&truth[f].points["RightHand"]);
+    assert_eq!(head(15), head(44));
+    assert_ne!(head(44), head(75));
+    let iou = video_mask_iou(dir.path(), &report);
+    eprintln!("demo IoU {iou:.3}");
+    assert!(iou > MIN_IOU, "{iou}");
+}
+
+/// Lowest IoU of video-vs-truth masks accepted: measured 0.895 .. 0.922 over
+/// the 21 shared clips and the demo at 320x240 (the misses are the blurred,
+/// compressed one-pixel rims of thin limbs).
+const MIN_IOU: f64 = 0.85;
+
+/// Every `.bvh` under the shared mocap folders, sorted.
+fn shared_clips() -> Option<Vec<PathBuf>> {
+    let Some(dir) = mocap_dir() else {
+        eprintln!("SKIPPED: ../shared/data/mocap is absent");
+        return None;
+    };
+    let mut clips: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .expect("mocap dir")
+        .flatten()
+        .filter(|e| e.path().is_dir())
+        .flat_map(|d| {
+            std::fs::read_dir(d.path())
+                .expect("clip dir")
+                .flatten()
+                .map(|e| e.path())
+        })
+        .filter(|p| p.extension().is_some_and(|e| e == "bvh"))
+        .collect();
+    clips.sort();
+    Some(clips)
+}
+
+#[test]
+fn every_shared_clip_renders_and_its_mask_matches_the_video() {
+    let Some(clips) = shared_clips() else { return };
+    assert!(clips.len() >= 20, "{clips:?}");
+    let opts = SynthOptions {
+        shadow: false,
+        ..small(1.5)
+    };
+    let mut worst = 1.0f64;
+    for clip in &clips {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let report =
+            synthesize(clip, dir.path(), &opts, &mut |_, _| {}).unwrap_or_else(|e| panic!("{e}"));
+        check_recording(dir.path(), &report);
+        let iou = video_mask_iou(dir.path(), &report);
+        eprintln!(
+            "{}: IoU {iou:.3}, start {}, scale {:.3}",
+            clip.display(),
+            report.source_start_frame,
+            report.scale_cm_per_unit
+        );
+        worst = worst.min(iou);
+        assert!(iou > MIN_IOU, "{}: IoU {iou}", clip.display());
+    }
+    eprintln!("worst IoU {worst:.3}");
 }
 
 /// Renders a clip for looking at: `MOCAPD_SYNTH_OUT=/tmp/x MOCAPD_SYNTH_CLIP=cmu/01_01.bvh
@@ -134,4 +320,182 @@ fn render_for_inspection() {
     }
     .expect("renders");
     eprintln!("{}", serde_json::to_string_pretty(&report).expect("json"));
+}
+
+#[test]
+fn the_shadow_darkens_the_room_but_is_not_in_the_mask() {
+    let render = |shadow: bool| {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let opts = SynthOptions {
+            shadow,
+            noise_sigma: 0.0,
+            flicker: 0.0,
+            max_frames: Some(20),
+            ..small(0.5)
+        };
+        let report = synthesize_bvh(&demo_motion(), "demo", dir.path(), &opts, &mut |_, _| {})
+            .expect("renders");
+        (dir, report)
+    };
+    let (with, report) = render(true);
+    let (without, _) = render(false);
+    let frame = report.init_frame + 2;
+    let mask = mask_bytes(with.path(), frame);
+    assert_eq!(
+        mask,
+        mask_bytes(without.path(), frame),
+        "shadow changed the mask"
+    );
+    let a = &decode(with.path())[frame as usize];
+    let b = &decode(without.path())[frame as usize];
+    let darker = mask
+        .iter()
+        .enumerate()
+        .filter(|&(p, &m)| m == 0 && (0..3).all(|c| a[3 * p + c] as i32 + 15 < b[3 * p + c] as i32))
+        .count();
+    let area = mask.iter().filter(|&&m| m == 255).count();
+    eprintln!("shadow/person area {:.2}", darker as f64 / area as f64);
+    // The visible shadow is a good part of the person's area (measured
+    // 0.63 for the demo; part of it is hidden behind the person).
+    assert!(
+        darker as f64 > 0.3 * area as f64,
+        "shadow {darker} px, person {area} px"
+    );
+}
+
+#[test]
+fn same_seed_same_truth_and_masks_and_other_backgrounds_keep_the_mask() {
+    let render = |background: Background, seed: u64| {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let opts = SynthOptions {
+            background,
+            seed,
+            max_frames: Some(24),
+            ..small(0.5)
+        };
+        synthesize_bvh(&demo_motion(), "demo", dir.path(), &opts, &mut |_, _| {}).expect("renders");
+        dir
+    };
+    let a = render(Background::Plain, 5);
+    let b = render(Background::Plain, 5);
+    let read = |d: &Path, f: &str| std::fs::read(d.join(f)).expect("file");
+    assert_eq!(read(a.path(), "truth.jsonl"), read(b.path(), "truth.jsonl"));
+    assert_eq!(
+        read(a.path(), "masks/00020.png"),
+        read(b.path(), "masks/00020.png")
+    );
+    assert_eq!(decode(a.path()), decode(b.path()), "same seed, same video");
+    for background in [Background::Cluttered, Background::Wood] {
+        let c = render(background, 6);
+        assert_eq!(mask_bytes(a.path(), 20), mask_bytes(c.path(), 20));
+        let frames = decode(c.path());
+        assert_ne!(
+            frames[0],
+            decode(a.path())[0],
+            "{background:?} looks like plain"
+        );
+    }
+}
+
+#[test]
+fn a_120_fps_walk_is_resampled_by_time_and_pinned_in_depth() {
+    let Some(path) = clip("cmu/02_01_leeds.bvh") else {
+        return;
+    };
+    let dir = tempfile::tempdir().expect("tempdir");
+    let report = synthesize(&path, dir.path(), &small(2.0), &mut |_, _| {}).expect("renders");
+    let truth = read_truth(dir.path());
+    let motion = &truth[report.motion_start_frame as usize..];
+    // 120 fps source, 30 fps video: four source frames per video frame.
+    for w in motion.windows(2) {
+        // (`Frame Time: 0.008333` is 4.00016 source frames per video frame.)
+        assert!((w[1].source_frame - w[0].source_frame - 4.0).abs() < 1e-3);
+    }
+    // The walk goes forward by over a metre in 2 s; the hips stay at one depth
+    // up to the camera's small downward tilt times the vertical bob.
+    let hips_z: Vec<f64> = motion
+        .iter()
+        .map(|l| l.points_3d_cm["Hips"][2].as_f64().expect("z"))
+        .collect();
+    let spread = hips_z.iter().cloned().fold(f64::MIN, f64::max)
+        - hips_z.iter().cloned().fold(f64::MAX, f64::min);
+    assert!(spread < 2.0, "hips depth varies by {spread} cm");
+    // The feet do move: it is a walk.
+    let foot_x: Vec<f64> = motion
+        .iter()
+        .map(|l| xy(&l.points["LeftFoot"])[1])
+        .collect();
+    let foot_spread = foot_x.iter().cloned().fold(f64::MIN, f64::max)
+        - foot_x.iter().cloned().fold(f64::MAX, f64::min);
+    assert!(foot_spread > 3.0, "{foot_spread}");
+}
+
+#[test]
+fn bad_input_gives_clear_errors() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let missing = dir.path().join("nope.bvh");
+    let err =
+        synthesize(&missing, dir.path(), &small(1.0), &mut |_, _| {}).expect_err("missing file");
+    assert!(
+        matches!(err, SynthError::Bvh(_)) && err.to_string().contains("nope.bvh"),
+        "{err}"
+    );
+
+    let text = "HIERARCHY\nROOT pelvis\n{\nOFFSET 0 0 0\nCHANNELS 3 Xrotation Yrotation Zrotation\nEnd Site\n{\nOFFSET 0 1 0\n}\n}\nMOTION\nFrames: 1\nFrame Time: 0.1\n0 0 0\n";
+    let odd = dir.path().join("odd.bvh");
+    std::fs::write(&odd, text).expect("write");
+    let err =
+        synthesize(&odd, dir.path(), &small(1.0), &mut |_, _| {}).expect_err("unknown skeleton");
+    let msg = err.to_string();
+    assert!(
+        msg.contains("odd.bvh")
+            && msg.contains("LeftHand")
+            && msg.contains("Head")
+            && msg.contains("pelvis"),
+        "{msg}"
+    );
+
+    let bvh = Bvh::read_file(&odd).expect("parses");
+    drop(bvh);
+    for (opts, key) in [
+        (
+            SynthOptions {
+                width: 321,
+                ..small(1.0)
+            },
+            "width",
+        ),
+        (
+            SynthOptions {
+                fps: 0.0,
+                ..small(1.0)
+            },
+            "fps",
+        ),
+        (
+            SynthOptions {
+                max_frames: Some(3),
+                ..small(1.0)
+            },
+            "max_frames",
+        ),
+        (
+            SynthOptions {
+                camera_distance_cm: 50.0,
+                ..small(1.0)
+            },
+            "camera_distance_cm",
+        ),
+        (
+            SynthOptions {
+                start_frame: Some(100_000),
+                ..small(1.0)
+            },
+            "start frame",
+        ),
+    ] {
+        let err = synthesize_bvh(&demo_motion(), "demo", dir.path(), &opts, &mut |_, _| {})
+            .expect_err(key);
+        assert!(err.to_string().contains(key), "{err}");
+    }
 }
