@@ -1,6 +1,7 @@
 //! Bounded edges between nodes, each with its own full-queue policy.
 
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::Duration;
 
 use crossbeam_channel::{bounded, Receiver, SendTimeoutError, Sender, TrySendError};
@@ -64,11 +65,28 @@ pub(crate) enum Sent {
 #[derive(Debug)]
 pub(crate) struct EdgeTx<T> {
     tx: Sender<Msg<T>>,
-    // Kept so that `DropOldest` can evict from the queue's head.
+    // Kept so that `DropOldest` can evict from the queue's head. Because of
+    // this clone the channel never looks disconnected to the sender, hence
+    // `receiver_open`.
     rx: Receiver<Msg<T>>,
+    receiver_open: Arc<AtomicBool>,
     policy: EdgePolicy,
     // The receiving node's counters (queue depth, queue_full drops).
     receiver_stats: StatsCell,
+}
+
+/// The receiving end of an edge. Dropping it (the node exits, also by
+/// panicking) tells the sender that nobody will take messages any more.
+#[derive(Debug)]
+pub(crate) struct EdgeRx<T> {
+    pub(crate) rx: Receiver<Msg<T>>,
+    open: Arc<AtomicBool>,
+}
+
+impl<T> Drop for EdgeRx<T> {
+    fn drop(&mut self) {
+        self.open.store(false, Ordering::SeqCst);
+    }
 }
 
 /// Creates an edge and the receiving node's counters (which read the
@@ -77,7 +95,7 @@ pub(crate) fn new_edge<T: Send + 'static>(
     config: EdgeConfig,
     receiver_name: &str,
     receiver_kind: NodeKind,
-) -> (EdgeTx<T>, Receiver<Msg<T>>, StatsCell) {
+) -> (EdgeTx<T>, EdgeRx<T>, StatsCell) {
     // crossbeam's capacity 0 is a rendezvous channel, which has no queue to
     // drop from; the builder rejects 0 before this is reached.
     let (tx, rx) = bounded(config.capacity.max(1));
@@ -88,19 +106,24 @@ pub(crate) fn new_edge<T: Send + 'static>(
         config.capacity,
         Box::new(move || depth_rx.len()),
     );
+    let open = Arc::new(AtomicBool::new(true));
     let sender = EdgeTx {
         tx,
         rx: rx.clone(),
+        receiver_open: open.clone(),
         policy: config.policy,
         receiver_stats: receiver_stats.clone(),
     };
-    (sender, rx, receiver_stats)
+    (sender, EdgeRx { rx, open }, receiver_stats)
 }
 
 impl<T> EdgeTx<T> {
     /// Sends under the edge's policy. A `Block` send waits for room,
     /// waking every [`POLL_INTERVAL`] to give up if `give_up` is set.
     pub(crate) fn send(&self, msg: Msg<T>, give_up: &AtomicBool) -> Sent {
+        if !self.receiver_open() {
+            return Sent::ReceiverGone;
+        }
         let sent = match self.policy {
             EdgePolicy::Block => self.send_blocking(msg, give_up),
             EdgePolicy::DropOldest => self.send_dropping_oldest(msg),
@@ -111,12 +134,19 @@ impl<T> EdgeTx<T> {
         sent
     }
 
+    fn receiver_open(&self) -> bool {
+        self.receiver_open.load(Ordering::SeqCst)
+    }
+
     fn send_blocking(&self, mut msg: Msg<T>, give_up: &AtomicBool) -> Sent {
         loop {
             match self.tx.send_timeout(msg, POLL_INTERVAL) {
                 Ok(()) => return Sent::Delivered,
                 Err(SendTimeoutError::Disconnected(_)) => return Sent::ReceiverGone,
                 Err(SendTimeoutError::Timeout(back)) => {
+                    if !self.receiver_open() {
+                        return Sent::ReceiverGone;
+                    }
                     if give_up.load(Ordering::Relaxed) {
                         return Sent::GaveUp;
                     }

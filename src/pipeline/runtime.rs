@@ -232,7 +232,7 @@ impl<T: Send + 'static> PipelineBuilder<T> {
         let node_name = name.to_string();
         let tail: Tail<St::Out> = Box::new(move |out| PendingNode {
             name: node_name,
-            body: Box::new(move |flags| stage_loop(stage, &rx, out, &cell, flags)),
+            body: Box::new(move |flags| stage_loop(stage, &rx.rx, out, &cell, flags)),
         });
         PipelineBuilder {
             nodes: self.nodes,
@@ -289,7 +289,7 @@ impl<T: Clone + Send + 'static> WithSinks<T> {
         self.sink_cells.push(cell.clone());
         self.sink_nodes.push(PendingNode {
             name: name.to_string(),
-            body: Box::new(move |flags| sink_loop(sink, &rx, &cell, flags)),
+            body: Box::new(move |flags| sink_loop(sink, &rx.rx, &cell, flags)),
         });
         self
     }

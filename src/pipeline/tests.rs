@@ -416,6 +416,59 @@ fn fatal_stage_error_stops_the_run_drains_and_finishes() {
     assert!(sink.finished.load(Ordering::SeqCst));
 }
 
+/// Fails fatally on its `at`-th message.
+struct FailingSink {
+    at: u64,
+    seen: u64,
+    finished: Arc<AtomicBool>,
+}
+
+impl Sink for FailingSink {
+    type In = u64;
+    fn consume(&mut self, _: Msg<u64>) -> Result<(), StageError> {
+        self.seen += 1;
+        if self.seen == self.at {
+            return Err(StageError::fatal(TestError("disk full".into())));
+        }
+        Ok(())
+    }
+    fn finish(&mut self) -> Result<(), StageError> {
+        self.finished.store(true, Ordering::SeqCst);
+        Ok(())
+    }
+}
+
+#[test]
+fn failed_sink_releases_a_stage_blocked_on_its_full_edge() {
+    let finished = Arc::new(AtomicBool::new(false));
+    let sink = FailingSink {
+        at: 3,
+        seen: 0,
+        finished: finished.clone(),
+    };
+    let other = Recorder::default();
+    let err = Pipeline::source("capture", Counter::finite(1_000_000))
+        .stage("double", Doubler::default(), EdgeConfig::block(1))
+        .sink("failing", sink, EdgeConfig::block(1))
+        .sink("other", other.clone(), EdgeConfig::block(1))
+        .spawn(options(GENEROUS))
+        .expect("spawns")
+        .wait()
+        .expect_err("the sink failed");
+    let ShutdownError::Failed { failures, report } = err else {
+        panic!("expected Failed (not Stuck), got {err:?}");
+    };
+    assert_eq!(failures.len(), 1);
+    assert_eq!(failures[0].stage, "failing");
+    assert!(failures[0].message.contains("disk full"));
+    // The sink still closed its output, and the stage noticed it was gone
+    // instead of waiting for the deadline.
+    assert!(finished.load(Ordering::SeqCst));
+    assert!(other.finished.load(Ordering::SeqCst));
+    assert!(stats_of(&report, "double").drops.downstream_closed >= 1);
+    assert!(report.elapsed < GENEROUS);
+}
+
 #[test]
 fn panicking_stage_is_reported_and_the_rest_drains() {
     let sink = Recorder::default();
@@ -491,10 +544,11 @@ fn stats_are_readable_while_running() {
         .expect("spawns");
     // The gate holds one message; its queue fills to capacity behind it.
     wait_until("a full queue", || {
-        handle
-            .stats()
-            .iter()
-            .any(|s| s.name == "gate" && s.queue_depth == 3)
+        seen.load(Ordering::SeqCst) == 1
+            && handle
+                .stats()
+                .iter()
+                .any(|s| s.name == "gate" && s.queue_depth == 3)
     });
     let gate_stats = handle
         .stats()

@@ -117,7 +117,11 @@ fn realtime_replay_behind_drop_oldest_drops_what_a_slow_stage_misses() {
         .iter()
         .find(|s| s.name == "index")
         .expect("stage stats");
-    assert!(items.len() < N as usize, "{} frames got through", items.len());
+    assert!(
+        items.len() < N as usize,
+        "{} frames got through",
+        items.len()
+    );
     assert_eq!(index.drops.queue_full, u64::from(N) - items.len() as u64);
     // What did arrive is in order and shows the right picture.
     assert!(items.windows(2).all(|w| w[0].0 < w[1].0));
@@ -154,14 +158,23 @@ fn decode_error_mid_stream_fails_the_run_naming_capture_and_the_file() {
         .wait()
         .expect_err("truncated file");
     let text = err.to_string();
-    assert!(text.contains("capture") && text.contains("clip.avi"), "{text}");
+    assert!(
+        text.contains("capture") && text.contains("clip.avi"),
+        "{text}"
+    );
     let ShutdownError::Failed { report, .. } = err else {
         panic!("expected Failed, got {err:?}");
     };
-    assert_eq!(report.stop_reason, Some(mocapd::pipeline::StopReason::SourceFailed));
+    assert_eq!(
+        report.stop_reason,
+        Some(mocapd::pipeline::StopReason::SourceFailed)
+    );
     // Frames before the damage were all delivered, and the sink was closed.
     let items = sink.items();
     assert!(!items.is_empty() && items.len() < N as usize);
-    assert!(items.iter().enumerate().all(|(i, (seq, _))| *seq == i as u64));
+    assert!(items
+        .iter()
+        .enumerate()
+        .all(|(i, (seq, _))| *seq == i as u64));
     assert!(sink.finished.load(Ordering::SeqCst));
 }
