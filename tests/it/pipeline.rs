@@ -13,6 +13,9 @@ use mocapd::pipeline::{
 
 use crate::capture::{index_of, write_video};
 
+/// The source's sequence number and the index the frame showed.
+type Seen = (u64, Option<u32>);
+
 /// Reads the frame index off each image; optionally slow, like a real
 /// segmentation stage.
 struct IndexReader {
@@ -21,7 +24,7 @@ struct IndexReader {
 
 impl Stage for IndexReader {
     type In = ImageBgr8;
-    type Out = (u64, Option<u32>);
+    type Out = Seen;
     fn process(&mut self, msg: Msg<ImageBgr8>) -> Result<Option<Self::Out>, StageError> {
         std::thread::sleep(self.pause);
         Ok(Some((msg.header.source_seq, index_of(&msg.payload))))
@@ -30,18 +33,18 @@ impl Stage for IndexReader {
 
 #[derive(Clone, Default)]
 struct Collect {
-    got: Arc<Mutex<Vec<(u64, Option<u32>)>>>,
+    got: Arc<Mutex<Vec<Seen>>>,
     finished: Arc<AtomicBool>,
 }
 
 impl Collect {
-    fn items(&self) -> Vec<(u64, Option<u32>)> {
+    fn items(&self) -> Vec<Seen> {
         self.got.lock().map(|g| g.clone()).unwrap_or_default()
     }
 }
 
 impl Sink for Collect {
-    type In = (u64, Option<u32>);
+    type In = Seen;
     fn consume(&mut self, msg: Msg<Self::In>) -> Result<(), StageError> {
         if let Ok(mut got) = self.got.lock() {
             got.push(msg.payload);
@@ -79,7 +82,7 @@ fn fast_replay_behind_block_edges_delivers_every_frame_in_order() {
         .expect("spawns")
         .wait()
         .expect("clean run");
-    let expected: Vec<(u64, Option<u32>)> = (0..N).map(|i| (u64::from(i), Some(i))).collect();
+    let expected: Vec<Seen> = (0..N).map(|i| (u64::from(i), Some(i))).collect();
     assert_eq!(sink.items(), expected);
     assert!(sink.finished.load(Ordering::SeqCst));
     assert_eq!(report.stop_reason, Some(StopReason::EndOfInput));
