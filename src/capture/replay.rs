@@ -27,8 +27,10 @@ const FRAME_COUNT_SLACK_FRAMES: u64 = 2;
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct ReplayOptions {
     /// Frame rate to use instead of the container's (required-ish for an
-    /// image folder, which has none: [`DEFAULT_FPS`] otherwise).
+    /// image folder, which has none: [`DEFAULT_FPS`] otherwise, with a
+    /// warning).
     pub fps_override: Option<f64>,
+    /// Realtime (like a camera) or as fast as possible.
     pub pacing: Pacing,
     /// Start again at the first frame after the last one, forever. The
     /// numbering goes on across passes (pass × frame count + index), so

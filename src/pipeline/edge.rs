@@ -30,6 +30,7 @@ pub enum EdgePolicy {
 pub struct EdgeConfig {
     /// Queue capacity in messages, at least 1.
     pub capacity: usize,
+    /// What a send does when the queue is full.
     pub policy: EdgePolicy,
 }
 

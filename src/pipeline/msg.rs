@@ -22,7 +22,9 @@ pub struct Header {
 /// A payload with its [`Header`].
 #[derive(Debug, Clone, PartialEq)]
 pub struct Msg<T> {
+    /// Where the message came from.
     pub header: Header,
+    /// What the previous node produced.
     pub payload: T,
 }
 

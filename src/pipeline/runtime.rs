@@ -61,7 +61,9 @@ pub enum StopReason {
 /// A node that ended with a fatal error or a panic.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct StageFailure {
+    /// The node's name.
     pub stage: String,
+    /// The error (or panic message), with its causes.
     pub message: String,
 }
 
@@ -78,6 +80,7 @@ pub struct RunReport {
     pub stages: Vec<StageStats>,
     /// `None` when the source never reported (it was stuck).
     pub stop_reason: Option<StopReason>,
+    /// Nodes that ended with a fatal error or a panic.
     pub failures: Vec<StageFailure>,
     /// Wall time from spawn to the end of the join.
     pub elapsed: Duration,
@@ -123,15 +126,17 @@ pub enum PipelineError {
 /// How a run that did not end cleanly ended.
 #[derive(Debug, thiserror::Error)]
 pub enum ShutdownError {
-    /// These nodes had not exited by the shutdown deadline; their threads
-    /// are left detached.
+    /// These nodes (`stages`) had not exited by the shutdown deadline;
+    /// their threads are left detached. Sinks that were aborted did not run
+    /// `finish`.
     #[error("stages still running {deadline_s:.1} s after shutdown began: {}", .stages.join(", "))]
     Stuck {
         stages: Vec<String>,
         deadline_s: f64,
         report: Box<RunReport>,
     },
-    /// Every node exited, but some failed.
+    /// Every node exited, but some failed (fatal error or panic); sinks
+    /// still ran `finish`.
     #[error("{}", .failures.iter().map(ToString::to_string).collect::<Vec<_>>().join("; "))]
     Failed {
         failures: Vec<StageFailure>,
@@ -355,7 +360,7 @@ fn spawn_nodes(
         }
     }
     Ok(PipelineHandle {
-        cells,
+        cells: cells.into(),
         threads,
         done_rx,
         flags,
@@ -383,10 +388,23 @@ impl Drop for DoneGuard {
     }
 }
 
+/// Reads the live stats of a run from any thread.
+#[derive(Debug, Clone)]
+pub struct StatsReader {
+    cells: Arc<[StatsCell]>,
+}
+
+impl StatsReader {
+    /// A snapshot of every node's stats, in pipeline order.
+    pub fn snapshot(&self) -> Vec<StageStats> {
+        self.cells.iter().map(StatsCell::snapshot).collect()
+    }
+}
+
 /// A running pipeline.
 #[derive(Debug)]
 pub struct PipelineHandle {
-    cells: Vec<StatsCell>,
+    cells: Arc<[StatsCell]>,
     threads: Vec<Option<JoinHandle<NodeResult>>>,
     done_rx: Receiver<usize>,
     flags: RunFlags,
@@ -398,7 +416,15 @@ pub struct PipelineHandle {
 impl PipelineHandle {
     /// A snapshot of every node's stats, in pipeline order.
     pub fn stats(&self) -> Vec<StageStats> {
-        self.cells.iter().map(StatsCell::snapshot).collect()
+        self.stats_reader().snapshot()
+    }
+
+    /// A cheap, cloneable reader of the stats for another thread (a
+    /// progress display), usable while [`wait`](Self::wait) runs.
+    pub fn stats_reader(&self) -> StatsReader {
+        StatsReader {
+            cells: self.cells.clone(),
+        }
     }
 
     /// Asks the source to stop; everything queued still drains.

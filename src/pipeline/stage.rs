@@ -43,6 +43,7 @@ pub struct Sourced<T> {
     pub source_seq: u64,
     /// Media time in seconds.
     pub frame_time_s: f64,
+    /// The frame (or whatever the source yields).
     pub payload: T,
 }
 

@@ -40,8 +40,11 @@ impl DropCounts {
 /// The kind of pipeline node.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum NodeKind {
+    /// The one node that produces messages.
     Source,
+    /// A transform between source and sinks.
     Stage,
+    /// An end of the fan-out.
     Sink,
 }
 
@@ -58,13 +61,15 @@ impl fmt::Display for NodeKind {
 /// A snapshot of one node's counters.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StageStats {
+    /// The node's name as given to the builder.
     pub name: String,
     pub kind: NodeKind,
     /// Messages taken from the input edge (source: items produced).
     pub frames_in: u64,
     /// Messages emitted (sinks: messages consumed without error).
     pub frames_out: u64,
-    /// Mean time in the per-frame call, over the whole run.
+    /// Mean time in the per-frame call, over the whole run. For the source
+    /// this is the time in `next`, which includes a paced source's wait.
     pub mean_process: Duration,
     /// 99th percentile of the per-frame call time over the last
     /// [`P99_WINDOW_FRAMES`] frames.
@@ -236,7 +241,7 @@ impl fmt::Display for StatsTable<'_> {
             let queue = format!("{}/{}", s.queue_depth, s.queue_depth_max);
             writeln!(
                 f,
-                "{:<name_width$} {:<6} {:>8} {:>8} {:>9.2} {:>9.2} {:>11} {:>8} {:>8} {:>8} {:>8}",
+                "{:<name_width$} {:<6} {:>8} {:>8} {:>9.3} {:>9.3} {:>11} {:>8} {:>8} {:>8} {:>8}",
                 s.name,
                 s.kind.to_string(),
                 s.frames_in,

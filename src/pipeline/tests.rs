@@ -569,3 +569,31 @@ fn signal_raises_the_flag() {
     signal_hook::low_level::raise(signal_hook::consts::SIGTERM).expect("raise");
     wait_until("the flag", || flag.load(Ordering::SeqCst));
 }
+
+/// Measurement, not a check of speed: run with
+/// `cargo test --lib pipeline::tests::measure -- --ignored --nocapture`.
+#[test]
+#[ignore = "measurement; prints figures"]
+fn measure_runtime_overhead() {
+    const N: u64 = 200_000;
+    let a = Recorder::default();
+    let b = Recorder::default();
+    let started = Instant::now();
+    let report = Pipeline::source("capture", Counter::finite(N))
+        .stage("double1", Doubler::default(), EdgeConfig::block(16))
+        .stage("double2", Doubler::default(), EdgeConfig::block(16))
+        .sink("a", a.clone(), EdgeConfig::block(16))
+        .sink("b", b.clone(), EdgeConfig::drop_oldest(16))
+        .spawn(options(GENEROUS * 10))
+        .expect("spawns")
+        .wait()
+        .expect("clean run");
+    let elapsed = started.elapsed();
+    assert_eq!(a.payloads().len() as u64, N);
+    println!(
+        "{N} messages, 5 nodes, 4 edges: {:.0} ms, {:.2} µs per message end to end throughput",
+        elapsed.as_secs_f64() * 1e3,
+        elapsed.as_secs_f64() * 1e6 / N as f64
+    );
+    println!("{report}");
+}

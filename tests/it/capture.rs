@@ -367,3 +367,47 @@ fn truncated_video_is_a_decode_error_mid_stream() {
     assert!(matches!(err, CaptureError::Decode { .. }), "{err}");
     assert!(names(&err, &path), "{err}");
 }
+
+/// Measurement, not a check of speed: run with
+/// `cargo test --test it capture::measure -- --ignored --nocapture`.
+#[test]
+#[ignore = "measurement; prints figures"]
+fn measure_replay_decode_rate() {
+    const FRAMES: u32 = 150;
+    let dir = tempfile::tempdir().expect("tempdir");
+    for (name, fourcc) in [
+        ("h264.mp4", ['a', 'v', 'c', '1']),
+        ("mjpeg.avi", ['M', 'J', 'P', 'G']),
+    ] {
+        let path = dir.path().join(name);
+        let code = videoio::VideoWriter::fourcc(fourcc[0], fourcc[1], fourcc[2], fourcc[3])
+            .expect("fourcc");
+        let size = Size::new(640, 480);
+        let mut writer = videoio::VideoWriter::new_with_backend(
+            &path,
+            videoio::CAP_FFMPEG,
+            code,
+            30.0,
+            size,
+            true,
+        )
+        .expect("writer");
+        if !writer.is_opened().unwrap_or(false) {
+            eprintln!("SKIPPED: cannot write {name}");
+            continue;
+        }
+        for i in 0..FRAMES {
+            writer.write(&frame_mat(i % 60, 640, 480)).expect("write");
+        }
+        writer.release().expect("close");
+        let started = Instant::now();
+        let frames = read_all(&path, &fast());
+        let elapsed = started.elapsed();
+        assert_eq!(frames.len(), FRAMES as usize);
+        println!(
+            "{name} 640x480: {FRAMES} frames decoded to ImageBgr8 in {:.0} ms = {:.0} fps",
+            elapsed.as_secs_f64() * 1e3,
+            f64::from(FRAMES) / elapsed.as_secs_f64()
+        );
+    }
+}
