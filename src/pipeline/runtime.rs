@@ -16,9 +16,9 @@ use super::msg::{Header, Msg};
 use super::stage::{Sink, Source, Stage, StageError};
 use super::stats::{NodeKind, StageStats, StatsCell, StatsTable};
 
-/// Default time the drain may take once a stop is requested or the input
-/// ends; queues hold a handful of frames, so a healthy pipeline drains in
-/// well under a second and 5 s only trips on a stuck stage.
+/// Default time the drain may go without progress once a stop is requested
+/// or the input ends; no frame takes a healthy stage anywhere near 5 s, so
+/// only a stuck stage trips it.
 pub const DEFAULT_SHUTDOWN_DEADLINE: Duration = Duration::from_secs(5);
 
 /// After the deadline the abort flag is raised; nodes that were merely
@@ -32,8 +32,9 @@ pub struct RunOptions {
     /// Raised from outside (e.g. by [`super::install_signal_flag`]) to stop
     /// the source and drain; also raised by the runtime on a fatal error.
     pub stop: Arc<AtomicBool>,
-    /// Time allowed from the stop (or end of input) until every node has
-    /// exited.
+    /// Time the drain after a stop (or end of input) may go without any
+    /// node taking a message before the nodes still running are declared
+    /// stuck.
     pub shutdown_deadline: Duration,
 }
 
@@ -126,9 +127,9 @@ pub enum PipelineError {
 /// How a run that did not end cleanly ended.
 #[derive(Debug, thiserror::Error)]
 pub enum ShutdownError {
-    /// These nodes (`stages`) had not exited by the shutdown deadline;
-    /// their threads are left detached. Sinks that were aborted did not run
-    /// `finish`.
+    /// These nodes (`stages`) had not exited when the drain had made no
+    /// progress for the shutdown deadline; their threads are left detached.
+    /// Sinks that were not stuck themselves still ran `finish`.
     #[error("stages still running {deadline_s:.1} s after shutdown began: {}", .stages.join(", "))]
     Stuck {
         stages: Vec<String>,
@@ -444,21 +445,35 @@ impl PipelineHandle {
             .unwrap_or_else(PoisonError::into_inner)
     }
 
+    /// Messages taken in by all nodes so far: it grows while the drain
+    /// makes progress.
+    fn progress(&self) -> u64 {
+        self.cells.iter().map(|c| c.snapshot().frames_in).sum()
+    }
+
     /// Waits for the run to end: until every node has exited, or until the
-    /// shutdown deadline has passed since the stop or the end of input, in
-    /// which case the nodes still running are named and left detached.
+    /// drain (after a stop or the end of input) has made no progress for
+    /// the shutdown deadline, in which case the nodes still running are
+    /// named and left detached. The deadline counts time without progress,
+    /// not total drain time, so a slow stage working through its queue is
+    /// not mistaken for a stuck one; a stuck one is reported at most one
+    /// deadline after the last message moved.
     pub fn wait(mut self) -> Result<RunReport, ShutdownError> {
         let node_count = self.threads.len();
         let mut exited = vec![false; node_count];
         let mut exited_count = 0;
-        let mut shutdown_began: Option<Instant> = None;
+        // (when the drain last made progress, the progress count then)
+        let mut drain: Option<(Instant, u64)> = None;
         while exited_count < node_count {
-            if shutdown_began.is_none()
-                && (self.flags.stop.load(Ordering::SeqCst) || self.source_end().is_some())
-            {
-                shutdown_began = Some(Instant::now());
+            let draining = self.flags.stop.load(Ordering::SeqCst) || self.source_end().is_some();
+            if draining {
+                let progress = self.progress() + exited_count as u64;
+                match drain {
+                    Some((_, seen)) if seen == progress => {}
+                    _ => drain = Some((Instant::now(), progress)),
+                }
             }
-            if shutdown_began.is_some_and(|t| t.elapsed() >= self.shutdown_deadline) {
+            if drain.is_some_and(|(since, _)| since.elapsed() >= self.shutdown_deadline) {
                 break;
             }
             if let Ok(index) = self.done_rx.recv_timeout(POLL_INTERVAL) {
@@ -670,7 +685,8 @@ fn stage_loop<St: Stage>(
     Ok(())
 }
 
-/// A sink's thread: consume every message, then `finish`.
+/// A sink's thread: consume every message, then `finish` (also when the
+/// run was aborted because some other node is stuck).
 fn sink_loop<K: Sink>(
     mut sink: K,
     rx: &Receiver<Msg<K::In>>,
@@ -698,9 +714,8 @@ fn sink_loop<K: Sink>(
             }
         }
     }
-    if flags.abort.load(Ordering::SeqCst) {
-        return Err(failure.unwrap_or_else(|| "aborted at the shutdown deadline".to_string()));
-    }
+    // Also after an abort (an upstream node is stuck): closing the take
+    // with what arrived beats leaving it unterminated.
     let finished = sink.finish().map_err(|e| format!("finish: {e}"));
     match (failure, finished) {
         (Some(message), _) => Err(message),

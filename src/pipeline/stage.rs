@@ -74,9 +74,9 @@ pub trait Sink: Send {
     fn consume(&mut self, msg: Msg<Self::In>) -> Result<(), StageError>;
 
     /// Called once at the end: when the input is drained (end of input or
-    /// stop) or after a fatal error from `consume`, so that files get closed
-    /// either way. Not called when the run is aborted at the shutdown
-    /// deadline.
+    /// stop), after a fatal error from `consume`, or when the run is aborted
+    /// because another node is stuck, so that files get closed in every case
+    /// but this sink itself hanging.
     fn finish(&mut self) -> Result<(), StageError>;
 }
 

@@ -351,8 +351,8 @@ fn hanging_stage_is_named_at_the_deadline_after_a_stop() {
     }
     assert!(started.elapsed() >= Duration::from_millis(300));
     assert!(started.elapsed() < GENEROUS);
-    // The sink was aborted, not finished: its input never closed.
-    assert!(!sink.finished.load(Ordering::SeqCst));
+    // The sink's input never closed, yet it closed its output.
+    assert!(sink.finished.load(Ordering::SeqCst));
     assert_eq!(sink.payloads(), vec![0, 1, 2]);
 }
 
@@ -381,6 +381,27 @@ fn hanging_stage_is_named_at_the_deadline_after_end_of_input() {
         }
         other => panic!("expected Stuck, got {other:?}"),
     }
+}
+
+#[test]
+fn slow_drain_longer_than_the_deadline_is_not_stuck() {
+    const N: u64 = 30;
+    let sink = Recorder::default();
+    let slow = Doubler {
+        pause: Duration::from_millis(60),
+        ..Doubler::default()
+    };
+    // After the end of input, 8+ queued frames at 60 ms each take more
+    // than twice the 250 ms deadline, but a frame moves every 60 ms.
+    let report = Pipeline::source("capture", Counter::finite(N))
+        .stage("slow", slow, EdgeConfig::block(8))
+        .sink("record", sink.clone(), EdgeConfig::block(8))
+        .spawn(options(Duration::from_millis(250)))
+        .expect("spawns")
+        .wait()
+        .expect("progressing drain is not stuck");
+    assert_eq!(sink.payloads().len() as u64, N);
+    assert!(report.elapsed >= Duration::from_millis(60 * N));
 }
 
 #[test]
