@@ -17,11 +17,16 @@ use crate::pipeline::{Source, Sourced, StageError};
 /// video whose container states none: the common webcam rate.
 pub const DEFAULT_FPS: f64 = 30.0;
 
-/// FFmpeg's frame count is read from the container header and may be an
-/// estimate (duration × rate); a stream that ends this close to it is taken
-/// as a normal end, one that ends earlier as a decode error (a truncated or
-/// damaged file).
+/// OpenCV's FFmpeg frame count is the container's (exact for mp4 and avi)
+/// or, where the container has none (mkv, webm), duration × rate rounded,
+/// which can be off by a frame or two. A stream that ends within this slack
+/// of the count is a normal end; one that ends earlier is a decode error (a
+/// truncated or damaged file).
 const FRAME_COUNT_SLACK_FRAMES: u64 = 2;
+
+/// The slack also grows with the length, 1 % of the count, for long
+/// variable-rate recordings whose duration × rate estimate drifts.
+const FRAME_COUNT_SLACK_FRACTION: f64 = 0.01;
 
 /// How to replay.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -145,6 +150,15 @@ fn choose_fps(path: &Path, fps_override: Option<f64>, container_fps: Option<f64>
 type Opened = (Reader, Option<f64>, Option<u64>);
 
 fn open_video(path: &Path) -> Result<Opened, CaptureError> {
+    let (capture, fps, count) = open_capture(path)?;
+    Ok((Reader::Video { capture }, fps, count))
+}
+
+/// Opens a video with the FFmpeg backend; also its frame rate and frame
+/// count where the container states them.
+fn open_capture(
+    path: &Path,
+) -> Result<(videoio::VideoCapture, Option<f64>, Option<u64>), CaptureError> {
     // Tell "cannot read the file" (permissions) from "not a video".
     std::fs::File::open(path).map_err(|source| CaptureError::Unreadable {
         path: path.to_path_buf(),
@@ -169,7 +183,7 @@ fn open_video(path: &Path) -> Result<Opened, CaptureError> {
         .ok()
         .filter(|c| c.is_finite() && *c >= 1.0)
         .map(|c| c.round() as u64);
-    Ok((Reader::Video { capture }, fps, count))
+    Ok((capture, fps, count))
 }
 
 fn open_folder(path: &Path) -> Result<Opened, CaptureError> {
@@ -201,6 +215,12 @@ fn image_from_mat(mat: &Mat) -> Result<ImageBgr8, String> {
         height,
         data,
     })
+}
+
+/// Frames a stream may end short of its announced count without being
+/// called damaged.
+fn frame_count_slack(count: u64) -> u64 {
+    FRAME_COUNT_SLACK_FRAMES.max((count as f64 * FRAME_COUNT_SLACK_FRACTION).ceil() as u64)
 }
 
 impl ReplaySource {
@@ -268,7 +288,7 @@ impl ReplaySource {
 
     fn check_early_end(&self) -> Result<(), CaptureError> {
         match self.frame_count_hint {
-            Some(count) if self.read_in_pass + FRAME_COUNT_SLACK_FRAMES < count => Err(self
+            Some(count) if self.read_in_pass + frame_count_slack(count) < count => Err(self
                 .decode_error(format!(
                     "the stream ended after {} of the {count} frames its header announces \
                      (truncated or damaged file)",
@@ -307,15 +327,7 @@ impl ReplaySource {
             Reader::Video { capture } => {
                 // Reopening is reliable where seeking to frame 0 is not for
                 // every container.
-                let (reader, _, _) = open_video(&self.path)?;
-                *capture = match reader {
-                    Reader::Video { capture } => capture,
-                    Reader::Folder { .. } => {
-                        return Err(CaptureError::NotVideo {
-                            path: self.path.clone(),
-                        })
-                    }
-                };
+                *capture = open_capture(&self.path)?.0;
             }
             Reader::Folder { next, .. } => *next = 0,
         }
@@ -376,5 +388,26 @@ impl Source for ReplaySource {
                 frame_time_s: seq as f64 / fps,
                 payload,
             }))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frame_count_slack_is_two_frames_or_one_percent() {
+        assert_eq!(frame_count_slack(10), 2);
+        assert_eq!(frame_count_slack(200), 2);
+        assert_eq!(frame_count_slack(1000), 10);
+        assert_eq!(frame_count_slack(1001), 11);
+    }
+
+    #[test]
+    fn explicit_fps_wins_then_container_then_default() {
+        let p = Path::new("x.mp4");
+        assert_eq!(choose_fps(p, Some(12.0), Some(25.0)), 12.0);
+        assert_eq!(choose_fps(p, None, Some(25.0)), 25.0);
+        assert_eq!(choose_fps(p, None, None), DEFAULT_FPS);
     }
 }
