@@ -11,7 +11,7 @@ use std::time::{Duration, Instant};
 
 use crossbeam_channel::{Receiver, RecvTimeoutError, Sender};
 
-use super::edge::{new_edge, EdgeConfig, EdgeTx, Emit, EmitOutcome, FanOut, POLL_INTERVAL};
+use super::edge::{new_edge, EdgeConfig, EdgeRx, EdgeTx, Emit, EmitOutcome, FanOut, POLL_INTERVAL};
 use super::msg::{Header, Msg};
 use super::stage::{Sink, Source, Stage, StageError};
 use super::stats::{NodeKind, StageStats, StatsCell, StatsTable};
@@ -238,7 +238,7 @@ impl<T: Send + 'static> PipelineBuilder<T> {
         let node_name = name.to_string();
         let tail: Tail<St::Out> = Box::new(move |out| PendingNode {
             name: node_name,
-            body: Box::new(move |flags| stage_loop(stage, &rx.rx, out, &cell, flags)),
+            body: Box::new(move |flags| stage_loop(stage, rx, out, &cell, flags)),
         });
         PipelineBuilder {
             nodes: self.nodes,
@@ -295,7 +295,7 @@ impl<T: Clone + Send + 'static> WithSinks<T> {
         self.sink_cells.push(cell.clone());
         self.sink_nodes.push(PendingNode {
             name: name.to_string(),
-            body: Box::new(move |flags| sink_loop(sink, &rx.rx, &cell, flags)),
+            body: Box::new(move |flags| sink_loop(sink, rx, &cell, flags)),
         });
         self
     }
@@ -645,12 +645,13 @@ fn receive<T>(rx: &Receiver<Msg<T>>, flags: &RunFlags) -> Option<Msg<T>> {
 /// A stage's thread: process every message until the input is drained.
 fn stage_loop<St: Stage>(
     mut stage: St,
-    rx: &Receiver<Msg<St::In>>,
+    // Owned: dropping it on exit tells the sender this node is gone.
+    rx: EdgeRx<St::In>,
     mut out: Box<dyn Emit<St::Out>>,
     cell: &StatsCell,
     flags: &RunFlags,
 ) -> NodeResult {
-    while let Some(msg) = receive(rx, flags) {
+    while let Some(msg) = receive(&rx.rx, flags) {
         cell.count_in();
         let header = msg.header;
         let started = Instant::now();
@@ -689,12 +690,12 @@ fn stage_loop<St: Stage>(
 /// run was aborted because some other node is stuck).
 fn sink_loop<K: Sink>(
     mut sink: K,
-    rx: &Receiver<Msg<K::In>>,
+    rx: EdgeRx<K::In>,
     cell: &StatsCell,
     flags: &RunFlags,
 ) -> NodeResult {
     let mut failure = None;
-    while let Some(msg) = receive(rx, flags) {
+    while let Some(msg) = receive(&rx.rx, flags) {
         cell.count_in();
         let seq = msg.header.seq;
         let started = Instant::now();
