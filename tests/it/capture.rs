@@ -297,6 +297,19 @@ fn text_file_renamed_mp4_is_not_a_video() {
 }
 
 #[test]
+fn video_without_frames_is_refused_naming_it() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let path = dir.path().join("none.avi");
+    assert!(write_video(&path, ['M', 'J', 'P', 'G'], 30.0, 0));
+    let err = open_replay(&path, &fast()).expect_err("no frames");
+    assert!(
+        matches!(err, CaptureError::ZeroFrames { .. } | CaptureError::NotVideo { .. }),
+        "{err}"
+    );
+    assert!(names(&err, &path), "{err}");
+}
+
+#[test]
 fn empty_folder_has_zero_frames() {
     let dir = tempfile::tempdir().expect("tempdir");
     let err = open_replay(dir.path(), &fast()).expect_err("empty");
