@@ -652,7 +652,7 @@ fn stage_loop<St: Stage>(
     flags: &RunFlags,
 ) -> NodeResult {
     while let Some(msg) = receive(&rx.rx, flags) {
-        cell.count_in();
+        cell.count_in_aged(msg.header.capture_time.elapsed());
         let header = msg.header;
         let started = Instant::now();
         let result = stage.process(msg);
@@ -696,7 +696,7 @@ fn sink_loop<K: Sink>(
 ) -> NodeResult {
     let mut failure = None;
     while let Some(msg) = receive(&rx.rx, flags) {
-        cell.count_in();
+        cell.count_in_aged(msg.header.capture_time.elapsed());
         let seq = msg.header.seq;
         let started = Instant::now();
         let result = sink.consume(msg);

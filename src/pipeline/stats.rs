@@ -74,6 +74,11 @@ pub struct StageStats {
     /// 99th percentile of the per-frame call time over the last
     /// [`P99_WINDOW_FRAMES`] frames.
     pub p99_process: Duration,
+    /// Mean age of the messages when this node took them (capture time to
+    /// receipt: queueing plus upstream processing); zero for the source.
+    pub mean_latency: Duration,
+    /// 99th percentile of that age over the last [`P99_WINDOW_FRAMES`].
+    pub p99_latency: Duration,
     /// Messages waiting in the input edge now (0 for the source).
     pub queue_depth: usize,
     /// Most messages ever waiting in the input edge.
@@ -90,6 +95,8 @@ struct Counters {
     total_process: Duration,
     processed: u64,
     recent_process: VecDeque<Duration>,
+    total_latency: Duration,
+    recent_latency: VecDeque<Duration>,
     queue_depth_max: usize,
     drops: DropCounts,
 }
@@ -146,6 +153,15 @@ impl StatsCell {
         self.with(|c| c.frames_in += 1);
     }
 
+    /// A message taken from the input edge, `age` after its capture.
+    pub(crate) fn count_in_aged(&self, age: Duration) {
+        self.with(|c| {
+            c.frames_in += 1;
+            c.total_latency += age;
+            push_window(&mut c.recent_latency, age);
+        });
+    }
+
     pub(crate) fn count_out(&self) {
         self.with(|c| c.frames_out += 1);
     }
@@ -154,10 +170,7 @@ impl StatsCell {
         self.with(|c| {
             c.total_process += elapsed;
             c.processed += 1;
-            if c.recent_process.len() == P99_WINDOW_FRAMES {
-                c.recent_process.pop_front();
-            }
-            c.recent_process.push_back(elapsed);
+            push_window(&mut c.recent_process, elapsed);
         });
     }
 
@@ -178,12 +191,25 @@ impl StatsCell {
             frames_out: c.frames_out,
             mean_process: mean(c.total_process, c.processed),
             p99_process: percentile(&c.recent_process, TAIL_PERCENTILE),
+            mean_latency: if self.kind == NodeKind::Source {
+                Duration::ZERO
+            } else {
+                mean(c.total_latency, c.frames_in)
+            },
+            p99_latency: percentile(&c.recent_latency, TAIL_PERCENTILE),
             queue_depth,
             queue_depth_max: c.queue_depth_max.max(queue_depth),
             queue_capacity: self.queue_capacity,
             drops: c.drops,
         })
     }
+}
+
+fn push_window(window: &mut VecDeque<Duration>, sample: Duration) {
+    if window.len() == P99_WINDOW_FRAMES {
+        window.pop_front();
+    }
+    window.push_back(sample);
 }
 
 fn mean(total: Duration, count: u64) -> Duration {
@@ -224,13 +250,15 @@ impl fmt::Display for StatsTable<'_> {
             .max(5);
         writeln!(
             f,
-            "{:<name_width$} {:<6} {:>8} {:>8} {:>9} {:>9} {:>11} {:>8} {:>8} {:>8} {:>8}",
+            "{:<name_width$} {:<6} {:>8} {:>8} {:>9} {:>9} {:>9} {:>9} {:>11} {:>8} {:>8} {:>8} {:>8}",
             "stage",
             "kind",
             "in",
             "out",
             "mean ms",
             "p99 ms",
+            "age ms",
+            "age p99",
             "queue/max",
             "drop:q",
             "drop:err",
@@ -241,13 +269,15 @@ impl fmt::Display for StatsTable<'_> {
             let queue = format!("{}/{}", s.queue_depth, s.queue_depth_max);
             writeln!(
                 f,
-                "{:<name_width$} {:<6} {:>8} {:>8} {:>9.3} {:>9.3} {:>11} {:>8} {:>8} {:>8} {:>8}",
+                "{:<name_width$} {:<6} {:>8} {:>8} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>11} {:>8} {:>8} {:>8} {:>8}",
                 s.name,
                 s.kind.to_string(),
                 s.frames_in,
                 s.frames_out,
                 ms(s.mean_process),
                 ms(s.p99_process),
+                ms(s.mean_latency),
+                ms(s.p99_latency),
                 queue,
                 s.drops.queue_full,
                 s.drops.stage_error,

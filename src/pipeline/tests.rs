@@ -255,6 +255,11 @@ fn stats_count_errors_skips_and_times() {
     // A sleep is never shorter than asked.
     assert!(stage.mean_process >= Duration::from_millis(1));
     assert!(stage.p99_process >= stage.mean_process.min(Duration::from_millis(1)));
+    // Every message reaching the sink spent at least the 1 ms sleep upstream.
+    let sink_stats = stats_of(&report, "record");
+    assert!(sink_stats.mean_latency >= Duration::from_millis(1));
+    assert!(sink_stats.p99_latency >= Duration::from_millis(1));
+    assert_eq!(stats_of(&report, "capture").mean_latency, Duration::ZERO);
     let table = report.to_string();
     assert!(
         table.contains("double") && table.contains("record"),

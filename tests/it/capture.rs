@@ -303,7 +303,10 @@ fn video_without_frames_is_refused_naming_it() {
     assert!(write_video(&path, ['M', 'J', 'P', 'G'], 30.0, 0));
     let err = open_replay(&path, &fast()).expect_err("no frames");
     assert!(
-        matches!(err, CaptureError::ZeroFrames { .. } | CaptureError::NotVideo { .. }),
+        matches!(
+            err,
+            CaptureError::ZeroFrames { .. } | CaptureError::NotVideo { .. }
+        ),
         "{err}"
     );
     assert!(names(&err, &path), "{err}");
