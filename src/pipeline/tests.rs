@@ -388,6 +388,61 @@ fn hanging_stage_is_named_at_the_deadline_after_end_of_input() {
     }
 }
 
+/// A source whose `next` blocks (a camera that stopped delivering) after
+/// `frames` items, until `release`.
+struct StuckSource {
+    frames: u64,
+    emitted: u64,
+    release: Arc<AtomicBool>,
+}
+
+impl Source for StuckSource {
+    type Out = u64;
+    fn next(&mut self) -> Result<Option<Sourced<u64>>, StageError> {
+        if self.emitted == self.frames {
+            while !self.release.load(Ordering::SeqCst) {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            return Ok(None);
+        }
+        self.emitted += 1;
+        Ok(Some(Sourced {
+            source_seq: self.emitted - 1,
+            frame_time_s: 0.0,
+            payload: self.emitted - 1,
+        }))
+    }
+}
+
+#[test]
+fn stuck_source_is_named_and_sinks_still_finish() {
+    let release = Arc::new(AtomicBool::new(false));
+    let source = StuckSource {
+        frames: 4,
+        emitted: 0,
+        release: release.clone(),
+    };
+    let sink = Recorder::default();
+    let handle = Pipeline::source("camera", source)
+        .stage("double", Doubler::default(), EdgeConfig::block(2))
+        .sink("record", sink.clone(), EdgeConfig::block(8))
+        .spawn(options(Duration::from_millis(200)))
+        .expect("spawns");
+    wait_until("4 frames at the sink", || sink.payloads().len() == 4);
+    handle.stop();
+    let result = handle.wait();
+    release.store(true, Ordering::SeqCst);
+    match result {
+        Err(ShutdownError::Stuck { stages, report, .. }) => {
+            assert_eq!(stages, vec!["camera".to_string()]);
+            assert_eq!(report.stop_reason, None);
+        }
+        other => panic!("expected Stuck, got {other:?}"),
+    }
+    assert_eq!(sink.payloads(), vec![0, 2, 4, 6]);
+    assert!(sink.finished.load(Ordering::SeqCst));
+}
+
 #[test]
 fn slow_drain_longer_than_the_deadline_is_not_stuck() {
     const N: u64 = 30;

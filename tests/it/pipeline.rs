@@ -114,6 +114,7 @@ fn realtime_replay_behind_drop_oldest_drops_what_a_slow_stage_misses() {
         .expect("spawns")
         .wait()
         .expect("clean run");
+    eprintln!("{report}");
     let items = sink.items();
     let index = report
         .stages
