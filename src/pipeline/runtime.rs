@@ -11,14 +11,14 @@ use std::time::{Duration, Instant};
 
 use crossbeam_channel::{Receiver, RecvTimeoutError, Sender};
 
-use super::edge::{new_edge, EdgeConfig, EdgeTx, Emit, EmitOutcome, FanOut, POLL_INTERVAL};
+use super::edge::{new_edge, EdgeConfig, EdgeRx, EdgeTx, Emit, EmitOutcome, FanOut, POLL_INTERVAL};
 use super::msg::{Header, Msg};
 use super::stage::{Sink, Source, Stage, StageError};
 use super::stats::{NodeKind, StageStats, StatsCell, StatsTable};
 
-/// Default time the drain may take once a stop is requested or the input
-/// ends; queues hold a handful of frames, so a healthy pipeline drains in
-/// well under a second and 5 s only trips on a stuck stage.
+/// Default time the drain may go without progress once a stop is requested
+/// or the input ends; no frame takes a healthy stage anywhere near 5 s, so
+/// only a stuck stage trips it.
 pub const DEFAULT_SHUTDOWN_DEADLINE: Duration = Duration::from_secs(5);
 
 /// After the deadline the abort flag is raised; nodes that were merely
@@ -32,8 +32,9 @@ pub struct RunOptions {
     /// Raised from outside (e.g. by [`super::install_signal_flag`]) to stop
     /// the source and drain; also raised by the runtime on a fatal error.
     pub stop: Arc<AtomicBool>,
-    /// Time allowed from the stop (or end of input) until every node has
-    /// exited.
+    /// Time the drain after a stop (or end of input) may go without any
+    /// node taking a message before the nodes still running are declared
+    /// stuck.
     pub shutdown_deadline: Duration,
 }
 
@@ -61,7 +62,9 @@ pub enum StopReason {
 /// A node that ended with a fatal error or a panic.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct StageFailure {
+    /// The node's name.
     pub stage: String,
+    /// The error (or panic message), with its causes.
     pub message: String,
 }
 
@@ -78,6 +81,7 @@ pub struct RunReport {
     pub stages: Vec<StageStats>,
     /// `None` when the source never reported (it was stuck).
     pub stop_reason: Option<StopReason>,
+    /// Nodes that ended with a fatal error or a panic.
     pub failures: Vec<StageFailure>,
     /// Wall time from spawn to the end of the join.
     pub elapsed: Duration,
@@ -123,15 +127,17 @@ pub enum PipelineError {
 /// How a run that did not end cleanly ended.
 #[derive(Debug, thiserror::Error)]
 pub enum ShutdownError {
-    /// These nodes had not exited by the shutdown deadline; their threads
-    /// are left detached.
+    /// These nodes (`stages`) had not exited when the drain had made no
+    /// progress for the shutdown deadline; their threads are left detached.
+    /// Sinks that were not stuck themselves still ran `finish`.
     #[error("stages still running {deadline_s:.1} s after shutdown began: {}", .stages.join(", "))]
     Stuck {
         stages: Vec<String>,
         deadline_s: f64,
         report: Box<RunReport>,
     },
-    /// Every node exited, but some failed.
+    /// Every node exited, but some failed (fatal error or panic); sinks
+    /// still ran `finish`.
     #[error("{}", .failures.iter().map(ToString::to_string).collect::<Vec<_>>().join("; "))]
     Failed {
         failures: Vec<StageFailure>,
@@ -232,7 +238,7 @@ impl<T: Send + 'static> PipelineBuilder<T> {
         let node_name = name.to_string();
         let tail: Tail<St::Out> = Box::new(move |out| PendingNode {
             name: node_name,
-            body: Box::new(move |flags| stage_loop(stage, &rx, out, &cell, flags)),
+            body: Box::new(move |flags| stage_loop(stage, rx, out, &cell, flags)),
         });
         PipelineBuilder {
             nodes: self.nodes,
@@ -289,7 +295,7 @@ impl<T: Clone + Send + 'static> WithSinks<T> {
         self.sink_cells.push(cell.clone());
         self.sink_nodes.push(PendingNode {
             name: name.to_string(),
-            body: Box::new(move |flags| sink_loop(sink, &rx, &cell, flags)),
+            body: Box::new(move |flags| sink_loop(sink, rx, &cell, flags)),
         });
         self
     }
@@ -355,7 +361,7 @@ fn spawn_nodes(
         }
     }
     Ok(PipelineHandle {
-        cells,
+        cells: cells.into(),
         threads,
         done_rx,
         flags,
@@ -383,10 +389,23 @@ impl Drop for DoneGuard {
     }
 }
 
+/// Reads the live stats of a run from any thread.
+#[derive(Debug, Clone)]
+pub struct StatsReader {
+    cells: Arc<[StatsCell]>,
+}
+
+impl StatsReader {
+    /// A snapshot of every node's stats, in pipeline order.
+    pub fn snapshot(&self) -> Vec<StageStats> {
+        self.cells.iter().map(StatsCell::snapshot).collect()
+    }
+}
+
 /// A running pipeline.
 #[derive(Debug)]
 pub struct PipelineHandle {
-    cells: Vec<StatsCell>,
+    cells: Arc<[StatsCell]>,
     threads: Vec<Option<JoinHandle<NodeResult>>>,
     done_rx: Receiver<usize>,
     flags: RunFlags,
@@ -398,7 +417,15 @@ pub struct PipelineHandle {
 impl PipelineHandle {
     /// A snapshot of every node's stats, in pipeline order.
     pub fn stats(&self) -> Vec<StageStats> {
-        self.cells.iter().map(StatsCell::snapshot).collect()
+        self.stats_reader().snapshot()
+    }
+
+    /// A cheap, cloneable reader of the stats for another thread (a
+    /// progress display), usable while [`wait`](Self::wait) runs.
+    pub fn stats_reader(&self) -> StatsReader {
+        StatsReader {
+            cells: self.cells.clone(),
+        }
     }
 
     /// Asks the source to stop; everything queued still drains.
@@ -418,21 +445,35 @@ impl PipelineHandle {
             .unwrap_or_else(PoisonError::into_inner)
     }
 
+    /// Messages taken in by all nodes so far: it grows while the drain
+    /// makes progress.
+    fn progress(&self) -> u64 {
+        self.cells.iter().map(|c| c.snapshot().frames_in).sum()
+    }
+
     /// Waits for the run to end: until every node has exited, or until the
-    /// shutdown deadline has passed since the stop or the end of input, in
-    /// which case the nodes still running are named and left detached.
+    /// drain (after a stop or the end of input) has made no progress for
+    /// the shutdown deadline, in which case the nodes still running are
+    /// named and left detached. The deadline counts time without progress,
+    /// not total drain time, so a slow stage working through its queue is
+    /// not mistaken for a stuck one; a stuck one is reported at most one
+    /// deadline after the last message moved.
     pub fn wait(mut self) -> Result<RunReport, ShutdownError> {
         let node_count = self.threads.len();
         let mut exited = vec![false; node_count];
         let mut exited_count = 0;
-        let mut shutdown_began: Option<Instant> = None;
+        // (when the drain last made progress, the progress count then)
+        let mut drain: Option<(Instant, u64)> = None;
         while exited_count < node_count {
-            if shutdown_began.is_none()
-                && (self.flags.stop.load(Ordering::SeqCst) || self.source_end().is_some())
-            {
-                shutdown_began = Some(Instant::now());
+            let draining = self.flags.stop.load(Ordering::SeqCst) || self.source_end().is_some();
+            if draining {
+                let progress = self.progress() + exited_count as u64;
+                match drain {
+                    Some((_, seen)) if seen == progress => {}
+                    _ => drain = Some((Instant::now(), progress)),
+                }
             }
-            if shutdown_began.is_some_and(|t| t.elapsed() >= self.shutdown_deadline) {
+            if drain.is_some_and(|(since, _)| since.elapsed() >= self.shutdown_deadline) {
                 break;
             }
             if let Ok(index) = self.done_rx.recv_timeout(POLL_INTERVAL) {
@@ -604,13 +645,14 @@ fn receive<T>(rx: &Receiver<Msg<T>>, flags: &RunFlags) -> Option<Msg<T>> {
 /// A stage's thread: process every message until the input is drained.
 fn stage_loop<St: Stage>(
     mut stage: St,
-    rx: &Receiver<Msg<St::In>>,
+    // Owned: dropping it on exit tells the sender this node is gone.
+    rx: EdgeRx<St::In>,
     mut out: Box<dyn Emit<St::Out>>,
     cell: &StatsCell,
     flags: &RunFlags,
 ) -> NodeResult {
-    while let Some(msg) = receive(rx, flags) {
-        cell.count_in();
+    while let Some(msg) = receive(&rx.rx, flags) {
+        cell.count_in_aged(msg.header.capture_time.elapsed());
         let header = msg.header;
         let started = Instant::now();
         let result = stage.process(msg);
@@ -644,16 +686,17 @@ fn stage_loop<St: Stage>(
     Ok(())
 }
 
-/// A sink's thread: consume every message, then `finish`.
+/// A sink's thread: consume every message, then `finish` (also when the
+/// run was aborted because some other node is stuck).
 fn sink_loop<K: Sink>(
     mut sink: K,
-    rx: &Receiver<Msg<K::In>>,
+    rx: EdgeRx<K::In>,
     cell: &StatsCell,
     flags: &RunFlags,
 ) -> NodeResult {
     let mut failure = None;
-    while let Some(msg) = receive(rx, flags) {
-        cell.count_in();
+    while let Some(msg) = receive(&rx.rx, flags) {
+        cell.count_in_aged(msg.header.capture_time.elapsed());
         let seq = msg.header.seq;
         let started = Instant::now();
         let result = sink.consume(msg);
@@ -672,9 +715,8 @@ fn sink_loop<K: Sink>(
             }
         }
     }
-    if flags.abort.load(Ordering::SeqCst) {
-        return Err(failure.unwrap_or_else(|| "aborted at the shutdown deadline".to_string()));
-    }
+    // Also after an abort (an upstream node is stuck): closing the take
+    // with what arrived beats leaving it unterminated.
     let finished = sink.finish().map_err(|e| format!("finish: {e}"));
     match (failure, finished) {
         (Some(message), _) => Err(message),

@@ -255,6 +255,11 @@ fn stats_count_errors_skips_and_times() {
     // A sleep is never shorter than asked.
     assert!(stage.mean_process >= Duration::from_millis(1));
     assert!(stage.p99_process >= stage.mean_process.min(Duration::from_millis(1)));
+    // Every message reaching the sink spent at least the 1 ms sleep upstream.
+    let sink_stats = stats_of(&report, "record");
+    assert!(sink_stats.mean_latency >= Duration::from_millis(1));
+    assert!(sink_stats.p99_latency >= Duration::from_millis(1));
+    assert_eq!(stats_of(&report, "capture").mean_latency, Duration::ZERO);
     let table = report.to_string();
     assert!(
         table.contains("double") && table.contains("record"),
@@ -351,8 +356,8 @@ fn hanging_stage_is_named_at_the_deadline_after_a_stop() {
     }
     assert!(started.elapsed() >= Duration::from_millis(300));
     assert!(started.elapsed() < GENEROUS);
-    // The sink was aborted, not finished: its input never closed.
-    assert!(!sink.finished.load(Ordering::SeqCst));
+    // The sink's input never closed, yet it closed its output.
+    assert!(sink.finished.load(Ordering::SeqCst));
     assert_eq!(sink.payloads(), vec![0, 1, 2]);
 }
 
@@ -381,6 +386,82 @@ fn hanging_stage_is_named_at_the_deadline_after_end_of_input() {
         }
         other => panic!("expected Stuck, got {other:?}"),
     }
+}
+
+/// A source whose `next` blocks (a camera that stopped delivering) after
+/// `frames` items, until `release`.
+struct StuckSource {
+    frames: u64,
+    emitted: u64,
+    release: Arc<AtomicBool>,
+}
+
+impl Source for StuckSource {
+    type Out = u64;
+    fn next(&mut self) -> Result<Option<Sourced<u64>>, StageError> {
+        if self.emitted == self.frames {
+            while !self.release.load(Ordering::SeqCst) {
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            return Ok(None);
+        }
+        self.emitted += 1;
+        Ok(Some(Sourced {
+            source_seq: self.emitted - 1,
+            frame_time_s: 0.0,
+            payload: self.emitted - 1,
+        }))
+    }
+}
+
+#[test]
+fn stuck_source_is_named_and_sinks_still_finish() {
+    let release = Arc::new(AtomicBool::new(false));
+    let source = StuckSource {
+        frames: 4,
+        emitted: 0,
+        release: release.clone(),
+    };
+    let sink = Recorder::default();
+    let handle = Pipeline::source("camera", source)
+        .stage("double", Doubler::default(), EdgeConfig::block(2))
+        .sink("record", sink.clone(), EdgeConfig::block(8))
+        .spawn(options(Duration::from_millis(200)))
+        .expect("spawns");
+    wait_until("4 frames at the sink", || sink.payloads().len() == 4);
+    handle.stop();
+    let result = handle.wait();
+    release.store(true, Ordering::SeqCst);
+    match result {
+        Err(ShutdownError::Stuck { stages, report, .. }) => {
+            assert_eq!(stages, vec!["camera".to_string()]);
+            assert_eq!(report.stop_reason, None);
+        }
+        other => panic!("expected Stuck, got {other:?}"),
+    }
+    assert_eq!(sink.payloads(), vec![0, 2, 4, 6]);
+    assert!(sink.finished.load(Ordering::SeqCst));
+}
+
+#[test]
+fn slow_drain_longer_than_the_deadline_is_not_stuck() {
+    const N: u64 = 30;
+    let sink = Recorder::default();
+    let slow = Doubler {
+        pause: Duration::from_millis(60),
+        ..Doubler::default()
+    };
+    // After the end of input, 8+ queued frames at 60 ms each take more
+    // than twice the 250 ms deadline, but a frame moves every 60 ms.
+    let report = Pipeline::source("capture", Counter::finite(N))
+        .stage("slow", slow, EdgeConfig::block(8))
+        .sink("record", sink.clone(), EdgeConfig::block(8))
+        .spawn(options(Duration::from_millis(250)))
+        .expect("spawns")
+        .wait()
+        .expect("progressing drain is not stuck");
+    assert_eq!(sink.payloads().len() as u64, N);
+    assert!(report.elapsed >= Duration::from_millis(60 * N));
 }
 
 #[test]
@@ -414,6 +495,59 @@ fn fatal_stage_error_stops_the_run_drains_and_finishes() {
     assert!(err.to_string().contains("double"), "{err}");
     assert_eq!(sink.payloads(), vec![0, 2, 4, 6, 8]);
     assert!(sink.finished.load(Ordering::SeqCst));
+}
+
+/// Fails fatally on its `at`-th message.
+struct FailingSink {
+    at: u64,
+    seen: u64,
+    finished: Arc<AtomicBool>,
+}
+
+impl Sink for FailingSink {
+    type In = u64;
+    fn consume(&mut self, _: Msg<u64>) -> Result<(), StageError> {
+        self.seen += 1;
+        if self.seen == self.at {
+            return Err(StageError::fatal(TestError("disk full".into())));
+        }
+        Ok(())
+    }
+    fn finish(&mut self) -> Result<(), StageError> {
+        self.finished.store(true, Ordering::SeqCst);
+        Ok(())
+    }
+}
+
+#[test]
+fn failed_sink_releases_a_stage_blocked_on_its_full_edge() {
+    let finished = Arc::new(AtomicBool::new(false));
+    let sink = FailingSink {
+        at: 3,
+        seen: 0,
+        finished: finished.clone(),
+    };
+    let other = Recorder::default();
+    let err = Pipeline::source("capture", Counter::finite(1_000_000))
+        .stage("double", Doubler::default(), EdgeConfig::block(1))
+        .sink("failing", sink, EdgeConfig::block(1))
+        .sink("other", other.clone(), EdgeConfig::block(1))
+        .spawn(options(GENEROUS))
+        .expect("spawns")
+        .wait()
+        .expect_err("the sink failed");
+    let ShutdownError::Failed { failures, report } = err else {
+        panic!("expected Failed (not Stuck), got {err:?}");
+    };
+    assert_eq!(failures.len(), 1);
+    assert_eq!(failures[0].stage, "failing");
+    assert!(failures[0].message.contains("disk full"));
+    // The sink still closed its output, and the stage noticed it was gone
+    // instead of waiting for the deadline.
+    assert!(finished.load(Ordering::SeqCst));
+    assert!(other.finished.load(Ordering::SeqCst));
+    assert!(stats_of(&report, "double").drops.downstream_closed >= 1);
+    assert!(report.elapsed < GENEROUS);
 }
 
 #[test]
@@ -491,10 +625,11 @@ fn stats_are_readable_while_running() {
         .expect("spawns");
     // The gate holds one message; its queue fills to capacity behind it.
     wait_until("a full queue", || {
-        handle
-            .stats()
-            .iter()
-            .any(|s| s.name == "gate" && s.queue_depth == 3)
+        seen.load(Ordering::SeqCst) == 1
+            && handle
+                .stats()
+                .iter()
+                .any(|s| s.name == "gate" && s.queue_depth == 3)
     });
     let gate_stats = handle
         .stats()
@@ -514,4 +649,32 @@ fn signal_raises_the_flag() {
     assert!(!flag.load(Ordering::SeqCst));
     signal_hook::low_level::raise(signal_hook::consts::SIGTERM).expect("raise");
     wait_until("the flag", || flag.load(Ordering::SeqCst));
+}
+
+/// Measurement, not a check of speed: run with
+/// `cargo test --lib pipeline::tests::measure -- --ignored --nocapture`.
+#[test]
+#[ignore = "measurement; prints figures"]
+fn measure_runtime_overhead() {
+    const N: u64 = 200_000;
+    let a = Recorder::default();
+    let b = Recorder::default();
+    let started = Instant::now();
+    let report = Pipeline::source("capture", Counter::finite(N))
+        .stage("double1", Doubler::default(), EdgeConfig::block(16))
+        .stage("double2", Doubler::default(), EdgeConfig::block(16))
+        .sink("a", a.clone(), EdgeConfig::block(16))
+        .sink("b", b.clone(), EdgeConfig::drop_oldest(16))
+        .spawn(options(GENEROUS * 10))
+        .expect("spawns")
+        .wait()
+        .expect("clean run");
+    let elapsed = started.elapsed();
+    assert_eq!(a.payloads().len() as u64, N);
+    println!(
+        "{N} messages, 5 nodes, 4 edges: {:.0} ms, {:.2} µs per message end to end throughput",
+        elapsed.as_secs_f64() * 1e3,
+        elapsed.as_secs_f64() * 1e6 / N as f64
+    );
+    println!("{report}");
 }
