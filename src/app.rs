@@ -1,1 +1,437 @@
-//! Commands.
+//! The commands behind the CLI. `main.rs` parses arguments and sets up
+//! logging; everything else happens here, with typed errors.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
+use std::time::Duration;
+
+use indicatif::{ProgressBar, ProgressStyle};
+
+use crate::bvh::{self, BvhError};
+use crate::capture::{self, CaptureError, Pacing, ReplayOptions, ReplaySource};
+use crate::cli::{
+    BackgroundArg, Cli, Command, ConvertArgs, RepairArgs, RunArgs, SleevesArg, SynthArgs,
+};
+use crate::config::{Config, ConfigError, PacingConfig};
+use crate::image::ImageBgr8;
+use crate::pipeline::{
+    self, EdgeConfig, Msg, Pipeline, PipelineError, RunOptions, RunReport, ShutdownError,
+    SignalError, Sink, StageError,
+};
+use crate::skeleton::{InitError, InitPoints, Skeleton, SkeletonError};
+use crate::synth::{self, Background, Sleeves, SynthError, SynthOptions, SynthReport};
+
+/// Exit status for "this needs a stage that is not built yet".
+pub const EXIT_NOT_IMPLEMENTED: u8 = 2;
+
+/// Errors of the commands. Each names the file, key or field at fault.
+#[derive(Debug, thiserror::Error)]
+pub enum AppError {
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    #[error(transparent)]
+    Init(#[from] InitError),
+    #[error("init points {path}: {source}")]
+    Skeleton { path: String, source: SkeletonError },
+    #[error(transparent)]
+    Bvh(#[from] BvhError),
+    #[error(transparent)]
+    Synth(#[from] SynthError),
+    #[error(transparent)]
+    Capture(#[from] CaptureError),
+    #[error(transparent)]
+    Pipeline(#[from] PipelineError),
+    #[error(transparent)]
+    Shutdown(#[from] ShutdownError),
+    #[error(transparent)]
+    Signal(#[from] SignalError),
+    #[error("{0}")]
+    Usage(String),
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+    /// A stage the command needs is not built yet: said plainly, non-zero
+    /// exit, nothing made up.
+    #[error("{0}")]
+    NotImplemented(String),
+}
+
+impl AppError {
+    /// The process exit status for this error.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            AppError::NotImplemented(_) => EXIT_NOT_IMPLEMENTED,
+            _ => 1,
+        }
+    }
+}
+
+/// Runs one parsed command line.
+pub fn execute(cli: Cli) -> Result<(), AppError> {
+    match cli.command {
+        Command::Run(args) => run(&args),
+        Command::Convert(args) => convert(&args),
+        Command::Synth(args) => synth_command(&args),
+        Command::Repair(args) => repair(&args),
+    }
+}
+
+const ESTIMATION_MISSING: &str = "motion estimation (segmentation, tracking and solve stages) is \
+     not implemented yet, so no take was written";
+
+fn convert(args: &ConvertArgs) -> Result<(), AppError> {
+    let mut config = Config::load(args.config.as_deref())?;
+    if let Some(fps) = args.fps {
+        config.capture.fps = fps;
+        config.validate("--fps")?;
+    }
+    let options = ReplayOptions {
+        fps_override: fps_override(&config),
+        pacing: Pacing::Fast,
+        loop_playback: false,
+    };
+    let source = capture::open_replay(&args.input, &options)?;
+    let init = load_init(&args.init, &source, &config)?;
+    tracing::info!(
+        input = %args.input.display(),
+        fps = source.fps(),
+        init_frame = init.frame,
+        "converting"
+    );
+    let report = replay_through_pipeline(
+        source,
+        &config,
+        EdgeConfig::block(config.pipeline.queue_capacity),
+        None,
+    )?;
+    eprint!("{report}");
+    Err(AppError::NotImplemented(format!(
+        "{}: the recording was replayed through the pipeline, but {ESTIMATION_MISSING} to {}",
+        args.input.display(),
+        args.out.display()
+    )))
+}
+
+fn run(args: &RunArgs) -> Result<(), AppError> {
+    let mut config = Config::load(args.config.as_deref())?;
+    if args.loop_playback {
+        config.capture.loop_playback = true;
+    }
+    if let Some(dir) = &args.record {
+        config.record.dir = dir.clone();
+    }
+    let (video, default_init) = match &args.source {
+        None => {
+            let dir = demo_recording()?;
+            eprintln!(
+                "mocapd: no --source given: replaying the demo recording {}",
+                dir.display()
+            );
+            (dir.join("video.mp4"), Some(dir.join("init.json")))
+        }
+        Some(spec) => (parse_source(spec)?, None),
+    };
+    let init_path = args.init.clone().or(default_init).ok_or_else(|| {
+        AppError::Usage(
+            "--init FILE is required with --source (automatic initialisation is not \
+             implemented yet)"
+                .to_string(),
+        )
+    })?;
+    let pacing = match config.capture.pacing {
+        PacingConfig::Realtime => Pacing::Realtime,
+        PacingConfig::Fast => Pacing::Fast,
+    };
+    let options = ReplayOptions {
+        fps_override: fps_override(&config),
+        pacing,
+        loop_playback: config.capture.loop_playback,
+    };
+    let source = capture::open_replay(&video, &options)?;
+    let init = load_init(&init_path, &source, &config)?;
+    tracing::info!(source = %video.display(), fps = source.fps(), init_frame = init.frame, "running");
+    // A live source must not fall behind: the edge right after capture drops
+    // the oldest frame (counted) when the pipeline lags (DESIGN §5).
+    let edge = match pacing {
+        Pacing::Realtime => EdgeConfig::drop_oldest(config.pipeline.queue_capacity),
+        Pacing::Fast => EdgeConfig::block(config.pipeline.queue_capacity),
+    };
+    let stop = pipeline::install_signal_flag()?;
+    let report = replay_through_pipeline(source, &config, edge, Some(stop))?;
+    eprint!("{report}");
+    Err(AppError::NotImplemented(format!(
+        "{}: the source was replayed through the pipeline, but {ESTIMATION_MISSING} to {}",
+        video.display(),
+        config.record.dir.display()
+    )))
+}
+
+/// `file:PATH` or `v4l2:/dev/videoN`.
+fn parse_source(spec: &str) -> Result<PathBuf, AppError> {
+    if let Some(path) = spec.strip_prefix("file:") {
+        if path.is_empty() {
+            return Err(AppError::Usage(
+                "--source file: needs a path, e.g. file:clip.mp4".into(),
+            ));
+        }
+        Ok(PathBuf::from(path))
+    } else if spec.starts_with("v4l2:") {
+        Err(AppError::NotImplemented(format!(
+            "--source {spec}: live camera capture (V4L2) is not implemented yet; replay a \
+             recording with --source file:PATH"
+        )))
+    } else {
+        Err(AppError::Usage(format!(
+            "--source {spec}: unknown source; use file:PATH or v4l2:/dev/videoN"
+        )))
+    }
+}
+
+fn fps_override(config: &Config) -> Option<f64> {
+    (config.capture.fps > 0.0).then_some(config.capture.fps)
+}
+
+/// Reads init.json and checks it against the source: points inside the
+/// frame, the initial frame inside the recording, bones long enough to
+/// build a skeleton from.
+fn load_init(path: &Path, source: &ReplaySource, config: &Config) -> Result<InitPoints, AppError> {
+    let init = InitPoints::read_file(path)?;
+    let origin = path.display().to_string();
+    let (width, height) = source.frame_size();
+    init.check_inside(width, height, &origin)?;
+    if let Some(count) = source.frame_count_hint() {
+        if init.frame >= count {
+            return Err(AppError::Init(InitError::Invalid {
+                path: origin,
+                message: format!(
+                    "\"frame\": {} is past the end of {} ({count} frames)",
+                    init.frame,
+                    source.path().display()
+                ),
+            }));
+        }
+    }
+    Skeleton::from_init_points(&init, config.subject.height_cm).map_err(|source| {
+        AppError::Skeleton {
+            path: origin,
+            source,
+        }
+    })?;
+    Ok(init)
+}
+
+/// Counts the frames that reach the end of the pipeline built so far.
+#[derive(Debug)]
+struct FrameTally {
+    frames: u64,
+    progress: ProgressBar,
+}
+
+impl Sink for FrameTally {
+    type In = ImageBgr8;
+
+    fn consume(&mut self, _msg: Msg<ImageBgr8>) -> Result<(), StageError> {
+        self.frames += 1;
+        self.progress.set_position(self.frames);
+        Ok(())
+    }
+
+    fn finish(&mut self) -> Result<(), StageError> {
+        tracing::debug!(frames = self.frames, "replay finished");
+        Ok(())
+    }
+}
+
+fn replay_through_pipeline(
+    source: ReplaySource,
+    config: &Config,
+    edge: EdgeConfig,
+    stop: Option<Arc<AtomicBool>>,
+) -> Result<RunReport, AppError> {
+    let stop = stop.unwrap_or_else(|| Arc::new(AtomicBool::new(false)));
+    let progress = progress_bar(source.frame_count_hint().unwrap_or(0), "frames");
+    let tally = FrameTally {
+        frames: 0,
+        progress: progress.clone(),
+    };
+    let handle = Pipeline::source("capture", source)
+        .sink("tally", tally, edge)
+        .spawn(RunOptions {
+            stop,
+            shutdown_deadline: Duration::from_secs_f64(config.pipeline.shutdown_deadline_s),
+        })?;
+    let report = handle.wait();
+    progress.finish_and_clear();
+    let report = report?;
+    Ok(report)
+}
+
+/// A progress bar on stderr; indicatif draws nothing when stderr is not a
+/// terminal.
+fn progress_bar(total: u64, unit: &str) -> ProgressBar {
+    let bar = ProgressBar::new(total);
+    if let Ok(style) = ProgressStyle::with_template(&format!(
+        "{{spinner}} [{{elapsed_precise}}] {{bar:40}} {{pos}}/{{len}} {unit} ({{eta}})"
+    )) {
+        bar.set_style(style);
+    }
+    bar
+}
+
+fn synth_options(args: &SynthArgs) -> SynthOptions {
+    let defaults = SynthOptions::default();
+    SynthOptions {
+        width: args.size.0,
+        height: args.size.1,
+        fps: args.fps,
+        duration_s: args.duration,
+        max_frames: args.max_frames,
+        start_frame: args.start_frame,
+        background_s: args.background_s,
+        hold_s: args.hold_s,
+        upper_rgb: args.upper.unwrap_or(defaults.upper_rgb),
+        lower_rgb: args.lower.unwrap_or(defaults.lower_rgb),
+        shoes_rgb: args.shoes.unwrap_or(defaults.shoes_rgb),
+        skin_rgb: args.skin.unwrap_or(defaults.skin_rgb),
+        sleeves: match args.sleeves {
+            SleevesArg::Long => Sleeves::Long,
+            SleevesArg::Short => Sleeves::Short,
+            SleevesArg::None => Sleeves::None,
+        },
+        background: match args.background {
+            BackgroundArg::Plain => Background::Plain,
+            BackgroundArg::Cluttered => Background::Cluttered,
+            BackgroundArg::Wood => Background::Wood,
+        },
+        noise_sigma: args.noise,
+        flicker: args.flicker,
+        shadow: !args.no_shadow,
+        seed: args.seed,
+        subject_height_cm: args.height_cm,
+        camera_distance_cm: args.camera_distance_cm,
+    }
+}
+
+fn synth_command(args: &SynthArgs) -> Result<(), AppError> {
+    let options = synth_options(args);
+    let bar = progress_bar(0, "frames");
+    let mut progress = |done: u64, total: u64| {
+        bar.set_length(total);
+        bar.set_position(done);
+    };
+    let report = match &args.motion {
+        Some(motion) => synth::synthesize(motion, &args.out, &options, &mut progress)?,
+        None => synth::synthesize_bvh(
+            &synth::demo_motion(),
+            "built-in demo motion",
+            &args.out,
+            &options,
+            &mut progress,
+        )?,
+    };
+    bar.finish_and_clear();
+    print_synth_report(&args.out, &report);
+    Ok(())
+}
+
+fn print_synth_report(out: &Path, report: &SynthReport) {
+    println!(
+        "wrote {} frames ({}x{}, {} fps, {}) to {}",
+        report.frames,
+        report.width,
+        report.height,
+        report.fps,
+        report.codec,
+        out.display()
+    );
+    println!(
+        "  person appears at frame {} (init.json), moves from frame {}",
+        report.init_frame, report.motion_start_frame
+    );
+    println!(
+        "  render {:.1} ms/frame, total {:.1} ms/frame",
+        report.render_ms_per_frame, report.total_ms_per_frame
+    );
+}
+
+fn repair(args: &RepairArgs) -> Result<(), AppError> {
+    let report = bvh::repair(&args.take)?;
+    if !report.changed() {
+        println!(
+            "{}: intact, {} frames; nothing to do",
+            report.path.display(),
+            report.frames_kept
+        );
+        return Ok(());
+    }
+    println!(
+        "{}: repaired: {} complete frames kept (header said {}){}",
+        report.path.display(),
+        report.frames_kept,
+        report.frames_declared,
+        if report.dropped_partial_line {
+            ", a cut-off last line dropped"
+        } else {
+            ""
+        }
+    );
+    if let Some(backup) = &report.backup {
+        println!("  the original is kept as {}", backup.display());
+    }
+    Ok(())
+}
+
+/// Bumped whenever the demo's look or motion changes, so that an old cached
+/// render is not reused.
+const DEMO_VERSION: &str = "demo-v1";
+const DEMO_COMPLETE_MARKER: &str = "complete.json";
+
+/// Renders the built-in demo motion once into the user's cache folder
+/// (`$MOCAPD_CACHE_DIR`, else `$XDG_CACHE_HOME/mocapd`, else
+/// `~/.cache/mocapd`) and returns its folder.
+pub fn demo_recording() -> Result<PathBuf, AppError> {
+    let dir = cache_dir().join(DEMO_VERSION);
+    let marker = dir.join(DEMO_COMPLETE_MARKER);
+    if marker.is_file() {
+        return Ok(dir);
+    }
+    eprintln!(
+        "mocapd: rendering the demo recording into {} (once)",
+        dir.display()
+    );
+    let bar = progress_bar(0, "frames");
+    let mut progress = |done: u64, total: u64| {
+        bar.set_length(total);
+        bar.set_position(done);
+    };
+    let report = synth::synthesize_bvh(
+        &synth::demo_motion(),
+        "built-in demo motion",
+        &dir,
+        &SynthOptions::default(),
+        &mut progress,
+    )?;
+    bar.finish_and_clear();
+    let text = serde_json::to_string_pretty(&report).unwrap_or_default();
+    std::fs::write(&marker, text).map_err(|source| AppError::Io {
+        path: marker.display().to_string(),
+        source,
+    })?;
+    Ok(dir)
+}
+
+fn cache_dir() -> PathBuf {
+    if let Some(dir) = std::env::var_os("MOCAPD_CACHE_DIR") {
+        return PathBuf::from(dir);
+    }
+    if let Some(dir) = std::env::var_os("XDG_CACHE_HOME") {
+        return PathBuf::from(dir).join("mocapd");
+    }
+    match std::env::var_os("HOME") {
+        Some(home) => PathBuf::from(home).join(".cache/mocapd"),
+        None => std::env::temp_dir().join("mocapd-cache"),
+    }
+}

@@ -1,1 +1,238 @@
-//! Configuration (`config/default.toml`).
+//! Configuration: `config/default.toml` is the documented copy of
+//! [`Config::default`] (a test keeps the two equal).
+//!
+//! Unknown keys are rejected by serde naming the key; values are then
+//! validated all at once so that a user fixes every mistake in one pass.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+/// The built-in defaults, as committed in `config/default.toml`.
+pub const DEFAULT_TOML: &str = include_str!("../config/default.toml");
+
+/// Errors loading a configuration file.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("cannot read config file {path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("config file {path}: {message}")]
+    Parse { path: String, message: String },
+    #[error("config file {path}: invalid values:\n  {}", problems.join("\n  "))]
+    Invalid { path: String, problems: Vec<String> },
+}
+
+/// Everything a run can be configured with.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    pub subject: SubjectConfig,
+    pub capture: CaptureConfig,
+    pub pipeline: PipelineConfig,
+    pub record: RecordConfig,
+}
+
+/// The person being captured.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SubjectConfig {
+    /// Stature in cm; converts pixels to cm (DESIGN §3).
+    pub height_cm: f32,
+}
+
+/// How a file source is replayed by `mocapd run`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CaptureConfig {
+    /// `realtime`: paced at the file's frame rate like a camera (the edge
+    /// after capture drops the oldest frame when the pipeline lags);
+    /// `fast`: as fast as the pipeline goes, nothing dropped.
+    pub pacing: PacingConfig,
+    /// Frame rate override in frames per second; 0 = the container's rate.
+    pub fps: f64,
+    /// Replay the file again and again instead of stopping at its end.
+    #[serde(rename = "loop")]
+    pub loop_playback: bool,
+}
+
+/// Replay pacing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PacingConfig {
+    Realtime,
+    Fast,
+}
+
+/// The stage threads and the channels between them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PipelineConfig {
+    /// Capacity of every bounded channel between stages, in messages.
+    pub queue_capacity: usize,
+    /// How long shutdown waits for the stages to drain before naming the
+    /// stuck ones, in seconds.
+    pub shutdown_deadline_s: f64,
+}
+
+/// Where takes go.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RecordConfig {
+    /// Folder for takes recorded by `mocapd run` (relative to the working
+    /// directory).
+    pub dir: PathBuf,
+}
+
+impl Default for SubjectConfig {
+    fn default() -> Self {
+        // DESIGN §3: "pixels scaled by the configured subject height, default 170 cm".
+        SubjectConfig { height_cm: 170.0 }
+    }
+}
+
+impl Default for CaptureConfig {
+    fn default() -> Self {
+        CaptureConfig {
+            pacing: PacingConfig::Realtime,
+            fps: 0.0,
+            loop_playback: false,
+        }
+    }
+}
+
+impl Default for PipelineConfig {
+    fn default() -> Self {
+        // A few frames of slack absorb jitter without adding much latency
+        // (4 frames = 133 ms at 30 fps at worst on a blocking edge).
+        PipelineConfig {
+            queue_capacity: 4,
+            shutdown_deadline_s: 5.0,
+        }
+    }
+}
+
+impl Default for RecordConfig {
+    fn default() -> Self {
+        RecordConfig {
+            dir: PathBuf::from("takes"),
+        }
+    }
+}
+
+// Plausible human statures; outside this a typo is far likelier than a person.
+const MIN_HEIGHT_CM: f32 = 50.0;
+const MAX_HEIGHT_CM: f32 = 250.0;
+// No webcam or video container goes beyond this.
+const MAX_FPS: f64 = 1000.0;
+// Beyond this a queue only hides lag behind memory.
+const MAX_QUEUE_CAPACITY: usize = 1024;
+
+impl Config {
+    /// Parses TOML text; `origin` names the source in errors.
+    pub fn parse(text: &str, origin: &str) -> Result<Config, ConfigError> {
+        let config: Config = toml::from_str(text).map_err(|e| ConfigError::Parse {
+            path: origin.to_string(),
+            message: e.to_string(),
+        })?;
+        config.validate(origin)?;
+        Ok(config)
+    }
+
+    /// Reads a config file, or returns the defaults when `path` is `None`.
+    pub fn load(path: Option<&Path>) -> Result<Config, ConfigError> {
+        match path {
+            None => Ok(Config::default()),
+            Some(path) => {
+                let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
+                    path: path.display().to_string(),
+                    source,
+                })?;
+                Config::parse(&text, &path.display().to_string())
+            }
+        }
+    }
+
+    /// Checks every value, listing all problems at once.
+    pub fn validate(&self, origin: &str) -> Result<(), ConfigError> {
+        let mut problems = Vec::new();
+        let h = self.subject.height_cm;
+        if !(MIN_HEIGHT_CM..=MAX_HEIGHT_CM).contains(&h) {
+            problems.push(format!(
+                "subject.height_cm = {h}: must be between {MIN_HEIGHT_CM} and {MAX_HEIGHT_CM}"
+            ));
+        }
+        let fps = self.capture.fps;
+        if !(fps == 0.0 || (fps > 0.0 && fps <= MAX_FPS)) {
+            problems.push(format!(
+                "capture.fps = {fps}: must be 0 (the file's rate) or in (0, {MAX_FPS}]"
+            ));
+        }
+        let q = self.pipeline.queue_capacity;
+        if !(1..=MAX_QUEUE_CAPACITY).contains(&q) {
+            problems.push(format!(
+                "pipeline.queue_capacity = {q}: must be between 1 and {MAX_QUEUE_CAPACITY}"
+            ));
+        }
+        let d = self.pipeline.shutdown_deadline_s;
+        if !(d.is_finite() && d > 0.0) {
+            problems.push(format!("pipeline.shutdown_deadline_s = {d}: must be > 0"));
+        }
+        if self.record.dir.as_os_str().is_empty() {
+            problems.push("record.dir: must not be empty".to_string());
+        }
+        if problems.is_empty() {
+            Ok(())
+        } else {
+            Err(ConfigError::Invalid {
+                path: origin.to_string(),
+                problems,
+            })
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn committed_default_toml_equals_built_in_defaults() {
+        let parsed = Config::parse(DEFAULT_TOML, "config/default.toml").expect("parses");
+        assert_eq!(parsed, Config::default());
+    }
+
+    #[test]
+    fn unknown_key_is_named() {
+        let err = Config::parse("[subject]\nheight_cn = 170.0\n", "c.toml").expect_err("bad");
+        let msg = err.to_string();
+        assert!(msg.contains("c.toml") && msg.contains("height_cn"), "{msg}");
+        let err = Config::parse("[subjekt]\n", "c.toml")
+            .expect_err("bad")
+            .to_string();
+        assert!(err.contains("subjekt"), "{err}");
+    }
+
+    #[test]
+    fn every_invalid_value_is_listed_at_once() {
+        let text = "[subject]\nheight_cm = 5.0\n[pipeline]\nqueue_capacity = 0\nshutdown_deadline_s = -1.0\n";
+        let msg = Config::parse(text, "c.toml").expect_err("bad").to_string();
+        for key in [
+            "subject.height_cm",
+            "pipeline.queue_capacity",
+            "pipeline.shutdown_deadline_s",
+        ] {
+            assert!(msg.contains(key), "{key} missing from: {msg}");
+        }
+    }
+
+    #[test]
+    fn wrong_type_is_named() {
+        let msg = Config::parse("[capture]\npacing = \"slow\"\n", "c.toml")
+            .expect_err("bad")
+            .to_string();
+        assert!(msg.contains("pacing") || msg.contains("slow"), "{msg}");
+    }
+}

@@ -7,6 +7,7 @@
 pub mod app;
 pub mod bvh;
 pub mod capture;
+pub mod cli;
 pub mod config;
 pub mod image;
 pub mod pipeline;

@@ -1,0 +1,188 @@
+//! The command line (clap). Script authors rely on these names (DESIGN §5).
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand};
+
+/// mocapd: markerless motion capture from one webcam to BVH.
+#[derive(Debug, Parser)]
+#[command(name = "mocapd", version, about, long_about = None)]
+pub struct Cli {
+    /// More log output (-v debug, -vv trace). RUST_LOG overrides.
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    pub verbose: u8,
+    /// Only warnings and errors.
+    #[arg(short, long, global = true)]
+    pub quiet: bool,
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run the capture daemon. Without --source it replays the built-in
+    /// demo recording as if it were a camera.
+    Run(RunArgs),
+    /// Convert a video file to a BVH take.
+    Convert(ConvertArgs),
+    /// Render a mocap BVH clip into a synthetic webcam recording with
+    /// known truth (video, init.json, per-frame truth, masks).
+    Synth(SynthArgs),
+    /// Repair a take that was cut short (killed process, power cut) so
+    /// that it imports again.
+    Repair(RepairArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// Configuration file (TOML; see config/default.toml).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Video source: `file:PATH` (a video file or a folder of numbered
+    /// images, paced in real time) or `v4l2:/dev/videoN`.
+    #[arg(long, value_name = "SOURCE")]
+    pub source: Option<String>,
+    /// Initial points of the person (init.json, DESIGN §3).
+    #[arg(long, value_name = "FILE")]
+    pub init: Option<PathBuf>,
+    /// Folder for recorded takes (overrides record.dir).
+    #[arg(long, value_name = "DIR")]
+    pub record: Option<PathBuf>,
+    /// Replay a file source again and again.
+    #[arg(long = "loop")]
+    pub loop_playback: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct ConvertArgs {
+    /// Input video file or folder of numbered images.
+    pub input: PathBuf,
+    /// Initial points of the person (init.json, DESIGN §3).
+    #[arg(long, value_name = "FILE")]
+    pub init: PathBuf,
+    /// The BVH take to write.
+    #[arg(long, value_name = "TAKE.bvh")]
+    pub out: PathBuf,
+    /// Configuration file (TOML; see config/default.toml).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// Frame rate override (frames per second).
+    #[arg(long)]
+    pub fps: Option<f64>,
+}
+
+#[derive(Debug, Args)]
+pub struct SynthArgs {
+    /// Mocap clip (BVH) to render; without it, the built-in demo motion.
+    pub motion: Option<PathBuf>,
+    /// Output folder (created).
+    #[arg(long, value_name = "DIR")]
+    pub out: PathBuf,
+    /// Image size, WIDTHxHEIGHT (even numbers).
+    #[arg(long, default_value = "640x480", value_parser = parse_size)]
+    pub size: (u32, u32),
+    /// Video frame rate.
+    #[arg(long, default_value_t = 30.0)]
+    pub fps: f64,
+    /// Seconds of motion after the held initial pose (default: to the
+    /// clip's end).
+    #[arg(long, value_name = "SECONDS")]
+    pub duration: Option<f64>,
+    /// Cap on the number of video frames written.
+    #[arg(long)]
+    pub max_frames: Option<u64>,
+    /// Clip frame (0-based) of the initial pose (default: 0, or 1 when
+    /// frame 0 is a converter-inserted pose).
+    #[arg(long)]
+    pub start_frame: Option<usize>,
+    /// Seconds of background only before the person appears.
+    #[arg(long, default_value_t = 0.5)]
+    pub background_s: f64,
+    /// Seconds the person holds the initial pose before moving.
+    #[arg(long, default_value_t = 1.0)]
+    pub hold_s: f64,
+    /// Upper clothes colour, as RRGGBB hex.
+    #[arg(long, value_parser = parse_rgb)]
+    pub upper: Option<[u8; 3]>,
+    /// Lower clothes colour, as RRGGBB hex.
+    #[arg(long, value_parser = parse_rgb)]
+    pub lower: Option<[u8; 3]>,
+    /// Shoe colour, as RRGGBB hex.
+    #[arg(long, value_parser = parse_rgb)]
+    pub shoes: Option<[u8; 3]>,
+    /// Skin colour, as RRGGBB hex.
+    #[arg(long, value_parser = parse_rgb)]
+    pub skin: Option<[u8; 3]>,
+    /// Sleeve length.
+    #[arg(long, value_enum, default_value = "long")]
+    pub sleeves: SleevesArg,
+    /// The room behind the person.
+    #[arg(long, value_enum, default_value = "plain")]
+    pub background: BackgroundArg,
+    /// Sensor noise, standard deviation in 8-bit levels.
+    #[arg(long, default_value_t = 2.5)]
+    pub noise: f32,
+    /// Relative amplitude of the lighting flicker.
+    #[arg(long, default_value_t = 0.02)]
+    pub flicker: f32,
+    /// Leave out the person's soft cast shadow.
+    #[arg(long)]
+    pub no_shadow: bool,
+    /// Seed of every random choice (same seed, same files).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Subject's stature in cm.
+    #[arg(long, default_value_t = 170.0)]
+    pub height_cm: f32,
+    /// Camera-to-subject distance in cm.
+    #[arg(long, default_value_t = 350.0)]
+    pub camera_distance_cm: f32,
+}
+
+/// `--sleeves`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum SleevesArg {
+    Long,
+    Short,
+    None,
+}
+
+/// `--background`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum BackgroundArg {
+    Plain,
+    Cluttered,
+    Wood,
+}
+
+fn parse_size(text: &str) -> Result<(u32, u32), String> {
+    let (w, h) = text
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("\"{text}\": expected WIDTHxHEIGHT, e.g. 640x480"))?;
+    let w: u32 = w
+        .trim()
+        .parse()
+        .map_err(|_| format!("\"{text}\": bad width"))?;
+    let h: u32 = h
+        .trim()
+        .parse()
+        .map_err(|_| format!("\"{text}\": bad height"))?;
+    Ok((w, h))
+}
+
+fn parse_rgb(text: &str) -> Result<[u8; 3], String> {
+    let hex = text.trim_start_matches('#');
+    if hex.len() != 6 || !hex.chars().all(|c| c.is_ascii_hexdigit()) {
+        return Err(format!(
+            "\"{text}\": expected a colour as RRGGBB hex, e.g. 2855aa"
+        ));
+    }
+    let byte = |i: usize| u8::from_str_radix(&hex[i..i + 2], 16).map_err(|e| e.to_string());
+    Ok([byte(0)?, byte(2)?, byte(4)?])
+}
+
+#[derive(Debug, Args)]
+pub struct RepairArgs {
+    /// The take to repair.
+    pub take: PathBuf,
+}
