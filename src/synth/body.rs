@@ -88,9 +88,15 @@ pub enum Sleeves {
 }
 
 /// The colour class a body part is drawn with.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Material {
     Skin,
+    /// Skin face with hair on the top and back; `up` and `forward` are the
+    /// head's axes in the frame the part is given in.
+    Head {
+        up: Vec3,
+        forward: Vec3,
+    },
     Upper,
     Lower,
     Shoes,
@@ -161,11 +167,16 @@ pub fn body_parts(points: &BodyPoints, subject_height_cm: f32, sleeves: Sleeves)
     let head_radius = HEAD_RADIUS_H * h;
     let head_axis_top = points.head_top - head_up * head_radius;
     let head_axis_bottom = head - head_up * (HEAD_AXIS_BELOW_CENTRE_H * h);
+    let left = j(Joint::LeftUpperArm) - j(Joint::RightUpperArm);
+    let forward = left.cross(head_up).normalize_or(Vec3::Z);
     parts.push(part(
         head_axis_bottom,
         head_axis_top,
         HEAD_RADIUS_H,
-        Material::Skin,
+        Material::Head {
+            up: head_up,
+            forward,
+        },
     ));
     parts.push(part(neck, head, NECK_RADIUS_H, Material::Skin));
 

@@ -91,6 +91,8 @@ pub struct SynthOptions {
     pub shoes_rgb: [u8; 3],
     /// Skin colour, RGB (default a light-medium skin tone).
     pub skin_rgb: [u8; 3],
+    /// Hair colour, RGB (default dark brown).
+    pub hair_rgb: [u8; 3],
     /// Sleeve length (default long).
     pub sleeves: Sleeves,
     /// Room look (default plain).
@@ -126,6 +128,7 @@ impl Default for SynthOptions {
             lower_rgb: [45, 55, 80],
             shoes_rgb: [30, 28, 28],
             skin_rgb: [224, 172, 140],
+            hair_rgb: [50, 35, 25],
             sleeves: Sleeves::Long,
             background: Background::Plain,
             noise_sigma: 2.5,
@@ -300,6 +303,7 @@ pub fn synthesize_bvh(
         upper: opts.upper_rgb,
         lower: opts.lower_rgb,
         shoes: opts.shoes_rgb,
+        hair: opts.hair_rgb,
     };
     let mut renderer = FrameRenderer::new(&camera);
     let mut sensor = sensor::Sensor::new(&camera, opts.noise_sigma, opts.flicker, opts.seed)
@@ -320,10 +324,7 @@ pub fn synthesize_bvh(
         let render_started = Instant::now();
         let posed = present.then(|| PosedParts {
             parts_in_world: body_parts(pose, h, opts.sleeves),
-            capsules_in_camera: body_parts(&pose_in_camera, h, opts.sleeves)
-                .iter()
-                .map(|p| p.capsule)
-                .collect(),
+            parts_in_camera: body_parts(&pose_in_camera, h, opts.sleeves),
         });
         let mut blur = |shadow: &mut [u8]| sensor.soften_shadow(shadow);
         let mut rendered = renderer.render(

@@ -53,9 +53,13 @@ pub struct Room {
     pub background_bgr: Vec<[f32; 3]>,
 }
 
+/// Mixed into the seed so the room's decor and the sensor noise (seeded
+/// with the plain seed) draw different random streams.
+const ROOM_SEED_SALT: u64 = 0x5eed_0fb4_c6d1_a2e3;
+
 /// Builds the room's geometry and colours as seen by `camera`.
 pub fn build_room(camera: &Camera, style: Background, seed: u64) -> Room {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_0f_b4c6);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ ROOM_SEED_SALT);
     let decor = Decor::random(style, &mut rng);
     let light = light_direction_in_world();
     let world_from_camera_dir = |d: Vec3| -> Vec3 {
@@ -197,11 +201,13 @@ fn wood(base: Rgb, across_cm: f32, along_cm: f32, phase: f32) -> Rgb {
     base.map(|v| (v * tone * grain * seam).clamp(0.0, 1.0))
 }
 
-/// One person's parts in both frames.
+/// One person's parts in both frames (same order).
 #[derive(Debug, Clone)]
 pub struct PosedParts {
+    /// For the shadow.
     pub parts_in_world: Vec<Part>,
-    pub capsules_in_camera: Vec<Capsule>,
+    /// For drawing.
+    pub parts_in_camera: Vec<Part>,
 }
 
 /// Per-frame rendering buffers, reused between frames.
@@ -229,12 +235,30 @@ pub struct Palette {
     pub upper: [u8; 3],
     pub lower: [u8; 3],
     pub shoes: [u8; 3],
+    pub hair: [u8; 3],
 }
 
+/// Hair covers the head where the surface normal points this close to the
+/// head's up axis (cosine; about 66 degrees from the crown: the hairline) ...
+const HAIR_TOP_COS: f32 = 0.4;
+/// ... and where it faces backwards (cosine with the face direction below
+/// this) above the nape (cosine with up above [`NAPE_COS`]).
+const HAIR_BACK_COS: f32 = -0.15;
+const NAPE_COS: f32 = -0.35;
+
 impl Palette {
-    fn rgb(&self, m: Material) -> [u8; 3] {
+    fn rgb(&self, m: Material, normal: Vec3) -> [u8; 3] {
         match m {
             Material::Skin => self.skin,
+            Material::Head { up, forward } => {
+                let (n_up, n_forward) = (normal.dot(up), normal.dot(forward));
+                let hair = n_up > HAIR_TOP_COS || (n_forward < HAIR_BACK_COS && n_up > NAPE_COS);
+                if hair {
+                    self.hair
+                } else {
+                    self.skin
+                }
+            }
             Material::Upper => self.upper,
             Material::Lower => self.lower,
             Material::Shoes => self.shoes,
@@ -267,7 +291,8 @@ impl FrameRenderer {
         let mut mask = vec![0u8; n];
         self.shadow.fill(0);
         if let Some(person) = person {
-            cast_capsules(camera, &person.capsules_in_camera, &mut self.hits);
+            let capsules: Vec<Capsule> = person.parts_in_camera.iter().map(|p| p.capsule).collect();
+            cast_capsules(camera, &capsules, &mut self.hits);
             for (m, &part) in mask.iter_mut().zip(&self.hits.part) {
                 if part != NO_PART {
                     *m = 255;
@@ -284,18 +309,16 @@ impl FrameRenderer {
         let light_in_camera = camera.camera_from_world_direction(light_direction_in_world());
         let mut bgr = vec![0u8; n * 3];
         for i in 0..n {
-            let colour = if mask[i] == 255 {
-                let person = person.expect("mask is set only with a person");
-                let part = self.hits.part[i] as usize;
-                let capsule = &person.capsules_in_camera[part];
+            let drawn = person.and_then(|p| p.parts_in_camera.get(self.hits.part[i] as usize));
+            let colour = if let Some(part) = drawn {
                 let (x, y) = (
                     (i % camera.width as usize) as u32,
                     (i / camera.width as usize) as u32,
                 );
                 let hit = camera.ray_through_pixel(x, y) * self.hits.ray_length_cm[i];
-                let normal = capsule.normal_at(hit);
+                let normal = part.capsule.normal_at(hit);
                 let shade = AMBIENT + (1.0 - AMBIENT) * normal.dot(light_in_camera).max(0.0);
-                let rgb = palette.rgb(person.parts_in_world[part].material);
+                let rgb = palette.rgb(part.material, normal);
                 [
                     rgb[2] as f32 * shade,
                     rgb[1] as f32 * shade,
