@@ -306,11 +306,7 @@ pub fn synthesize_bvh(
         hair: opts.hair_rgb,
     };
     let mut renderer = FrameRenderer::new(&camera);
-    let mut sensor = sensor::Sensor::new(&camera, opts.noise_sigma, opts.flicker, opts.seed)
-        .map_err(|message| SynthError::Write {
-            path: out_dir.to_path_buf(),
-            message,
-        })?;
+    let mut sensor = sensor::Sensor::new(&camera, opts.noise_sigma, opts.flicker, opts.seed);
     let mut out = writer::Outputs::create(out_dir, opts.width, opts.height, opts.fps)?;
 
     let started = Instant::now();

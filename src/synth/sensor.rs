@@ -34,12 +34,7 @@ pub struct Sensor {
 
 impl Sensor {
     /// Sensor for `camera`'s image size.
-    pub fn new(
-        camera: &Camera,
-        noise_sigma: f32,
-        flicker: f32,
-        seed: u64,
-    ) -> Result<Sensor, String> {
+    pub fn new(camera: &Camera, noise_sigma: f32, flicker: f32, seed: u64) -> Sensor {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         // Box–Muller pairs for the noise table.
         let mut normal_table = Vec::with_capacity(NOISE_TABLE_LEN);
@@ -53,7 +48,7 @@ impl Sensor {
         }
         let width = camera.width as usize;
         let height = camera.height as usize;
-        Ok(Sensor {
+        Sensor {
             width,
             height,
             noise_sigma,
@@ -63,7 +58,7 @@ impl Sensor {
             normal_table,
             rng,
             scratch: vec![0; width * height],
-        })
+        }
     }
 
     /// Box-blurs a 0/255 shadow map into a soft one.
@@ -192,7 +187,7 @@ mod tests {
     #[test]
     fn noise_has_the_requested_spread_and_flat_grey_stays_grey() {
         let camera = Camera::looking_at(64, 48, 40.0, glam::Vec3::Z * 100.0, glam::Vec3::ZERO);
-        let mut sensor = Sensor::new(&camera, 3.0, 0.0, 7).expect("sensor");
+        let mut sensor = Sensor::new(&camera, 3.0, 0.0, 7);
         let mut frame = vec![128u8; 64 * 48 * 3];
         sensor.apply(&mut frame, 0.0).expect("sizes match");
         let n = frame.len() as f64;

@@ -2,7 +2,6 @@
 
 use std::path::{Path, PathBuf};
 
-use mocapd::bvh::Bvh;
 use mocapd::skeleton::{InitPoints, Joint};
 use mocapd::synth::{
     demo_motion, synthesize, synthesize_bvh, Background, SynthError, SynthOptions, SynthReport,
@@ -468,8 +467,6 @@ fn bad_input_gives_clear_errors() {
         "{msg}"
     );
 
-    let bvh = Bvh::read_file(&odd).expect("parses");
-    drop(bvh);
     for (opts, key) in [
         (
             SynthOptions {
