@@ -4,8 +4,8 @@ use std::path::{Path, PathBuf};
 
 use mocapd::skeleton::{InitPoints, Joint};
 use mocapd::synth::{
-    demo_motion, synthesize, synthesize_bvh, Background, SynthError, SynthOptions, SynthReport,
-    TruthLine,
+    demo_motion, synthesize, synthesize_bvh, Background, Sleeves, SynthError, SynthOptions,
+    SynthReport, TruthLine,
 };
 use opencv::core::{Mat, MatTraitConst};
 use opencv::prelude::{MatTraitConstManual, VideoCaptureTrait};
@@ -302,6 +302,16 @@ fn render_for_inspection() {
         duration_s: std::env::var("MOCAPD_SYNTH_DURATION")
             .ok()
             .and_then(|d| d.parse().ok()),
+        background: match std::env::var("MOCAPD_SYNTH_BACKGROUND").as_deref() {
+            Ok("cluttered") => Background::Cluttered,
+            Ok("wood") => Background::Wood,
+            _ => Background::Plain,
+        },
+        sleeves: match std::env::var("MOCAPD_SYNTH_SLEEVES").as_deref() {
+            Ok("short") => Sleeves::Short,
+            Ok("none") => Sleeves::None,
+            _ => Sleeves::Long,
+        },
         ..SynthOptions::default()
     };
     let report = match std::env::var("MOCAPD_SYNTH_CLIP") {
@@ -508,4 +518,33 @@ fn bad_input_gives_clear_errors() {
             .expect_err(key);
         assert!(err.to_string().contains(key), "{err}");
     }
+}
+
+#[test]
+fn sleeves_change_the_arm_colour_but_not_the_silhouette() {
+    let render = |sleeves: Sleeves| {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let opts = SynthOptions {
+            sleeves,
+            noise_sigma: 0.0,
+            flicker: 0.0,
+            max_frames: Some(18),
+            ..small(0.5)
+        };
+        synthesize_bvh(&demo_motion(), "demo", dir.path(), &opts, &mut |_, _| {}).expect("renders");
+        dir
+    };
+    let long = render(Sleeves::Long);
+    let bare = render(Sleeves::None);
+    let mask = mask_bytes(long.path(), 16);
+    assert_eq!(mask, mask_bytes(bare.path(), 16));
+    let (a, b) = (&decode(long.path())[16], &decode(bare.path())[16]);
+    let person: Vec<usize> = (0..mask.len()).filter(|&p| mask[p] == 255).collect();
+    let recoloured = person
+        .iter()
+        .filter(|&&p| (0..3).any(|c| (a[3 * p + c] as i32 - b[3 * p + c] as i32).abs() > 40))
+        .count();
+    // Both arms are about a tenth of the silhouette.
+    let share = recoloured as f64 / person.len() as f64;
+    assert!(share > 0.05 && share < 0.3, "{share}");
 }
