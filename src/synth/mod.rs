@@ -53,6 +53,9 @@ use scene::{build_room, FrameRenderer, Palette, PosedParts};
 /// about 70 % of the image height (the person fills most of the frame, as in
 /// the seed paper's setting), leaving room for raised hands above the head.
 pub const VERTICAL_FOV_DEG: f32 = 38.0;
+/// Hair colour, RGB: dark brown, the commonest hair colour; not an option
+/// so that hair never takes a clothing or skin class.
+const HAIR_RGB: [u8; 3] = [50, 35, 25];
 /// Camera height as a fraction of the subject's height: chest height.
 const CAMERA_HEIGHT_H: f32 = 0.72;
 /// The optical axis passes through this height (fraction of stature): a
@@ -91,8 +94,6 @@ pub struct SynthOptions {
     pub shoes_rgb: [u8; 3],
     /// Skin colour, RGB (default a light-medium skin tone).
     pub skin_rgb: [u8; 3],
-    /// Hair colour, RGB (default dark brown).
-    pub hair_rgb: [u8; 3],
     /// Sleeve length (default long).
     pub sleeves: Sleeves,
     /// Room look (default plain).
@@ -128,7 +129,6 @@ impl Default for SynthOptions {
             lower_rgb: [45, 55, 80],
             shoes_rgb: [30, 28, 28],
             skin_rgb: [224, 172, 140],
-            hair_rgb: [50, 35, 25],
             sleeves: Sleeves::Long,
             background: Background::Plain,
             noise_sigma: 2.5,
@@ -303,7 +303,7 @@ pub fn synthesize_bvh(
         upper: opts.upper_rgb,
         lower: opts.lower_rgb,
         shoes: opts.shoes_rgb,
-        hair: opts.hair_rgb,
+        hair: HAIR_RGB,
     };
     let mut renderer = FrameRenderer::new(&camera);
     let mut sensor = sensor::Sensor::new(&camera, opts.noise_sigma, opts.flicker, opts.seed);
