@@ -153,6 +153,51 @@ fn check_recording(dir: &Path, report: &SynthReport) -> Vec<TruthLine> {
             j.name()
         );
     }
+    // Rigid limbs: bone lengths in the 3D truth stay put while moving
+    // (interpolating positions between source frames shortens them a bit).
+    let p3 = |line: &TruthLine, j: Joint| {
+        let a = line.points_3d_cm[j.name()].as_array().expect("xyz");
+        [0, 1, 2].map(|i| a[i].as_f64().expect("number"))
+    };
+    let dist = |a: [f64; 3], b: [f64; 3]| {
+        ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+    };
+    for (a, b) in [
+        (Joint::LeftUpperArm, Joint::LeftLowerArm),
+        (Joint::RightLowerLeg, Joint::RightFoot),
+        (Joint::LeftUpperLeg, Joint::LeftLowerLeg),
+    ] {
+        let lengths: Vec<f64> = truth.iter().map(|l| dist(p3(l, a), p3(l, b))).collect();
+        let (lo, hi) = lengths
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+        assert!(
+            hi / lo < MAX_BONE_STRETCH,
+            "{}: {}-{} from {lo} to {hi} cm",
+            dir.display(),
+            a.name(),
+            b.name()
+        );
+    }
+    // Stature in pixels: head top to the lowest person pixel at the initial
+    // pose, against the pinhole size of the subject at the camera distance.
+    let mask = mask_bytes(dir, report.init_frame);
+    let lowest_row = (0..mask.len())
+        .rev()
+        .find(|&p| mask[p] == 255)
+        .map_or(0, |p| p / report.width as usize);
+    let stature_px = lowest_row as f64 + 1.0 - xy(&at_init.tips["HeadTop"])[1];
+    let expected_px = f * SUBJECT_HEIGHT_CM / CAMERA_DISTANCE_CM;
+    let ratio = stature_px / expected_px;
+    eprintln!(
+        "{}: stature {stature_px:.1} px, pinhole {expected_px:.1} px",
+        dir.display()
+    );
+    assert!(
+        (MIN_STATURE_RATIO..MAX_STATURE_RATIO).contains(&ratio),
+        "{}: stature ratio {ratio}",
+        dir.display()
+    );
     // Facing the camera: the subject's left appears on the image right.
     let x_of = |j: Joint| xy(&at_init.points[j.name()])[0];
     assert!(
@@ -167,6 +212,20 @@ fn check_recording(dir: &Path, report: &SynthReport) -> Vec<TruthLine> {
     );
     truth
 }
+
+/// Largest accepted ratio of a limb's longest to shortest length over a
+/// recording (linear interpolation between 120 fps frames shortens a
+/// swinging limb by well under 1 %).
+const MAX_BONE_STRETCH: f64 = 1.02;
+/// Defaults of `SynthOptions` used by the stature check.
+const SUBJECT_HEIGHT_CM: f64 = 170.0;
+const CAMERA_DISTANCE_CM: f64 = 350.0;
+/// The rendered stature at the initial pose over the pinhole size: the
+/// subject stands a little in front of or behind the depth of the hips,
+/// the camera looks slightly down, and initial poses are not all upright
+/// (measured 0.97 .. 1.04 over the shared clips and the demo).
+const MIN_STATURE_RATIO: f64 = 0.85;
+const MAX_STATURE_RATIO: f64 = 1.1;
 
 /// Intersection over union of the truth masks with the person found in the
 /// decoded video by differencing against the mean background-only frame,
