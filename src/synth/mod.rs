@@ -53,6 +53,9 @@ use scene::{build_room, FrameRenderer, Palette, PosedParts};
 /// about 70 % of the image height (the person fills most of the frame, as in
 /// the seed paper's setting), leaving room for raised hands above the head.
 pub const VERTICAL_FOV_DEG: f32 = 38.0;
+/// Hair colour, RGB: dark brown, the commonest hair colour; not an option
+/// so that hair never takes a clothing or skin class.
+const HAIR_RGB: [u8; 3] = [50, 35, 25];
 /// Camera height as a fraction of the subject's height: chest height.
 const CAMERA_HEIGHT_H: f32 = 0.72;
 /// The optical axis passes through this height (fraction of stature): a
@@ -300,13 +303,10 @@ pub fn synthesize_bvh(
         upper: opts.upper_rgb,
         lower: opts.lower_rgb,
         shoes: opts.shoes_rgb,
+        hair: HAIR_RGB,
     };
     let mut renderer = FrameRenderer::new(&camera);
-    let mut sensor = sensor::Sensor::new(&camera, opts.noise_sigma, opts.flicker, opts.seed)
-        .map_err(|message| SynthError::Write {
-            path: out_dir.to_path_buf(),
-            message,
-        })?;
+    let mut sensor = sensor::Sensor::new(&camera, opts.noise_sigma, opts.flicker, opts.seed);
     let mut out = writer::Outputs::create(out_dir, opts.width, opts.height, opts.fps)?;
 
     let started = Instant::now();
@@ -320,10 +320,7 @@ pub fn synthesize_bvh(
         let render_started = Instant::now();
         let posed = present.then(|| PosedParts {
             parts_in_world: body_parts(pose, h, opts.sleeves),
-            capsules_in_camera: body_parts(&pose_in_camera, h, opts.sleeves)
-                .iter()
-                .map(|p| p.capsule)
-                .collect(),
+            parts_in_camera: body_parts(&pose_in_camera, h, opts.sleeves),
         });
         let mut blur = |shadow: &mut [u8]| sensor.soften_shadow(shadow);
         let mut rendered = renderer.render(

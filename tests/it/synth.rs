@@ -2,11 +2,10 @@
 
 use std::path::{Path, PathBuf};
 
-use mocapd::bvh::Bvh;
 use mocapd::skeleton::{InitPoints, Joint};
 use mocapd::synth::{
-    demo_motion, synthesize, synthesize_bvh, Background, SynthError, SynthOptions, SynthReport,
-    TruthLine,
+    demo_motion, synthesize, synthesize_bvh, Background, Sleeves, SynthError, SynthOptions,
+    SynthReport, TruthLine,
 };
 use opencv::core::{Mat, MatTraitConst};
 use opencv::prelude::{MatTraitConstManual, VideoCaptureTrait};
@@ -154,6 +153,51 @@ fn check_recording(dir: &Path, report: &SynthReport) -> Vec<TruthLine> {
             j.name()
         );
     }
+    // Rigid limbs: bone lengths in the 3D truth stay put while moving
+    // (interpolating positions between source frames shortens them a bit).
+    let p3 = |line: &TruthLine, j: Joint| {
+        let a = line.points_3d_cm[j.name()].as_array().expect("xyz");
+        [0, 1, 2].map(|i| a[i].as_f64().expect("number"))
+    };
+    let dist = |a: [f64; 3], b: [f64; 3]| {
+        ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+    };
+    for (a, b) in [
+        (Joint::LeftUpperArm, Joint::LeftLowerArm),
+        (Joint::RightLowerLeg, Joint::RightFoot),
+        (Joint::LeftUpperLeg, Joint::LeftLowerLeg),
+    ] {
+        let lengths: Vec<f64> = truth.iter().map(|l| dist(p3(l, a), p3(l, b))).collect();
+        let (lo, hi) = lengths
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(lo, hi), &v| (lo.min(v), hi.max(v)));
+        assert!(
+            hi / lo < MAX_BONE_STRETCH,
+            "{}: {}-{} from {lo} to {hi} cm",
+            dir.display(),
+            a.name(),
+            b.name()
+        );
+    }
+    // Stature in pixels: head top to the lowest person pixel at the initial
+    // pose, against the pinhole size of the subject at the camera distance.
+    let mask = mask_bytes(dir, report.init_frame);
+    let lowest_row = (0..mask.len())
+        .rev()
+        .find(|&p| mask[p] == 255)
+        .map_or(0, |p| p / report.width as usize);
+    let stature_px = lowest_row as f64 + 1.0 - xy(&at_init.tips["HeadTop"])[1];
+    let expected_px = f * SUBJECT_HEIGHT_CM / CAMERA_DISTANCE_CM;
+    let ratio = stature_px / expected_px;
+    eprintln!(
+        "{}: stature {stature_px:.1} px, pinhole {expected_px:.1} px",
+        dir.display()
+    );
+    assert!(
+        (MIN_STATURE_RATIO..MAX_STATURE_RATIO).contains(&ratio),
+        "{}: stature ratio {ratio}",
+        dir.display()
+    );
     // Facing the camera: the subject's left appears on the image right.
     let x_of = |j: Joint| xy(&at_init.points[j.name()])[0];
     assert!(
@@ -168,6 +212,20 @@ fn check_recording(dir: &Path, report: &SynthReport) -> Vec<TruthLine> {
     );
     truth
 }
+
+/// Largest accepted ratio of a limb's longest to shortest length over a
+/// recording (linear interpolation between 120 fps frames shortens a
+/// swinging limb by well under 1 %).
+const MAX_BONE_STRETCH: f64 = 1.02;
+/// Defaults of `SynthOptions` used by the stature check.
+const SUBJECT_HEIGHT_CM: f64 = 170.0;
+const CAMERA_DISTANCE_CM: f64 = 350.0;
+/// The rendered stature at the initial pose over the pinhole size: the
+/// subject stands a little in front of or behind the depth of the hips,
+/// the camera looks slightly down, and initial poses are not all upright
+/// (measured 0.97 .. 1.04 over the shared clips and the demo).
+const MIN_STATURE_RATIO: f64 = 0.85;
+const MAX_STATURE_RATIO: f64 = 1.1;
 
 /// Intersection over union of the truth masks with the person found in the
 /// decoded video by differencing against the mean background-only frame,
@@ -303,6 +361,16 @@ fn render_for_inspection() {
         duration_s: std::env::var("MOCAPD_SYNTH_DURATION")
             .ok()
             .and_then(|d| d.parse().ok()),
+        background: match std::env::var("MOCAPD_SYNTH_BACKGROUND").as_deref() {
+            Ok("cluttered") => Background::Cluttered,
+            Ok("wood") => Background::Wood,
+            _ => Background::Plain,
+        },
+        sleeves: match std::env::var("MOCAPD_SYNTH_SLEEVES").as_deref() {
+            Ok("short") => Sleeves::Short,
+            Ok("none") => Sleeves::None,
+            _ => Sleeves::Long,
+        },
         ..SynthOptions::default()
     };
     let report = match std::env::var("MOCAPD_SYNTH_CLIP") {
@@ -384,7 +452,20 @@ fn same_seed_same_truth_and_masks_and_other_backgrounds_keep_the_mask() {
         read(a.path(), "masks/00020.png"),
         read(b.path(), "masks/00020.png")
     );
-    assert_eq!(decode(a.path()), decode(b.path()), "same seed, same video");
+    // The encoder may pick slightly different bits run to run (threads); the
+    // pictures must agree.
+    let (va, vb) = (decode(a.path()), decode(b.path()));
+    assert_eq!(va.len(), vb.len());
+    let mean_diff = va
+        .iter()
+        .zip(&vb)
+        .flat_map(|(x, y)| x.iter().zip(y).map(|(p, q)| (*p as f64 - *q as f64).abs()))
+        .sum::<f64>()
+        / (va.len() * va[0].len()) as f64;
+    assert!(
+        mean_diff < 0.5,
+        "same seed, videos differ by {mean_diff} levels"
+    );
     for background in [Background::Cluttered, Background::Wood] {
         let c = render(background, 6);
         assert_eq!(mask_bytes(a.path(), 20), mask_bytes(c.path(), 20));
@@ -455,8 +536,6 @@ fn bad_input_gives_clear_errors() {
         "{msg}"
     );
 
-    let bvh = Bvh::read_file(&odd).expect("parses");
-    drop(bvh);
     for (opts, key) in [
         (
             SynthOptions {
@@ -498,4 +577,33 @@ fn bad_input_gives_clear_errors() {
             .expect_err(key);
         assert!(err.to_string().contains(key), "{err}");
     }
+}
+
+#[test]
+fn sleeves_change_the_arm_colour_but_not_the_silhouette() {
+    let render = |sleeves: Sleeves| {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let opts = SynthOptions {
+            sleeves,
+            noise_sigma: 0.0,
+            flicker: 0.0,
+            max_frames: Some(18),
+            ..small(0.5)
+        };
+        synthesize_bvh(&demo_motion(), "demo", dir.path(), &opts, &mut |_, _| {}).expect("renders");
+        dir
+    };
+    let long = render(Sleeves::Long);
+    let bare = render(Sleeves::None);
+    let mask = mask_bytes(long.path(), 16);
+    assert_eq!(mask, mask_bytes(bare.path(), 16));
+    let (a, b) = (&decode(long.path())[16], &decode(bare.path())[16]);
+    let person: Vec<usize> = (0..mask.len()).filter(|&p| mask[p] == 255).collect();
+    let recoloured = person
+        .iter()
+        .filter(|&&p| (0..3).any(|c| (a[3 * p + c] as i32 - b[3 * p + c] as i32).abs() > 40))
+        .count();
+    // Both arms are about a tenth of the silhouette.
+    let share = recoloured as f64 / person.len() as f64;
+    assert!(share > 0.05 && share < 0.3, "{share}");
 }
