@@ -56,7 +56,11 @@ fn convert_replays_but_says_estimation_is_not_implemented() {
         "--out",
         take.to_str().expect("utf-8"),
     ]);
-    assert_clean_failure(&out, 2, &["not implemented", "no take was written", "capture"]);
+    assert_clean_failure(
+        &out,
+        2,
+        &["not implemented", "no take was written", "capture"],
+    );
     // The pipeline really ran: the capture stage's frame count is in the report.
     assert!(stderr_of(&out).contains("40"), "{}", stderr_of(&out));
     assert!(!take.exists(), "no made-up take may be written");
@@ -67,7 +71,14 @@ fn missing_and_corrupt_inputs_are_named() {
     let dir = tiny_recording();
     let init = dir.join("init.json");
     let init = init.to_str().expect("utf-8");
-    let out = mocapd(&["convert", "/nonexistent/clip.mp4", "--init", init, "--out", "/tmp/x.bvh"]);
+    let out = mocapd(&[
+        "convert",
+        "/nonexistent/clip.mp4",
+        "--init",
+        init,
+        "--out",
+        "/tmp/x.bvh",
+    ]);
     assert_clean_failure(&out, 1, &["/nonexistent/clip.mp4"]);
 
     let corrupt = dir.join("corrupt.mp4");
@@ -88,12 +99,23 @@ fn bad_config_is_named_with_its_key() {
     let dir = tiny_recording();
     let config = dir.join("bad.toml");
     std::fs::write(&config, "[subject]\nheigth_cm = 170\n").expect("write");
-    let out = convert_with(dir, &dir.join("init.json"), &["--config", config.to_str().expect("utf-8")]);
+    let out = convert_with(
+        dir,
+        &dir.join("init.json"),
+        &["--config", config.to_str().expect("utf-8")],
+    );
     assert_clean_failure(&out, 1, &["bad.toml", "heigth_cm"]);
 
-    std::fs::write(&config, "[subject]\nheight_cm = 17000\n[pipeline]\nqueue_capacity = 0\n")
-        .expect("write");
-    let out = convert_with(dir, &dir.join("init.json"), &["--config", config.to_str().expect("utf-8")]);
+    std::fs::write(
+        &config,
+        "[subject]\nheight_cm = 17000\n[pipeline]\nqueue_capacity = 0\n",
+    )
+    .expect("write");
+    let out = convert_with(
+        dir,
+        &dir.join("init.json"),
+        &["--config", config.to_str().expect("utf-8")],
+    );
     assert_clean_failure(&out, 1, &["subject.height_cm", "pipeline.queue_capacity"]);
 }
 
@@ -105,16 +127,17 @@ fn malformed_init_points_are_named() {
             .expect("json");
 
     let mut missing = good.clone();
-    missing["points"].as_object_mut().expect("points").remove("LeftFoot");
+    missing["points"]
+        .as_object_mut()
+        .expect("points")
+        .remove("LeftFoot");
     let out = convert_with_init(dir, "missing.json", &missing.to_string());
     assert_clean_failure(&out, 1, &["missing.json", "LeftFoot"]);
 
     // JSON has no NaN: a NaN written by a careless tool is a syntax error.
-    let nan = good.to_string().replacen(
-        &good["points"]["Head"][0].to_string(),
-        "NaN",
-        1,
-    );
+    let nan = good
+        .to_string()
+        .replacen(&good["points"]["Head"][0].to_string(), "NaN", 1);
     let out = convert_with_init(dir, "nan.json", &nan);
     assert_clean_failure(&out, 1, &["nan.json"]);
 
