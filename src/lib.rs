@@ -10,5 +10,6 @@ pub mod capture;
 pub mod config;
 pub mod image;
 pub mod pipeline;
+pub mod segment;
 pub mod skeleton;
 pub mod synth;

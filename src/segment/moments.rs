@@ -1,0 +1,186 @@
+//! Image moments of a binary mask: area, centroid and principal axis of
+//! inertia (seed step 2a).
+
+use glam::Vec2;
+
+use crate::image::ImageGray8;
+
+/// Area, centroid and principal axis of the set pixels of a mask.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ShapeMoments {
+    /// Number of set pixels.
+    pub area_px: u64,
+    /// Mean of the pixel centres, `(x + 0.5, y + 0.5)` per DESIGN §3.
+    pub centroid_in_image: Vec2,
+    /// Angle of the major axis from the image's up direction, in degrees,
+    /// in (-90, 90]; positive when the axis's upper end leans to image +x.
+    /// 0 for an upright person.
+    pub axis_deg: f32,
+    /// Unit vector along the major axis pointing to its upper end (image y
+    /// down, so an upright axis is `(0, -1)`).
+    pub axis_up_in_image: Vec2,
+    /// Standard deviation of the pixels along the major axis, pixels.
+    pub major_sigma_px: f32,
+    /// Standard deviation across the major axis, pixels.
+    pub minor_sigma_px: f32,
+}
+
+/// Moments of the pixels of `mask` that are non-zero, or `None` for an
+/// empty mask. Sums are exact integers; only the final division is float.
+pub fn shape_moments(mask: &ImageGray8) -> Option<ShapeMoments> {
+    let width = mask.width as usize;
+    let (mut m00, mut m10, mut m01) = (0u64, 0u64, 0u64);
+    let (mut m20, mut m11, mut m02) = (0u128, 0u128, 0u128);
+    if width == 0 {
+        return None;
+    }
+    for (y, row) in mask.data.chunks_exact(width).enumerate() {
+        let (mut n, mut sx, mut sxx) = (0u64, 0u64, 0u64);
+        for (x, &v) in row.iter().enumerate() {
+            if v != 0 {
+                let x = x as u64;
+                n += 1;
+                sx += x;
+                sxx += x * x;
+            }
+        }
+        if n == 0 {
+            continue;
+        }
+        let y = y as u64;
+        m00 += n;
+        m10 += sx;
+        m01 += n * y;
+        m20 += sxx as u128;
+        m11 += (sx * y) as u128;
+        m02 += (n * y * y) as u128;
+    }
+    if m00 == 0 {
+        return None;
+    }
+    let n = m00 as f64;
+    let cx = m10 as f64 / n;
+    let cy = m01 as f64 / n;
+    // Central second moments; the +0.5 pixel-centre shift cancels in them.
+    let mu20 = m20 as f64 / n - cx * cx;
+    let mu02 = m02 as f64 / n - cy * cy;
+    let mu11 = m11 as f64 / n - cx * cy;
+    let (axis_deg, axis_up) = axis_from_central_moments(mu20, mu11, mu02);
+    let half_trace = 0.5 * (mu20 + mu02);
+    let root = (0.25 * (mu20 - mu02).powi(2) + mu11 * mu11).sqrt();
+    Some(ShapeMoments {
+        area_px: m00,
+        centroid_in_image: Vec2::new((cx + 0.5) as f32, (cy + 0.5) as f32),
+        axis_deg,
+        axis_up_in_image: axis_up,
+        major_sigma_px: (half_trace + root).max(0.0).sqrt() as f32,
+        minor_sigma_px: (half_trace - root).max(0.0).sqrt() as f32,
+    })
+}
+
+/// Major-axis angle from the normalised central moments (image y down):
+/// `(axis_deg, unit vector to the upper end)`, conventions as in
+/// [`ShapeMoments`].
+pub fn axis_from_central_moments(mu20: f64, mu11: f64, mu02: f64) -> (f32, Vec2) {
+    // Orientation of the major axis measured from +x toward +y (down).
+    let theta = 0.5 * (2.0 * mu11).atan2(mu20 - mu02);
+    let (mut ux, mut uy) = (theta.cos(), theta.sin());
+    // Point the axis at its upper end; a horizontal axis points to -x so the
+    // angle lands on +90 rather than -90.
+    if uy > 0.0 || (uy == 0.0 && ux > 0.0) {
+        ux = -ux;
+        uy = -uy;
+    }
+    let mut axis_deg = ux.atan2(-uy).to_degrees();
+    if axis_deg <= -90.0 {
+        axis_deg += 180.0;
+    }
+    (axis_deg as f32, Vec2::new(ux as f32, uy as f32))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::segment::cv::test_draw;
+
+    #[test]
+    fn empty_mask_has_no_moments() {
+        assert_eq!(shape_moments(&ImageGray8::new(8, 8)), None);
+        assert_eq!(shape_moments(&ImageGray8::new(0, 0)), None);
+    }
+
+    #[test]
+    fn single_pixel_centroid_is_the_pixel_centre() {
+        let mut m = ImageGray8::new(5, 4);
+        m.set(3, 1, 255);
+        let s = shape_moments(&m).expect("one pixel");
+        assert_eq!(s.area_px, 1);
+        assert_eq!(s.centroid_in_image, Vec2::new(3.5, 1.5));
+    }
+
+    #[test]
+    fn disc_centroid_is_its_centre() {
+        let mut m = ImageGray8::new(64, 48);
+        test_draw::disc(&mut m, 30, 20, 12);
+        let s = shape_moments(&m).expect("disc");
+        // A filled raster disc of radius 12 has about pi*r^2 pixels.
+        let expected_area = std::f32::consts::PI * 12.0 * 12.0;
+        assert!(
+            (s.area_px as f32 - expected_area).abs() < 0.08 * expected_area,
+            "area {}",
+            s.area_px
+        );
+        assert!((s.centroid_in_image - Vec2::new(30.5, 20.5)).length() < 0.01);
+        // Isotropic: both spreads equal.
+        assert!((s.major_sigma_px - s.minor_sigma_px).abs() < 0.2);
+    }
+
+    #[test]
+    fn ellipse_axis_matches_drawn_angle() {
+        // OpenCV's angle turns the first axis from +x toward +y (down).
+        for drawn_deg in [0.0f64, 17.0, 30.0, 45.0, 72.5, 90.0, 110.0, 135.0, 160.0] {
+            let mut m = ImageGray8::new(200, 200);
+            test_draw::ellipse(&mut m, 100, 90, 70, 25, drawn_deg);
+            let s = shape_moments(&m).expect("ellipse");
+            assert!((s.centroid_in_image - Vec2::new(100.5, 90.5)).length() < 0.1);
+            // The major axis at drawn_deg from +x: from up it is drawn_deg - 90
+            // (clockwise on screen, toward +x), folded into (-90, 90].
+            let mut expected = drawn_deg - 90.0;
+            if expected <= -90.0 {
+                expected += 180.0;
+            }
+            let err = (s.axis_deg as f64 - expected + 90.0).rem_euclid(180.0) - 90.0;
+            assert!(
+                err.abs() < 0.5,
+                "drawn {drawn_deg}: axis {} expected {expected}",
+                s.axis_deg
+            );
+            assert!(s.major_sigma_px > 2.0 * s.minor_sigma_px);
+        }
+    }
+
+    #[test]
+    fn upright_bar_has_zero_axis_and_points_up() {
+        let mut m = ImageGray8::new(40, 100);
+        for y in 10..90 {
+            for x in 15..25 {
+                m.set(x, y, 255);
+            }
+        }
+        let s = shape_moments(&m).expect("bar");
+        assert!(s.axis_deg.abs() < 1e-3);
+        assert!((s.axis_up_in_image - Vec2::new(0.0, -1.0)).length() < 1e-4);
+    }
+
+    #[test]
+    fn leaning_right_is_positive() {
+        // A diagonal line whose top is at the right: x grows as y shrinks.
+        let mut m = ImageGray8::new(100, 100);
+        for i in 10..90u32 {
+            m.set(i, 99 - i, 255);
+        }
+        let s = shape_moments(&m).expect("line");
+        assert!((s.axis_deg - 45.0).abs() < 0.5, "axis {}", s.axis_deg);
+        assert!(s.axis_up_in_image.x > 0.0 && s.axis_up_in_image.y < 0.0);
+    }
+}
