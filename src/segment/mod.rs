@@ -6,9 +6,11 @@
 //! OpenCV types stay inside this module; the stage talks in
 //! [`crate::image`] types.
 
+pub mod background;
 pub mod contour;
 pub(crate) mod cv;
 pub mod moments;
+pub mod silhouette;
 
 /// Errors of the segmentation stage.
 #[derive(Debug, thiserror::Error)]
@@ -19,4 +21,13 @@ pub enum SegmentError {
         op: &'static str,
         source: opencv::Error,
     },
+    /// A frame or buffer of another size than the first frame.
+    #[error("segmentation: frame is {}x{}, expected {}x{} like the first frame", got.0, got.1, expected.0, expected.1)]
+    FrameSize {
+        expected: (u32, u32),
+        got: (u32, u32),
+    },
+    /// A frame was processed before any background frame was learnt.
+    #[error("segmentation: no background frame learnt before the first processed frame (the frames before the initial frame must show the background only)")]
+    NoBackground,
 }

@@ -1,0 +1,365 @@
+//! Shadow-aware background model after Horprasert, Harwood and Davis (1999,
+//! "A statistical approach for real-time robust background subtraction and
+//! shadow detection"): per pixel the mean colour E and spread s of the
+//! background frames; a new colour I is split into a brightness distortion
+//! α (the scale of E closest to I) and a chromaticity distortion CD (the
+//! distance of I from the line through E, in units of s). A pixel with the
+//! background's chromaticity that is somewhat darker is a cast shadow, not
+//! the person.
+
+use super::SegmentError;
+use crate::image::{ImageBgr8, ImageGray8};
+
+/// Per-pixel result codes written by [`BackgroundModel::classify`].
+pub mod code {
+    /// Background (including highlights within range).
+    pub const BACKGROUND: u8 = 0;
+    /// Background in a cast shadow: same chromaticity, darker.
+    pub const SHADOW: u8 = 128;
+    /// Foreground (the person, or anything else new).
+    pub const FOREGROUND: u8 = 255;
+}
+
+/// Thresholds of the per-pixel test (see [`super::SegmentConfig`] for the
+/// documented defaults).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BackgroundThresholds {
+    /// Smallest per-channel spread, grey levels: with one background frame
+    /// the measured spread is zero, and camera noise is never below this.
+    pub noise_floor: f32,
+    /// Chromaticity distortion above this (in spreads) is foreground.
+    pub chroma_sigmas: f32,
+    /// A pixel darker than this fraction of the background is foreground
+    /// even with the background's chromaticity (too dark for a shadow).
+    pub shadow_min_brightness: f32,
+    /// A pixel brighter than this multiple of the background is foreground.
+    pub highlight_max_brightness: f32,
+    /// Brightness change within this many spreads is plain background, not
+    /// shadow (only changes the reported code).
+    pub brightness_sigmas: f32,
+}
+
+/// Per-pixel background statistics and the precomputed terms of the test.
+#[derive(Debug, Clone)]
+pub struct BackgroundModel {
+    width: u32,
+    height: u32,
+    frames: u32,
+    sum: Vec<[f32; 3]>,
+    sum_sq: Vec<[f32; 3]>,
+    /// Per pixel: mean E_c, 1/s_c, and the weights w_c with α = Σ w_c I_c.
+    coeffs: Vec<PixelCoeffs>,
+    noise_floor: f32,
+    ready: bool,
+}
+
+#[derive(Debug, Clone, Copy, Default)]
+struct PixelCoeffs {
+    mean: [f32; 3],
+    inv_sigma: [f32; 3],
+    alpha_weight: [f32; 3],
+    /// |E| in spreads: below [`DARK_NORM_SIGMAS`] the brightness ratio is
+    /// meaningless and only the colour distance is tested.
+    norm_sigmas: f32,
+}
+
+/// A background colour within this many spreads of black has no usable
+/// brightness ratio (a ratio of noise); such pixels are tested by plain
+/// colour distance. Three spreads is the usual "distinguishable from zero".
+const DARK_NORM_SIGMAS: f32 = 3.0;
+
+impl BackgroundModel {
+    /// An empty model for frames of `width` × `height`.
+    pub fn new(width: u32, height: u32, noise_floor: f32) -> BackgroundModel {
+        let n = width as usize * height as usize;
+        BackgroundModel {
+            width,
+            height,
+            frames: 0,
+            sum: vec![[0.0; 3]; n],
+            sum_sq: vec![[0.0; 3]; n],
+            coeffs: vec![PixelCoeffs::default(); n],
+            noise_floor,
+            ready: false,
+        }
+    }
+
+    /// Frame size the model was made for.
+    pub fn size(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+
+    /// Number of background frames learnt.
+    pub fn frames(&self) -> u32 {
+        self.frames
+    }
+
+    /// Adds one background-only frame to the statistics.
+    pub fn learn(&mut self, frame: &ImageBgr8) -> Result<(), SegmentError> {
+        check_size(frame.width, frame.height, self.width, self.height)?;
+        for ((s, q), px) in self
+            .sum
+            .iter_mut()
+            .zip(self.sum_sq.iter_mut())
+            .zip(frame.data.chunks_exact(3))
+        {
+            for c in 0..3 {
+                let v = px[c] as f32;
+                s[c] += v;
+                q[c] += v * v;
+            }
+        }
+        self.frames += 1;
+        self.ready = false;
+        Ok(())
+    }
+
+    /// Computes means, spreads and test weights from the learnt frames.
+    fn finish(&mut self) -> Result<(), SegmentError> {
+        if self.frames == 0 {
+            return Err(SegmentError::NoBackground);
+        }
+        let n = self.frames as f32;
+        for ((k, s), q) in self.coeffs.iter_mut().zip(&self.sum).zip(&self.sum_sq) {
+            let mut mean = [0.0f32; 3];
+            let mut sigma = [0.0f32; 3];
+            for c in 0..3 {
+                mean[c] = s[c] / n;
+                let var = (q[c] / n - mean[c] * mean[c]).max(0.0);
+                sigma[c] = var.sqrt().max(self.noise_floor);
+            }
+            *k = PixelCoeffs::from_mean_sigma(mean, sigma);
+        }
+        self.ready = true;
+        Ok(())
+    }
+
+    /// Classifies every pixel of `frame` into `out` ([`code`] values).
+    pub fn classify(
+        &mut self,
+        frame: &ImageBgr8,
+        t: &BackgroundThresholds,
+        out: &mut ImageGray8,
+    ) -> Result<(), SegmentError> {
+        check_size(frame.width, frame.height, self.width, self.height)?;
+        check_size(out.width, out.height, self.width, self.height)?;
+        if !self.ready {
+            self.finish()?;
+        }
+        let chroma_sq = t.chroma_sigmas * t.chroma_sigmas;
+        for ((o, px), k) in out
+            .data
+            .iter_mut()
+            .zip(frame.data.chunks_exact(3))
+            .zip(&self.coeffs)
+        {
+            *o = classify_pixel([px[0] as f32, px[1] as f32, px[2] as f32], k, t, chroma_sq);
+        }
+        Ok(())
+    }
+
+    /// Blends the current frame into the background mean where `keep_out`
+    /// is zero (away from the person), at `rate` per frame, so that slow
+    /// lighting drift does not grow into foreground. Spreads stay as learnt.
+    pub fn update(
+        &mut self,
+        frame: &ImageBgr8,
+        keep_out: &ImageGray8,
+        rate: f32,
+    ) -> Result<(), SegmentError> {
+        check_size(frame.width, frame.height, self.width, self.height)?;
+        check_size(keep_out.width, keep_out.height, self.width, self.height)?;
+        if !self.ready {
+            self.finish()?;
+        }
+        for ((k, px), &m) in self
+            .coeffs
+            .iter_mut()
+            .zip(frame.data.chunks_exact(3))
+            .zip(&keep_out.data)
+        {
+            if m != 0 {
+                continue;
+            }
+            let sigma = k.inv_sigma.map(|v| 1.0 / v);
+            let mut mean = k.mean;
+            for c in 0..3 {
+                mean[c] += rate * (px[c] as f32 - mean[c]);
+            }
+            *k = PixelCoeffs::from_mean_sigma(mean, sigma);
+        }
+        Ok(())
+    }
+}
+
+impl PixelCoeffs {
+    fn from_mean_sigma(mean: [f32; 3], sigma: [f32; 3]) -> PixelCoeffs {
+        let inv_sigma = sigma.map(|s| 1.0 / s);
+        let scaled = [
+            mean[0] * inv_sigma[0],
+            mean[1] * inv_sigma[1],
+            mean[2] * inv_sigma[2],
+        ];
+        let norm_sq: f32 = scaled.iter().map(|v| v * v).sum();
+        let alpha_weight = if norm_sq > 0.0 {
+            [0, 1, 2].map(|c| scaled[c] * inv_sigma[c] / norm_sq)
+        } else {
+            [0.0; 3]
+        };
+        PixelCoeffs {
+            mean,
+            inv_sigma,
+            alpha_weight,
+            norm_sigmas: norm_sq.sqrt(),
+        }
+    }
+}
+
+/// The per-pixel decision, exposed for unit tests of the colour geometry.
+fn classify_pixel(i: [f32; 3], k: &PixelCoeffs, t: &BackgroundThresholds, chroma_sq: f32) -> u8 {
+    if k.norm_sigmas < DARK_NORM_SIGMAS {
+        let d_sq: f32 = (0..3)
+            .map(|c| ((i[c] - k.mean[c]) * k.inv_sigma[c]).powi(2))
+            .sum();
+        return if d_sq > chroma_sq {
+            code::FOREGROUND
+        } else {
+            code::BACKGROUND
+        };
+    }
+    let alpha = k.alpha_weight[0] * i[0] + k.alpha_weight[1] * i[1] + k.alpha_weight[2] * i[2];
+    let cd_sq: f32 = (0..3)
+        .map(|c| ((i[c] - alpha * k.mean[c]) * k.inv_sigma[c]).powi(2))
+        .sum();
+    if cd_sq > chroma_sq || alpha < t.shadow_min_brightness || alpha > t.highlight_max_brightness {
+        return code::FOREGROUND;
+    }
+    // Brightness change in spreads along E: |α - 1| |E|/s.
+    if (1.0 - alpha) * k.norm_sigmas > t.brightness_sigmas {
+        code::SHADOW
+    } else {
+        code::BACKGROUND
+    }
+}
+
+fn check_size(w: u32, h: u32, want_w: u32, want_h: u32) -> Result<(), SegmentError> {
+    if (w, h) == (want_w, want_h) {
+        Ok(())
+    } else {
+        Err(SegmentError::FrameSize {
+            expected: (want_w, want_h),
+            got: (w, h),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const T: BackgroundThresholds = BackgroundThresholds {
+        noise_floor: 2.5,
+        chroma_sigmas: 5.0,
+        shadow_min_brightness: 0.4,
+        highlight_max_brightness: 1.3,
+        brightness_sigmas: 4.0,
+    };
+
+    fn flat(w: u32, h: u32, bgr: [u8; 3]) -> ImageBgr8 {
+        let mut img = ImageBgr8::new(w, h);
+        for px in img.data.chunks_exact_mut(3) {
+            px.copy_from_slice(&bgr);
+        }
+        img
+    }
+
+    fn one_pixel(bg: [u8; 3], now: [u8; 3]) -> u8 {
+        let mut m = BackgroundModel::new(1, 1, T.noise_floor);
+        m.learn(&flat(1, 1, bg)).expect("learn");
+        let mut out = ImageGray8::new(1, 1);
+        m.classify(&flat(1, 1, now), &T, &mut out)
+            .expect("classify");
+        out.data[0]
+    }
+
+    #[test]
+    fn same_colour_is_background() {
+        assert_eq!(
+            one_pixel([120, 140, 160], [121, 139, 161]),
+            code::BACKGROUND
+        );
+    }
+
+    #[test]
+    fn darker_same_chromaticity_is_shadow() {
+        // 60 % of the background colour: a soft cast shadow.
+        assert_eq!(one_pixel([120, 140, 160], [72, 84, 96]), code::SHADOW);
+    }
+
+    #[test]
+    fn much_darker_is_foreground() {
+        // 20 %: dark hair or clothes, not a shadow.
+        assert_eq!(one_pixel([120, 140, 160], [24, 28, 32]), code::FOREGROUND);
+    }
+
+    #[test]
+    fn other_chromaticity_is_foreground_even_at_same_brightness() {
+        assert_eq!(
+            one_pixel([120, 140, 160], [160, 140, 120]),
+            code::FOREGROUND
+        );
+    }
+
+    #[test]
+    fn dark_background_uses_plain_distance() {
+        assert_eq!(one_pixel([2, 3, 2], [4, 2, 3]), code::BACKGROUND);
+        assert_eq!(one_pixel([2, 3, 2], [60, 50, 70]), code::FOREGROUND);
+    }
+
+    #[test]
+    fn spread_from_several_frames_tolerates_flicker() {
+        // A pixel that flickers by ±20 levels in the background frames is
+        // not foreground when it flickers again.
+        let mut m = BackgroundModel::new(1, 1, T.noise_floor);
+        for v in [100u8, 140, 100, 140] {
+            m.learn(&flat(1, 1, [v, v, 120])).expect("learn");
+        }
+        let mut out = ImageGray8::new(1, 1);
+        m.classify(&flat(1, 1, [140, 100, 120]), &T, &mut out)
+            .expect("classify");
+        assert_ne!(out.data[0], code::FOREGROUND);
+        // One frame only: the same change is foreground.
+        assert_eq!(
+            one_pixel([120, 120, 120], [140, 100, 120]),
+            code::FOREGROUND
+        );
+    }
+
+    #[test]
+    fn errors_without_background_and_on_size_mismatch() {
+        let mut m = BackgroundModel::new(4, 4, T.noise_floor);
+        let mut out = ImageGray8::new(4, 4);
+        assert!(matches!(
+            m.classify(&flat(4, 4, [0, 0, 0]), &T, &mut out),
+            Err(SegmentError::NoBackground)
+        ));
+        assert!(matches!(
+            m.learn(&flat(5, 4, [0, 0, 0])),
+            Err(SegmentError::FrameSize { .. })
+        ));
+    }
+
+    #[test]
+    fn update_follows_slow_drift_outside_the_person_only() {
+        let mut m = BackgroundModel::new(2, 1, T.noise_floor);
+        m.learn(&flat(2, 1, [100, 100, 100])).expect("learn");
+        let mut person = ImageGray8::new(2, 1);
+        person.data[1] = 255;
+        let drifted = flat(2, 1, [104, 100, 100]);
+        for _ in 0..50 {
+            m.update(&drifted, &person, 0.1).expect("update");
+        }
+        assert!((m.coeffs[0].mean[0] - 104.0).abs() < 0.1);
+        assert_eq!(m.coeffs[1].mean[0], 100.0);
+    }
+}
