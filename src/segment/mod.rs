@@ -7,10 +7,12 @@
 //! [`crate::image`] types.
 
 pub mod background;
+pub mod classes;
 pub mod contour;
 pub(crate) mod cv;
 pub mod moments;
 pub mod silhouette;
+pub mod skin;
 
 /// Errors of the segmentation stage.
 #[derive(Debug, thiserror::Error)]

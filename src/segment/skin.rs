@@ -1,0 +1,403 @@
+//! Skin blobs and their association with the face and the two hands over
+//! time (seed step 2b), with the seed's failure case, a hand over the face,
+//! detected and reported instead of mis-assigned.
+
+use glam::Vec2;
+use opencv::core::Mat;
+use opencv::imgproc;
+use opencv::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use super::cv::{cv_err, gray_view};
+use super::SegmentError;
+use crate::image::ImageGray8;
+
+/// What a skin blob was associated with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SkinLabel {
+    Face,
+    LeftHand,
+    RightHand,
+    /// The face with one or both hands over it: one blob, positions of the
+    /// hands unknown (the seed's failure case).
+    FaceAndHand,
+    /// A skin-coloured blob matching none of them (bare forearm, knee…).
+    Other,
+}
+
+/// One connected skin region inside the silhouette.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SkinBlob {
+    pub label: SkinLabel,
+    /// Centroid, pixels (pixel centres at +0.5).
+    pub center_in_image: Vec2,
+    /// Pixel count.
+    pub area_px: u32,
+    /// Bounding box `[x, y, width, height]`, pixels.
+    pub bbox: [u32; 4],
+}
+
+/// Association parameters (see [`super::SegmentConfig`] for the defaults).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SkinTrackParams {
+    /// Smallest blob kept, pixels.
+    pub min_blob_area_px: u32,
+    /// Farthest a blob may be from a target's prediction, pixels.
+    pub max_jump_px: f32,
+    /// Largest ratio between a blob's area and a target's reference area,
+    /// either way.
+    pub max_area_ratio: f32,
+    /// A face blob at least this multiple of the face's reference area,
+    /// with a hand missing near it, is a merged face and hand.
+    pub merge_area_ratio: f32,
+}
+
+/// Most blobs considered per frame, largest first: the association tries
+/// every assignment of three targets, so this bounds the work (8 blobs:
+/// 9^3 = 729 combinations) while leaving room for forearms and noise.
+const MAX_BLOBS: usize = 8;
+/// Cost of leaving a target unassigned, in units of (distance / gate)^2:
+/// a blob at the gate distance is as good as none.
+const MISS_COST: f32 = 1.0;
+/// Weight of the log area ratio in the cost: a blob twice the expected
+/// size costs as much as one at 0.7 of the gate distance (ln 2 ≈ 0.69).
+const AREA_COST_WEIGHT: f32 = 1.0;
+/// Share of a track's velocity kept in the prediction: halving it damps the
+/// effect of one noisy centre.
+const VELOCITY_KEEP: f32 = 0.5;
+/// Reference areas adapt this fast to the tracked blobs (per frame), so
+/// that slow changes of apparent size (turning, approaching) are followed.
+const AREA_ADAPT_RATE: f32 = 0.05;
+/// A missing hand whose prediction lies within this many face radii
+/// (sqrt(area/pi)) of the face blob centre is taken to be over the face.
+const MERGE_RADII: f32 = 2.5;
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Track {
+    position: Vec2,
+    velocity: Vec2,
+    reference_area: f32,
+}
+
+impl Track {
+    fn predicted(&self) -> Vec2 {
+        self.position + VELOCITY_KEEP * self.velocity
+    }
+}
+
+/// Face and hand tracks across frames.
+#[derive(Debug, Clone, Default)]
+pub struct SkinTracker {
+    /// Face, left hand, right hand.
+    tracks: [Option<Track>; 3],
+    labels_mat: Mat,
+    stats: Mat,
+    centroids: Mat,
+}
+
+const TARGET_LABELS: [SkinLabel; 3] = [SkinLabel::Face, SkinLabel::LeftHand, SkinLabel::RightHand];
+
+impl SkinTracker {
+    /// Starts the tracks at known positions and areas (the initial frame).
+    pub fn start(&mut self, positions: [Vec2; 3], areas: [f32; 3]) {
+        for k in 0..3 {
+            self.tracks[k] = Some(Track {
+                position: positions[k],
+                velocity: Vec2::ZERO,
+                reference_area: areas[k],
+            });
+        }
+    }
+
+    /// Whether [`SkinTracker::start`] was called.
+    pub fn started(&self) -> bool {
+        self.tracks.iter().all(Option::is_some)
+    }
+
+    /// Connected skin regions of `skin_mask` of at least `min_area_px`,
+    /// largest first, labelled [`SkinLabel::Other`].
+    pub fn find_blobs(
+        &mut self,
+        skin_mask: &ImageGray8,
+        min_area_px: u32,
+    ) -> Result<Vec<SkinBlob>, SegmentError> {
+        let mask = gray_view(skin_mask)?;
+        let n = imgproc::connected_components_with_stats(
+            &mask,
+            &mut self.labels_mat,
+            &mut self.stats,
+            &mut self.centroids,
+            8,
+            opencv::core::CV_32S,
+        )
+        .map_err(cv_err("connectedComponentsWithStats"))?;
+        let mut blobs = Vec::new();
+        // Label 0 is the background.
+        for i in 1..n {
+            let stat = |k: i32| -> Result<i32, SegmentError> {
+                self.stats
+                    .at_2d::<i32>(i, k)
+                    .copied()
+                    .map_err(cv_err("stats"))
+            };
+            let area = stat(imgproc::CC_STAT_AREA)?;
+            if area < min_area_px as i32 {
+                continue;
+            }
+            let c = self
+                .centroids
+                .at_row::<f64>(i)
+                .map_err(cv_err("centroids"))?;
+            blobs.push(SkinBlob {
+                label: SkinLabel::Other,
+                center_in_image: Vec2::new(c[0] as f32 + 0.5, c[1] as f32 + 0.5),
+                area_px: area as u32,
+                bbox: [
+                    stat(imgproc::CC_STAT_LEFT)? as u32,
+                    stat(imgproc::CC_STAT_TOP)? as u32,
+                    stat(imgproc::CC_STAT_WIDTH)? as u32,
+                    stat(imgproc::CC_STAT_HEIGHT)? as u32,
+                ],
+            });
+        }
+        blobs.sort_by(|a, b| b.area_px.cmp(&a.area_px));
+        Ok(blobs)
+    }
+
+    /// Labels `blobs` as face / left hand / right hand by the cheapest
+    /// joint assignment to the tracks' predictions, detects a merged face
+    /// and hand, and advances the tracks. Returns whether a merge was
+    /// detected. Without started tracks the blobs stay `Other`.
+    pub fn associate(&mut self, blobs: &mut [SkinBlob], p: &SkinTrackParams) -> bool {
+        let [Some(face), Some(left), Some(right)] = self.tracks else {
+            return false;
+        };
+        let tracks = [face, left, right];
+        let considered = blobs.len().min(MAX_BLOBS);
+        let choice = best_assignment(&tracks, &blobs[..considered], p);
+
+        let mut merged = false;
+        if let Some(fi) = choice[0] {
+            let face_blob = blobs[fi];
+            let face_radius = (tracks[0].reference_area / std::f32::consts::PI).sqrt();
+            let grown = face_blob.area_px as f32 >= p.merge_area_ratio * tracks[0].reference_area;
+            for hand in 1..3 {
+                let near = tracks[hand].predicted().distance(face_blob.center_in_image)
+                    <= MERGE_RADII * face_radius;
+                if choice[hand].is_none() && near && grown {
+                    merged = true;
+                }
+            }
+        }
+
+        for (k, slot) in choice.iter().enumerate() {
+            let Some(track) = self.tracks[k].as_mut() else {
+                continue;
+            };
+            match slot {
+                Some(bi) if !(merged && k == 0) => {
+                    let blob = &mut blobs[*bi];
+                    blob.label = TARGET_LABELS[k];
+                    track.velocity = blob.center_in_image - track.position;
+                    track.position = blob.center_in_image;
+                    track.reference_area +=
+                        AREA_ADAPT_RATE * (blob.area_px as f32 - track.reference_area);
+                }
+                Some(bi) => {
+                    // The merged blob: the face centre is biased by the hand,
+                    // so the face track holds still.
+                    blobs[*bi].label = SkinLabel::FaceAndHand;
+                    track.velocity = Vec2::ZERO;
+                }
+                None => {
+                    // Not seen: coast on the prediction, then stop.
+                    track.position = track.predicted();
+                    track.velocity = Vec2::ZERO;
+                }
+            }
+        }
+        merged
+    }
+
+    /// Current estimates of face, left hand and right hand.
+    pub fn positions(&self) -> [Option<Vec2>; 3] {
+        self.tracks.map(|t| t.map(|t| t.position))
+    }
+}
+
+/// For each target (face, left, right) the blob index it gets, or none:
+/// the lowest-cost assignment with distinct blobs.
+fn best_assignment(
+    tracks: &[Track; 3],
+    blobs: &[SkinBlob],
+    p: &SkinTrackParams,
+) -> [Option<usize>; 3] {
+    let cost = |t: &Track, b: &SkinBlob| -> Option<f32> {
+        let d = t.predicted().distance(b.center_in_image) / p.max_jump_px;
+        let ratio = b.area_px as f32 / t.reference_area.max(1.0);
+        if d > 1.0 || ratio > p.max_area_ratio || ratio * p.max_area_ratio < 1.0 {
+            return None;
+        }
+        Some(d * d + AREA_COST_WEIGHT * ratio.ln().powi(2))
+    };
+    let options = blobs.len() + 1;
+    let mut best = (f32::INFINITY, [None; 3]);
+    for combo in 0..options.pow(3) {
+        let pick = [
+            combo % options,
+            (combo / options) % options,
+            combo / (options * options),
+        ]
+        .map(|i| i.checked_sub(1));
+        let distinct = (0..3).all(|a| (a + 1..3).all(|b| pick[a].is_none() || pick[a] != pick[b]));
+        if !distinct {
+            continue;
+        }
+        let mut total = 0.0;
+        let mut feasible = true;
+        for k in 0..3 {
+            match pick[k] {
+                None => total += MISS_COST,
+                Some(bi) => match cost(&tracks[k], &blobs[bi]) {
+                    Some(c) => total += c,
+                    None => feasible = false,
+                },
+            }
+        }
+        if feasible && total < best.0 {
+            best = (total, pick);
+        }
+    }
+    best.1
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::segment::cv::test_draw;
+
+    const P: SkinTrackParams = SkinTrackParams {
+        min_blob_area_px: 20,
+        max_jump_px: 60.0,
+        max_area_ratio: 3.0,
+        merge_area_ratio: 1.1,
+    };
+
+    fn blob(x: f32, y: f32, area: u32) -> SkinBlob {
+        SkinBlob {
+            label: SkinLabel::Other,
+            center_in_image: Vec2::new(x, y),
+            area_px: area,
+            bbox: [0; 4],
+        }
+    }
+
+    fn tracker() -> SkinTracker {
+        let mut t = SkinTracker::default();
+        // Face at top centre; the subject's left hand on the image right.
+        t.start(
+            [
+                Vec2::new(100.0, 40.0),
+                Vec2::new(160.0, 120.0),
+                Vec2::new(40.0, 120.0),
+            ],
+            [600.0, 150.0, 150.0],
+        );
+        t
+    }
+
+    #[test]
+    fn finds_blobs_largest_first_and_drops_specks() {
+        let mut m = ImageGray8::new(100, 80);
+        test_draw::disc(&mut m, 30, 30, 10);
+        test_draw::disc(&mut m, 70, 50, 5);
+        m.set(90, 5, 255);
+        let mut t = SkinTracker::default();
+        let blobs = t.find_blobs(&m, 20).expect("blobs");
+        assert_eq!(blobs.len(), 2);
+        assert!(blobs[0].area_px > blobs[1].area_px);
+        assert!((blobs[0].center_in_image - Vec2::new(30.5, 30.5)).length() < 0.1);
+        assert_eq!(blobs[1].bbox, [65, 45, 11, 11]);
+    }
+
+    #[test]
+    fn nearest_consistent_assignment_over_frames() {
+        let mut t = tracker();
+        // Hands moving up, a stray forearm blob in between.
+        for step in 0..5 {
+            let dy = step as f32 * 10.0;
+            let mut blobs = vec![
+                blob(100.0, 41.0, 610),
+                blob(42.0, 120.0 - dy, 160),
+                blob(158.0, 120.0 - dy, 140),
+                blob(100.0, 140.0, 90),
+            ];
+            assert!(!t.associate(&mut blobs, &P));
+            let labels: Vec<SkinLabel> = blobs.iter().map(|b| b.label).collect();
+            assert_eq!(
+                labels,
+                vec![
+                    SkinLabel::Face,
+                    SkinLabel::RightHand,
+                    SkinLabel::LeftHand,
+                    SkinLabel::Other
+                ]
+            );
+        }
+        let [_, left, _] = t.positions();
+        assert!((left.expect("left") - Vec2::new(158.0, 80.0)).length() < 0.1);
+    }
+
+    #[test]
+    fn hand_over_face_is_reported_not_misassigned() {
+        let mut t = tracker();
+        // The left hand approaches the face...
+        for (x, y) in [(150.0, 90.0), (130.0, 60.0), (115.0, 48.0)] {
+            let mut blobs = vec![
+                blob(100.0, 40.0, 600),
+                blob(x, y, 150),
+                blob(40.0, 120.0, 150),
+            ];
+            assert!(!t.associate(&mut blobs, &P));
+            assert_eq!(blobs[1].label, SkinLabel::LeftHand);
+        }
+        // ...and merges with it: one bigger blob.
+        let mut blobs = vec![blob(104.0, 42.0, 760), blob(40.0, 120.0, 150)];
+        assert!(t.associate(&mut blobs, &P));
+        assert_eq!(blobs[0].label, SkinLabel::FaceAndHand);
+        assert_eq!(blobs[1].label, SkinLabel::RightHand);
+        // The face track did not follow the biased centre.
+        let [face, _, _] = t.positions();
+        assert_eq!(face, Some(Vec2::new(100.0, 40.0)));
+        // The hand separates again and is picked up.
+        let mut blobs = vec![
+            blob(100.0, 40.0, 600),
+            blob(128.0, 58.0, 150),
+            blob(40.0, 120.0, 150),
+        ];
+        assert!(!t.associate(&mut blobs, &P));
+        assert_eq!(blobs[1].label, SkinLabel::LeftHand);
+    }
+
+    #[test]
+    fn hand_gone_away_from_face_is_not_a_merge() {
+        let mut t = tracker();
+        // Left hand hidden behind the body, face normal size.
+        let mut blobs = vec![blob(100.0, 40.0, 600), blob(40.0, 120.0, 150)];
+        assert!(!t.associate(&mut blobs, &P));
+        assert_eq!(blobs[0].label, SkinLabel::Face);
+        // A far-away blob is not taken for the left hand (beyond the gate).
+        let mut blobs = vec![blob(100.0, 40.0, 600), blob(300.0, 300.0, 150)];
+        t.associate(&mut blobs, &P);
+        assert_eq!(blobs[1].label, SkinLabel::Other);
+    }
+
+    #[test]
+    fn unstarted_tracker_labels_nothing() {
+        let mut t = SkinTracker::default();
+        let mut blobs = vec![blob(1.0, 1.0, 100)];
+        assert!(!t.associate(&mut blobs, &P));
+        assert_eq!(blobs[0].label, SkinLabel::Other);
+    }
+}
