@@ -4,15 +4,35 @@
 //! clothes, and the contour maxima of L(s).
 //!
 //! OpenCV types stay inside this module; the stage talks in
-//! [`crate::image`] types.
+//! [`crate::image`] types. Use: [`Segmenter::learn_background`] on the
+//! frames before the initial frame, [`Segmenter::set_initial`] on the
+//! initial frame, then [`Segmenter::process`] on every frame.
 
 pub mod background;
 pub mod classes;
+mod config;
 pub mod contour;
 pub(crate) mod cv;
+pub mod debug;
 pub mod moments;
+pub mod record;
 pub mod silhouette;
 pub mod skin;
+
+use glam::Vec2;
+use serde::{Deserialize, Serialize};
+
+pub use classes::PartClass;
+pub use config::{BackgroundMethod, SegmentConfig};
+pub use record::{mask_file_name, write_mask_png, ExtremityRecord, SegmentRecord, SkinRecord};
+pub use skin::{SkinBlob, SkinLabel};
+
+use crate::image::{ImageBgr8, ImageGray8};
+use crate::skeleton::{InitPoints, Joint};
+use background::{BackgroundModel, BackgroundThresholds};
+use classes::{ClassLut, ColourGaussian, SkinRange, SubjectColours};
+use silhouette::{SilhouetteParams, Silhouetter};
+use skin::{SkinTrackParams, SkinTracker};
 
 /// Errors of the segmentation stage.
 #[derive(Debug, thiserror::Error)]
@@ -29,7 +49,597 @@ pub enum SegmentError {
         expected: (u32, u32),
         got: (u32, u32),
     },
+    /// A frame's byte count does not match its stated size.
+    #[error("segmentation: {what} of {width}x{height} holds {len} bytes, expected {expected}")]
+    BadImage {
+        what: &'static str,
+        width: u32,
+        height: u32,
+        len: usize,
+        expected: usize,
+    },
     /// A frame was processed before any background frame was learnt.
     #[error("segmentation: no background frame learnt before the first processed frame (the frames before the initial frame must show the background only)")]
     NoBackground,
+    /// A configuration value is out of range.
+    #[error("segment config: field `{field}` {message}")]
+    Config {
+        field: &'static str,
+        message: String,
+    },
+    /// The initial points do not fit the frame.
+    #[error("segmentation: {0}")]
+    Init(#[from] crate::skeleton::InitError),
+    /// A mask or debug file could not be written.
+    #[error("segmentation: cannot write {path}: {message}")]
+    Write { path: String, message: String },
+    /// No person was found at the initial frame.
+    #[error("segmentation: no person found in the initial frame {frame} (is the background learnt from frames without the person?)")]
+    NoPersonAtInit { frame: u64 },
+}
+
+/// Whether an extremity is a hand or a foot tip.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ExtremityLabel {
+    Hand,
+    Foot,
+}
+
+/// A prominent local maximum of L(s) on the contour: a protruding part.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Extremity {
+    pub label: ExtremityLabel,
+    /// The contour point, pixels.
+    pub point_in_image: Vec2,
+    /// Smoothed L there, pixels.
+    pub l_value: f32,
+    /// Its prominence on the smoothed L(s), pixels.
+    pub prominence: f32,
+}
+
+/// The stage's per-frame result.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Segmentation {
+    /// 255 = person, 0 = not.
+    pub silhouette: ImageGray8,
+    /// [`PartClass::code`] per pixel (0 outside the silhouette).
+    pub labels: ImageGray8,
+    /// Silhouette pixels (0 when no person was found).
+    pub area_px: u64,
+    pub centroid_in_image: Option<Vec2>,
+    /// Principal axis from the image's up direction, degrees, in (-90, 90],
+    /// positive when its top leans to image +x (see [`moments`]).
+    pub axis_deg: Option<f32>,
+    pub head_top_in_image: Option<Vec2>,
+    /// Skin blobs, largest first.
+    pub skin_blobs: Vec<SkinBlob>,
+    pub extremities: Vec<Extremity>,
+    /// A hand is over the face: one [`SkinLabel::FaceAndHand`] blob, that
+    /// hand's blob missing.
+    pub face_hand_merged: bool,
+    /// Outer contour (pixel centres), the s of L(s).
+    pub contour_in_image: Vec<Vec2>,
+    /// The subject's height in the image used for the relative thresholds.
+    pub body_height_px: f32,
+}
+
+/// Fallback body height when neither an initial frame nor a silhouette
+/// gave one: a person filling most of the frame's height.
+const DEFAULT_BODY_HEIGHT_OF_IMAGE: f32 = 0.8;
+/// Radii of the discs sampled for skin at the initial frame, as fractions
+/// of height: the synthetic and real faces are about 0.09 H wide (head
+/// radius 0.048 H), hands about 0.04 H; the discs stay inside them.
+const FACE_SAMPLE_RADIUS_OF_HEIGHT: f32 = 0.035;
+const HAND_SAMPLE_RADIUS_OF_HEIGHT: f32 = 0.018;
+/// Expected blob areas (fractions of H²) when the initial frame shows no
+/// clear face or hand blob: a disc of the face's radius, a hand's.
+const FACE_AREA_OF_HEIGHT_SQ: f32 = 0.0072;
+const HAND_AREA_OF_HEIGHT_SQ: f32 = 0.0025;
+/// An initial blob counts as the face or a hand if its centre is within
+/// this distance of the initial point (fraction of height).
+const INIT_BLOB_MATCH_OF_HEIGHT: f32 = 0.06;
+/// Widths (fractions of height) of the bands drawn along bones to sample
+/// clothes at the initial frame; each is below the limb's width (torso
+/// 0.2 H, upper arm 0.054 H, thigh 0.084 H, shin 0.06 H) so that samples
+/// stay on the garment.
+const TORSO_SAMPLE_WIDTH_OF_HEIGHT: f32 = 0.10;
+const ARM_SAMPLE_WIDTH_OF_HEIGHT: f32 = 0.025;
+const THIGH_SAMPLE_WIDTH_OF_HEIGHT: f32 = 0.05;
+const SHIN_SAMPLE_WIDTH_OF_HEIGHT: f32 = 0.035;
+/// The shoe sample disc sits this far below the ankle point with this
+/// radius (fractions of height; the foot is about 0.05 H thick).
+const SHOE_SAMPLE_DROP_OF_HEIGHT: f32 = 0.025;
+const SHOE_SAMPLE_RADIUS_OF_HEIGHT: f32 = 0.015;
+/// A clothes sample this close (Mahalanobis) to the subject's skin model is
+/// bare skin on that bone (short sleeves), not the garment.
+const SKIN_EXCLUSION_SIGMAS: f32 = 3.0;
+/// The body is a bit taller than the head-centre-to-ankle distance: the
+/// head's upper half and the foot below the ankle add about 15 %.
+const HEIGHT_FROM_HEAD_TO_ANKLE: f32 = 1.15;
+
+/// The segmentation stage: a plain struct, one call per frame.
+#[derive(Debug)]
+pub struct Segmenter {
+    cfg: SegmentConfig,
+    thresholds: BackgroundThresholds,
+    background: Option<BackgroundModel>,
+    silhouetter: Option<Silhouetter>,
+    lut: ClassLut,
+    colours: Option<SubjectColours>,
+    tracker: SkinTracker,
+    body_height_px: Option<f32>,
+    // Reused buffers.
+    codes: ImageGray8,
+    foreground: ImageGray8,
+    skin_mask: ImageGray8,
+    l_raw: Vec<f32>,
+    l_smooth: Vec<f32>,
+}
+
+impl Segmenter {
+    /// A stage with no background yet. `cfg` should have passed
+    /// [`SegmentConfig::validate`]; out-of-range values are clamped by the
+    /// tests they feed, never a panic.
+    pub fn new(cfg: &SegmentConfig) -> Segmenter {
+        Segmenter {
+            thresholds: BackgroundThresholds {
+                noise_floor: cfg.noise_floor,
+                chroma_sigmas: cfg.chroma_sigmas,
+                shadow_min_brightness: cfg.shadow_min_brightness,
+                highlight_max_brightness: cfg.highlight_max_brightness,
+                brightness_sigmas: cfg.brightness_sigmas,
+            },
+            lut: ClassLut::from_skin_range(&skin_range(cfg)),
+            cfg: cfg.clone(),
+            background: None,
+            silhouetter: None,
+            colours: None,
+            tracker: SkinTracker::default(),
+            body_height_px: None,
+            codes: ImageGray8::new(0, 0),
+            foreground: ImageGray8::new(0, 0),
+            skin_mask: ImageGray8::new(0, 0),
+            l_raw: Vec::new(),
+            l_smooth: Vec::new(),
+        }
+    }
+
+    /// The learnt colour models (after [`Segmenter::set_initial`]).
+    pub fn subject_colours(&self) -> Option<&SubjectColours> {
+        self.colours.as_ref()
+    }
+
+    /// Adds a background-only frame (the frames before the initial frame).
+    pub fn learn_background(&mut self, frame: &ImageBgr8) -> Result<(), SegmentError> {
+        check_frame(frame)?;
+        let model = self.background.get_or_insert_with(|| {
+            BackgroundModel::new(frame.width, frame.height, self.cfg.noise_floor)
+        });
+        model.learn(frame)
+    }
+
+    /// Learns the subject at the initial frame: body height, skin model,
+    /// clothes colour classes and the face and hand tracks.
+    pub fn set_initial(
+        &mut self,
+        frame: &ImageBgr8,
+        init: &InitPoints,
+    ) -> Result<(), SegmentError> {
+        init.check_inside(frame.width, frame.height, "initial points")?;
+        let first = self.process(frame)?;
+        if first.area_px == 0 {
+            return Err(SegmentError::NoPersonAtInit { frame: init.frame });
+        }
+        let height = body_height_at_init(&first, init);
+        self.body_height_px = Some(height);
+        let p = |j: Joint| init.points_in_image[j.index()];
+
+        // Skin: the subject's face and hands, within the broad box.
+        let range = skin_range(&self.cfg);
+        let mut skin_region = ImageGray8::new(frame.width, frame.height);
+        draw::disc(
+            &mut skin_region,
+            p(Joint::Head),
+            FACE_SAMPLE_RADIUS_OF_HEIGHT * height,
+        )?;
+        for hand in [Joint::LeftHand, Joint::RightHand] {
+            draw::disc(
+                &mut skin_region,
+                p(hand),
+                HAND_SAMPLE_RADIUS_OF_HEIGHT * height,
+            )?;
+        }
+        let skin_samples = samples(frame, &first.silhouette, &skin_region, |c| {
+            range.contains(c)
+        });
+        let skin_model = if self.cfg.adapt_skin {
+            ColourGaussian::fit(&skin_samples)
+        } else {
+            None
+        };
+        let is_skin = |c: [f32; 3]| match &skin_model {
+            Some(m) => m.mahalanobis_sq(c) <= SKIN_EXCLUSION_SIGMAS * SKIN_EXCLUSION_SIGMAS,
+            None => range.contains(c),
+        };
+
+        // Clothes: bands along the bones they cover.
+        let mut upper = ImageGray8::new(frame.width, frame.height);
+        let neck_mid = p(Joint::Neck).lerp(p(Joint::Chest), 0.5);
+        let waist = p(Joint::Spine).lerp(p(Joint::Hips), 0.5);
+        let torso_w = TORSO_SAMPLE_WIDTH_OF_HEIGHT * height;
+        draw::band(&mut upper, neck_mid, p(Joint::Chest), torso_w)?;
+        draw::band(&mut upper, p(Joint::Chest), waist, torso_w)?;
+        for (shoulder, elbow, hand) in [
+            (Joint::LeftUpperArm, Joint::LeftLowerArm, Joint::LeftHand),
+            (Joint::RightUpperArm, Joint::RightLowerArm, Joint::RightHand),
+        ] {
+            let arm_w = ARM_SAMPLE_WIDTH_OF_HEIGHT * height;
+            draw::band(&mut upper, p(shoulder), p(elbow), arm_w)?;
+            // Stop short of the wrist: the hand is skin.
+            draw::band(&mut upper, p(elbow), p(elbow).lerp(p(hand), 0.6), arm_w)?;
+        }
+        let mut lower = ImageGray8::new(frame.width, frame.height);
+        let mut shoes = ImageGray8::new(frame.width, frame.height);
+        for (hip, knee, ankle) in [
+            (Joint::LeftUpperLeg, Joint::LeftLowerLeg, Joint::LeftFoot),
+            (Joint::RightUpperLeg, Joint::RightLowerLeg, Joint::RightFoot),
+        ] {
+            draw::band(
+                &mut lower,
+                p(hip),
+                p(knee),
+                THIGH_SAMPLE_WIDTH_OF_HEIGHT * height,
+            )?;
+            draw::band(
+                &mut lower,
+                p(knee),
+                p(knee).lerp(p(ankle), 0.8),
+                SHIN_SAMPLE_WIDTH_OF_HEIGHT * height,
+            )?;
+            let drop = Vec2::new(0.0, SHOE_SAMPLE_DROP_OF_HEIGHT * height);
+            draw::disc(
+                &mut shoes,
+                p(ankle) + drop,
+                SHOE_SAMPLE_RADIUS_OF_HEIGHT * height,
+            )?;
+        }
+        let not_skin = |c: [f32; 3]| !is_skin(c);
+        let mut colours = SubjectColours::default();
+        colours.models[0] = skin_model;
+        colours.models[1] =
+            ColourGaussian::fit(&samples(frame, &first.silhouette, &upper, not_skin));
+        colours.models[2] =
+            ColourGaussian::fit(&samples(frame, &first.silhouette, &lower, not_skin));
+        colours.models[3] =
+            ColourGaussian::fit(&samples(frame, &first.silhouette, &shoes, not_skin));
+        let max_d = self.cfg.class_max_mahalanobis;
+        self.lut = ClassLut::build(|c| {
+            if colours.models[0].is_none() && range.contains(c) {
+                return PartClass::Skin;
+            }
+            colours.classify(c, max_d)
+        });
+        self.colours = Some(colours);
+
+        // Tracks: start from the initial blobs (or the points themselves).
+        let relabelled = self.process(frame)?;
+        let match_px = INIT_BLOB_MATCH_OF_HEIGHT * height;
+        let near_blob = |q: Vec2| {
+            relabelled
+                .skin_blobs
+                .iter()
+                .filter(|b| b.center_in_image.distance(q) <= match_px)
+                .min_by(|a, b| {
+                    a.center_in_image
+                        .distance(q)
+                        .total_cmp(&b.center_in_image.distance(q))
+                })
+        };
+        let h2 = height * height;
+        let start = |j: Joint, expected_area: f32| match near_blob(p(j)) {
+            Some(b) => (b.center_in_image, b.area_px as f32),
+            None => (p(j), expected_area),
+        };
+        let face = start(Joint::Head, FACE_AREA_OF_HEIGHT_SQ * h2);
+        let left = start(Joint::LeftHand, HAND_AREA_OF_HEIGHT_SQ * h2);
+        let right = start(Joint::RightHand, HAND_AREA_OF_HEIGHT_SQ * h2);
+        self.tracker = SkinTracker::default();
+        self.tracker
+            .start([face.0, left.0, right.0], [face.1, left.1, right.1]);
+        Ok(())
+    }
+
+    /// Segments one frame.
+    pub fn process(&mut self, frame: &ImageBgr8) -> Result<Segmentation, SegmentError> {
+        check_frame(frame)?;
+        let (w, h) = (frame.width, frame.height);
+        let model = self.background.as_mut().ok_or(SegmentError::NoBackground)?;
+        if self.codes.width != w || self.codes.height != h {
+            self.codes = ImageGray8::new(w, h);
+            self.foreground = ImageGray8::new(w, h);
+            self.skin_mask = ImageGray8::new(w, h);
+        }
+        model.classify(frame, &self.thresholds, &mut self.codes)?;
+        for (f, &c) in self.foreground.data.iter_mut().zip(&self.codes.data) {
+            *f = if c == background::code::FOREGROUND {
+                255
+            } else {
+                0
+            };
+        }
+        let silhouetter = match &mut self.silhouetter {
+            Some(s) => s,
+            None => self.silhouetter.insert(Silhouetter::new(SilhouetteParams {
+                open_radius_px: self.cfg.open_radius_px,
+                close_radius_px: self.cfg.close_radius_px,
+                max_hole_fraction: self.cfg.max_hole_fraction,
+                min_area_px: (self.cfg.min_person_area_fraction * (w * h) as f32) as f64,
+            })?),
+        };
+        let mut silhouette = ImageGray8::new(w, h);
+        let mut contour = Vec::new();
+        let found = silhouetter.extract(&self.foreground, &mut silhouette, &mut contour)?;
+        let mut seg = Segmentation {
+            labels: ImageGray8::new(w, h),
+            silhouette,
+            area_px: 0,
+            centroid_in_image: None,
+            axis_deg: None,
+            head_top_in_image: None,
+            skin_blobs: Vec::new(),
+            extremities: Vec::new(),
+            face_hand_merged: false,
+            contour_in_image: Vec::new(),
+            body_height_px: self
+                .body_height_px
+                .unwrap_or(DEFAULT_BODY_HEIGHT_OF_IMAGE * h as f32),
+        };
+        let shape = match (found, moments::shape_moments(&seg.silhouette)) {
+            (Some(_), Some(shape)) => shape,
+            _ => return Ok(seg),
+        };
+        seg.area_px = shape.area_px;
+        seg.centroid_in_image = Some(shape.centroid_in_image);
+        seg.axis_deg = Some(shape.axis_deg);
+        let body_h = match self.body_height_px {
+            Some(hp) => hp,
+            None => extent_along(&contour, shape.axis_up_in_image).max(1.0),
+        };
+        seg.body_height_px = body_h;
+
+        // Labels and skin.
+        for (((l, s), px), m) in seg
+            .labels
+            .data
+            .iter_mut()
+            .zip(&seg.silhouette.data)
+            .zip(frame.data.chunks_exact(3))
+            .zip(self.skin_mask.data.iter_mut())
+        {
+            *l = if *s != 0 { self.lut.get(px) } else { 0 };
+            *m = if *l == PartClass::Skin.code() { 255 } else { 0 };
+        }
+        let min_blob = (self.cfg.min_skin_blob_of_height_sq * body_h * body_h).max(1.0) as u32;
+        let mut blobs = self.tracker.find_blobs(&self.skin_mask, min_blob)?;
+        seg.face_hand_merged = self.tracker.associate(
+            &mut blobs,
+            &SkinTrackParams {
+                min_blob_area_px: min_blob,
+                max_jump_px: self.cfg.max_skin_jump_of_height * body_h,
+                max_area_ratio: self.cfg.max_skin_area_ratio,
+                merge_area_ratio: self.cfg.merge_area_ratio,
+            },
+        );
+
+        // Head top: in a band about the axis through the face when known.
+        let up = shape.axis_up_in_image;
+        let face = blobs
+            .iter()
+            .find(|b| matches!(b.label, SkinLabel::Face | SkinLabel::FaceAndHand))
+            .map(|b| b.center_in_image);
+        let band_origin = face.unwrap_or(shape.centroid_in_image);
+        let head = contour::head_top(
+            &contour,
+            band_origin,
+            up,
+            self.cfg.head_band_of_height * body_h,
+        );
+        seg.head_top_in_image = head;
+        seg.skin_blobs = blobs;
+        if let Some(head) = head {
+            seg.extremities = self.extremities(&contour, shape.centroid_in_image, up, head, body_h);
+        }
+        if self.cfg.background_update_rate > 0.0 {
+            // Keep the person and any shadow out of the background.
+            for (k, s) in self.codes.data.iter_mut().zip(&seg.silhouette.data) {
+                *k = (*k).max(*s);
+            }
+            model_update(
+                &mut self.background,
+                frame,
+                &self.codes,
+                self.cfg.background_update_rate,
+            )?;
+        }
+        seg.contour_in_image = contour;
+        Ok(seg)
+    }
+
+    /// Prominent L(s) maxima away from the head, labelled hand or foot.
+    fn extremities(
+        &mut self,
+        contour: &[Vec2],
+        centroid: Vec2,
+        up: Vec2,
+        head: Vec2,
+        body_h: f32,
+    ) -> Vec<Extremity> {
+        contour::l_profile(contour, centroid, head, &mut self.l_raw);
+        let radius = (self.cfg.l_smoothing_of_height * body_h).round() as usize;
+        contour::smooth_circular(&self.l_raw, radius, &mut self.l_smooth);
+        let peaks =
+            contour::prominent_maxima(&self.l_smooth, self.cfg.l_min_prominence_of_height * body_h);
+        let bottom = contour
+            .iter()
+            .map(|q| (*q - centroid).dot(-up))
+            .fold(0.0f32, f32::max);
+        let exclusion = self.cfg.head_exclusion_of_height * body_h;
+        peaks
+            .iter()
+            .filter_map(|pk| {
+                let q = contour[pk.index];
+                if q.distance(head) < exclusion {
+                    return None;
+                }
+                let down = (q - centroid).dot(-up);
+                let label = if down >= self.cfg.foot_zone_fraction * bottom {
+                    ExtremityLabel::Foot
+                } else {
+                    ExtremityLabel::Hand
+                };
+                Some(Extremity {
+                    label,
+                    point_in_image: q,
+                    l_value: pk.value,
+                    prominence: pk.prominence,
+                })
+            })
+            .collect()
+    }
+}
+
+fn model_update(
+    model: &mut Option<BackgroundModel>,
+    frame: &ImageBgr8,
+    keep_out: &ImageGray8,
+    rate: f32,
+) -> Result<(), SegmentError> {
+    match model {
+        Some(m) => m.update(frame, keep_out, rate),
+        None => Err(SegmentError::NoBackground),
+    }
+}
+
+fn skin_range(cfg: &SegmentConfig) -> SkinRange {
+    SkinRange {
+        cr_min: cfg.skin_cr_min,
+        cr_max: cfg.skin_cr_max,
+        cb_min: cfg.skin_cb_min,
+        cb_max: cfg.skin_cb_max,
+        y_min: cfg.skin_y_min,
+    }
+}
+
+fn check_frame(frame: &ImageBgr8) -> Result<(), SegmentError> {
+    let expected = frame.width as usize * frame.height as usize * 3;
+    if frame.data.len() == expected {
+        Ok(())
+    } else {
+        Err(SegmentError::BadImage {
+            what: "BGR frame",
+            width: frame.width,
+            height: frame.height,
+            len: frame.data.len(),
+            expected,
+        })
+    }
+}
+
+/// Length of the contour's projection on `dir`.
+fn extent_along(contour: &[Vec2], dir: Vec2) -> f32 {
+    let (lo, hi) = contour
+        .iter()
+        .fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), q| {
+            let t = q.dot(dir);
+            (lo.min(t), hi.max(t))
+        });
+    if hi >= lo {
+        hi - lo
+    } else {
+        0.0
+    }
+}
+
+/// The subject's height in the image at the initial frame: the silhouette's
+/// extent along its axis, unless the initial points say it is cut off (a
+/// silhouette shorter than head-to-ankle is a partial one).
+fn body_height_at_init(first: &Segmentation, init: &InitPoints) -> f32 {
+    let p = |j: Joint| init.points_in_image[j.index()];
+    let ankles = p(Joint::LeftFoot).lerp(p(Joint::RightFoot), 0.5);
+    let from_points = HEIGHT_FROM_HEAD_TO_ANKLE * p(Joint::Head).distance(ankles);
+    let up = first
+        .axis_deg
+        .map(|a| Vec2::new(a.to_radians().sin(), -a.to_radians().cos()))
+        .unwrap_or(Vec2::new(0.0, -1.0));
+    let from_silhouette = extent_along(&first.contour_in_image, up);
+    if from_silhouette >= from_points / HEIGHT_FROM_HEAD_TO_ANKLE {
+        from_silhouette
+    } else {
+        from_points.max(1.0)
+    }
+}
+
+/// Colours of the pixels inside both `silhouette` and `region` that pass
+/// `keep`.
+fn samples(
+    frame: &ImageBgr8,
+    silhouette: &ImageGray8,
+    region: &ImageGray8,
+    keep: impl Fn([f32; 3]) -> bool,
+) -> Vec<[f32; 3]> {
+    frame
+        .data
+        .chunks_exact(3)
+        .zip(&silhouette.data)
+        .zip(&region.data)
+        .filter(|((_, s), r)| **s != 0 && **r != 0)
+        .map(|((px, _), _)| [px[0] as f32, px[1] as f32, px[2] as f32])
+        .filter(|c| keep(*c))
+        .collect()
+}
+
+/// Sampling-region drawing on masks.
+mod draw {
+    use glam::Vec2;
+    use opencv::core::{Point, Scalar};
+    use opencv::imgproc;
+
+    use super::cv::{cv_err, gray_view_mut};
+    use super::SegmentError;
+    use crate::image::ImageGray8;
+
+    fn pt(p: Vec2) -> Point {
+        Point::new(p.x.floor() as i32, p.y.floor() as i32)
+    }
+
+    /// A filled disc of radius `r` pixels.
+    pub fn disc(m: &mut ImageGray8, c: Vec2, r: f32) -> Result<(), SegmentError> {
+        let mut v = gray_view_mut(m)?;
+        imgproc::circle(
+            &mut v,
+            pt(c),
+            r.round().max(1.0) as i32,
+            Scalar::all(255.0),
+            imgproc::FILLED,
+            imgproc::LINE_8,
+            0,
+        )
+        .map_err(cv_err("circle"))
+    }
+
+    /// A thick line of `width` pixels from `a` to `b`.
+    pub fn band(m: &mut ImageGray8, a: Vec2, b: Vec2, width: f32) -> Result<(), SegmentError> {
+        let mut v = gray_view_mut(m)?;
+        imgproc::line(
+            &mut v,
+            pt(a),
+            pt(b),
+            Scalar::all(255.0),
+            width.round().max(1.0) as i32,
+            imgproc::LINE_8,
+            0,
+        )
+        .map_err(cv_err("line"))
+    }
 }

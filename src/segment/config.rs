@@ -1,0 +1,242 @@
+//! Configuration of the segmentation stage (`[segment]` in the config file).
+
+use serde::{Deserialize, Serialize};
+
+use super::SegmentError;
+
+/// How foreground is told from background.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BackgroundMethod {
+    /// Per-pixel mean and spread with separate brightness and chromaticity
+    /// tests (Horprasert et al. 1999): cast shadows stay background.
+    #[default]
+    ShadowAware,
+}
+
+/// Parameters of the segmentation stage. Lengths given as `*_of_height` are
+/// fractions of the subject's height in the image, measured at the initial
+/// frame, so that one configuration fits any distance to the camera.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SegmentConfig {
+    /// Background subtraction method.
+    pub background: BackgroundMethod,
+    /// Smallest per-channel spread of a background pixel, grey levels. With
+    /// the seed's single background frame the spread is unmeasured; 3 grey
+    /// levels is a webcam's noise after H.264 compression.
+    pub noise_floor: f32,
+    /// Chromaticity distortion (in spreads) above which a pixel is the
+    /// person. 6 spreads keeps codec noise and penumbra tint out and still
+    /// takes clothes close in colour to the wall.
+    pub chroma_sigmas: f32,
+    /// Darker than this fraction of the background brightness is the person
+    /// even at the background's chromaticity. Indoor soft shadows keep about
+    /// half the light (ambient); dark hair and clothes are far below.
+    pub shadow_min_brightness: f32,
+    /// Brighter than this multiple of the background is the person.
+    pub highlight_max_brightness: f32,
+    /// A brightness drop within this many spreads is plain background, not
+    /// shadow (only the reported background code differs).
+    pub brightness_sigmas: f32,
+    /// Per-frame blending of the frame into the background mean away from
+    /// the person, for slow lighting drift (0 = off: a static camera and
+    /// light, where learning would only leak the person into the model).
+    pub background_update_rate: f32,
+    /// Radius of the opening that removes noise specks, pixels.
+    pub open_radius_px: u32,
+    /// Radius of the closing that bridges small gaps, pixels.
+    pub close_radius_px: u32,
+    /// Holes in the silhouette smaller than this fraction of its area are
+    /// filled (clothes like the wall); larger ones (an arm akimbo) stay.
+    pub max_hole_fraction: f32,
+    /// A largest region below this fraction of the image is no person.
+    pub min_person_area_fraction: f32,
+    /// Skin box in OpenCV's 8-bit YCrCb (Chai and Ngan 1999: Cr 133–173,
+    /// Cb 77–127), used before the initial frame and to pick the subject's
+    /// skin samples at it.
+    pub skin_cr_min: u8,
+    /// See `skin_cr_min`.
+    pub skin_cr_max: u8,
+    /// See `skin_cr_min`.
+    pub skin_cb_min: u8,
+    /// See `skin_cr_min`.
+    pub skin_cb_max: u8,
+    /// Darker than this luma, chroma is noise: never skin.
+    pub skin_y_min: u8,
+    /// Learn the subject's own skin colour at the initial frame (face and
+    /// hands) instead of keeping the fixed box; this excludes skin-like
+    /// backgrounds such as wood and clothes near skin colour.
+    pub adapt_skin: bool,
+    /// A pixel farther than this Mahalanobis distance from every learnt
+    /// colour class is `unknown`. 4 keeps 99.7 % of a Gaussian class in 3-D.
+    pub class_max_mahalanobis: f32,
+    /// Smallest skin blob kept, as a fraction of height squared. A hand is
+    /// about 0.004 H²; a tenth of it is a fingertip-sized speck.
+    pub min_skin_blob_of_height_sq: f32,
+    /// Farthest a face or hand blob may move between frames. Hands reach
+    /// about 3 m/s, 0.06 H per frame at 30 fps; 0.2 leaves margin for
+    /// lower frame rates.
+    pub max_skin_jump_of_height: f32,
+    /// Largest ratio of a blob's area to the tracked one's, either way.
+    pub max_skin_area_ratio: f32,
+    /// A face blob this many times its usual area, with a hand gone
+    /// missing next to it, is reported as a merged face and hand.
+    pub merge_area_ratio: f32,
+    /// Half-width of the smoothing of L(s) along the contour: 0.01 H is
+    /// about a finger's width, below any limb.
+    pub l_smoothing_of_height: f32,
+    /// Least prominence of an L(s) maximum to count as an extremity: 0.04 H
+    /// is half a forearm's width, above the bumps of elbows and knees.
+    pub l_min_prominence_of_height: f32,
+    /// Half-width of the band about the body axis searched for the head
+    /// top: the head's half-breadth is about 0.05 H.
+    pub head_band_of_height: f32,
+    /// L(s) maxima closer than this to the head top are the head itself.
+    pub head_exclusion_of_height: f32,
+    /// An extremity lower than this share of the way from the centroid to
+    /// the silhouette's bottom is a foot; hanging hands reach about halfway.
+    pub foot_zone_fraction: f32,
+}
+
+impl Default for SegmentConfig {
+    fn default() -> Self {
+        SegmentConfig {
+            background: BackgroundMethod::ShadowAware,
+            noise_floor: 3.0,
+            chroma_sigmas: 6.0,
+            shadow_min_brightness: 0.4,
+            highlight_max_brightness: 1.3,
+            brightness_sigmas: 3.0,
+            background_update_rate: 0.0,
+            open_radius_px: 1,
+            close_radius_px: 2,
+            max_hole_fraction: 0.01,
+            min_person_area_fraction: 0.002,
+            skin_cr_min: 133,
+            skin_cr_max: 173,
+            skin_cb_min: 77,
+            skin_cb_max: 127,
+            skin_y_min: 40,
+            adapt_skin: true,
+            class_max_mahalanobis: 4.0,
+            min_skin_blob_of_height_sq: 0.0004,
+            max_skin_jump_of_height: 0.2,
+            max_skin_area_ratio: 3.0,
+            merge_area_ratio: 1.1,
+            l_smoothing_of_height: 0.01,
+            l_min_prominence_of_height: 0.04,
+            head_band_of_height: 0.05,
+            head_exclusion_of_height: 0.12,
+            foot_zone_fraction: 0.6,
+        }
+    }
+}
+
+impl SegmentConfig {
+    /// Checks every field's range; the error names the first bad field.
+    pub fn validate(&self) -> Result<(), SegmentError> {
+        let positive = [
+            ("noise_floor", self.noise_floor),
+            ("chroma_sigmas", self.chroma_sigmas),
+            ("brightness_sigmas", self.brightness_sigmas),
+            ("class_max_mahalanobis", self.class_max_mahalanobis),
+            ("max_skin_jump_of_height", self.max_skin_jump_of_height),
+            (
+                "l_min_prominence_of_height",
+                self.l_min_prominence_of_height,
+            ),
+            ("head_band_of_height", self.head_band_of_height),
+        ];
+        for (field, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(bad(field, format!("must be a positive number, got {v}")));
+            }
+        }
+        let unit = [
+            ("shadow_min_brightness", self.shadow_min_brightness),
+            ("background_update_rate", self.background_update_rate),
+            ("max_hole_fraction", self.max_hole_fraction),
+            ("min_person_area_fraction", self.min_person_area_fraction),
+            (
+                "min_skin_blob_of_height_sq",
+                self.min_skin_blob_of_height_sq,
+            ),
+            ("l_smoothing_of_height", self.l_smoothing_of_height),
+            ("head_exclusion_of_height", self.head_exclusion_of_height),
+            ("foot_zone_fraction", self.foot_zone_fraction),
+        ];
+        for (field, v) in unit {
+            if !(0.0..=1.0).contains(&v) {
+                return Err(bad(field, format!("must be within 0..=1, got {v}")));
+            }
+        }
+        if !(self.highlight_max_brightness.is_finite() && self.highlight_max_brightness >= 1.0) {
+            return Err(bad(
+                "highlight_max_brightness",
+                format!("must be at least 1, got {}", self.highlight_max_brightness),
+            ));
+        }
+        for (field, v) in [
+            ("max_skin_area_ratio", self.max_skin_area_ratio),
+            ("merge_area_ratio", self.merge_area_ratio),
+        ] {
+            if !(v.is_finite() && v >= 1.0) {
+                return Err(bad(field, format!("must be at least 1, got {v}")));
+            }
+        }
+        if self.skin_cr_min > self.skin_cr_max {
+            return Err(bad("skin_cr_min", "must not exceed skin_cr_max".into()));
+        }
+        if self.skin_cb_min > self.skin_cb_max {
+            return Err(bad("skin_cb_min", "must not exceed skin_cb_max".into()));
+        }
+        Ok(())
+    }
+}
+
+fn bad(field: &'static str, message: String) -> SegmentError {
+    SegmentError::Config { field, message }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_is_valid_and_round_trips_through_toml() {
+        let cfg = SegmentConfig::default();
+        cfg.validate().expect("valid default");
+        let text = toml::to_string(&cfg).expect("serialise");
+        let back: SegmentConfig = toml::from_str(&text).expect("parse");
+        assert_eq!(back, cfg);
+    }
+
+    #[test]
+    fn partial_toml_keeps_defaults_and_unknown_keys_fail() {
+        let cfg: SegmentConfig = toml::from_str("chroma_sigmas = 4.5").expect("parse");
+        assert_eq!(cfg.chroma_sigmas, 4.5);
+        assert_eq!(cfg.noise_floor, SegmentConfig::default().noise_floor);
+        let err = toml::from_str::<SegmentConfig>("chroma_sigma = 4.5").expect_err("typo");
+        assert!(err.to_string().contains("chroma_sigma"), "{err}");
+    }
+
+    #[test]
+    fn validate_names_the_field() {
+        let cfg = SegmentConfig {
+            shadow_min_brightness: 1.5,
+            ..SegmentConfig::default()
+        };
+        let err = cfg.validate().expect_err("out of range");
+        assert!(err.to_string().contains("shadow_min_brightness"), "{err}");
+        let cfg = SegmentConfig {
+            skin_cr_min: 200,
+            ..SegmentConfig::default()
+        };
+        assert!(cfg
+            .validate()
+            .expect_err("min > max")
+            .to_string()
+            .contains("skin_cr_min"));
+    }
+}
