@@ -118,25 +118,35 @@ fn walk_min(values: &[f32], start: usize, forward: bool) -> Option<f32> {
 }
 
 /// The head top: of the contour points within `band_half_width_px` of the
-/// line through `band_origin` along `axis_up`, the one farthest along
+/// line through `band_origin` along `axis_up`, the farthest along
 /// `axis_up`. The band keeps raised hands beside the head from being taken
-/// for it. `None` when no contour point lies in the band.
+/// for it. A rounded raster head has a flat top a few pixels wide, where a
+/// small tilt of `axis_up` would move the farthest point far sideways, so
+/// the result is the mean of the band points within `flat_tolerance_px`
+/// of the farthest. `None` when no contour point lies in the band.
 pub fn head_top(
     contour: &[Vec2],
     band_origin: Vec2,
     axis_up: Vec2,
     band_half_width_px: f32,
+    flat_tolerance_px: f32,
 ) -> Option<Vec2> {
     let across = Vec2::new(-axis_up.y, axis_up.x);
-    contour
-        .iter()
-        .copied()
-        .filter(|&q| (q - band_origin).dot(across).abs() <= band_half_width_px)
-        .max_by(|a, b| {
-            let ha = (*a - band_origin).dot(axis_up);
-            let hb = (*b - band_origin).dot(axis_up);
-            ha.total_cmp(&hb)
-        })
+    let in_band = || {
+        contour
+            .iter()
+            .copied()
+            .filter(move |&q| (q - band_origin).dot(across).abs() <= band_half_width_px)
+    };
+    let height = |q: Vec2| (q - band_origin).dot(axis_up);
+    let highest = in_band().map(height).fold(f32::NEG_INFINITY, f32::max);
+    if !highest.is_finite() {
+        return None;
+    }
+    let (sum, n) = in_band()
+        .filter(|&q| height(q) >= highest - flat_tolerance_px)
+        .fold((Vec2::ZERO, 0u32), |(s, n), q| (s + q, n + 1));
+    (n > 0).then(|| sum / n as f32)
 }
 
 #[cfg(test)]
@@ -214,7 +224,7 @@ mod tests {
     fn star_tips_are_the_l_maxima() {
         let center = Vec2::new(100.0, 100.0);
         let (contour, tips) = star(center, 70.0, 30.0);
-        let top = head_top(&contour, center, Vec2::new(0.0, -1.0), 5.0).expect("top in band");
+        let top = head_top(&contour, center, Vec2::new(0.0, -1.0), 5.0, 0.5).expect("top in band");
         assert!((top - tips[0]).length() < 1.0, "head top {top}");
         let mut l = Vec::new();
         let mut smooth = Vec::new();
@@ -252,13 +262,30 @@ mod tests {
         let up = Vec2::new(0.0, -1.0);
         let centroid = Vec2::new(50.0, 60.0);
         assert_eq!(
-            head_top(&contour, centroid, up, 10.0),
+            head_top(&contour, centroid, up, 10.0, 1.0),
             Some(Vec2::new(50.0, 20.0))
         );
         assert_eq!(
-            head_top(&contour, centroid, up, 40.0),
+            head_top(&contour, centroid, up, 40.0, 1.0),
             Some(Vec2::new(80.0, 5.0))
         );
-        assert_eq!(head_top(&[Vec2::new(0.0, 0.0)], centroid, up, 10.0), None);
+        assert_eq!(
+            head_top(&[Vec2::new(0.0, 0.0)], centroid, up, 10.0, 1.0),
+            None
+        );
+    }
+
+    #[test]
+    fn head_top_of_a_flat_top_is_its_middle() {
+        // A flat top from x=40 to x=60 at y=10, sides going down; a tilted
+        // axis alone would pick a corner.
+        let mut contour: Vec<Vec2> = (40..=60).map(|x| Vec2::new(x as f32, 10.0)).collect();
+        contour.push(Vec2::new(30.0, 40.0));
+        contour.push(Vec2::new(70.0, 40.0));
+        let up = Vec2::new(0.05, -1.0).normalize();
+        let top = head_top(&contour, Vec2::new(50.0, 50.0), up, 30.0, 2.0).expect("top");
+        assert!((top - Vec2::new(50.0, 10.0)).length() < 1.5, "{top}");
+        let corner = head_top(&contour, Vec2::new(50.0, 50.0), up, 30.0, 0.0).expect("top");
+        assert!(corner.x > 55.0, "without tolerance the corner: {corner}");
     }
 }

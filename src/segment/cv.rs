@@ -72,14 +72,4 @@ pub(crate) mod test_draw {
         )
         .expect("ellipse");
     }
-
-    /// A filled polygon of value 255.
-    pub fn polygon(m: &mut ImageGray8, pts: &[(i32, i32)]) {
-        let mut v = gray_view_mut(m).expect("view");
-        let poly: opencv::core::Vector<Point> =
-            pts.iter().map(|&(x, y)| Point::new(x, y)).collect();
-        let polys: opencv::core::Vector<opencv::core::Vector<Point>> =
-            std::iter::once(poly).collect();
-        imgproc::fill_poly_def(&mut v, &polys, Scalar::all(255.0)).expect("fill_poly");
-    }
 }

@@ -154,6 +154,10 @@ const SHOE_SAMPLE_RADIUS_OF_HEIGHT: f32 = 0.015;
 /// A clothes sample this close (Mahalanobis) to the subject's skin model is
 /// bare skin on that bone (short sleeves), not the garment.
 const SKIN_EXCLUSION_SIGMAS: f32 = 3.0;
+/// Contour points this close (fraction of height) to the highest one in the
+/// head band make up the head's flat top: 0.01 H is about 2 px at
+/// 640x480, the depth of a raster disc's top row step.
+const HEAD_TOP_FLAT_OF_HEIGHT: f32 = 0.01;
 /// The body is a bit taller than the head-centre-to-ankle distance: the
 /// head's upper half and the foot below the ankle add about 15 %.
 const HEIGHT_FROM_HEAD_TO_ANKLE: f32 = 1.15;
@@ -432,18 +436,27 @@ impl Segmenter {
             },
         );
 
-        // Head top: in a band about the axis through the face when known.
+        // Head top: along the line from the centroid through the face when
+        // the face is known (the principal axis tilts when one arm rises),
+        // else along the principal axis.
         let up = shape.axis_up_in_image;
         let face = blobs
             .iter()
             .find(|b| matches!(b.label, SkinLabel::Face | SkinLabel::FaceAndHand))
             .map(|b| b.center_in_image);
-        let band_origin = face.unwrap_or(shape.centroid_in_image);
+        let (band_origin, head_up) = match face {
+            Some(f) => (
+                f,
+                (f - shape.centroid_in_image).try_normalize().unwrap_or(up),
+            ),
+            None => (shape.centroid_in_image, up),
+        };
         let head = contour::head_top(
             &contour,
             band_origin,
-            up,
+            head_up,
             self.cfg.head_band_of_height * body_h,
+            HEAD_TOP_FLAT_OF_HEIGHT * body_h,
         );
         seg.head_top_in_image = head;
         seg.skin_blobs = blobs;
@@ -643,3 +656,6 @@ mod draw {
         .map_err(cv_err("line"))
     }
 }
+
+#[cfg(test)]
+mod tests;

@@ -161,7 +161,7 @@ impl SkinTracker {
                 ],
             });
         }
-        blobs.sort_by(|a, b| b.area_px.cmp(&a.area_px));
+        blobs.sort_by_key(|b| std::cmp::Reverse(b.area_px));
         Ok(blobs)
     }
 
