@@ -39,7 +39,7 @@ pub struct BackgroundThresholds {
     pub brightness_sigmas: f32,
 }
 
-/// Per-pixel background statistics and the precomputed terms of the test.
+/// Per-pixel background statistics and the packed form the test reads.
 #[derive(Debug, Clone)]
 pub struct BackgroundModel {
     width: u32,
@@ -47,38 +47,55 @@ pub struct BackgroundModel {
     frames: u32,
     sum: Vec<[f32; 3]>,
     sum_sq: Vec<[f32; 3]>,
-    /// Per pixel: mean E_c, 1/s_c, and the weights w_c with α = Σ w_c I_c.
-    coeffs: Vec<PixelCoeffs>,
+    /// Exact per-pixel mean (kept for slow updates).
+    mean: Vec<[f32; 3]>,
+    /// Per pixel: mean rounded to grey levels, then spread codes (see
+    /// [`SIGMA_CODE_STEPS`]). Six bytes a pixel keep the per-frame pass
+    /// within cache-friendly memory traffic (1.8 MB at 640x480 against
+    /// 12 MB for float coefficients), which is what bounds its speed.
+    packed: Vec<[u8; 6]>,
+    /// `1 / sigma` for each spread code.
+    inv_sigma_of_code: [f32; 256],
     noise_floor: f32,
     ready: bool,
 }
 
-#[derive(Debug, Clone, Copy, Default)]
-struct PixelCoeffs {
-    mean: [f32; 3],
-    inv_sigma: [f32; 3],
-    alpha_weight: [f32; 3],
-    /// |E| in spreads: below [`DARK_NORM_SIGMAS`] the brightness ratio is
-    /// meaningless and only the colour distance is tested.
-    norm_sigmas: f32,
-}
+/// Spreads are stored in quarter grey levels (codes 1..=255, so up to
+/// about 64 levels): finer than any threshold built on them needs.
+const SIGMA_CODE_STEPS: f32 = 4.0;
 
 /// A background colour within this many spreads of black has no usable
 /// brightness ratio (a ratio of noise); such pixels are tested by plain
 /// colour distance. Three spreads is the usual "distinguishable from zero".
 const DARK_NORM_SIGMAS: f32 = 3.0;
 
+fn sigma_code(sigma: f32) -> u8 {
+    (sigma * SIGMA_CODE_STEPS).round().clamp(1.0, 255.0) as u8
+}
+
+fn pack(mean: [f32; 3], sigma: [f32; 3]) -> [u8; 6] {
+    let m = mean.map(|v| v.round().clamp(0.0, 255.0) as u8);
+    let q = sigma.map(sigma_code);
+    [m[0], m[1], m[2], q[0], q[1], q[2]]
+}
+
 impl BackgroundModel {
     /// An empty model for frames of `width` × `height`.
     pub fn new(width: u32, height: u32, noise_floor: f32) -> BackgroundModel {
         let n = width as usize * height as usize;
+        let mut inv_sigma_of_code = [0.0f32; 256];
+        for (code, inv) in inv_sigma_of_code.iter_mut().enumerate() {
+            *inv = SIGMA_CODE_STEPS / (code.max(1) as f32);
+        }
         BackgroundModel {
             width,
             height,
             frames: 0,
             sum: vec![[0.0; 3]; n],
             sum_sq: vec![[0.0; 3]; n],
-            coeffs: vec![PixelCoeffs::default(); n],
+            mean: vec![[0.0; 3]; n],
+            packed: vec![[0; 6]; n],
+            inv_sigma_of_code,
             noise_floor,
             ready: false,
         }
@@ -114,21 +131,26 @@ impl BackgroundModel {
         Ok(())
     }
 
-    /// Computes means, spreads and test weights from the learnt frames.
+    /// Computes means and spreads from the learnt frames.
     fn finish(&mut self) -> Result<(), SegmentError> {
         if self.frames == 0 {
             return Err(SegmentError::NoBackground);
         }
         let n = self.frames as f32;
-        for ((k, s), q) in self.coeffs.iter_mut().zip(&self.sum).zip(&self.sum_sq) {
-            let mut mean = [0.0f32; 3];
+        for (((m, k), s), q) in self
+            .mean
+            .iter_mut()
+            .zip(self.packed.iter_mut())
+            .zip(&self.sum)
+            .zip(&self.sum_sq)
+        {
             let mut sigma = [0.0f32; 3];
             for c in 0..3 {
-                mean[c] = s[c] / n;
-                let var = (q[c] / n - mean[c] * mean[c]).max(0.0);
+                m[c] = s[c] / n;
+                let var = (q[c] / n - m[c] * m[c]).max(0.0);
                 sigma[c] = var.sqrt().max(self.noise_floor);
             }
-            *k = PixelCoeffs::from_mean_sigma(mean, sigma);
+            *k = pack(*m, sigma);
         }
         self.ready = true;
         Ok(())
@@ -147,13 +169,22 @@ impl BackgroundModel {
             self.finish()?;
         }
         let chroma_sq = t.chroma_sigmas * t.chroma_sigmas;
+        let inv = &self.inv_sigma_of_code;
         for ((o, px), k) in out
             .data
             .iter_mut()
             .zip(frame.data.chunks_exact(3))
-            .zip(&self.coeffs)
+            .zip(&self.packed)
         {
-            *o = classify_pixel([px[0] as f32, px[1] as f32, px[2] as f32], k, t, chroma_sq);
+            let mean = [k[0] as f32, k[1] as f32, k[2] as f32];
+            let inv_sigma = [inv[k[3] as usize], inv[k[4] as usize], inv[k[5] as usize]];
+            *o = classify_pixel(
+                [px[0] as f32, px[1] as f32, px[2] as f32],
+                mean,
+                inv_sigma,
+                t,
+                chroma_sq,
+            );
         }
         Ok(())
     }
@@ -172,70 +203,72 @@ impl BackgroundModel {
         if !self.ready {
             self.finish()?;
         }
-        for ((k, px), &m) in self
-            .coeffs
+        for (((m, k), px), &skip) in self
+            .mean
             .iter_mut()
+            .zip(self.packed.iter_mut())
             .zip(frame.data.chunks_exact(3))
             .zip(&keep_out.data)
         {
-            if m != 0 {
+            if skip != 0 {
                 continue;
             }
-            let sigma = k.inv_sigma.map(|v| 1.0 / v);
-            let mut mean = k.mean;
             for c in 0..3 {
-                mean[c] += rate * (px[c] as f32 - mean[c]);
+                m[c] += rate * (px[c] as f32 - m[c]);
+                k[c] = m[c].round().clamp(0.0, 255.0) as u8;
             }
-            *k = PixelCoeffs::from_mean_sigma(mean, sigma);
         }
         Ok(())
     }
 }
 
-impl PixelCoeffs {
-    fn from_mean_sigma(mean: [f32; 3], sigma: [f32; 3]) -> PixelCoeffs {
-        let inv_sigma = sigma.map(|s| 1.0 / s);
-        let scaled = [
-            mean[0] * inv_sigma[0],
-            mean[1] * inv_sigma[1],
-            mean[2] * inv_sigma[2],
-        ];
-        let norm_sq: f32 = scaled.iter().map(|v| v * v).sum();
-        let alpha_weight = if norm_sq > 0.0 {
-            [0, 1, 2].map(|c| scaled[c] * inv_sigma[c] / norm_sq)
-        } else {
-            [0.0; 3]
-        };
-        PixelCoeffs {
-            mean,
-            inv_sigma,
-            alpha_weight,
-            norm_sigmas: norm_sq.sqrt(),
-        }
-    }
-}
-
-/// The per-pixel decision, exposed for unit tests of the colour geometry.
-fn classify_pixel(i: [f32; 3], k: &PixelCoeffs, t: &BackgroundThresholds, chroma_sq: f32) -> u8 {
-    if k.norm_sigmas < DARK_NORM_SIGMAS {
-        let d_sq: f32 = (0..3)
-            .map(|c| ((i[c] - k.mean[c]) * k.inv_sigma[c]).powi(2))
-            .sum();
-        return if d_sq > chroma_sq {
-            code::FOREGROUND
-        } else {
-            code::BACKGROUND
-        };
-    }
-    let alpha = k.alpha_weight[0] * i[0] + k.alpha_weight[1] * i[1] + k.alpha_weight[2] * i[2];
-    let cd_sq: f32 = (0..3)
-        .map(|c| ((i[c] - alpha * k.mean[c]) * k.inv_sigma[c]).powi(2))
-        .sum();
-    if cd_sq > chroma_sq || alpha < t.shadow_min_brightness || alpha > t.highlight_max_brightness {
-        return code::FOREGROUND;
-    }
-    // Brightness change in spreads along E: |α - 1| |E|/s.
-    if (1.0 - alpha) * k.norm_sigmas > t.brightness_sigmas {
+/// The per-pixel decision: colour `i`, background mean `e` and inverse
+/// spreads `inv_sigma`. Written without divisions or early returns (the
+/// tests on α are multiplied through by |E'|², and CD² comes from
+/// Pythagoras) so that the compiler can vectorise the frame loop.
+#[inline]
+fn classify_pixel(
+    i: [f32; 3],
+    e: [f32; 3],
+    inv_sigma: [f32; 3],
+    t: &BackgroundThresholds,
+    chroma_sq: f32,
+) -> u8 {
+    // Everything in units of spreads: I' = I/s, E' = E/s.
+    let ip = [
+        i[0] * inv_sigma[0],
+        i[1] * inv_sigma[1],
+        i[2] * inv_sigma[2],
+    ];
+    let ep = [
+        e[0] * inv_sigma[0],
+        e[1] * inv_sigma[1],
+        e[2] * inv_sigma[2],
+    ];
+    let norm_sq = ep[0] * ep[0] + ep[1] * ep[1] + ep[2] * ep[2];
+    let i_sq = ip[0] * ip[0] + ip[1] * ip[1] + ip[2] * ip[2];
+    // dot = α |E'|², with α the brightness distortion (the α minimising
+    // |I' - α E'|).
+    let dot = ip[0] * ep[0] + ip[1] * ep[1] + ip[2] * ep[2];
+    // Dark background: plain distance |I' - E'|² = |I'|² - 2 dot + |E'|².
+    let dark = norm_sq < DARK_NORM_SIGMAS * DARK_NORM_SIGMAS;
+    let dark_fg = i_sq - 2.0 * dot + norm_sq > chroma_sq;
+    // CD² |E'|² = |I'|² |E'|² - dot².
+    let chroma_fg = i_sq * norm_sq - dot * dot > chroma_sq * norm_sq;
+    let too_dark = dot < t.shadow_min_brightness * norm_sq;
+    let too_bright = dot > t.highlight_max_brightness * norm_sq;
+    // Shadow: (1 - α) |E'| > brightness_sigmas, times |E'|.
+    let drop = norm_sq - dot;
+    let shadow = drop > 0.0 && drop * drop > t.brightness_sigmas * t.brightness_sigmas * norm_sq;
+    let fg = if dark {
+        dark_fg
+    } else {
+        chroma_fg | too_dark | too_bright
+    };
+    let shadow = !dark & shadow;
+    if fg {
+        code::FOREGROUND
+    } else if shadow {
         code::SHADOW
     } else {
         code::BACKGROUND
@@ -359,7 +392,8 @@ mod tests {
         for _ in 0..50 {
             m.update(&drifted, &person, 0.1).expect("update");
         }
-        assert!((m.coeffs[0].mean[0] - 104.0).abs() < 0.1);
-        assert_eq!(m.coeffs[1].mean[0], 100.0);
+        assert!((m.mean[0][0] - 104.0).abs() < 0.1);
+        assert_eq!(m.packed[0][0], 104);
+        assert_eq!(m.mean[1][0], 100.0);
     }
 }

@@ -524,3 +524,39 @@ fn errors_are_reported_not_panics() {
     assert_eq!(empty.area_px, 0);
     assert!(empty.centroid_in_image.is_none() && empty.extremities.is_empty());
 }
+
+/// Per-frame time of [`Segmenter::process`] at 640x480 on a drawn scene.
+/// Not a pass/fail test (speed is for benchmarks): run with
+/// `cargo test --lib segment::tests::timing -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn timing_per_frame_at_640x480() {
+    let mut s = scene(Backdrop::Cluttered, &SegmentConfig::default());
+    let frames: Vec<ImageBgr8> = (1..=8)
+        .map(|k| {
+            let pose = Pose::a_pose().lerp(&Pose::arms_up(0.0), k as f32 / 8.0);
+            render(&s.bg, Some(&draw_labels(&pose)), &mut s.rng, 4.0)
+        })
+        .collect();
+    let rounds = 25;
+    let started = std::time::Instant::now();
+    for _ in 0..rounds {
+        for f in &frames {
+            std::hint::black_box(s.seg.process(f).expect("process"));
+        }
+    }
+    let ms = started.elapsed().as_secs_f64() * 1e3 / (rounds * frames.len()) as f64;
+    eprintln!("segment::process at {W}x{H}: {ms:.3} ms per frame");
+    let model = s.seg.background.as_mut().expect("model");
+    let mut codes = ImageGray8::new(W, H);
+    let started = std::time::Instant::now();
+    for _ in 0..rounds {
+        for f in &frames {
+            model
+                .classify(f, &s.seg.thresholds, &mut codes)
+                .expect("classify");
+        }
+    }
+    let ms = started.elapsed().as_secs_f64() * 1e3 / (rounds * frames.len()) as f64;
+    eprintln!("  of which background test: {ms:.3} ms per frame");
+}
