@@ -412,14 +412,18 @@ impl Segmenter {
         };
         seg.body_height_px = body_h;
 
-        // Labels and skin.
-        for (((l, s), px), m) in seg
-            .labels
-            .data
+        // Labels and skin, over the silhouette's rows only.
+        let (y0, y1) = contour.iter().fold((h, 0u32), |(lo, hi), q| {
+            let y = q.y as u32;
+            (lo.min(y), hi.max(y + 1))
+        });
+        let rows = (y0 as usize * w as usize)..(y1.min(h) as usize * w as usize);
+        self.skin_mask.data.fill(0);
+        for (((l, s), px), m) in seg.labels.data[rows.clone()]
             .iter_mut()
-            .zip(&seg.silhouette.data)
-            .zip(frame.data.chunks_exact(3))
-            .zip(self.skin_mask.data.iter_mut())
+            .zip(&seg.silhouette.data[rows.clone()])
+            .zip(frame.data[rows.start * 3..rows.end * 3].chunks_exact(3))
+            .zip(self.skin_mask.data[rows].iter_mut())
         {
             *l = if *s != 0 { self.lut.get(px) } else { 0 };
             *m = if *l == PartClass::Skin.code() { 255 } else { 0 };

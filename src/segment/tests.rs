@@ -538,25 +538,34 @@ fn timing_per_frame_at_640x480() {
             render(&s.bg, Some(&draw_labels(&pose)), &mut s.rng, 4.0)
         })
         .collect();
-    let rounds = 25;
-    let started = std::time::Instant::now();
-    for _ in 0..rounds {
+    // The fastest of many rounds: the machine is shared, and preemption
+    // only ever adds time.
+    let rounds = 40;
+    let best_ms = |f: &mut dyn FnMut()| {
+        (0..rounds)
+            .map(|_| {
+                let started = std::time::Instant::now();
+                f();
+                started.elapsed().as_secs_f64() * 1e3 / frames.len() as f64
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    let seg = &mut s.seg;
+    let ms = best_ms(&mut || {
         for f in &frames {
-            std::hint::black_box(s.seg.process(f).expect("process"));
+            std::hint::black_box(seg.process(f).expect("process"));
         }
-    }
-    let ms = started.elapsed().as_secs_f64() * 1e3 / (rounds * frames.len()) as f64;
-    eprintln!("segment::process at {W}x{H}: {ms:.3} ms per frame");
-    let model = s.seg.background.as_mut().expect("model");
+    });
+    eprintln!("segment::process at {W}x{H}: {ms:.3} ms per frame (best of {rounds})");
+    let thresholds = seg.thresholds;
+    let model = seg.background.as_mut().expect("model");
     let mut codes = ImageGray8::new(W, H);
-    let started = std::time::Instant::now();
-    for _ in 0..rounds {
+    let ms = best_ms(&mut || {
         for f in &frames {
             model
-                .classify(f, &s.seg.thresholds, &mut codes)
+                .classify(f, &thresholds, &mut codes)
                 .expect("classify");
         }
-    }
-    let ms = started.elapsed().as_secs_f64() * 1e3 / (rounds * frames.len()) as f64;
-    eprintln!("  of which background test: {ms:.3} ms per frame");
+    });
+    eprintln!("  of which the background test: {ms:.3} ms per frame");
 }
