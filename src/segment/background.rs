@@ -111,6 +111,13 @@ impl BackgroundModel {
         self.frames
     }
 
+    /// The background mean colour of pixel `index` (row-major), BGR; zero
+    /// before the first classification.
+    #[inline]
+    pub fn mean_bgr(&self, index: usize) -> [f32; 3] {
+        self.mean[index]
+    }
+
     /// Adds one background-only frame to the statistics.
     pub fn learn(&mut self, frame: &ImageBgr8) -> Result<(), SegmentError> {
         check_size(frame.width, frame.height, self.width, self.height)?;

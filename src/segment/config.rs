@@ -47,6 +47,13 @@ pub struct SegmentConfig {
     pub open_radius_px: u32,
     /// Radius of the closing that bridges small gaps, pixels.
     pub close_radius_px: u32,
+    /// Half-width of the band about the silhouette's edge whose pixels are
+    /// re-decided by their share of person (0 = off): the optics and the
+    /// codec's chroma subsampling blur an edge over about two pixels.
+    pub edge_band_px: u32,
+    /// Person and background colours closer than this (grey levels) make
+    /// an edge too faint to re-decide.
+    pub edge_min_contrast: f32,
     /// Holes in the silhouette smaller than this fraction of its area are
     /// filled (clothes like the wall); larger ones (an arm akimbo) stay.
     pub max_hole_fraction: f32,
@@ -104,13 +111,15 @@ impl Default for SegmentConfig {
         SegmentConfig {
             background: BackgroundMethod::ShadowAware,
             noise_floor: 3.0,
-            chroma_sigmas: 6.0,
+            chroma_sigmas: 4.0,
             shadow_min_brightness: 0.4,
             highlight_max_brightness: 1.3,
             brightness_sigmas: 3.0,
             background_update_rate: 0.0,
             open_radius_px: 1,
             close_radius_px: 2,
+            edge_band_px: 2,
+            edge_min_contrast: 12.0,
             max_hole_fraction: 0.01,
             min_person_area_fraction: 0.002,
             skin_cr_min: 133,
@@ -141,6 +150,7 @@ impl SegmentConfig {
             ("chroma_sigmas", self.chroma_sigmas),
             ("brightness_sigmas", self.brightness_sigmas),
             ("class_max_mahalanobis", self.class_max_mahalanobis),
+            ("edge_min_contrast", self.edge_min_contrast),
             ("max_skin_jump_of_height", self.max_skin_jump_of_height),
             (
                 "l_min_prominence_of_height",

@@ -14,6 +14,7 @@ mod config;
 pub mod contour;
 pub(crate) mod cv;
 pub mod debug;
+pub mod edge;
 pub mod moments;
 pub mod record;
 pub mod silhouette;
@@ -31,6 +32,7 @@ use crate::image::{ImageBgr8, ImageGray8};
 use crate::skeleton::{InitPoints, Joint};
 use background::{BackgroundModel, BackgroundThresholds};
 use classes::{ClassLut, ColourGaussian, SkinRange, SubjectColours};
+use edge::{EdgeParams, EdgeRefiner};
 use silhouette::{SilhouetteParams, Silhouetter};
 use skin::{SkinTrackParams, SkinTracker};
 
@@ -172,6 +174,7 @@ pub struct Segmenter {
     lut: ClassLut,
     colours: Option<SubjectColours>,
     tracker: SkinTracker,
+    edges: EdgeRefiner,
     body_height_px: Option<f32>,
     // Reused buffers.
     codes: ImageGray8,
@@ -200,6 +203,7 @@ impl Segmenter {
             silhouetter: None,
             colours: None,
             tracker: SkinTracker::default(),
+            edges: EdgeRefiner::default(),
             body_height_px: None,
             codes: ImageGray8::new(0, 0),
             foreground: ImageGray8::new(0, 0),
@@ -383,7 +387,20 @@ impl Segmenter {
         };
         let mut silhouette = ImageGray8::new(w, h);
         let mut contour = Vec::new();
-        let found = silhouetter.extract(&self.foreground, &mut silhouette, &mut contour)?;
+        let mut found = silhouetter.extract(&self.foreground, &mut silhouette, &mut contour)?;
+        if found.is_some() && self.cfg.edge_band_px > 0 {
+            self.edges.refine(
+                frame,
+                model,
+                &mut silhouette,
+                &EdgeParams {
+                    band_px: self.cfg.edge_band_px,
+                    min_contrast: self.cfg.edge_min_contrast,
+                },
+            )?;
+            self.foreground.data.copy_from_slice(&silhouette.data);
+            found = silhouetter.outline(&self.foreground, &mut silhouette, &mut contour)?;
+        }
         let mut seg = Segmentation {
             labels: ImageGray8::new(w, h),
             silhouette,

@@ -115,6 +115,32 @@ impl Silhouetter {
             .map_err(cv_err("morphologyEx close"))?,
             None => source.copy_to(&mut self.closed).map_err(cv_err("copy"))?,
         }
+        self.trace(silhouette, contour)
+    }
+
+    /// Like [`Silhouetter::extract`] without the morphology: the largest
+    /// region of `mask`, its small holes filled, and its outer contour. For
+    /// a mask already cleaned and then refined at its edges.
+    pub fn outline(
+        &mut self,
+        mask: &ImageGray8,
+        silhouette: &mut ImageGray8,
+        contour: &mut Vec<Vec2>,
+    ) -> Result<Option<f64>, SegmentError> {
+        gray_view(mask)?
+            .copy_to(&mut self.closed)
+            .map_err(cv_err("copy"))?;
+        contour.clear();
+        silhouette.data.fill(0);
+        self.trace(silhouette, contour)
+    }
+
+    /// The largest region of `self.closed` into `silhouette` and `contour`.
+    fn trace(
+        &mut self,
+        silhouette: &mut ImageGray8,
+        contour: &mut Vec<Vec2>,
+    ) -> Result<Option<f64>, SegmentError> {
         imgproc::find_contours_with_hierarchy(
             &self.closed,
             &mut self.contours,

@@ -1,0 +1,179 @@
+//! Sub-pixel-honest silhouette edges. The per-pixel background test calls a
+//! blurred edge pixel "person" as soon as its colour leaves the background's
+//! noise band, which for a strong contrast is at a few percent of person
+//! in the mix, and only past half for a weak one (dark trousers on a dark
+//! floor). Near the edge each pixel is instead given to whichever side
+//! holds more than half of it: with B the background colour there and P
+//! the person's colour just inside, its share of person is the projection
+//! t = (I - B)·(P - B) / |P - B|², and it is person when t >= 1/2.
+
+use opencv::core::{Mat, Point, Size};
+use opencv::imgproc;
+use opencv::prelude::*;
+
+use super::background::BackgroundModel;
+use super::cv::{cv_err, gray_view};
+use super::SegmentError;
+use crate::image::{ImageBgr8, ImageGray8};
+
+/// Edge refinement parameters (see [`super::SegmentConfig`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EdgeParams {
+    /// Half-width of the band about the edge that is re-decided, pixels.
+    pub band_px: u32,
+    /// Below this colour difference between person and background (grey
+    /// levels) the share cannot be told; the first decision stands.
+    pub min_contrast: f32,
+}
+
+/// Half-size of the window in which the person's colour just inside the
+/// edge is averaged: 3 px reaches past the band's inner side on a limb a
+/// dozen pixels wide without mixing in the far side of the limb.
+const COLOUR_WINDOW_PX: i64 = 3;
+/// A pixel with at least this share of person belongs to the person: the
+/// boundary of a shape lies where its coverage is one half.
+const PERSON_SHARE: f32 = 0.5;
+
+/// Reusable buffers of the refinement.
+#[derive(Debug, Default)]
+pub struct EdgeRefiner {
+    inner: Mat,
+    outer: Mat,
+}
+
+impl EdgeRefiner {
+    /// Re-decides the pixels within `band_px` of the edge of `silhouette`
+    /// (255 = person) in place.
+    pub fn refine(
+        &mut self,
+        frame: &ImageBgr8,
+        background: &BackgroundModel,
+        silhouette: &mut ImageGray8,
+        p: &EdgeParams,
+    ) -> Result<(), SegmentError> {
+        if p.band_px == 0 {
+            return Ok(());
+        }
+        let side = 2 * p.band_px as i32 + 1;
+        let kernel = imgproc::get_structuring_element(
+            imgproc::MORPH_ELLIPSE,
+            Size::new(side, side),
+            Point::new(-1, -1),
+        )
+        .map_err(cv_err("getStructuringElement"))?;
+        let border = imgproc::morphology_default_border_value().map_err(cv_err("border"))?;
+        {
+            let view = gray_view(silhouette)?;
+            let anchor = Point::new(-1, -1);
+            let constant = opencv::core::BORDER_CONSTANT;
+            imgproc::erode(&view, &mut self.inner, &kernel, anchor, 1, constant, border)
+                .map_err(cv_err("erode"))?;
+            imgproc::dilate(&view, &mut self.outer, &kernel, anchor, 1, constant, border)
+                .map_err(cv_err("dilate"))?;
+        }
+        let inner = self.inner.data_bytes().map_err(cv_err("inner bytes"))?;
+        let outer = self.outer.data_bytes().map_err(cv_err("outer bytes"))?;
+        let (w, h) = (frame.width as i64, frame.height as i64);
+        let min_contrast_sq = p.min_contrast * p.min_contrast;
+        for y in 0..h {
+            for x in 0..w {
+                let i = (y * w + x) as usize;
+                if outer[i] == 0 || inner[i] != 0 {
+                    continue;
+                }
+                let Some(person) = window_mean(frame, inner, x, y) else {
+                    continue;
+                };
+                let bg = background.mean_bgr(i);
+                let d = [0, 1, 2].map(|c| person[c] - bg[c]);
+                let d_sq = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+                if d_sq < min_contrast_sq {
+                    continue;
+                }
+                let px = &frame.data[i * 3..i * 3 + 3];
+                let share = (0..3).map(|c| (px[c] as f32 - bg[c]) * d[c]).sum::<f32>() / d_sq;
+                silhouette.data[i] = if share >= PERSON_SHARE { 255 } else { 0 };
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Mean colour of the interior pixels in the window about (x, y).
+fn window_mean(frame: &ImageBgr8, inner: &[u8], x: i64, y: i64) -> Option<[f32; 3]> {
+    let (w, h) = (frame.width as i64, frame.height as i64);
+    let mut sum = [0u32; 3];
+    let mut n = 0u32;
+    for yy in (y - COLOUR_WINDOW_PX).max(0)..=(y + COLOUR_WINDOW_PX).min(h - 1) {
+        for xx in (x - COLOUR_WINDOW_PX).max(0)..=(x + COLOUR_WINDOW_PX).min(w - 1) {
+            let j = (yy * w + xx) as usize;
+            if inner[j] != 0 {
+                let px = &frame.data[j * 3..j * 3 + 3];
+                for c in 0..3 {
+                    sum[c] += px[c] as u32;
+                }
+                n += 1;
+            }
+        }
+    }
+    (n > 0).then(|| sum.map(|s| s as f32 / n as f32))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A frame of a bright background with a dark square whose edge
+    /// columns are 30 % and 70 % person.
+    #[test]
+    fn edge_pixels_go_to_the_side_holding_more_than_half() {
+        let (w, h) = (40u32, 30u32);
+        let bg_colour = [200u8, 200, 200];
+        let person = [40u8, 40, 40];
+        let mix = |share: f32| {
+            [0, 1, 2]
+                .map(|c| (bg_colour[c] as f32 * (1.0 - share) + person[c] as f32 * share) as u8)
+        };
+        let mut bg = ImageBgr8::new(w, h);
+        bg.data
+            .chunks_exact_mut(3)
+            .for_each(|p| p.copy_from_slice(&bg_colour));
+        let mut model = BackgroundModel::new(w, h, 3.0);
+        model.learn(&bg).expect("learn");
+        let mut frame = bg.clone();
+        for y in 5..25 {
+            for x in 10..30 {
+                frame.set(x, y, person);
+            }
+            frame.set(9, y, mix(0.3));
+            frame.set(30, y, mix(0.7));
+        }
+        // A first decision that took both mixed columns.
+        let mut sil = ImageGray8::new(w, h);
+        for y in 5..25 {
+            for x in 9..=30 {
+                sil.set(x, y, 255);
+            }
+        }
+        // The model's means are computed on first use.
+        let mut codes = ImageGray8::new(w, h);
+        let t = super::super::background::BackgroundThresholds {
+            noise_floor: 3.0,
+            chroma_sigmas: 4.0,
+            shadow_min_brightness: 0.4,
+            highlight_max_brightness: 1.3,
+            brightness_sigmas: 3.0,
+        };
+        model.classify(&frame, &t, &mut codes).expect("classify");
+        let mut r = EdgeRefiner::default();
+        let p = EdgeParams {
+            band_px: 2,
+            min_contrast: 10.0,
+        };
+        r.refine(&frame, &model, &mut sil, &p).expect("refine");
+        assert_eq!(sil.get(9, 15), 0, "30 % person column dropped");
+        assert_eq!(sil.get(30, 15), 255, "70 % person column kept");
+        assert_eq!(sil.get(20, 15), 255, "interior untouched");
+        assert_eq!(sil.get(8, 15), 0, "background stays background");
+    }
+}

@@ -1,0 +1,402 @@
+//! Integration tests: the segmentation stage on synthetic recordings
+//! (`mocapd::synth`) with true masks, joints and tips, as issue 3 asks:
+//! silhouette IoU, face and hand blob centres, hand and foot tips among the
+//! L(s) maxima.
+
+use std::path::{Path, PathBuf};
+
+use glam::Vec2;
+use mocapd::image::{ImageBgr8, ImageGray8};
+use mocapd::segment::{SegmentConfig, Segmenter, SkinLabel};
+use mocapd::skeleton::InitPoints;
+use mocapd::synth::{
+    demo_motion, synthesize, synthesize_bvh, Background, Sleeves, SynthOptions, TruthLine,
+};
+use opencv::core::Mat;
+use opencv::prelude::*;
+use opencv::videoio::{VideoCapture, CAP_ANY};
+
+use crate::util;
+
+/// A shared clip (`../shared/data/mocap`, or `MOCAPD_MOCAP_DIR`), or `None`
+/// after saying why the test is skipped.
+fn clip(relative: &str) -> Option<PathBuf> {
+    let dir = util::shared_mocap_dir().or_else(|| {
+        std::env::var_os("MOCAPD_MOCAP_DIR")
+            .map(PathBuf::from)
+            .filter(|d| d.is_dir())
+    });
+    let path = dir.map(|d| d.join(relative)).filter(|p| p.is_file());
+    if path.is_none() {
+        eprintln!("SKIPPED: ../shared/data/mocap/{relative} is absent");
+    }
+    path
+}
+
+/// One decoded recording with its truth.
+struct Recording {
+    frames: Vec<ImageBgr8>,
+    masks: Vec<ImageGray8>,
+    truth: Vec<TruthLine>,
+    init: InitPoints,
+}
+
+fn read_recording(dir: &Path) -> Recording {
+    let mut cap = VideoCapture::from_file(dir.join("video.mp4").to_str().expect("utf8"), CAP_ANY)
+        .expect("open video");
+    let mut frames = Vec::new();
+    let mut m = Mat::default();
+    while cap.read(&mut m).expect("read") && !m.empty() {
+        frames.push(ImageBgr8 {
+            width: m.cols() as u32,
+            height: m.rows() as u32,
+            data: m.data_bytes().expect("bytes").to_vec(),
+        });
+    }
+    let masks = (0..frames.len())
+        .map(|k| {
+            let path = dir.join(format!("masks/{k:05}.png"));
+            let m = opencv::imgcodecs::imread(
+                path.to_str().expect("utf8"),
+                opencv::imgcodecs::IMREAD_GRAYSCALE,
+            )
+            .expect("imread");
+            ImageGray8 {
+                width: m.cols() as u32,
+                height: m.rows() as u32,
+                data: m.data_bytes().expect("bytes").to_vec(),
+            }
+        })
+        .collect();
+    let truth = std::fs::read_to_string(dir.join("truth.jsonl"))
+        .expect("truth.jsonl")
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("truth line"))
+        .collect();
+    let init = InitPoints::read_file(&dir.join("init.json")).expect("init.json");
+    Recording {
+        frames,
+        masks,
+        truth,
+        init,
+    }
+}
+
+fn point(map: &serde_json::Map<String, serde_json::Value>, name: &str) -> Option<Vec2> {
+    let a = map.get(name)?.as_array()?;
+    Some(Vec2::new(
+        a.first()?.as_f64()? as f32,
+        a.get(1)?.as_f64()? as f32,
+    ))
+}
+
+fn iou(a: &ImageGray8, b: &ImageGray8) -> f32 {
+    let (mut inter, mut union) = (0u64, 0u64);
+    for (&x, &y) in a.data.iter().zip(&b.data) {
+        let (x, y) = (x != 0, y != 0);
+        inter += (x && y) as u64;
+        union += (x || y) as u64;
+    }
+    inter as f32 / union.max(1) as f32
+}
+
+fn inside(mask: &ImageGray8, p: Vec2) -> bool {
+    p.x >= 0.0
+        && p.y >= 0.0
+        && (p.x as u32) < mask.width
+        && (p.y as u32) < mask.height
+        && mask.get(p.x as u32, p.y as u32) != 0
+}
+
+/// Distance from `p` to segment `a`–`b`.
+fn to_segment(p: Vec2, a: Vec2, b: Vec2) -> f32 {
+    let ab = b - a;
+    let t = ((p - a).dot(ab) / ab.length_squared().max(1e-6)).clamp(0.0, 1.0);
+    p.distance(a + t * ab)
+}
+
+/// Scores of one recording.
+#[derive(Debug, Default)]
+struct Scores {
+    frames: usize,
+    mean_iou: f32,
+    min_iou: f32,
+    /// (hits, trials) per target: face, left hand, right hand.
+    blobs: [(usize, usize); 3],
+    /// (hits, trials) over protruding hand and foot tips.
+    tips: (usize, usize),
+    merged_frames: usize,
+}
+
+fn rate((hits, trials): (usize, usize)) -> f32 {
+    if trials == 0 {
+        1.0
+    } else {
+        hits as f32 / trials as f32
+    }
+}
+
+/// Runs the stage over a recording: background from every frame before
+/// the initial one, the subject learnt at it, then every frame scored.
+fn score(rec: &Recording) -> Scores {
+    let mut seg = Segmenter::new(&SegmentConfig::default());
+    let init_frame = rec.init.frame as usize;
+    for f in &rec.frames[..init_frame] {
+        seg.learn_background(f).expect("learn");
+    }
+    seg.set_initial(&rec.frames[init_frame], &rec.init)
+        .expect("initial frame");
+    let mut s = Scores {
+        min_iou: 1.0,
+        ..Scores::default()
+    };
+    let mut iou_sum = 0.0;
+    for k in init_frame..rec.frames.len() {
+        let out = seg.process(&rec.frames[k]).expect("process");
+        let truth = &rec.truth[k];
+        let mask = &rec.masks[k];
+        let score = iou(&out.silhouette, mask);
+        iou_sum += score;
+        s.min_iou = s.min_iou.min(score);
+        s.frames += 1;
+        s.merged_frames += out.face_hand_merged as usize;
+        let body_h = out.body_height_px;
+        let tol = 0.05 * body_h;
+        let p = |name: &str| point(&truth.points, name);
+        let (Some(head), Some(neck), Some(hips)) = (p("Head"), p("Neck"), p("Hips")) else {
+            continue;
+        };
+        // Face and hands: a hand counts where it is visible (on the true
+        // mask) and not over the face (farther than a head's size from it).
+        for (slot, (label, joint)) in [
+            (SkinLabel::Face, "Head"),
+            (SkinLabel::LeftHand, "LeftHand"),
+            (SkinLabel::RightHand, "RightHand"),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let Some(truth_p) = p(joint) else { continue };
+            if !inside(mask, truth_p) {
+                continue;
+            }
+            if slot > 0 && truth_p.distance(head) < 0.15 * body_h {
+                continue;
+            }
+            s.blobs[slot].1 += 1;
+            let found = out
+                .skin_blobs
+                .iter()
+                .find(|b| b.label == label)
+                .is_some_and(|b| b.center_in_image.distance(truth_p) <= tol);
+            s.blobs[slot].0 += found as usize;
+        }
+        // Tips: a hand tip protrudes when well away from the trunk line,
+        // a toe tip always; both only when on the true mask.
+        for (name, is_hand) in [
+            ("LeftHandTip", true),
+            ("RightHandTip", true),
+            ("LeftToeTip", false),
+            ("RightToeTip", false),
+        ] {
+            let Some(tip) = point(&truth.tips, name) else {
+                continue;
+            };
+            let on_mask = inside(mask, tip) || inside(mask, tip.lerp(hips, 0.02));
+            let protrudes = !is_hand || to_segment(tip, hips, neck) > 0.25 * body_h;
+            if !(on_mask && protrudes) {
+                continue;
+            }
+            s.tips.1 += 1;
+            let hit = out
+                .extremities
+                .iter()
+                .any(|e| e.point_in_image.distance(tip) <= tol);
+            s.tips.0 += hit as usize;
+        }
+    }
+    s.mean_iou = iou_sum / s.frames.max(1) as f32;
+    s
+}
+
+fn check(name: &str, s: &Scores) {
+    eprintln!(
+        "{name}: {} frames, IoU mean {:.4} min {:.4}, face {:.3} left {:.3} right {:.3} ({:?}), tips {:.3} ({:?}), merged {}",
+        s.frames,
+        s.mean_iou,
+        s.min_iou,
+        rate(s.blobs[0]),
+        rate(s.blobs[1]),
+        rate(s.blobs[2]),
+        s.blobs,
+        rate(s.tips),
+        s.tips,
+        s.merged_frames
+    );
+    assert!(s.frames > 10, "{name}: too few frames");
+    assert!(s.mean_iou >= 0.97, "{name}: mean IoU {}", s.mean_iou);
+    assert!(s.min_iou >= 0.93, "{name}: min IoU {}", s.min_iou);
+    for (k, target) in ["face", "left hand", "right hand"].iter().enumerate() {
+        assert!(
+            rate(s.blobs[k]) >= 0.95,
+            "{name}: {target} blob rate {:?}",
+            s.blobs[k]
+        );
+    }
+    assert!(rate(s.tips) >= 0.90, "{name}: tip rate {:?}", s.tips);
+}
+
+fn options(background: Background, duration_s: f64) -> SynthOptions {
+    SynthOptions {
+        background,
+        duration_s: Some(duration_s),
+        ..SynthOptions::default()
+    }
+}
+
+fn run_demo(name: &str, opts: &SynthOptions) {
+    let dir = tempfile::tempdir().expect("tempdir");
+    synthesize_bvh(&demo_motion(), "demo", dir.path(), opts, &mut |_, _| {}).expect("synth");
+    check(name, &score(&read_recording(dir.path())));
+}
+
+fn run_clip(name: &str, relative: &str, opts: &SynthOptions) {
+    let Some(path) = clip(relative) else { return };
+    let dir = tempfile::tempdir().expect("tempdir");
+    synthesize(&path, dir.path(), opts, &mut |_, _| {}).expect("synth");
+    check(name, &score(&read_recording(dir.path())));
+}
+
+#[test]
+fn demo_wave_plain_background() {
+    run_demo("demo plain", &options(Background::Plain, 5.5));
+}
+
+#[test]
+fn demo_wave_wooden_background_short_sleeves() {
+    let opts = SynthOptions {
+        sleeves: Sleeves::Short,
+        upper_rgb: [200, 40, 40],
+        lower_rgb: [180, 170, 150],
+        shoes_rgb: [240, 240, 240],
+        skin_rgb: [190, 140, 110],
+        ..options(Background::Wood, 5.5)
+    };
+    run_demo("demo wood", &opts);
+}
+
+#[test]
+fn demo_wave_cluttered_background() {
+    let opts = SynthOptions {
+        upper_rgb: [60, 150, 70],
+        lower_rgb: [30, 30, 35],
+        seed: 5,
+        ..options(Background::Cluttered, 5.5)
+    };
+    run_demo("demo cluttered", &opts);
+}
+
+#[test]
+fn clip_walk_cluttered() {
+    run_clip(
+        "cmu walk cluttered",
+        "cmu/02_01_leeds.bvh",
+        &options(Background::Cluttered, 3.0),
+    );
+}
+
+#[test]
+fn clip_raise_both_hands_wood() {
+    run_clip(
+        "bandai raise both wood",
+        "bandai/dataset-2_raise-up-both-hands_normal_047.bvh",
+        &options(Background::Wood, 4.0),
+    );
+}
+
+#[test]
+fn clip_swing_arms_plain() {
+    let opts = SynthOptions {
+        sleeves: Sleeves::None,
+        ..options(Background::Plain, 4.0)
+    };
+    run_clip(
+        "accad swing arms plain",
+        "accad/Male1_A3_SwingArms.bvh",
+        &opts,
+    );
+}
+
+#[test]
+#[ignore]
+fn zz_dump() {
+    use mocapd::segment::{debug::draw_debug, write_mask_png};
+    let dir = Path::new("/tmp/segdbg");
+    let _ = std::fs::create_dir_all(dir);
+    let opts = options(Background::Plain, 2.0);
+    synthesize_bvh(&demo_motion(), "demo", dir, &opts, &mut |_, _| {}).expect("synth");
+    let rec = read_recording(dir);
+    let mut seg = Segmenter::new(&SegmentConfig::default());
+    let i0 = rec.init.frame as usize;
+    for f in &rec.frames[..i0] {
+        seg.learn_background(f).expect("learn");
+    }
+    seg.set_initial(&rec.frames[i0], &rec.init).expect("init");
+    for k in [i0, i0 + 40] {
+        let out = seg.process(&rec.frames[k]).expect("p");
+        write_mask_png(&dir.join(format!("sil{k}.png")), &out.silhouette).expect("w");
+        let dbg = draw_debug(&rec.frames[k], &out).expect("d");
+        let m = Mat::new_rows_cols_with_bytes::<opencv::core::Vec3b>(
+            dbg.height as i32,
+            dbg.width as i32,
+            &dbg.data,
+        )
+        .expect("m");
+        opencv::imgcodecs::imwrite(
+            dir.join(format!("dbg{k}.png")).to_str().expect("u"),
+            &m,
+            &opencv::core::Vector::new(),
+        )
+        .expect("w");
+        let m = Mat::new_rows_cols_with_bytes::<opencv::core::Vec3b>(
+            dbg.height as i32,
+            dbg.width as i32,
+            &rec.frames[k].data,
+        )
+        .expect("m");
+        opencv::imgcodecs::imwrite(
+            dir.join(format!("in{k}.png")).to_str().expect("u"),
+            &m,
+            &opencv::core::Vector::new(),
+        )
+        .expect("w");
+        let mut cmp = rec.frames[k].clone();
+        for (i, px) in cmp.data.chunks_exact_mut(3).enumerate() {
+            let (a, b) = (out.silhouette.data[i] != 0, rec.masks[k].data[i] != 0);
+            if a && !b {
+                px.copy_from_slice(&[255, 0, 0]);
+            }
+            if b && !a {
+                px.copy_from_slice(&[0, 0, 255]);
+            }
+        }
+        let m = Mat::new_rows_cols_with_bytes::<opencv::core::Vec3b>(
+            cmp.height as i32,
+            cmp.width as i32,
+            &cmp.data,
+        )
+        .expect("m");
+        opencv::imgcodecs::imwrite(
+            dir.join(format!("cmp{k}.png")).to_str().expect("u"),
+            &m,
+            &opencv::core::Vector::new(),
+        )
+        .expect("w");
+        eprintln!(
+            "frame {k}: iou {} area {} truth {}",
+            iou(&out.silhouette, &rec.masks[k]),
+            out.area_px,
+            rec.masks[k].data.iter().filter(|&&v| v != 0).count()
+        );
+    }
+}
