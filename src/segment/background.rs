@@ -18,6 +18,9 @@ pub mod code {
     pub const SHADOW: u8 = 128;
     /// Foreground (the person, or anything else new).
     pub const FOREGROUND: u8 = 255;
+    /// Foreground by the weak thresholds only: person where it continues
+    /// the person of the previous frame (hysteresis).
+    pub const WEAK: u8 = 192;
 }
 
 /// Thresholds of the per-pixel test (see [`super::SegmentConfig`] for the
@@ -37,6 +40,10 @@ pub struct BackgroundThresholds {
     /// Brightness change within this many spreads is plain background, not
     /// shadow (only changes the reported code).
     pub brightness_sigmas: f32,
+    /// The weak chromaticity threshold (spreads), for [`code::WEAK`].
+    pub weak_chroma_sigmas: f32,
+    /// The weak darkness threshold, for [`code::WEAK`].
+    pub weak_shadow_min_brightness: f32,
 }
 
 /// Per-pixel background statistics and the packed form the test reads.
@@ -267,14 +274,20 @@ fn classify_pixel(
     // Shadow: (1 - α) |E'| > brightness_sigmas, times |E'|.
     let drop = norm_sq - dot;
     let shadow = drop > 0.0 && drop * drop > t.brightness_sigmas * t.brightness_sigmas * norm_sq;
+    let weak_chroma_fg =
+        i_sq * norm_sq - dot * dot > t.weak_chroma_sigmas * t.weak_chroma_sigmas * norm_sq;
+    let weak_too_dark = dot < t.weak_shadow_min_brightness * norm_sq;
     let fg = if dark {
         dark_fg
     } else {
         chroma_fg | too_dark | too_bright
     };
+    let weak = !dark & (weak_chroma_fg | weak_too_dark);
     let shadow = !dark & shadow;
     if fg {
         code::FOREGROUND
+    } else if weak {
+        code::WEAK
     } else if shadow {
         code::SHADOW
     } else {
@@ -303,6 +316,8 @@ mod tests {
         shadow_min_brightness: 0.4,
         highlight_max_brightness: 1.3,
         brightness_sigmas: 4.0,
+        weak_chroma_sigmas: 2.5,
+        weak_shadow_min_brightness: 0.5,
     };
 
     fn flat(w: u32, h: u32, bgr: [u8; 3]) -> ImageBgr8 {
@@ -334,6 +349,14 @@ mod tests {
     fn darker_same_chromaticity_is_shadow() {
         // 60 % of the background colour: a soft cast shadow.
         assert_eq!(one_pixel([120, 140, 160], [72, 84, 96]), code::SHADOW);
+        // 45 %: shadow by the strong test, foreground by the weak one.
+        assert_eq!(one_pixel([120, 140, 160], [54, 63, 72]), code::WEAK);
+    }
+
+    #[test]
+    fn slight_chroma_change_is_weak_foreground() {
+        // About 3.3 spreads off the background's chromaticity line.
+        assert_eq!(one_pixel([120, 140, 160], [128, 140, 152]), code::WEAK);
     }
 
     #[test]

@@ -34,6 +34,20 @@ pub struct SegmentConfig {
     /// even at the background's chromaticity. Indoor soft shadows keep about
     /// half the light (ambient); dark hair and clothes are far below.
     pub shadow_min_brightness: f32,
+    /// The weaker chromaticity threshold (spreads) used next to the previous
+    /// frame's silhouette (hysteresis): the person moves little between
+    /// frames, so a pixel there needs less evidence. 2.5 spreads still
+    /// rejects 96 % of pure noise, and what passes is isolated specks that
+    /// the opening removes.
+    pub weak_chroma_sigmas: f32,
+    /// The weaker darkness threshold used next to the previous silhouette:
+    /// a pixel darker than this fraction is the person there (the synthetic
+    /// and typical indoor shadows keep about 0.6 of the light).
+    pub weak_shadow_min_brightness: f32,
+    /// How far around the previous frame's silhouette the weak thresholds
+    /// apply, as a fraction of height: 0.03 H is a fast limb's motion per
+    /// frame at 30 fps.
+    pub hysteresis_reach_of_height: f32,
     /// Brighter than this multiple of the background is the person.
     pub highlight_max_brightness: f32,
     /// A brightness drop within this many spreads is plain background, not
@@ -113,6 +127,9 @@ impl Default for SegmentConfig {
             noise_floor: 3.0,
             chroma_sigmas: 4.0,
             shadow_min_brightness: 0.4,
+            weak_chroma_sigmas: 2.5,
+            weak_shadow_min_brightness: 0.5,
+            hysteresis_reach_of_height: 0.03,
             highlight_max_brightness: 1.3,
             brightness_sigmas: 3.0,
             background_update_rate: 0.0,
@@ -149,6 +166,7 @@ impl SegmentConfig {
             ("noise_floor", self.noise_floor),
             ("chroma_sigmas", self.chroma_sigmas),
             ("brightness_sigmas", self.brightness_sigmas),
+            ("weak_chroma_sigmas", self.weak_chroma_sigmas),
             ("class_max_mahalanobis", self.class_max_mahalanobis),
             ("edge_min_contrast", self.edge_min_contrast),
             ("max_skin_jump_of_height", self.max_skin_jump_of_height),
@@ -165,6 +183,14 @@ impl SegmentConfig {
         }
         let unit = [
             ("shadow_min_brightness", self.shadow_min_brightness),
+            (
+                "weak_shadow_min_brightness",
+                self.weak_shadow_min_brightness,
+            ),
+            (
+                "hysteresis_reach_of_height",
+                self.hysteresis_reach_of_height,
+            ),
             ("background_update_rate", self.background_update_rate),
             ("max_hole_fraction", self.max_hole_fraction),
             ("min_person_area_fraction", self.min_person_area_fraction),

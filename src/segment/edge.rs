@@ -163,6 +163,8 @@ mod tests {
             shadow_min_brightness: 0.4,
             highlight_max_brightness: 1.3,
             brightness_sigmas: 3.0,
+            weak_chroma_sigmas: 2.5,
+            weak_shadow_min_brightness: 0.5,
         };
         model.classify(&frame, &t, &mut codes).expect("classify");
         let mut r = EdgeRefiner::default();

@@ -175,6 +175,7 @@ pub struct Segmenter {
     colours: Option<SubjectColours>,
     tracker: SkinTracker,
     edges: EdgeRefiner,
+    previous: PreviousSilhouette,
     body_height_px: Option<f32>,
     // Reused buffers.
     codes: ImageGray8,
@@ -196,6 +197,8 @@ impl Segmenter {
                 shadow_min_brightness: cfg.shadow_min_brightness,
                 highlight_max_brightness: cfg.highlight_max_brightness,
                 brightness_sigmas: cfg.brightness_sigmas,
+                weak_chroma_sigmas: cfg.weak_chroma_sigmas,
+                weak_shadow_min_brightness: cfg.weak_shadow_min_brightness,
             },
             lut: ClassLut::from_skin_range(&skin_range(cfg)),
             cfg: cfg.clone(),
@@ -204,6 +207,7 @@ impl Segmenter {
             colours: None,
             tracker: SkinTracker::default(),
             edges: EdgeRefiner::default(),
+            previous: PreviousSilhouette::default(),
             body_height_px: None,
             codes: ImageGray8::new(0, 0),
             foreground: ImageGray8::new(0, 0),
@@ -369,12 +373,22 @@ impl Segmenter {
             self.skin_mask = ImageGray8::new(w, h);
         }
         model.classify(frame, &self.thresholds, &mut self.codes)?;
-        for (f, &c) in self.foreground.data.iter_mut().zip(&self.codes.data) {
-            *f = if c == background::code::FOREGROUND {
-                255
-            } else {
-                0
-            };
+        // Strong foreground anywhere; weak foreground only near where the
+        // person was in the previous frame.
+        let reach_px = self
+            .body_height_px
+            .map_or(0.0, |hp| self.cfg.hysteresis_reach_of_height * hp);
+        let near = self.previous.reach(reach_px, self.codes.data.len())?;
+        for ((f, &c), &n) in self
+            .foreground
+            .data
+            .iter_mut()
+            .zip(&self.codes.data)
+            .zip(near)
+        {
+            let person =
+                c == background::code::FOREGROUND || (c == background::code::WEAK && n != 0);
+            *f = if person { 255 } else { 0 };
         }
         let silhouetter = match &mut self.silhouetter {
             Some(s) => s,
@@ -418,7 +432,10 @@ impl Segmenter {
         };
         let shape = match (found, moments::shape_moments(&seg.silhouette)) {
             (Some(_), Some(shape)) => shape,
-            _ => return Ok(seg),
+            _ => {
+                self.previous.clear();
+                return Ok(seg);
+            }
         };
         seg.area_px = shape.area_px;
         seg.centroid_in_image = Some(shape.centroid_in_image);
@@ -497,6 +514,7 @@ impl Segmenter {
             )?;
         }
         seg.contour_in_image = contour;
+        self.previous.store(&seg.silhouette);
         Ok(seg)
     }
 
@@ -540,6 +558,56 @@ impl Segmenter {
                 })
             })
             .collect()
+    }
+}
+
+/// The previous frame's silhouette and its dilation, for hysteresis.
+#[derive(Debug, Default)]
+struct PreviousSilhouette {
+    mask: Option<opencv::core::Mat>,
+    near: opencv::core::Mat,
+    empty: Vec<u8>,
+}
+
+impl PreviousSilhouette {
+    fn store(&mut self, silhouette: &ImageGray8) {
+        use opencv::prelude::*;
+        // A copy: the message owns its silhouette.
+        self.mask = cv::gray_view(silhouette)
+            .and_then(|v| v.try_clone().map_err(cv::cv_err("clone")))
+            .ok();
+    }
+
+    fn clear(&mut self) {
+        self.mask = None;
+    }
+
+    /// The previous silhouette grown by `reach_px`; `len` zeros without one.
+    fn reach(&mut self, reach_px: f32, len: usize) -> Result<&[u8], SegmentError> {
+        use opencv::prelude::*;
+        let Some(mask) = self.mask.as_ref().filter(|m| m.total() == len) else {
+            self.empty.resize(len, 0);
+            return Ok(&self.empty);
+        };
+        let side = 2 * reach_px.round().max(0.0) as i32 + 1;
+        // A square kernel: separable, so its cost does not grow with reach.
+        let kernel = opencv::imgproc::get_structuring_element(
+            opencv::imgproc::MORPH_RECT,
+            opencv::core::Size::new(side, side),
+            opencv::core::Point::new(-1, -1),
+        )
+        .map_err(cv::cv_err("getStructuringElement"))?;
+        opencv::imgproc::dilate(
+            mask,
+            &mut self.near,
+            &kernel,
+            opencv::core::Point::new(-1, -1),
+            1,
+            opencv::core::BORDER_CONSTANT,
+            opencv::imgproc::morphology_default_border_value().map_err(cv::cv_err("border"))?,
+        )
+        .map_err(cv::cv_err("dilate"))?;
+        self.near.data_bytes().map_err(cv::cv_err("bytes"))
     }
 }
 

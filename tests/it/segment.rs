@@ -333,7 +333,23 @@ fn zz_dump() {
     use mocapd::segment::{debug::draw_debug, write_mask_png};
     let dir = Path::new("/tmp/segdbg");
     let _ = std::fs::create_dir_all(dir);
-    let opts = options(Background::Plain, 2.0);
+    let opts = match std::env::var("DUMP").as_deref() {
+        Ok("wood") => SynthOptions {
+            sleeves: Sleeves::Short,
+            upper_rgb: [200, 40, 40],
+            lower_rgb: [180, 170, 150],
+            shoes_rgb: [240, 240, 240],
+            skin_rgb: [190, 140, 110],
+            ..options(Background::Wood, 2.0)
+        },
+        Ok("clutter") => SynthOptions {
+            upper_rgb: [60, 150, 70],
+            lower_rgb: [30, 30, 35],
+            seed: 5,
+            ..options(Background::Cluttered, 2.0)
+        },
+        _ => options(Background::Plain, 2.0),
+    };
     synthesize_bvh(&demo_motion(), "demo", dir, &opts, &mut |_, _| {}).expect("synth");
     let rec = read_recording(dir);
     let mut seg = Segmenter::new(&SegmentConfig::default());
@@ -392,6 +408,23 @@ fn zz_dump() {
             &opencv::core::Vector::new(),
         )
         .expect("w");
+        eprintln!(
+            "blobs {:?}\nhead {:?} lh {:?} rh {:?} body_h {}",
+            out.skin_blobs,
+            point(&rec.truth[k].points, "Head"),
+            point(&rec.truth[k].points, "LeftHand"),
+            point(&rec.truth[k].points, "RightHand"),
+            out.body_height_px
+        );
+        if let Some(c) = seg.subject_colours() {
+            eprintln!(
+                "models {:?}",
+                c.models
+                    .iter()
+                    .map(|m| m.map(|m| (m.mean, m.samples)))
+                    .collect::<Vec<_>>()
+            );
+        }
         eprintln!(
             "frame {k}: iou {} area {} truth {}",
             iou(&out.silhouette, &rec.masks[k]),
