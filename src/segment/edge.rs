@@ -42,12 +42,16 @@ pub struct EdgeRefiner {
 }
 
 impl EdgeRefiner {
-    /// Re-decides the pixels within `band_px` of the edge of `silhouette`
-    /// (255 = person) in place.
+    /// Re-decides in place the pixels of `silhouette` (255 = person) within
+    /// `band_px` of its edge, and those inside it that the per-pixel test
+    /// did not call strong foreground (`strong` is zero there: gaps that the
+    /// closing or the hysteresis filled), from the colour of the strong
+    /// person pixels nearby.
     pub fn refine(
         &mut self,
         frame: &ImageBgr8,
         background: &BackgroundModel,
+        strong: &ImageGray8,
         silhouette: &mut ImageGray8,
         p: &EdgeParams,
     ) -> Result<(), SegmentError> {
@@ -78,10 +82,11 @@ impl EdgeRefiner {
         for y in 0..h {
             for x in 0..w {
                 let i = (y * w + x) as usize;
-                if outer[i] == 0 || inner[i] != 0 {
+                let settled = inner[i] != 0 && strong.data[i] != 0;
+                if outer[i] == 0 || settled {
                     continue;
                 }
-                let Some(person) = window_mean(frame, inner, x, y) else {
+                let Some(person) = window_mean(frame, inner, &strong.data, x, y) else {
                     continue;
                 };
                 let bg = background.mean_bgr(i);
@@ -99,15 +104,15 @@ impl EdgeRefiner {
     }
 }
 
-/// Mean colour of the interior pixels in the window about (x, y).
-fn window_mean(frame: &ImageBgr8, inner: &[u8], x: i64, y: i64) -> Option<[f32; 3]> {
+/// Mean colour of the strong interior pixels in the window about (x, y).
+fn window_mean(frame: &ImageBgr8, inner: &[u8], strong: &[u8], x: i64, y: i64) -> Option<[f32; 3]> {
     let (w, h) = (frame.width as i64, frame.height as i64);
     let mut sum = [0u32; 3];
     let mut n = 0u32;
     for yy in (y - COLOUR_WINDOW_PX).max(0)..=(y + COLOUR_WINDOW_PX).min(h - 1) {
         for xx in (x - COLOUR_WINDOW_PX).max(0)..=(x + COLOUR_WINDOW_PX).min(w - 1) {
             let j = (yy * w + xx) as usize;
-            if inner[j] != 0 {
+            if inner[j] != 0 && strong[j] != 0 {
                 let px = &frame.data[j * 3..j * 3 + 3];
                 for c in 0..3 {
                     sum[c] += px[c] as u32;
@@ -172,7 +177,9 @@ mod tests {
             band_px: 2,
             min_contrast: 10.0,
         };
-        r.refine(&frame, &model, &mut sil, &p).expect("refine");
+        let strong = sil.clone();
+        r.refine(&frame, &model, &strong, &mut sil, &p)
+            .expect("refine");
         assert_eq!(sil.get(9, 15), 0, "30 % person column dropped");
         assert_eq!(sil.get(30, 15), 255, "70 % person column kept");
         assert_eq!(sil.get(20, 15), 255, "interior untouched");

@@ -403,9 +403,18 @@ impl Segmenter {
         let mut contour = Vec::new();
         let mut found = silhouetter.extract(&self.foreground, &mut silhouette, &mut contour)?;
         if found.is_some() && self.cfg.edge_band_px > 0 {
+            // Strong foreground codes into the (no longer needed) buffer.
+            for (f, &c) in self.foreground.data.iter_mut().zip(&self.codes.data) {
+                *f = if c == background::code::FOREGROUND {
+                    255
+                } else {
+                    0
+                };
+            }
             self.edges.refine(
                 frame,
                 model,
+                &self.foreground,
                 &mut silhouette,
                 &EdgeParams {
                     band_px: self.cfg.edge_band_px,
