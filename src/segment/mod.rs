@@ -156,6 +156,10 @@ const SHOE_SAMPLE_RADIUS_OF_HEIGHT: f32 = 0.015;
 /// A clothes sample this close (Mahalanobis) to the subject's skin model is
 /// bare skin on that bone (short sleeves), not the garment.
 const SKIN_EXCLUSION_SIGMAS: f32 = 3.0;
+/// A hand with fingers is about 0.1 H long (anthropometric tables: hand
+/// length 0.108 H); the mean of the last 0.1 H of an arm's skin is the hand
+/// centre.
+const HAND_LENGTH_OF_HEIGHT: f32 = 0.1;
 /// Contour points this close (fraction of height) to the highest one in the
 /// head band make up the head's flat top: 0.01 H is about 2 px at
 /// 640x480, the depth of a raster disc's top row step.
@@ -337,25 +341,29 @@ impl Segmenter {
         // Tracks: start from the initial blobs (or the points themselves).
         let relabelled = self.process(frame)?;
         let match_px = INIT_BLOB_MATCH_OF_HEIGHT * height;
-        let near_blob = |q: Vec2| {
+        // The face at a blob's centroid, a hand at its distal point.
+        let at = |b: &SkinBlob, hand: bool| {
+            if hand {
+                b.distal_in_image
+            } else {
+                b.center_in_image
+            }
+        };
+        let near_blob = |q: Vec2, hand: bool| {
             relabelled
                 .skin_blobs
                 .iter()
-                .filter(|b| b.center_in_image.distance(q) <= match_px)
-                .min_by(|a, b| {
-                    a.center_in_image
-                        .distance(q)
-                        .total_cmp(&b.center_in_image.distance(q))
-                })
+                .filter(|b| at(b, hand).distance(q) <= match_px)
+                .min_by(|a, b| at(a, hand).distance(q).total_cmp(&at(b, hand).distance(q)))
         };
         let h2 = height * height;
-        let start = |j: Joint, expected_area: f32| match near_blob(p(j)) {
-            Some(b) => (b.center_in_image, b.area_px as f32),
+        let start = |j: Joint, expected_area: f32, hand: bool| match near_blob(p(j), hand) {
+            Some(b) => (at(b, hand), b.area_px as f32),
             None => (p(j), expected_area),
         };
-        let face = start(Joint::Head, FACE_AREA_OF_HEIGHT_SQ * h2);
-        let left = start(Joint::LeftHand, HAND_AREA_OF_HEIGHT_SQ * h2);
-        let right = start(Joint::RightHand, HAND_AREA_OF_HEIGHT_SQ * h2);
+        let face = start(Joint::Head, FACE_AREA_OF_HEIGHT_SQ * h2, false);
+        let left = start(Joint::LeftHand, HAND_AREA_OF_HEIGHT_SQ * h2, true);
+        let right = start(Joint::RightHand, HAND_AREA_OF_HEIGHT_SQ * h2, true);
         self.tracker = SkinTracker::default();
         self.tracker
             .start([face.0, left.0, right.0], [face.1, left.1, right.1]);
@@ -472,7 +480,12 @@ impl Segmenter {
             *m = if *l == PartClass::Skin.code() { 255 } else { 0 };
         }
         let min_blob = (self.cfg.min_skin_blob_of_height_sq * body_h * body_h).max(1.0) as u32;
-        let mut blobs = self.tracker.find_blobs(&self.skin_mask, min_blob)?;
+        let mut blobs = self.tracker.find_blobs(
+            &self.skin_mask,
+            min_blob,
+            shape.centroid_in_image,
+            HAND_LENGTH_OF_HEIGHT * body_h,
+        )?;
         seg.face_hand_merged = self.tracker.associate(
             &mut blobs,
             &SkinTrackParams {

@@ -55,7 +55,7 @@ impl Segmentation {
                 .iter()
                 .map(|b| SkinRecord {
                     label: b.label,
-                    center: b.center_in_image.to_array(),
+                    center: b.position_in_image().to_array(),
                     area: b.area_px,
                 })
                 .collect(),
@@ -120,6 +120,7 @@ mod tests {
             skin_blobs: vec![super::super::SkinBlob {
                 label: SkinLabel::LeftHand,
                 center_in_image: Vec2::new(5.0, 6.0),
+                distal_in_image: Vec2::new(5.0, 6.0),
                 area_px: 40,
                 bbox: [0; 4],
             }],

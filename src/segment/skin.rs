@@ -32,6 +32,10 @@ pub struct SkinBlob {
     pub label: SkinLabel,
     /// Centroid, pixels (pixel centres at +0.5).
     pub center_in_image: Vec2,
+    /// Mean of the blob's pixels within the hand's length of its pixel
+    /// farthest from the body: the hand's centre when a bare forearm and
+    /// the hand make one blob (about the centroid for a compact blob).
+    pub distal_in_image: Vec2,
     /// Pixel count.
     pub area_px: u32,
     /// Bounding box `[x, y, width, height]`, pixels.
@@ -116,11 +120,14 @@ impl SkinTracker {
     }
 
     /// Connected skin regions of `skin_mask` of at least `min_area_px`,
-    /// largest first, labelled [`SkinLabel::Other`].
+    /// largest first, labelled [`SkinLabel::Other`]; their distal points are
+    /// taken away from `body_centre` over `hand_length_px`.
     pub fn find_blobs(
         &mut self,
         skin_mask: &ImageGray8,
         min_area_px: u32,
+        body_centre: Vec2,
+        hand_length_px: f32,
     ) -> Result<Vec<SkinBlob>, SegmentError> {
         let mask = gray_view(skin_mask)?;
         let n = imgproc::connected_components_with_stats(
@@ -149,20 +156,59 @@ impl SkinTracker {
                 .centroids
                 .at_row::<f64>(i)
                 .map_err(cv_err("centroids"))?;
+            let center = Vec2::new(c[0] as f32 + 0.5, c[1] as f32 + 0.5);
+            let bbox = [
+                stat(imgproc::CC_STAT_LEFT)? as u32,
+                stat(imgproc::CC_STAT_TOP)? as u32,
+                stat(imgproc::CC_STAT_WIDTH)? as u32,
+                stat(imgproc::CC_STAT_HEIGHT)? as u32,
+            ];
+            let distal = self
+                .distal_point(i, bbox, body_centre, hand_length_px)?
+                .unwrap_or(center);
             blobs.push(SkinBlob {
                 label: SkinLabel::Other,
-                center_in_image: Vec2::new(c[0] as f32 + 0.5, c[1] as f32 + 0.5),
+                center_in_image: center,
+                distal_in_image: distal,
                 area_px: area as u32,
-                bbox: [
-                    stat(imgproc::CC_STAT_LEFT)? as u32,
-                    stat(imgproc::CC_STAT_TOP)? as u32,
-                    stat(imgproc::CC_STAT_WIDTH)? as u32,
-                    stat(imgproc::CC_STAT_HEIGHT)? as u32,
-                ],
+                bbox,
             });
         }
         blobs.sort_by_key(|b| std::cmp::Reverse(b.area_px));
         Ok(blobs)
+    }
+
+    /// Mean of component `id`'s pixels within `reach_px` of its pixel
+    /// farthest from `from`.
+    fn distal_point(
+        &self,
+        id: i32,
+        bbox: [u32; 4],
+        from: Vec2,
+        reach_px: f32,
+    ) -> Result<Option<Vec2>, SegmentError> {
+        let [x0, y0, w, h] = bbox;
+        let labels = self
+            .labels_mat
+            .data_typed::<i32>()
+            .map_err(cv_err("labels"))?;
+        let stride = self.labels_mat.cols().max(0) as usize;
+        let pixels = || {
+            (y0..y0 + h).flat_map(move |y| {
+                (x0..x0 + w).filter_map(move |x| {
+                    let here = labels.get(y as usize * stride + x as usize) == Some(&id);
+                    here.then(|| Vec2::new(x as f32 + 0.5, y as f32 + 0.5))
+                })
+            })
+        };
+        let Some(far) = pixels().max_by(|a, b| a.distance(from).total_cmp(&b.distance(from)))
+        else {
+            return Ok(None);
+        };
+        let (sum, n) = pixels()
+            .filter(|q| q.distance(far) <= reach_px)
+            .fold((Vec2::ZERO, 0u32), |(s, n), q| (s + q, n + 1));
+        Ok((n > 0).then(|| sum / n as f32))
     }
 
     /// Labels `blobs` as face / left hand / right hand by the cheapest
@@ -199,8 +245,9 @@ impl SkinTracker {
                 Some(bi) if !(merged && k == 0) => {
                     let blob = &mut blobs[*bi];
                     blob.label = TARGET_LABELS[k];
-                    track.velocity = blob.center_in_image - track.position;
-                    track.position = blob.center_in_image;
+                    let at = target_point(k, blob);
+                    track.velocity = at - track.position;
+                    track.position = at;
                     track.reference_area +=
                         AREA_ADAPT_RATE * (blob.area_px as f32 - track.reference_area);
                 }
@@ -226,6 +273,27 @@ impl SkinTracker {
     }
 }
 
+/// Where target `k` (0 face, 1 and 2 hands) is in a blob: the face at the
+/// centroid, a hand at the distal point.
+fn target_point(k: usize, b: &SkinBlob) -> Vec2 {
+    if k == 0 {
+        b.center_in_image
+    } else {
+        b.distal_in_image
+    }
+}
+
+impl SkinBlob {
+    /// The position this blob stands for: the hand centre (distal point)
+    /// for a hand, the centroid otherwise.
+    pub fn position_in_image(&self) -> Vec2 {
+        match self.label {
+            SkinLabel::LeftHand | SkinLabel::RightHand => self.distal_in_image,
+            _ => self.center_in_image,
+        }
+    }
+}
+
 /// For each target (face, left, right) the blob index it gets, or none:
 /// the lowest-cost assignment with distinct blobs.
 fn best_assignment(
@@ -233,8 +301,8 @@ fn best_assignment(
     blobs: &[SkinBlob],
     p: &SkinTrackParams,
 ) -> [Option<usize>; 3] {
-    let cost = |t: &Track, b: &SkinBlob| -> Option<f32> {
-        let d = t.predicted().distance(b.center_in_image) / p.max_jump_px;
+    let cost = |k: usize, t: &Track, b: &SkinBlob| -> Option<f32> {
+        let d = t.predicted().distance(target_point(k, b)) / p.max_jump_px;
         let ratio = b.area_px as f32 / t.reference_area.max(1.0);
         if d > 1.0 || ratio > p.max_area_ratio || ratio * p.max_area_ratio < 1.0 {
             return None;
@@ -259,7 +327,7 @@ fn best_assignment(
         for k in 0..3 {
             match pick[k] {
                 None => total += MISS_COST,
-                Some(bi) => match cost(&tracks[k], &blobs[bi]) {
+                Some(bi) => match cost(k, &tracks[k], &blobs[bi]) {
                     Some(c) => total += c,
                     None => feasible = false,
                 },
@@ -288,6 +356,7 @@ mod tests {
         SkinBlob {
             label: SkinLabel::Other,
             center_in_image: Vec2::new(x, y),
+            distal_in_image: Vec2::new(x, y),
             area_px: area,
             bbox: [0; 4],
         }
@@ -314,11 +383,41 @@ mod tests {
         test_draw::disc(&mut m, 70, 50, 5);
         m.set(90, 5, 255);
         let mut t = SkinTracker::default();
-        let blobs = t.find_blobs(&m, 20).expect("blobs");
+        let blobs = t
+            .find_blobs(&m, 20, Vec2::new(50.0, 40.0), 6.0)
+            .expect("blobs");
         assert_eq!(blobs.len(), 2);
         assert!(blobs[0].area_px > blobs[1].area_px);
         assert!((blobs[0].center_in_image - Vec2::new(30.5, 30.5)).length() < 0.1);
         assert_eq!(blobs[1].bbox, [65, 45, 11, 11]);
+    }
+
+    #[test]
+    fn distal_point_of_forearm_and_hand_is_the_hand() {
+        // A bare forearm from (20, 40) to (80, 40) ending in a hand disc.
+        let mut m = ImageGray8::new(100, 80);
+        for y in 37..44 {
+            for x in 20..80 {
+                m.set(x, y, 255);
+            }
+        }
+        test_draw::disc(&mut m, 84, 40, 6);
+        let mut t = SkinTracker::default();
+        let blobs = t
+            .find_blobs(&m, 20, Vec2::new(0.0, 40.0), 14.0)
+            .expect("blobs");
+        assert_eq!(blobs.len(), 1);
+        let b = blobs[0];
+        assert!(
+            b.center_in_image.x < 60.0,
+            "centroid mid-forearm: {}",
+            b.center_in_image
+        );
+        assert!(
+            (b.distal_in_image - Vec2::new(84.5, 40.5)).length() < 4.0,
+            "{}",
+            b.distal_in_image
+        );
     }
 
     #[test]

@@ -361,7 +361,7 @@ fn check_pose(s: &mut Scene, pose: &Pose, kind: &str) -> Segmentation {
         out.skin_blobs
             .iter()
             .find(|b| b.label == label)
-            .map(|b| b.center_in_image)
+            .map(|b| b.position_in_image())
     };
     for (label, joint) in [
         (SkinLabel::Face, Joint::Head),
@@ -486,7 +486,7 @@ fn hand_over_face_is_flagged() {
             );
         } else if let Some(b) = left {
             // While apart, the hand blob is the hand, never the face.
-            assert!(b.center_in_image.distance(hand) < 0.05 * BODY_H);
+            assert!(b.position_in_image().distance(hand) < 0.05 * BODY_H);
         }
     }
     assert!(flagged, "hand over face never flagged");

@@ -188,7 +188,7 @@ fn score(rec: &Recording) -> Scores {
                 .skin_blobs
                 .iter()
                 .find(|b| b.label == label)
-                .is_some_and(|b| b.center_in_image.distance(truth_p) <= tol);
+                .is_some_and(|b| b.position_in_image().distance(truth_p) <= tol);
             s.blobs[slot].0 += found as usize;
         }
         // Tips: a hand tip protrudes when well away from the trunk line,
