@@ -160,6 +160,10 @@ const SKIN_EXCLUSION_SIGMAS: f32 = 3.0;
 /// length 0.108 H); the mean of the last 0.1 H of an arm's skin is the hand
 /// centre.
 const HAND_LENGTH_OF_HEIGHT: f32 = 0.1;
+/// The shoulders lie about 0.3 of the way from the face centre down to the
+/// silhouette centroid (head centre at 0.07 H below the top, shoulders at
+/// 0.18 H, centroid near 0.45 H).
+const SHOULDERS_FROM_FACE_TO_CENTROID: f32 = 0.3;
 /// Contour points this close (fraction of height) to the highest one in the
 /// head band make up the head's flat top: 0.01 H is about 2 px at
 /// 640x480, the depth of a raster disc's top row step.
@@ -480,10 +484,16 @@ impl Segmenter {
             *m = if *l == PartClass::Skin.code() { 255 } else { 0 };
         }
         let min_blob = (self.cfg.min_skin_blob_of_height_sq * body_h * body_h).max(1.0) as u32;
+        // Arms hang from the shoulders: a hand is the end of its skin blob
+        // farther from the shoulder line than the other end (the elbow).
+        let arm_root = match self.tracker.positions()[0] {
+            Some(face) => face.lerp(shape.centroid_in_image, SHOULDERS_FROM_FACE_TO_CENTROID),
+            None => shape.centroid_in_image,
+        };
         let mut blobs = self.tracker.find_blobs(
             &self.skin_mask,
             min_blob,
-            shape.centroid_in_image,
+            arm_root,
             HAND_LENGTH_OF_HEIGHT * body_h,
         )?;
         seg.face_hand_merged = self.tracker.associate(

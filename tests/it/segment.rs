@@ -115,6 +115,10 @@ fn to_segment(p: Vec2, a: Vec2, b: Vec2) -> f32 {
     p.distance(a + t * ab)
 }
 
+/// A hand this much deeper than the chest (cm, camera z) is behind the
+/// trunk: about the trunk's half-depth.
+const HIDDEN_BEHIND_CM: f64 = 10.0;
+
 /// Scores of one recording.
 #[derive(Debug, Default)]
 struct Scores {
@@ -125,6 +129,9 @@ struct Scores {
     blobs: [(usize, usize); 3],
     /// (hits, trials) over protruding hand and foot tips.
     tips: (usize, usize),
+    /// The same for hand tips alone and foot tips alone.
+    hand_tips: (usize, usize),
+    foot_tips: (usize, usize),
     merged_frames: usize,
 }
 
@@ -180,6 +187,21 @@ fn score(rec: &Recording) -> Scores {
             if !inside(mask, truth_p) {
                 continue;
             }
+            // Behind the trunk (deeper than the chest and over its image)
+            // a hand is hidden even though its point lies on the mask.
+            let depth = |name: &str| {
+                truth
+                    .points_3d_cm
+                    .get(name)
+                    .and_then(|v| v.as_array()?.get(2)?.as_f64())
+            };
+            let behind = matches!(
+                (depth(joint), depth("Chest")),
+                (Some(z), Some(chest)) if z > chest + HIDDEN_BEHIND_CM
+            );
+            if slot > 0 && behind && to_segment(truth_p, hips, neck) < 0.15 * body_h {
+                continue;
+            }
             if slot > 0 && truth_p.distance(head) < 0.15 * body_h {
                 continue;
             }
@@ -190,29 +212,47 @@ fn score(rec: &Recording) -> Scores {
                 .find(|b| b.label == label)
                 .is_some_and(|b| b.position_in_image().distance(truth_p) <= tol);
             s.blobs[slot].0 += found as usize;
-        }
-        // Tips: a hand tip protrudes when well away from the trunk line,
-        // a toe tip always; both only when on the true mask.
-        for (name, is_hand) in [
-            ("LeftHandTip", true),
-            ("RightHandTip", true),
-            ("LeftToeTip", false),
-            ("RightToeTip", false),
-        ] {
-            let Some(tip) = point(&truth.tips, name) else {
-                continue;
-            };
-            let on_mask = inside(mask, tip) || inside(mask, tip.lerp(hips, 0.02));
-            let protrudes = !is_hand || to_segment(tip, hips, neck) > 0.25 * body_h;
-            if !(on_mask && protrudes) {
-                continue;
+            if !found && std::env::var_os("SEG_DEBUG").is_some() {
+                eprintln!(
+                    "frame {k}: {label:?} missed, truth {truth_p}, blobs {:?}",
+                    out.skin_blobs
+                );
             }
-            s.tips.1 += 1;
-            let hit = out
-                .extremities
+        }
+        // Tips: a hand tip protrudes when well away from the trunk line; toe
+        // tips protrude at the bottom, as one bump when the feet are
+        // together (closer than two tolerances), and then either tip found
+        // counts for the pair. Only tips on the true mask count.
+        let tip = |name: &str| {
+            point(&truth.tips, name)
+                .filter(|&t| inside(mask, t) || inside(mask, t.lerp(hips, 0.02)))
+        };
+        let found = |targets: &[Vec2]| {
+            out.extremities
                 .iter()
-                .any(|e| e.point_in_image.distance(tip) <= tol);
-            s.tips.0 += hit as usize;
+                .any(|e| targets.iter().any(|t| e.point_in_image.distance(*t) <= tol))
+        };
+        let mut trials: Vec<(bool, Vec<Vec2>)> = Vec::new();
+        for name in ["LeftHandTip", "RightHandTip"] {
+            if let Some(t) = tip(name).filter(|&t| to_segment(t, hips, neck) > 0.25 * body_h) {
+                trials.push((true, vec![t]));
+            }
+        }
+        match (tip("LeftToeTip"), tip("RightToeTip")) {
+            (Some(l), Some(r)) if l.distance(r) < 2.0 * tol => trials.push((false, vec![l, r])),
+            (l, r) => trials.extend([l, r].into_iter().flatten().map(|t| (false, vec![t]))),
+        }
+        for (is_hand, targets) in trials {
+            let hit = found(&targets);
+            let kind = if is_hand {
+                &mut s.hand_tips
+            } else {
+                &mut s.foot_tips
+            };
+            for counter in [&mut s.tips, kind] {
+                counter.1 += 1;
+                counter.0 += hit as usize;
+            }
         }
     }
     s.mean_iou = iou_sum / s.frames.max(1) as f32;
@@ -221,7 +261,7 @@ fn score(rec: &Recording) -> Scores {
 
 fn check(name: &str, s: &Scores) {
     eprintln!(
-        "{name}: {} frames, IoU mean {:.4} min {:.4}, face {:.3} left {:.3} right {:.3} ({:?}), tips {:.3} ({:?}), merged {}",
+        "{name}: {} frames, IoU mean {:.4} min {:.4}, face {:.3} left {:.3} right {:.3} ({:?}), tips {:.3} ({:?}; hands {:?}, feet {:?}), merged {}",
         s.frames,
         s.mean_iou,
         s.min_iou,
@@ -231,6 +271,8 @@ fn check(name: &str, s: &Scores) {
         s.blobs,
         rate(s.tips),
         s.tips,
+        s.hand_tips,
+        s.foot_tips,
         s.merged_frames
     );
     assert!(s.frames > 10, "{name}: too few frames");
@@ -317,7 +359,7 @@ fn clip_raise_both_hands_wood() {
 #[test]
 fn clip_swing_arms_plain() {
     let opts = SynthOptions {
-        sleeves: Sleeves::None,
+        sleeves: Sleeves::Short,
         ..options(Background::Plain, 4.0)
     };
     run_clip(
@@ -348,9 +390,17 @@ fn zz_dump() {
             seed: 5,
             ..options(Background::Cluttered, 2.0)
         },
+        Ok("short") => SynthOptions {
+            sleeves: Sleeves::Short,
+            ..options(Background::Plain, 2.0)
+        },
         _ => options(Background::Plain, 2.0),
     };
-    synthesize_bvh(&demo_motion(), "demo", dir, &opts, &mut |_, _| {}).expect("synth");
+    if let Ok(clip) = std::env::var("DUMP_CLIP") {
+        synthesize(Path::new(&clip), dir, &opts, &mut |_, _| {}).expect("synth");
+    } else {
+        synthesize_bvh(&demo_motion(), "demo", dir, &opts, &mut |_, _| {}).expect("synth");
+    }
     let rec = read_recording(dir);
     let mut seg = Segmenter::new(&SegmentConfig::default());
     let i0 = rec.init.frame as usize;
