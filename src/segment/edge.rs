@@ -29,7 +29,7 @@ pub struct EdgeParams {
 /// Half-size of the window in which the person's colour just inside the
 /// edge is averaged: 3 px reaches past the band's inner side on a limb a
 /// dozen pixels wide without mixing in the far side of the limb.
-const COLOUR_WINDOW_PX: i64 = 3;
+const COLOUR_WINDOW_PX: usize = 3;
 /// A pixel with at least this share of person belongs to the person: the
 /// boundary of a shape lies where its coverage is one half.
 const PERSON_SHARE: f32 = 0.5;
@@ -77,16 +77,29 @@ impl EdgeRefiner {
         }
         let inner = self.inner.data_bytes().map_err(cv_err("inner bytes"))?;
         let outer = self.outer.data_bytes().map_err(cv_err("outer bytes"))?;
-        let (w, h) = (frame.width as i64, frame.height as i64);
+        let (w, h) = (frame.width as usize, frame.height as usize);
+        let Some([x0, y0, x1, y1]) = bounding_box(outer, w, h) else {
+            return Ok(());
+        };
+        // Window sums of the strong interior's colours from a summed-area
+        // table over the box: every window mean in constant time.
+        let table = SummedArea::build(frame, inner, &strong.data, [x0, y0, x1, y1]);
         let min_contrast_sq = p.min_contrast * p.min_contrast;
-        for y in 0..h {
-            for x in 0..w {
-                let i = (y * w + x) as usize;
+        let r = COLOUR_WINDOW_PX;
+        for y in y0..y1 {
+            for x in x0..x1 {
+                let i = y * w + x;
                 let settled = inner[i] != 0 && strong.data[i] != 0;
                 if outer[i] == 0 || settled {
                     continue;
                 }
-                let Some(person) = window_mean(frame, inner, &strong.data, x, y) else {
+                let window = [
+                    x.saturating_sub(r).max(x0),
+                    y.saturating_sub(r).max(y0),
+                    (x + r + 1).min(x1),
+                    (y + r + 1).min(y1),
+                ];
+                let Some(person) = table.mean(window) else {
                     continue;
                 };
                 let bg = background.mean_bgr(i);
@@ -104,24 +117,70 @@ impl EdgeRefiner {
     }
 }
 
-/// Mean colour of the strong interior pixels in the window about (x, y).
-fn window_mean(frame: &ImageBgr8, inner: &[u8], strong: &[u8], x: i64, y: i64) -> Option<[f32; 3]> {
-    let (w, h) = (frame.width as i64, frame.height as i64);
-    let mut sum = [0u32; 3];
-    let mut n = 0u32;
-    for yy in (y - COLOUR_WINDOW_PX).max(0)..=(y + COLOUR_WINDOW_PX).min(h - 1) {
-        for xx in (x - COLOUR_WINDOW_PX).max(0)..=(x + COLOUR_WINDOW_PX).min(w - 1) {
-            let j = (yy * w + xx) as usize;
-            if inner[j] != 0 && strong[j] != 0 {
-                let px = &frame.data[j * 3..j * 3 + 3];
-                for c in 0..3 {
-                    sum[c] += px[c] as u32;
+/// `[x0, y0, x1, y1)` of the non-zero pixels of a `w` × `h` mask.
+fn bounding_box(mask: &[u8], w: usize, h: usize) -> Option<[usize; 4]> {
+    let mut bbox: Option<[usize; 4]> = None;
+    for (y, row) in mask.chunks_exact(w).take(h).enumerate() {
+        let (Some(first), Some(last)) = (
+            row.iter().position(|&v| v != 0),
+            row.iter().rposition(|&v| v != 0),
+        ) else {
+            continue;
+        };
+        bbox = Some(match bbox {
+            None => [first, y, last + 1, y + 1],
+            Some([x0, y0, x1, _]) => [x0.min(first), y0, x1.max(last + 1), y + 1],
+        });
+    }
+    bbox
+}
+
+/// Summed-area table of (count, B, G, R) of the pixels that are both
+/// interior and strong, over a box of the frame.
+struct SummedArea {
+    origin: [usize; 2],
+    stride: usize,
+    sums: Vec<[u32; 4]>,
+}
+
+impl SummedArea {
+    fn build(frame: &ImageBgr8, inner: &[u8], strong: &[u8], bbox: [usize; 4]) -> SummedArea {
+        let [x0, y0, x1, y1] = bbox;
+        let w = frame.width as usize;
+        let stride = x1 - x0 + 1;
+        let mut sums = vec![[0u32; 4]; stride * (y1 - y0 + 1)];
+        for y in y0..y1 {
+            let mut row = [0u32; 4];
+            for x in x0..x1 {
+                let i = y * w + x;
+                if inner[i] != 0 && strong[i] != 0 {
+                    row[0] += 1;
+                    for c in 0..3 {
+                        row[c + 1] += frame.data[i * 3 + c] as u32;
+                    }
                 }
-                n += 1;
+                let above = sums[(y - y0) * stride + (x - x0 + 1)];
+                sums[(y - y0 + 1) * stride + (x - x0 + 1)] =
+                    [0, 1, 2, 3].map(|k| above[k] + row[k]);
             }
         }
+        SummedArea {
+            origin: [x0, y0],
+            stride,
+            sums,
+        }
     }
-    (n > 0).then(|| sum.map(|s| s as f32 / n as f32))
+
+    /// Mean colour over `[x0, y0, x1, y1)` (inside the table's box), or
+    /// `None` without any counted pixel there.
+    fn mean(&self, window: [usize; 4]) -> Option<[f32; 3]> {
+        let [ox, oy] = self.origin;
+        let at = |x: usize, y: usize| self.sums[(y - oy) * self.stride + (x - ox)];
+        let [x0, y0, x1, y1] = window;
+        let (a, b, c, d) = (at(x0, y0), at(x1, y0), at(x0, y1), at(x1, y1));
+        let total = [0, 1, 2, 3].map(|k| d[k] + a[k] - b[k] - c[k]);
+        (total[0] > 0).then(|| [1, 2, 3].map(|k| total[k] as f32 / total[0] as f32))
+    }
 }
 
 #[cfg(test)]
