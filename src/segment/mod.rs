@@ -194,9 +194,9 @@ pub struct Segmenter {
 }
 
 impl Segmenter {
-    /// A stage with no background yet. `cfg` should have passed
-    /// [`SegmentConfig::validate`]; out-of-range values are clamped by the
-    /// tests they feed, never a panic.
+    /// A stage with no background yet. Check `cfg` with
+    /// [`SegmentConfig::validate`] first: out-of-range values give useless
+    /// segmentations (never a panic).
     pub fn new(cfg: &SegmentConfig) -> Segmenter {
         Segmenter {
             thresholds: BackgroundThresholds {
@@ -374,7 +374,9 @@ impl Segmenter {
         Ok(())
     }
 
-    /// Segments one frame.
+    /// Segments one frame. Before [`Segmenter::set_initial`] the labels are
+    /// only skin (by the configured YCrCb box) or unknown, and the skin
+    /// blobs are unlabelled.
     pub fn process(&mut self, frame: &ImageBgr8) -> Result<Segmentation, SegmentError> {
         check_frame(frame)?;
         let (w, h) = (frame.width, frame.height);
@@ -499,7 +501,6 @@ impl Segmenter {
         seg.face_hand_merged = self.tracker.associate(
             &mut blobs,
             &SkinTrackParams {
-                min_blob_area_px: min_blob,
                 max_jump_px: self.cfg.max_skin_jump_of_height * body_h,
                 max_area_ratio: self.cfg.max_skin_area_ratio,
                 merge_area_ratio: self.cfg.merge_area_ratio,

@@ -45,8 +45,6 @@ pub struct SkinBlob {
 /// Association parameters (see [`super::SegmentConfig`] for the defaults).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SkinTrackParams {
-    /// Smallest blob kept, pixels.
-    pub min_blob_area_px: u32,
     /// Farthest a blob may be from a target's prediction, pixels.
     pub max_jump_px: f32,
     /// Largest ratio between a blob's area and a target's reference area,
@@ -346,7 +344,6 @@ mod tests {
     use crate::segment::cv::test_draw;
 
     const P: SkinTrackParams = SkinTrackParams {
-        min_blob_area_px: 20,
         max_jump_px: 60.0,
         max_area_ratio: 3.0,
         merge_area_ratio: 1.1,
