@@ -557,6 +557,18 @@ fn timing_per_frame_at_640x480() {
         }
     });
     eprintln!("segment::process at {W}x{H}: {ms:.3} ms per frame (best of {rounds})");
+    // CPU time of the whole process (all threads, OpenCV's pool included),
+    // which a loaded machine does not inflate the way it does wall time.
+    if let Some(before) = process_cpu_s() {
+        let runs = 200;
+        for k in 0..runs {
+            std::hint::black_box(seg.process(&frames[k % frames.len()]).expect("process"));
+        }
+        if let Some(after) = process_cpu_s() {
+            let cpu_ms = (after - before) * 1e3 / runs as f64;
+            eprintln!("  CPU time: {cpu_ms:.3} ms per frame over {runs} frames");
+        }
+    }
     let thresholds = seg.thresholds;
     let model = seg.background.as_mut().expect("model");
     let mut codes = ImageGray8::new(W, H);
@@ -568,4 +580,15 @@ fn timing_per_frame_at_640x480() {
         }
     });
     eprintln!("  of which the background test: {ms:.3} ms per frame");
+}
+
+/// User plus system CPU seconds of this process, from /proc (Linux).
+fn process_cpu_s() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name; utime and stime are the
+    // 14th and 15th fields, in clock ticks (100 per second on Linux).
+    let rest = stat.rsplit_once(')')?.1;
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
 }
