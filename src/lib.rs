@@ -12,5 +12,6 @@ pub mod config;
 pub mod image;
 pub mod output;
 pub mod pipeline;
+pub mod segment;
 pub mod skeleton;
 pub mod synth;

@@ -7,4 +7,5 @@ mod capture;
 mod cli;
 mod pipeline;
 mod recorder;
+mod segment;
 mod synth;

@@ -1,0 +1,429 @@
+//! Shadow-aware background model after Horprasert, Harwood and Davis (1999,
+//! "A statistical approach for real-time robust background subtraction and
+//! shadow detection"): per pixel the mean colour E and spread s of the
+//! background frames; a new colour I is split into a brightness distortion
+//! α (the scale of E closest to I) and a chromaticity distortion CD (the
+//! distance of I from the line through E, in units of s). A pixel with the
+//! background's chromaticity that is somewhat darker is a cast shadow, not
+//! the person.
+
+use super::SegmentError;
+use crate::image::{ImageBgr8, ImageGray8};
+
+/// Per-pixel result codes written by [`BackgroundModel::classify`].
+pub mod code {
+    /// Background (including highlights within range).
+    pub const BACKGROUND: u8 = 0;
+    /// Background in a cast shadow: same chromaticity, darker.
+    pub const SHADOW: u8 = 128;
+    /// Foreground (the person, or anything else new).
+    pub const FOREGROUND: u8 = 255;
+    /// Foreground by the weak thresholds only: person where it continues
+    /// the person of the previous frame (hysteresis).
+    pub const WEAK: u8 = 192;
+}
+
+/// Thresholds of the per-pixel test (see [`super::SegmentConfig`] for the
+/// documented defaults).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BackgroundThresholds {
+    /// Smallest per-channel spread, grey levels: with one background frame
+    /// the measured spread is zero, and camera noise is never below this.
+    pub noise_floor: f32,
+    /// Chromaticity distortion above this (in spreads) is foreground.
+    pub chroma_sigmas: f32,
+    /// A pixel darker than this fraction of the background is foreground
+    /// even with the background's chromaticity (too dark for a shadow).
+    pub shadow_min_brightness: f32,
+    /// A pixel brighter than this multiple of the background is foreground.
+    pub highlight_max_brightness: f32,
+    /// Brightness change within this many spreads is plain background, not
+    /// shadow (only changes the reported code).
+    pub brightness_sigmas: f32,
+    /// The weak chromaticity threshold (spreads), for [`code::WEAK`].
+    pub weak_chroma_sigmas: f32,
+    /// The weak darkness threshold, for [`code::WEAK`].
+    pub weak_shadow_min_brightness: f32,
+}
+
+/// Per-pixel background statistics and the packed form the test reads.
+#[derive(Debug, Clone)]
+pub struct BackgroundModel {
+    width: u32,
+    height: u32,
+    frames: u32,
+    sum: Vec<[f32; 3]>,
+    sum_sq: Vec<[f32; 3]>,
+    /// Exact per-pixel mean (kept for slow updates).
+    mean: Vec<[f32; 3]>,
+    /// Per pixel: mean rounded to grey levels, then spread codes (see
+    /// [`SIGMA_CODE_STEPS`]). Six bytes a pixel keep the per-frame pass
+    /// within cache-friendly memory traffic (1.8 MB at 640x480 against
+    /// 12 MB for float coefficients), which is what bounds its speed.
+    packed: Vec<[u8; 6]>,
+    /// `1 / sigma` for each spread code.
+    inv_sigma_of_code: [f32; 256],
+    noise_floor: f32,
+    ready: bool,
+}
+
+/// Spreads are stored in quarter grey levels (codes 1..=255, so up to
+/// about 64 levels): finer than any threshold built on them needs.
+const SIGMA_CODE_STEPS: f32 = 4.0;
+
+/// A background colour within this many spreads of black has no usable
+/// brightness ratio (a ratio of noise); such pixels are tested by plain
+/// colour distance. Three spreads is the usual "distinguishable from zero".
+const DARK_NORM_SIGMAS: f32 = 3.0;
+
+fn sigma_code(sigma: f32) -> u8 {
+    (sigma * SIGMA_CODE_STEPS).round().clamp(1.0, 255.0) as u8
+}
+
+fn pack(mean: [f32; 3], sigma: [f32; 3]) -> [u8; 6] {
+    let m = mean.map(|v| v.round().clamp(0.0, 255.0) as u8);
+    let q = sigma.map(sigma_code);
+    [m[0], m[1], m[2], q[0], q[1], q[2]]
+}
+
+impl BackgroundModel {
+    /// An empty model for frames of `width` × `height`.
+    pub fn new(width: u32, height: u32, noise_floor: f32) -> BackgroundModel {
+        let n = width as usize * height as usize;
+        let mut inv_sigma_of_code = [0.0f32; 256];
+        for (code, inv) in inv_sigma_of_code.iter_mut().enumerate() {
+            *inv = SIGMA_CODE_STEPS / (code.max(1) as f32);
+        }
+        BackgroundModel {
+            width,
+            height,
+            frames: 0,
+            sum: vec![[0.0; 3]; n],
+            sum_sq: vec![[0.0; 3]; n],
+            mean: vec![[0.0; 3]; n],
+            packed: vec![[0; 6]; n],
+            inv_sigma_of_code,
+            noise_floor,
+            ready: false,
+        }
+    }
+
+    /// Frame size the model was made for.
+    pub fn size(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+
+    /// Number of background frames learnt.
+    pub fn frames(&self) -> u32 {
+        self.frames
+    }
+
+    /// The background mean colour of pixel `index` (row-major), BGR; zero
+    /// before the first classification.
+    #[inline]
+    pub fn mean_bgr(&self, index: usize) -> [f32; 3] {
+        self.mean[index]
+    }
+
+    /// Adds one background-only frame to the statistics.
+    pub fn learn(&mut self, frame: &ImageBgr8) -> Result<(), SegmentError> {
+        check_size(frame.width, frame.height, self.width, self.height)?;
+        for ((s, q), px) in self
+            .sum
+            .iter_mut()
+            .zip(self.sum_sq.iter_mut())
+            .zip(frame.data.chunks_exact(3))
+        {
+            for c in 0..3 {
+                let v = px[c] as f32;
+                s[c] += v;
+                q[c] += v * v;
+            }
+        }
+        self.frames += 1;
+        self.ready = false;
+        Ok(())
+    }
+
+    /// Computes means and spreads from the learnt frames.
+    fn finish(&mut self) -> Result<(), SegmentError> {
+        if self.frames == 0 {
+            return Err(SegmentError::NoBackground);
+        }
+        let n = self.frames as f32;
+        for (((m, k), s), q) in self
+            .mean
+            .iter_mut()
+            .zip(self.packed.iter_mut())
+            .zip(&self.sum)
+            .zip(&self.sum_sq)
+        {
+            let mut sigma = [0.0f32; 3];
+            for c in 0..3 {
+                m[c] = s[c] / n;
+                let var = (q[c] / n - m[c] * m[c]).max(0.0);
+                sigma[c] = var.sqrt().max(self.noise_floor);
+            }
+            *k = pack(*m, sigma);
+        }
+        self.ready = true;
+        Ok(())
+    }
+
+    /// Classifies every pixel of `frame` into `out` ([`code`] values).
+    pub fn classify(
+        &mut self,
+        frame: &ImageBgr8,
+        t: &BackgroundThresholds,
+        out: &mut ImageGray8,
+    ) -> Result<(), SegmentError> {
+        check_size(frame.width, frame.height, self.width, self.height)?;
+        check_size(out.width, out.height, self.width, self.height)?;
+        if !self.ready {
+            self.finish()?;
+        }
+        let chroma_sq = t.chroma_sigmas * t.chroma_sigmas;
+        let inv = &self.inv_sigma_of_code;
+        for ((o, px), k) in out
+            .data
+            .iter_mut()
+            .zip(frame.data.chunks_exact(3))
+            .zip(&self.packed)
+        {
+            let mean = [k[0] as f32, k[1] as f32, k[2] as f32];
+            let inv_sigma = [inv[k[3] as usize], inv[k[4] as usize], inv[k[5] as usize]];
+            *o = classify_pixel(
+                [px[0] as f32, px[1] as f32, px[2] as f32],
+                mean,
+                inv_sigma,
+                t,
+                chroma_sq,
+            );
+        }
+        Ok(())
+    }
+
+    /// Blends the current frame into the background mean where `keep_out`
+    /// is zero (away from the person), at `rate` per frame, so that slow
+    /// lighting drift does not grow into foreground. Spreads stay as learnt.
+    pub fn update(
+        &mut self,
+        frame: &ImageBgr8,
+        keep_out: &ImageGray8,
+        rate: f32,
+    ) -> Result<(), SegmentError> {
+        check_size(frame.width, frame.height, self.width, self.height)?;
+        check_size(keep_out.width, keep_out.height, self.width, self.height)?;
+        if !self.ready {
+            self.finish()?;
+        }
+        for (((m, k), px), &skip) in self
+            .mean
+            .iter_mut()
+            .zip(self.packed.iter_mut())
+            .zip(frame.data.chunks_exact(3))
+            .zip(&keep_out.data)
+        {
+            if skip != 0 {
+                continue;
+            }
+            for c in 0..3 {
+                m[c] += rate * (px[c] as f32 - m[c]);
+                k[c] = m[c].round().clamp(0.0, 255.0) as u8;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The per-pixel decision: colour `i`, background mean `e` and inverse
+/// spreads `inv_sigma`. Written without divisions or early returns (the
+/// tests on α are multiplied through by |E'|², and CD² comes from
+/// Pythagoras) so that the compiler can vectorise the frame loop.
+#[inline]
+fn classify_pixel(
+    i: [f32; 3],
+    e: [f32; 3],
+    inv_sigma: [f32; 3],
+    t: &BackgroundThresholds,
+    chroma_sq: f32,
+) -> u8 {
+    // Everything in units of spreads: I' = I/s, E' = E/s.
+    let ip = [
+        i[0] * inv_sigma[0],
+        i[1] * inv_sigma[1],
+        i[2] * inv_sigma[2],
+    ];
+    let ep = [
+        e[0] * inv_sigma[0],
+        e[1] * inv_sigma[1],
+        e[2] * inv_sigma[2],
+    ];
+    let norm_sq = ep[0] * ep[0] + ep[1] * ep[1] + ep[2] * ep[2];
+    let i_sq = ip[0] * ip[0] + ip[1] * ip[1] + ip[2] * ip[2];
+    // dot = α |E'|², with α the brightness distortion (the α minimising
+    // |I' - α E'|).
+    let dot = ip[0] * ep[0] + ip[1] * ep[1] + ip[2] * ep[2];
+    // Dark background: plain distance |I' - E'|² = |I'|² - 2 dot + |E'|².
+    let dark = norm_sq < DARK_NORM_SIGMAS * DARK_NORM_SIGMAS;
+    let dark_fg = i_sq - 2.0 * dot + norm_sq > chroma_sq;
+    // CD² |E'|² = |I'|² |E'|² - dot².
+    let chroma_fg = i_sq * norm_sq - dot * dot > chroma_sq * norm_sq;
+    let too_dark = dot < t.shadow_min_brightness * norm_sq;
+    let too_bright = dot > t.highlight_max_brightness * norm_sq;
+    // Shadow: (1 - α) |E'| > brightness_sigmas, times |E'|.
+    let drop = norm_sq - dot;
+    let shadow = drop > 0.0 && drop * drop > t.brightness_sigmas * t.brightness_sigmas * norm_sq;
+    let weak_chroma_fg =
+        i_sq * norm_sq - dot * dot > t.weak_chroma_sigmas * t.weak_chroma_sigmas * norm_sq;
+    let weak_too_dark = dot < t.weak_shadow_min_brightness * norm_sq;
+    let fg = if dark {
+        dark_fg
+    } else {
+        chroma_fg | too_dark | too_bright
+    };
+    let weak = !dark & (weak_chroma_fg | weak_too_dark);
+    let shadow = !dark & shadow;
+    if fg {
+        code::FOREGROUND
+    } else if weak {
+        code::WEAK
+    } else if shadow {
+        code::SHADOW
+    } else {
+        code::BACKGROUND
+    }
+}
+
+fn check_size(w: u32, h: u32, want_w: u32, want_h: u32) -> Result<(), SegmentError> {
+    if (w, h) == (want_w, want_h) {
+        Ok(())
+    } else {
+        Err(SegmentError::FrameSize {
+            expected: (want_w, want_h),
+            got: (w, h),
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const T: BackgroundThresholds = BackgroundThresholds {
+        noise_floor: 2.5,
+        chroma_sigmas: 5.0,
+        shadow_min_brightness: 0.4,
+        highlight_max_brightness: 1.3,
+        brightness_sigmas: 4.0,
+        weak_chroma_sigmas: 2.5,
+        weak_shadow_min_brightness: 0.5,
+    };
+
+    fn flat(w: u32, h: u32, bgr: [u8; 3]) -> ImageBgr8 {
+        let mut img = ImageBgr8::new(w, h);
+        for px in img.data.chunks_exact_mut(3) {
+            px.copy_from_slice(&bgr);
+        }
+        img
+    }
+
+    fn one_pixel(bg: [u8; 3], now: [u8; 3]) -> u8 {
+        let mut m = BackgroundModel::new(1, 1, T.noise_floor);
+        m.learn(&flat(1, 1, bg)).expect("learn");
+        let mut out = ImageGray8::new(1, 1);
+        m.classify(&flat(1, 1, now), &T, &mut out)
+            .expect("classify");
+        out.data[0]
+    }
+
+    #[test]
+    fn same_colour_is_background() {
+        assert_eq!(
+            one_pixel([120, 140, 160], [121, 139, 161]),
+            code::BACKGROUND
+        );
+    }
+
+    #[test]
+    fn darker_same_chromaticity_is_shadow() {
+        // 60 % of the background colour: a soft cast shadow.
+        assert_eq!(one_pixel([120, 140, 160], [72, 84, 96]), code::SHADOW);
+        // 45 %: shadow by the strong test, foreground by the weak one.
+        assert_eq!(one_pixel([120, 140, 160], [54, 63, 72]), code::WEAK);
+    }
+
+    #[test]
+    fn slight_chroma_change_is_weak_foreground() {
+        // About 3.3 spreads off the background's chromaticity line.
+        assert_eq!(one_pixel([120, 140, 160], [128, 140, 152]), code::WEAK);
+    }
+
+    #[test]
+    fn much_darker_is_foreground() {
+        // 20 %: dark hair or clothes, not a shadow.
+        assert_eq!(one_pixel([120, 140, 160], [24, 28, 32]), code::FOREGROUND);
+    }
+
+    #[test]
+    fn other_chromaticity_is_foreground_even_at_same_brightness() {
+        assert_eq!(
+            one_pixel([120, 140, 160], [160, 140, 120]),
+            code::FOREGROUND
+        );
+    }
+
+    #[test]
+    fn dark_background_uses_plain_distance() {
+        assert_eq!(one_pixel([2, 3, 2], [4, 2, 3]), code::BACKGROUND);
+        assert_eq!(one_pixel([2, 3, 2], [60, 50, 70]), code::FOREGROUND);
+    }
+
+    #[test]
+    fn spread_from_several_frames_tolerates_flicker() {
+        // A pixel that flickers by ±20 levels in the background frames is
+        // not foreground when it flickers again.
+        let mut m = BackgroundModel::new(1, 1, T.noise_floor);
+        for v in [100u8, 140, 100, 140] {
+            m.learn(&flat(1, 1, [v, v, 120])).expect("learn");
+        }
+        let mut out = ImageGray8::new(1, 1);
+        m.classify(&flat(1, 1, [140, 100, 120]), &T, &mut out)
+            .expect("classify");
+        assert_ne!(out.data[0], code::FOREGROUND);
+        // One frame only: the same change is foreground.
+        assert_eq!(
+            one_pixel([120, 120, 120], [140, 100, 120]),
+            code::FOREGROUND
+        );
+    }
+
+    #[test]
+    fn errors_without_background_and_on_size_mismatch() {
+        let mut m = BackgroundModel::new(4, 4, T.noise_floor);
+        let mut out = ImageGray8::new(4, 4);
+        assert!(matches!(
+            m.classify(&flat(4, 4, [0, 0, 0]), &T, &mut out),
+            Err(SegmentError::NoBackground)
+        ));
+        assert!(matches!(
+            m.learn(&flat(5, 4, [0, 0, 0])),
+            Err(SegmentError::FrameSize { .. })
+        ));
+    }
+
+    #[test]
+    fn update_follows_slow_drift_outside_the_person_only() {
+        let mut m = BackgroundModel::new(2, 1, T.noise_floor);
+        m.learn(&flat(2, 1, [100, 100, 100])).expect("learn");
+        let mut person = ImageGray8::new(2, 1);
+        person.data[1] = 255;
+        let drifted = flat(2, 1, [104, 100, 100]);
+        for _ in 0..50 {
+            m.update(&drifted, &person, 0.1).expect("update");
+        }
+        assert!((m.mean[0][0] - 104.0).abs() < 0.1);
+        assert_eq!(m.packed[0][0], 104);
+        assert_eq!(m.mean[1][0], 100.0);
+    }
+}

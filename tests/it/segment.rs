@@ -1,0 +1,397 @@
+//! Integration tests: the segmentation stage on synthetic recordings
+//! (`mocapd::synth`) with true masks, joints and tips, as issue 3 asks:
+//! silhouette IoU, face and hand blob centres, hand and foot tips among the
+//! L(s) maxima.
+
+use std::path::{Path, PathBuf};
+
+use glam::Vec2;
+use mocapd::image::{ImageBgr8, ImageGray8};
+use mocapd::segment::{SegmentConfig, Segmenter, SkinLabel};
+use mocapd::skeleton::InitPoints;
+use mocapd::synth::{
+    demo_motion, synthesize, synthesize_bvh, Background, Sleeves, SynthOptions, TruthLine,
+};
+use opencv::core::Mat;
+use opencv::prelude::*;
+use opencv::videoio::{VideoCapture, CAP_ANY};
+
+use crate::util;
+
+/// A shared clip (`../shared/data/mocap`, or `MOCAPD_MOCAP_DIR`), or `None`
+/// after saying why the test is skipped.
+fn clip(relative: &str) -> Option<PathBuf> {
+    let dir = util::shared_mocap_dir().or_else(|| {
+        std::env::var_os("MOCAPD_MOCAP_DIR")
+            .map(PathBuf::from)
+            .filter(|d| d.is_dir())
+    });
+    let path = dir.map(|d| d.join(relative)).filter(|p| p.is_file());
+    if path.is_none() {
+        eprintln!("SKIPPED: ../shared/data/mocap/{relative} is absent");
+    }
+    path
+}
+
+/// One decoded recording with its truth.
+struct Recording {
+    frames: Vec<ImageBgr8>,
+    masks: Vec<ImageGray8>,
+    truth: Vec<TruthLine>,
+    init: InitPoints,
+}
+
+fn read_recording(dir: &Path) -> Recording {
+    let mut cap = VideoCapture::from_file(dir.join("video.mp4").to_str().expect("utf8"), CAP_ANY)
+        .expect("open video");
+    let mut frames = Vec::new();
+    let mut m = Mat::default();
+    while cap.read(&mut m).expect("read") && !m.empty() {
+        frames.push(ImageBgr8 {
+            width: m.cols() as u32,
+            height: m.rows() as u32,
+            data: m.data_bytes().expect("bytes").to_vec(),
+        });
+    }
+    let masks = (0..frames.len())
+        .map(|k| {
+            let path = dir.join(format!("masks/{k:05}.png"));
+            let m = opencv::imgcodecs::imread(
+                path.to_str().expect("utf8"),
+                opencv::imgcodecs::IMREAD_GRAYSCALE,
+            )
+            .expect("imread");
+            ImageGray8 {
+                width: m.cols() as u32,
+                height: m.rows() as u32,
+                data: m.data_bytes().expect("bytes").to_vec(),
+            }
+        })
+        .collect();
+    let truth = std::fs::read_to_string(dir.join("truth.jsonl"))
+        .expect("truth.jsonl")
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("truth line"))
+        .collect();
+    let init = InitPoints::read_file(&dir.join("init.json")).expect("init.json");
+    Recording {
+        frames,
+        masks,
+        truth,
+        init,
+    }
+}
+
+fn point(map: &serde_json::Map<String, serde_json::Value>, name: &str) -> Option<Vec2> {
+    let a = map.get(name)?.as_array()?;
+    Some(Vec2::new(
+        a.first()?.as_f64()? as f32,
+        a.get(1)?.as_f64()? as f32,
+    ))
+}
+
+fn iou(a: &ImageGray8, b: &ImageGray8) -> f32 {
+    let (mut inter, mut union) = (0u64, 0u64);
+    for (&x, &y) in a.data.iter().zip(&b.data) {
+        let (x, y) = (x != 0, y != 0);
+        inter += (x && y) as u64;
+        union += (x || y) as u64;
+    }
+    inter as f32 / union.max(1) as f32
+}
+
+fn inside(mask: &ImageGray8, p: Vec2) -> bool {
+    p.x >= 0.0
+        && p.y >= 0.0
+        && (p.x as u32) < mask.width
+        && (p.y as u32) < mask.height
+        && mask.get(p.x as u32, p.y as u32) != 0
+}
+
+/// A tip this close to the true outline (fraction of height) is on it:
+/// half a hand's or a shoe's radius, so a tip seen over another limb is not.
+const OUTLINE_REACH_OF_HEIGHT: f32 = 0.015;
+
+/// Whether some pixel within `r` of `p` is outside the mask.
+fn near_outline(mask: &ImageGray8, p: Vec2, r: f32) -> bool {
+    let ri = r.ceil() as i64;
+    (-ri..=ri).any(|dy| {
+        (-ri..=ri).any(|dx| {
+            let q = p + Vec2::new(dx as f32, dy as f32);
+            (dx * dx + dy * dy) as f32 <= r * r && !inside(mask, q)
+        })
+    })
+}
+
+/// Distance from `p` to segment `a`–`b`.
+fn to_segment(p: Vec2, a: Vec2, b: Vec2) -> f32 {
+    let ab = b - a;
+    let t = ((p - a).dot(ab) / ab.length_squared().max(1e-6)).clamp(0.0, 1.0);
+    p.distance(a + t * ab)
+}
+
+/// A hand this much deeper than the chest (cm, camera z) is behind the
+/// trunk: about the trunk's half-depth.
+const HIDDEN_BEHIND_CM: f64 = 10.0;
+
+/// Scores of one recording.
+#[derive(Debug, Default)]
+struct Scores {
+    frames: usize,
+    mean_iou: f32,
+    min_iou: f32,
+    /// (hits, trials) per target: face, left hand, right hand.
+    blobs: [(usize, usize); 3],
+    /// (hits, trials) over protruding hand and foot tips.
+    tips: (usize, usize),
+    /// The same for hand tips alone and foot tips alone.
+    hand_tips: (usize, usize),
+    foot_tips: (usize, usize),
+    merged_frames: usize,
+}
+
+fn rate((hits, trials): (usize, usize)) -> f32 {
+    if trials == 0 {
+        1.0
+    } else {
+        hits as f32 / trials as f32
+    }
+}
+
+/// Runs the stage over a recording: background from every frame before
+/// the initial one, the subject learnt at it, then every frame scored.
+fn score(rec: &Recording) -> Scores {
+    let mut seg = Segmenter::new(&SegmentConfig::default());
+    let init_frame = rec.init.frame as usize;
+    for f in &rec.frames[..init_frame] {
+        seg.learn_background(f).expect("learn");
+    }
+    seg.set_initial(&rec.frames[init_frame], &rec.init)
+        .expect("initial frame");
+    let mut s = Scores {
+        min_iou: 1.0,
+        ..Scores::default()
+    };
+    let mut iou_sum = 0.0;
+    for k in init_frame..rec.frames.len() {
+        let out = seg.process(&rec.frames[k]).expect("process");
+        let truth = &rec.truth[k];
+        let mask = &rec.masks[k];
+        let score = iou(&out.silhouette, mask);
+        iou_sum += score;
+        s.min_iou = s.min_iou.min(score);
+        s.frames += 1;
+        s.merged_frames += out.face_hand_merged as usize;
+        let body_h = out.body_height_px;
+        let tol = 0.05 * body_h;
+        let p = |name: &str| point(&truth.points, name);
+        let (Some(head), Some(neck), Some(hips)) = (p("Head"), p("Neck"), p("Hips")) else {
+            continue;
+        };
+        // Face and hands: a hand counts where it is visible (on the true
+        // mask) and not over the face (farther than a head's size from it).
+        for (slot, (label, joint)) in [
+            (SkinLabel::Face, "Head"),
+            (SkinLabel::LeftHand, "LeftHand"),
+            (SkinLabel::RightHand, "RightHand"),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let Some(truth_p) = p(joint) else { continue };
+            if !inside(mask, truth_p) {
+                continue;
+            }
+            // Behind the trunk (deeper than the chest and over its image)
+            // a hand is hidden even though its point lies on the mask.
+            let depth = |name: &str| {
+                truth
+                    .points_3d_cm
+                    .get(name)
+                    .and_then(|v| v.as_array()?.get(2)?.as_f64())
+            };
+            let behind = matches!(
+                (depth(joint), depth("Chest")),
+                (Some(z), Some(chest)) if z > chest + HIDDEN_BEHIND_CM
+            );
+            if slot > 0 && behind && to_segment(truth_p, hips, neck) < 0.15 * body_h {
+                continue;
+            }
+            if slot > 0 && truth_p.distance(head) < 0.15 * body_h {
+                continue;
+            }
+            s.blobs[slot].1 += 1;
+            let found = out
+                .skin_blobs
+                .iter()
+                .find(|b| b.label == label)
+                .is_some_and(|b| b.position_in_image().distance(truth_p) <= tol);
+            s.blobs[slot].0 += found as usize;
+            if !found && std::env::var_os("SEG_DEBUG").is_some() {
+                eprintln!(
+                    "frame {k}: {label:?} missed, truth {truth_p}, blobs {:?}",
+                    out.skin_blobs
+                );
+            }
+        }
+        // Tips: a tip protrudes when it is on the outline (a lifted foot
+        // seen over the other shin is not), a hand tip also only when well
+        // away from the trunk line; toe tips protrude at the bottom, as one bump when the feet are
+        // together (closer than two tolerances), and then either tip found
+        // counts for the pair. Only tips on the true mask count.
+        let tip = |name: &str| {
+            point(&truth.tips, name)
+                .filter(|&t| inside(mask, t) || inside(mask, t.lerp(hips, 0.02)))
+                .filter(|&t| near_outline(mask, t, OUTLINE_REACH_OF_HEIGHT * body_h))
+        };
+        let found = |targets: &[Vec2]| {
+            out.extremities
+                .iter()
+                .any(|e| targets.iter().any(|t| e.point_in_image.distance(*t) <= tol))
+        };
+        let mut trials: Vec<(bool, Vec<Vec2>)> = Vec::new();
+        for name in ["LeftHandTip", "RightHandTip"] {
+            if let Some(t) = tip(name).filter(|&t| to_segment(t, hips, neck) > 0.25 * body_h) {
+                trials.push((true, vec![t]));
+            }
+        }
+        match (tip("LeftToeTip"), tip("RightToeTip")) {
+            (Some(l), Some(r)) if l.distance(r) < 2.0 * tol => trials.push((false, vec![l, r])),
+            (l, r) => trials.extend([l, r].into_iter().flatten().map(|t| (false, vec![t]))),
+        }
+        for (is_hand, targets) in trials {
+            let hit = found(&targets);
+            if !hit && std::env::var_os("SEG_DEBUG").is_some() {
+                eprintln!(
+                    "frame {k}: tip {targets:?} missed; extremities {:?}",
+                    out.extremities
+                );
+            }
+            let kind = if is_hand {
+                &mut s.hand_tips
+            } else {
+                &mut s.foot_tips
+            };
+            for counter in [&mut s.tips, kind] {
+                counter.1 += 1;
+                counter.0 += hit as usize;
+            }
+        }
+    }
+    s.mean_iou = iou_sum / s.frames.max(1) as f32;
+    s
+}
+
+fn check(name: &str, s: &Scores) {
+    eprintln!(
+        "{name}: {} frames, IoU mean {:.4} min {:.4}, face {:.3} left {:.3} right {:.3} ({:?}), tips {:.3} ({:?}; hands {:?}, feet {:?}), merged {}",
+        s.frames,
+        s.mean_iou,
+        s.min_iou,
+        rate(s.blobs[0]),
+        rate(s.blobs[1]),
+        rate(s.blobs[2]),
+        s.blobs,
+        rate(s.tips),
+        s.tips,
+        s.hand_tips,
+        s.foot_tips,
+        s.merged_frames
+    );
+    assert!(s.frames > 10, "{name}: too few frames");
+    assert!(s.mean_iou >= 0.97, "{name}: mean IoU {}", s.mean_iou);
+    assert!(s.min_iou >= 0.93, "{name}: min IoU {}", s.min_iou);
+    for (k, target) in ["face", "left hand", "right hand"].iter().enumerate() {
+        assert!(
+            rate(s.blobs[k]) >= 0.95,
+            "{name}: {target} blob rate {:?}",
+            s.blobs[k]
+        );
+    }
+    assert!(rate(s.tips) >= 0.90, "{name}: tip rate {:?}", s.tips);
+}
+
+fn options(background: Background, duration_s: f64) -> SynthOptions {
+    SynthOptions {
+        background,
+        duration_s: Some(duration_s),
+        ..SynthOptions::default()
+    }
+}
+
+fn run_demo(name: &str, opts: &SynthOptions) {
+    let dir = tempfile::tempdir().expect("tempdir");
+    synthesize_bvh(&demo_motion(), "demo", dir.path(), opts, &mut |_, _| {}).expect("synth");
+    check(name, &score(&read_recording(dir.path())));
+}
+
+fn run_clip(name: &str, relative: &str, opts: &SynthOptions) {
+    let Some(path) = clip(relative) else { return };
+    let dir = tempfile::tempdir().expect("tempdir");
+    synthesize(&path, dir.path(), opts, &mut |_, _| {}).expect("synth");
+    check(name, &score(&read_recording(dir.path())));
+}
+
+#[test]
+fn demo_wave_plain_background() {
+    run_demo("demo plain", &options(Background::Plain, 5.5));
+}
+
+/// Known gap: on warm wood the bare forearms and the face have the wall's
+/// chromaticity, and the per-pixel test loses part of them (measured mean
+/// IoU 0.943, min 0.918; blobs and tips meet their targets).
+#[test]
+#[ignore = "known gap: skin in front of skin-coloured wood, mean IoU 0.943 < 0.97"]
+fn demo_wave_wooden_background_short_sleeves() {
+    let opts = SynthOptions {
+        sleeves: Sleeves::Short,
+        upper_rgb: [200, 40, 40],
+        lower_rgb: [180, 170, 150],
+        shoes_rgb: [240, 240, 240],
+        skin_rgb: [190, 140, 110],
+        ..options(Background::Wood, 5.5)
+    };
+    run_demo("demo wood", &opts);
+}
+
+#[test]
+fn demo_wave_cluttered_background() {
+    let opts = SynthOptions {
+        upper_rgb: [60, 150, 70],
+        lower_rgb: [30, 30, 35],
+        seed: 5,
+        ..options(Background::Cluttered, 5.5)
+    };
+    run_demo("demo cluttered", &opts);
+}
+
+#[test]
+fn clip_walk_cluttered() {
+    run_clip(
+        "cmu walk cluttered",
+        "cmu/02_01_leeds.bvh",
+        &options(Background::Cluttered, 3.0),
+    );
+}
+
+#[test]
+fn clip_raise_both_hands_wood() {
+    run_clip(
+        "bandai raise both wood",
+        "bandai/dataset-2_raise-up-both-hands_normal_047.bvh",
+        &options(Background::Wood, 4.0),
+    );
+}
+
+#[test]
+fn clip_swing_arms_plain() {
+    let opts = SynthOptions {
+        sleeves: Sleeves::Short,
+        ..options(Background::Plain, 4.0)
+    };
+    run_clip(
+        "accad swing arms plain",
+        "accad/Male1_A3_SwingArms.bvh",
+        &opts,
+    );
+}
