@@ -11,4 +11,5 @@ pub mod config;
 pub mod image;
 pub mod pipeline;
 pub mod skeleton;
+pub mod solve;
 pub mod synth;

@@ -1,0 +1,202 @@
+//! Depth of the limb points (DESIGN §1 step 2e): a bone of length l whose
+//! image is d long has a depth difference sqrt(l² − d²) between its ends
+//! (orthographic projection), clamped to 0 when d > l. The seed leaves the
+//! sign open; the rules here pick it.
+
+use glam::{Quat, Vec2, Vec3};
+use serde::{Deserialize, Serialize};
+
+use super::ik::LimbRest;
+
+/// How the sign of each limb bone's depth difference is chosen. Depth grows
+/// toward the camera (+Z: the subject faces the camera).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DepthSignRule {
+    /// Every point at depth 0 (the limbs stay in the image plane).
+    Zero,
+    /// Every bone's child end toward the camera.
+    TowardCamera,
+    /// The sign of the supplied depth evidence ([`super::SolveInput::depth_evidence`]);
+    /// a bone without evidence goes toward the camera. With the true signs
+    /// as evidence this is the seed rule's best case (calibration).
+    Evidence,
+    /// Per limb, the most plausible of the four sign pairs under temporal
+    /// continuity, the bending limit of elbows and knees, a weak prior for
+    /// limbs in front of the body, and the evidence when supplied
+    /// ([`SignCosts`]).
+    Plausible,
+}
+
+/// Weights of the [`DepthSignRule::Plausible`] cost; each term is
+/// dimensionless (lengths divided by the limb length).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SignCosts {
+    /// Squared distance of each bone's depth difference from its
+    /// constant-velocity prediction, divided by the squared limb length.
+    pub continuity: f32,
+    /// Fraction of the previous depth velocity carried into the prediction
+    /// (0: constant position, 1: constant velocity).
+    pub velocity_carry: f32,
+    /// How far the middle joint sits on the unnatural side of its swivel
+    /// circle (an elbow pointing forward, a knee backward), over the upper
+    /// bone length.
+    pub bend_limit: f32,
+    /// Reward for depth toward the camera (bone depth over limb length):
+    /// shoulders and hips flex forward far more than backward, so a limb
+    /// leaving the image plane from rest goes forward more often.
+    pub front_prior: f32,
+    /// Weight of the supplied evidence (−sign × evidence).
+    pub evidence: f32,
+}
+
+impl Default for SignCosts {
+    /// Weights chosen by the measurements of `tests/it/solve.rs` on smooth
+    /// random motion (see the report in the module docs of [`super`]).
+    fn default() -> SignCosts {
+        SignCosts {
+            continuity: 1.0,
+            velocity_carry: 0.8,
+            bend_limit: 1.0,
+            front_prior: 0.02,
+            evidence: 0.5,
+        }
+    }
+}
+
+/// Depth history of one limb: bone depth differences (cm) at the last two
+/// frames, `[upper, lower]`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct LimbDepthState {
+    previous: Option<[f32; 2]>,
+    before_previous: Option<[f32; 2]>,
+}
+
+impl LimbDepthState {
+    /// Records the depths chosen for this frame.
+    pub fn push(&mut self, depths_cm: [f32; 2]) {
+        self.before_previous = self.previous;
+        self.previous = Some(depths_cm);
+    }
+
+    /// Predicted bone depths for the next frame (0 before any frame: the
+    /// initial pose is assumed to lie in the image plane).
+    fn predict(&self, velocity_carry: f32) -> [f32; 2] {
+        match (self.previous, self.before_previous) {
+            (Some(p), Some(b)) => [0, 1].map(|i| p[i] + velocity_carry * (p[i] - b[i])),
+            (Some(p), None) => p,
+            _ => [0.0; 2],
+        }
+    }
+}
+
+/// Unsigned depth difference of a bone of `length_cm` whose image spans
+/// `image_length_cm` (both in cm at the subject's scale).
+pub fn depth_magnitude_cm(length_cm: f32, image_length_cm: f32) -> f32 {
+    (length_cm * length_cm - image_length_cm * image_length_cm)
+        .max(0.0)
+        .sqrt()
+}
+
+/// One limb's image points in the frontal plane (X right, Y up, cm) and its
+/// context for choosing depth signs.
+#[derive(Debug, Clone, Copy)]
+pub struct LimbImage<'a> {
+    /// Rest geometry (bone lengths, swivel-zero direction).
+    pub rest: &'a LimbRest,
+    /// World rotation of the limb root's parent (Chest, Hips).
+    pub parent_world: Quat,
+    /// Root, middle and end points, cm.
+    pub points_cm: [Vec2; 3],
+    /// Evidence that the middle and end joints are nearer the camera than
+    /// their parents, in [−1, 1].
+    pub evidence: [Option<f32>; 2],
+}
+
+/// Signed bone depth differences `[middle − root, end − middle]`, cm, for
+/// one limb under `rule`; updates `state`.
+pub fn limb_depths(
+    rule: DepthSignRule,
+    costs: &SignCosts,
+    limb: &LimbImage<'_>,
+    state: &mut LimbDepthState,
+) -> [f32; 2] {
+    let (upper_cm, lower_cm) = limb.rest.lengths_cm();
+    let [root, middle, end] = limb.points_cm;
+    let magnitudes = [
+        depth_magnitude_cm(upper_cm, middle.distance(root)),
+        depth_magnitude_cm(lower_cm, end.distance(middle)),
+    ];
+    let toward = |i: usize| limb.evidence[i].map_or(1.0, |e| if e < 0.0 { -1.0 } else { 1.0 });
+    let depths = match rule {
+        DepthSignRule::Zero => [0.0; 2],
+        DepthSignRule::TowardCamera => magnitudes,
+        DepthSignRule::Evidence => [magnitudes[0] * toward(0), magnitudes[1] * toward(1)],
+        DepthSignRule::Plausible => most_plausible(costs, limb, magnitudes, state),
+    };
+    state.push(depths);
+    depths
+}
+
+/// The four sign pairs of a limb.
+const SIGN_PAIRS: [[f32; 2]; 4] = [[1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]];
+
+fn most_plausible(
+    costs: &SignCosts,
+    limb: &LimbImage<'_>,
+    magnitudes: [f32; 2],
+    state: &LimbDepthState,
+) -> [f32; 2] {
+    let predicted = state.predict(costs.velocity_carry);
+    let mut best = (f32::INFINITY, [0.0; 2]);
+    for signs in SIGN_PAIRS {
+        let depths = [signs[0] * magnitudes[0], signs[1] * magnitudes[1]];
+        let cost = sign_pair_cost(costs, limb, depths, predicted);
+        if cost < best.0 {
+            best = (cost, depths);
+        }
+    }
+    best.1
+}
+
+/// Cost of one candidate pair of bone depths (lower is more plausible).
+fn sign_pair_cost(
+    costs: &SignCosts,
+    limb: &LimbImage<'_>,
+    depths_cm: [f32; 2],
+    predicted_cm: [f32; 2],
+) -> f32 {
+    let (upper_cm, lower_cm) = limb.rest.lengths_cm();
+    let limb_cm = upper_cm + lower_cm;
+    let [root, middle, end] = limb.points_cm;
+    let middle_from_root = Vec3::new(middle.x - root.x, middle.y - root.y, depths_cm[0]);
+    let end_from_root = Vec3::new(end.x - root.x, end.y - root.y, depths_cm[0] + depths_cm[1]);
+
+    let continuity = ((depths_cm[0] - predicted_cm[0]).powi(2)
+        + (depths_cm[1] - predicted_cm[1]).powi(2))
+        / (limb_cm * limb_cm);
+
+    let to_parent = limb.parent_world.inverse();
+    let middle_local = to_parent * middle_from_root;
+    let end_local = to_parent * end_from_root;
+    let axis = end_local.normalize_or(Vec3::ZERO);
+    let bend_limit = if axis == Vec3::ZERO {
+        0.0
+    } else {
+        let perpendicular = middle_local - middle_local.dot(axis) * axis;
+        let natural = limb.rest.swivel_zero_direction(axis);
+        (-perpendicular.dot(natural)).max(0.0) / upper_cm
+    };
+
+    let front = -(depths_cm[0] + depths_cm[1]) / limb_cm;
+
+    let evidence: f32 = (0..2)
+        .filter_map(|i| limb.evidence[i].map(|e| -depths_cm[i].signum() * e.clamp(-1.0, 1.0)))
+        .sum();
+
+    costs.continuity * continuity
+        + costs.bend_limit * bend_limit
+        + costs.front_prior * front
+        + costs.evidence * evidence
+}

@@ -1,0 +1,391 @@
+//! The solve stage (DESIGN §1 steps 2e and 3): tracked 2D points → 3D
+//! points → a [`Pose`] of the mocapd skeleton (BVH motion).
+//!
+//! Per frame:
+//! 1. the 2D points are optionally smoothed ([`FilterConfig`]);
+//! 2. torso: Hips, Spine, Chest and Neck rotate in the image plane to follow
+//!    the tracked torso points (head and torso at depth 0); the Hips roll
+//!    comes from the Hips→Neck direction or the silhouette's principal axis
+//!    ([`RootRotation`]);
+//! 3. limbs: each bone's depth difference is sqrt(l² − d²) with the sign
+//!    chosen by [`DepthSignRule`]; then Tolani–Goswami–Badler IK
+//!    ([`ik::solve_limb`]) puts the hand (foot) on its lifted point, with
+//!    the swivel angle of the lifted elbow (knee) by the seed's rule;
+//! 4. root translation from the Hips point or the silhouette centroid
+//!    ([`RootTranslation`]), pixels → cm through the skeleton's scale.
+//!
+//! A lost frame repeats the last pose.
+
+pub mod depth;
+pub mod eval;
+pub mod filter;
+pub mod ik;
+#[cfg(test)]
+mod tests;
+
+use glam::{Quat, Vec2, Vec3};
+use serde::{Deserialize, Serialize};
+
+pub use depth::{DepthSignRule, SignCosts};
+pub use filter::{FilterConfig, OneEuro, OneEuroConfig};
+pub use ik::{Limb, LimbRest, LimbSolution};
+
+use crate::skeleton::{InitPoints, Joint, Pose, Skeleton, JOINT_COUNT};
+use depth::{LimbDepthState, LimbImage};
+
+/// Errors of the solve stage.
+#[derive(Debug, thiserror::Error)]
+pub enum SolveError {
+    /// A tracked point of a frame that is not lost is NaN or infinite.
+    #[error("solve input at time {time_s} s: point of {joint} is not finite: {point}")]
+    NonFinitePoint {
+        time_s: f64,
+        joint: Joint,
+        point: Vec2,
+    },
+    /// The centroid or principal axis of a frame is NaN or infinite.
+    #[error("solve input at time {time_s} s: {field} is not finite")]
+    NonFiniteEvidence { time_s: f64, field: &'static str },
+}
+
+/// Where the root translation comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RootTranslation {
+    /// The tracked Hips point. The default: the silhouette centroid moves
+    /// with the arms (raising both arms lifts it by several cm), while the
+    /// tracked Hips point follows the pelvis.
+    HipsPoint,
+    /// The silhouette centroid's displacement since the first frame (the
+    /// seed's rule); falls back to the Hips point when a frame has none.
+    Centroid,
+}
+
+/// Where the root (Hips) rotation about the camera axis comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RootRotation {
+    /// The direction Hips → Neck of the tracked points (default: the points
+    /// are what the limbs hang from, so the torso stays consistent with
+    /// them).
+    HipsToNeck,
+    /// The change of the silhouette's principal-axis angle since the first
+    /// frame (the seed's rule); falls back to Hips → Neck when a frame has
+    /// none.
+    PrincipalAxis,
+}
+
+/// Configuration of the solve stage.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SolveConfig {
+    /// Sign rule of the limb depths.
+    pub depth_sign: DepthSignRule,
+    /// Weights of [`DepthSignRule::Plausible`].
+    pub sign_costs: SignCosts,
+    /// Temporal filter of the 2D points.
+    pub filter: FilterConfig,
+    /// Apply step 3 of the seed's swivel rule (fold the swivel angle into
+    /// (−90°, 90°)).
+    pub fold_swivel: bool,
+    /// Source of the root translation.
+    pub root_translation: RootTranslation,
+    /// Source of the root rotation.
+    pub root_rotation: RootRotation,
+}
+
+impl Default for SolveConfig {
+    /// The configuration that measures best in `tests/it/solve.rs`.
+    fn default() -> SolveConfig {
+        SolveConfig {
+            depth_sign: DepthSignRule::Plausible,
+            sign_costs: SignCosts::default(),
+            filter: FilterConfig::OneEuro(OneEuroConfig {
+                min_cutoff_hz: 1.5,
+                beta: 0.01,
+                d_cutoff_hz: 1.0,
+            }),
+            fold_swivel: false,
+            root_translation: RootTranslation::HipsPoint,
+            root_rotation: RootRotation::HipsToNeck,
+        }
+    }
+}
+
+/// One frame of the tracking stage's output, as the solver needs it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolveInput {
+    /// Capture time of the frame, s (drives the filter).
+    pub time_s: f64,
+    /// Tracked 2D points, pixels (DESIGN §3 coordinates).
+    pub points_in_image: [Vec2; JOINT_COUNT],
+    /// Tracking confidence per point in [0, 1] (carried; not used yet).
+    pub confidence: [f32; JOINT_COUNT],
+    /// Tracking is lost at this frame: the last pose is repeated.
+    pub lost: bool,
+    /// Silhouette centroid, pixels.
+    pub centroid_in_image: Option<Vec2>,
+    /// Silhouette principal-axis angle from the image's up direction,
+    /// degrees, positive when the upper end leans to image +x.
+    pub axis_deg: Option<f32>,
+    /// Evidence per joint that it is nearer the camera than its parent, in
+    /// [−1, 1] (occlusion order from the label image, apparent thickness);
+    /// used for elbows, hands, knees and feet.
+    pub depth_evidence: [Option<f32>; JOINT_COUNT],
+}
+
+impl SolveInput {
+    /// A tracked frame with the given points and no extra evidence.
+    pub fn from_points(time_s: f64, points_in_image: [Vec2; JOINT_COUNT]) -> SolveInput {
+        SolveInput {
+            time_s,
+            points_in_image,
+            confidence: [1.0; JOINT_COUNT],
+            lost: false,
+            centroid_in_image: None,
+            axis_deg: None,
+            depth_evidence: [None; JOINT_COUNT],
+        }
+    }
+}
+
+/// The solver's result for one frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolveOutput {
+    /// The pose (BVH motion line).
+    pub pose: Pose,
+    /// The lifted 3D points the pose was solved from, world cm (torso at
+    /// the root's depth).
+    pub points_cm: [Vec3; JOINT_COUNT],
+    /// Whether each limb's target was reachable ([`Limb::ALL`] order).
+    pub limbs_reached: [bool; 4],
+    /// The frame repeats the last pose (lost).
+    pub repeated: bool,
+}
+
+/// The solve stage: one [`Solver::process`] call per frame from the
+/// initial frame on.
+#[derive(Debug, Clone)]
+pub struct Solver {
+    skeleton: Skeleton,
+    cfg: SolveConfig,
+    limbs: [LimbRest; 4],
+    init_points: [Vec2; JOINT_COUNT],
+    first_centroid: Option<Vec2>,
+    first_axis_deg: Option<f32>,
+    depth_states: [LimbDepthState; 4],
+    filters: Option<Vec<[OneEuro; 2]>>,
+    last_time_s: Option<f64>,
+    last: Option<SolveOutput>,
+}
+
+impl Solver {
+    /// A solver for `skeleton` measured from `init`.
+    pub fn new(skeleton: Skeleton, init: &InitPoints, cfg: &SolveConfig) -> Solver {
+        let limbs = Limb::ALL.map(|limb| limb.rest(&skeleton));
+        let filters = match cfg.filter {
+            FilterConfig::None => None,
+            FilterConfig::OneEuro(c) => Some(vec![[OneEuro::new(c); 2]; JOINT_COUNT]),
+        };
+        Solver {
+            skeleton,
+            cfg: *cfg,
+            limbs,
+            init_points: init.points_in_image,
+            first_centroid: None,
+            first_axis_deg: None,
+            depth_states: [LimbDepthState::default(); 4],
+            filters,
+            last_time_s: None,
+            last: None,
+        }
+    }
+
+    /// The skeleton poses are solved for.
+    pub fn skeleton(&self) -> &Skeleton {
+        &self.skeleton
+    }
+
+    /// Solves one frame. A lost frame repeats the last pose (or solves the
+    /// initial points when no frame came before).
+    pub fn process(&mut self, input: &SolveInput) -> Result<SolveOutput, SolveError> {
+        if input.lost {
+            let mut out = match self.last {
+                Some(last) => last,
+                None => self.solve_points(&self.init_points.clone(), input, false),
+            };
+            out.repeated = true;
+            self.last = Some(out);
+            return Ok(out);
+        }
+        validate(input)?;
+        if self.first_centroid.is_none() {
+            self.first_centroid = input.centroid_in_image;
+        }
+        if self.first_axis_deg.is_none() {
+            self.first_axis_deg = input.axis_deg;
+        }
+        let points = self.filtered(input);
+        let out = self.solve_points(&points, input, true);
+        self.last = Some(out);
+        Ok(out)
+    }
+
+    fn filtered(&mut self, input: &SolveInput) -> [Vec2; JOINT_COUNT] {
+        let dt_s = self.last_time_s.map_or(0.0, |t| (input.time_s - t) as f32);
+        self.last_time_s = Some(input.time_s);
+        let Some(filters) = self.filters.as_mut() else {
+            return input.points_in_image;
+        };
+        let mut points = input.points_in_image;
+        for (point, filter) in points.iter_mut().zip(filters.iter_mut()) {
+            *point = Vec2::new(
+                filter[0].filter(point.x, dt_s),
+                filter[1].filter(point.y, dt_s),
+            );
+        }
+        points
+    }
+
+    /// Frontal-plane position (X right, Y up, cm) of an image point relative
+    /// to the initial Hips point.
+    fn frontal_cm(&self, point: Vec2) -> Vec2 {
+        let from_hips = point - self.init_points[Joint::Hips.index()];
+        Vec2::new(from_hips.x, -from_hips.y) * self.skeleton.cm_per_px
+    }
+
+    fn solve_points(
+        &mut self,
+        points: &[Vec2; JOINT_COUNT],
+        input: &SolveInput,
+        update_depth: bool,
+    ) -> SolveOutput {
+        use Joint::*;
+        let frontal = points.map(|p| self.frontal_cm(p));
+        let at = |j: Joint| frontal[j.index()];
+        let mut pose = Pose::rest(&self.skeleton);
+
+        // Root translation: the rest hips height at the initial frame, moved
+        // with the tracked point.
+        let rest_hips = self.skeleton.rest_offsets_cm[Hips.index()];
+        let root_shift = match (
+            self.cfg.root_translation,
+            input.centroid_in_image,
+            self.first_centroid,
+        ) {
+            (RootTranslation::Centroid, Some(now), Some(first)) => {
+                let d = (now - first) * self.skeleton.cm_per_px;
+                Vec2::new(d.x, -d.y)
+            }
+            _ => at(Hips),
+        };
+        pose.root_position_cm = rest_hips + Vec3::new(root_shift.x, root_shift.y, 0.0);
+
+        // Torso in the image plane: each joint's world roll points its bone
+        // at the next tracked torso point.
+        let hips_roll = match (self.cfg.root_rotation, input.axis_deg, self.first_axis_deg) {
+            // Image angles lean toward +x for positive values, a negative
+            // roll about +Z (toward the camera).
+            (RootRotation::PrincipalAxis, Some(now), Some(first)) => -(now - first).to_radians(),
+            _ => roll_of(at(Neck) - at(Hips)),
+        };
+        let world_rolls = [
+            (Hips, hips_roll),
+            (Spine, roll_of(at(Chest) - at(Spine))),
+            (Chest, roll_of(at(Neck) - at(Chest))),
+            (Neck, roll_of(at(Head) - at(Neck))),
+        ];
+        let mut parent_roll = 0.0;
+        for (joint, roll) in world_rolls {
+            pose.local_rotations[joint.index()] = Quat::from_rotation_z(roll - parent_roll);
+            parent_roll = roll;
+        }
+
+        let world_rotations = self.skeleton.world_rotations(&pose);
+        let mut points_cm = frontal.map(|p| rest_hips + Vec3::new(p.x, p.y, 0.0));
+        let mut limbs_reached = [true; 4];
+        for (k, limb) in Limb::ALL.into_iter().enumerate() {
+            let [root, middle, end] = limb.joints();
+            let parent = root.parent().unwrap_or(Hips);
+            let parent_world = world_rotations[parent.index()];
+            let image = LimbImage {
+                rest: &self.limbs[k],
+                parent_world,
+                points_cm: [at(root), at(middle), at(end)],
+                evidence: [
+                    input.depth_evidence[middle.index()],
+                    input.depth_evidence[end.index()],
+                ],
+            };
+            let mut state = self.depth_states[k];
+            let depths = depth::limb_depths(
+                self.cfg.depth_sign,
+                &self.cfg.sign_costs,
+                &image,
+                &mut state,
+            );
+            if update_depth {
+                self.depth_states[k] = state;
+            }
+            points_cm[middle.index()].z = depths[0];
+            points_cm[end.index()].z = depths[0] + depths[1];
+
+            let to_parent = parent_world.inverse();
+            let middle_from_root =
+                to_parent * (points_cm[middle.index()] - points_cm[root.index()]);
+            let end_from_root = to_parent * (points_cm[end.index()] - points_cm[root.index()]);
+            let swivel = ik::swivel_from_middle(
+                &self.limbs[k],
+                end_from_root,
+                middle_from_root,
+                self.cfg.fold_swivel,
+            );
+            let solution = ik::solve_limb(&self.limbs[k], end_from_root, swivel);
+            pose.local_rotations[root.index()] = solution.root_local;
+            pose.local_rotations[middle.index()] = solution.middle_local;
+            limbs_reached[k] = solution.reached;
+        }
+        SolveOutput {
+            pose,
+            points_cm,
+            limbs_reached,
+            repeated: false,
+        }
+    }
+}
+
+/// World roll about +Z (toward the camera) that turns +Y (up) onto the
+/// frontal-plane direction `up` (X right, Y up).
+fn roll_of(up: Vec2) -> f32 {
+    if up.length_squared() == 0.0 {
+        0.0
+    } else {
+        (-up.x).atan2(up.y)
+    }
+}
+
+fn validate(input: &SolveInput) -> Result<(), SolveError> {
+    for joint in Joint::ALL {
+        let point = input.points_in_image[joint.index()];
+        if !point.is_finite() {
+            return Err(SolveError::NonFinitePoint {
+                time_s: input.time_s,
+                joint,
+                point,
+            });
+        }
+    }
+    if input.centroid_in_image.is_some_and(|c| !c.is_finite()) {
+        return Err(SolveError::NonFiniteEvidence {
+            time_s: input.time_s,
+            field: "centroid_in_image",
+        });
+    }
+    if input.axis_deg.is_some_and(|a| !a.is_finite()) {
+        return Err(SolveError::NonFiniteEvidence {
+            time_s: input.time_s,
+            field: "axis_deg",
+        });
+    }
+    Ok(())
+}
