@@ -6,4 +6,5 @@ mod bvh;
 mod capture;
 mod cli;
 mod pipeline;
+mod solve;
 mod synth;
