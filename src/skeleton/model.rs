@@ -142,6 +142,9 @@ impl Skeleton {
         let offsets_px = rest_offsets_px(init, &length_px);
         let head_height_px = rest_position(&offsets_px, Joint::Head).y;
         let ankle_height_px = rest_position(&offsets_px, Joint::LeftFoot).y;
+        // Positive: by the triangle inequality the rest ankles sit no higher
+        // than the image feet, which are below the image head (checked
+        // above), which is no higher than the rest head.
         let stature_px = (head_height_px - ankle_height_px) / HEAD_CENTRE_TO_ANKLE_PER_STATURE;
         let cm_per_px = subject_height_cm / stature_px;
 
@@ -179,6 +182,13 @@ impl Skeleton {
         } else {
             self.rest_offsets_cm[joint.index()].length()
         }
+    }
+
+    /// Length of the bone from `joint`'s parent to `joint` in the initial
+    /// image, pixels (the value the skeleton uses, after the left/right
+    /// choices of [`Skeleton::from_init_points`]).
+    pub fn bone_length_px(&self, joint: Joint) -> f32 {
+        self.bone_length_cm(joint) / self.cm_per_px
     }
 
     /// World position of every joint in the rest pose, cm.
