@@ -39,27 +39,35 @@ pub struct SignCosts {
     /// Fraction of the previous depth velocity carried into the prediction
     /// (0: constant position, 1: constant velocity).
     pub velocity_carry: f32,
-    /// How far the middle joint sits on the unnatural side of its swivel
-    /// circle (an elbow pointing forward, a knee backward), over the upper
-    /// bone length.
-    pub bend_limit: f32,
-    /// Reward for depth toward the camera (bone depth over limb length):
-    /// shoulders and hips flex forward far more than backward, so a limb
-    /// leaving the image plane from rest goes forward more often.
-    pub front_prior: f32,
+    /// Arms: how far the elbow sits on the unnatural side of its swivel
+    /// circle (pointing forward), over the upper-arm length.
+    pub bend_limit_arms: f32,
+    /// Legs: how far the knee sits on the unnatural side of its swivel
+    /// circle (pointing backward), over the thigh length.
+    pub bend_limit_legs: f32,
+    /// Arms: reward for depth toward the camera (bone depth over limb
+    /// length): shoulders flex forward far more than backward and elbows
+    /// bring the hand forward, so an arm leaving the image plane goes
+    /// forward more often.
+    pub front_prior_arms: f32,
+    /// Legs: the same reward (hips flex forward 120°, extend 20–30°).
+    pub front_prior_legs: f32,
     /// Weight of the supplied evidence (−sign × evidence).
     pub evidence: f32,
 }
 
 impl Default for SignCosts {
-    /// Weights chosen by the measurements of `tests/it/solve.rs` on smooth
-    /// random motion (see the report in the module docs of [`super`]).
+    /// Weights chosen by the sweep `solve::sweep_sign_costs` of
+    /// `tests/it/solve.rs` on the true 2D points of the shared real clips
+    /// (8 arm and 10 whole-body motions).
     fn default() -> SignCosts {
         SignCosts {
             continuity: 1.0,
             velocity_carry: 0.8,
-            bend_limit: 1.0,
-            front_prior: 0.02,
+            bend_limit_arms: 3.0,
+            bend_limit_legs: 5.0,
+            front_prior_arms: 0.2,
+            front_prior_legs: 0.02,
             evidence: 0.5,
         }
     }
@@ -105,6 +113,8 @@ pub fn depth_magnitude_cm(length_cm: f32, image_length_cm: f32) -> f32 {
 pub struct LimbImage<'a> {
     /// Rest geometry (bone lengths, swivel-zero direction).
     pub rest: &'a LimbRest,
+    /// The limb is an arm (else a leg).
+    pub is_arm: bool,
     /// World rotation of the limb root's parent (Chest, Hips).
     pub parent_world: Quat,
     /// Root, middle and end points, cm.
@@ -186,7 +196,15 @@ fn sign_pair_cost(
     } else {
         let perpendicular = middle_local - middle_local.dot(axis) * axis;
         let natural = limb.rest.swivel_zero_direction(axis);
-        (-perpendicular.dot(natural)).max(0.0) / upper_cm
+        let wrong_side = (-perpendicular.dot(natural)).max(0.0) / upper_cm;
+        if limb.is_arm {
+            // An elbow's natural side is clear only for an arm below the
+            // shoulder (it points back); a raised arm's elbow points out,
+            // back or forward depending on the humeral rotation.
+            wrong_side * (-axis.y).max(0.0)
+        } else {
+            wrong_side
+        }
     };
 
     let front = -(depths_cm[0] + depths_cm[1]) / limb_cm;
@@ -195,8 +213,13 @@ fn sign_pair_cost(
         .filter_map(|i| limb.evidence[i].map(|e| -depths_cm[i].signum() * e.clamp(-1.0, 1.0)))
         .sum();
 
+    let (bend_weight, front_weight) = if limb.is_arm {
+        (costs.bend_limit_arms, costs.front_prior_arms)
+    } else {
+        (costs.bend_limit_legs, costs.front_prior_legs)
+    };
     costs.continuity * continuity
-        + costs.bend_limit * bend_limit
-        + costs.front_prior * front
+        + bend_weight * bend_limit
+        + front_weight * front
         + costs.evidence * evidence
 }

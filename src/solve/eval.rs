@@ -56,16 +56,14 @@ fn symmetric_eigen4(mut a: [[f64; 4]; 4]) -> ([f64; 4], [[f64; 4]; 4]) {
                 let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
                 let c = 1.0 / (t * t + 1.0).sqrt();
                 let s = t * c;
-                for k in 0..4 {
-                    let (akp, akq) = (a[k][p], a[k][q]);
-                    a[k][p] = c * akp - s * akq;
-                    a[k][q] = s * akp + c * akq;
+                for row in a.iter_mut() {
+                    let (akp, akq) = (row[p], row[q]);
+                    row[p] = c * akp - s * akq;
+                    row[q] = s * akp + c * akq;
                 }
-                for k in 0..4 {
-                    let (apk, aqk) = (a[p][k], a[q][k]);
-                    a[p][k] = c * apk - s * aqk;
-                    a[q][k] = s * apk + c * aqk;
-                }
+                let (row_p, row_q) = (a[p], a[q]);
+                a[p] = std::array::from_fn(|k| c * row_p[k] - s * row_q[k]);
+                a[q] = std::array::from_fn(|k| s * row_p[k] + c * row_q[k]);
                 for row in v.iter_mut() {
                     let (vkp, vkq) = (row[p], row[q]);
                     row[p] = c * vkp - s * vkq;
@@ -200,8 +198,8 @@ pub fn jitter_cm(frames: &[[Vec3; JOINT_COUNT]]) -> f32 {
     let relative: Vec<_> = frames.iter().map(root_relative).collect();
     let mut sum = 0.0f64;
     for w in relative.windows(3) {
-        for j in 0..JOINT_COUNT {
-            sum += f64::from((w[2][j] - 2.0 * w[1][j] + w[0][j]).length());
+        for ((next, now), before) in w[2].iter().zip(&w[1]).zip(&w[0]) {
+            sum += f64::from((*next - 2.0 * *now + *before).length());
         }
     }
     (sum / ((relative.len() - 2) * JOINT_COUNT) as f64) as f32

@@ -85,6 +85,10 @@ pub struct SolveConfig {
     pub sign_costs: SignCosts,
     /// Temporal filter of the 2D points.
     pub filter: FilterConfig,
+    /// Temporal filter of the limb points' depths after the sign choice
+    /// (sqrt(l² − d²) amplifies 2D noise where the bone is nearly in the
+    /// image plane, and a sign change is a jump).
+    pub depth_filter: FilterConfig,
     /// Apply step 3 of the seed's swivel rule (fold the swivel angle into
     /// (−90°, 90°)).
     pub fold_swivel: bool,
@@ -94,17 +98,23 @@ pub struct SolveConfig {
     pub root_rotation: RootRotation,
 }
 
+/// One Euro setting of both filters: the best of the sweep of
+/// `solve::real_clips_filter_effect` on real clips with 1.5 px of noise
+/// (jitter ÷ 5–8, MPJPE −1 cm on arm motions, ±0 on whole-body ones).
+pub const DEFAULT_ONE_EURO: OneEuroConfig = OneEuroConfig {
+    min_cutoff_hz: 1.0,
+    beta: 0.03,
+    d_cutoff_hz: 1.0,
+};
+
 impl Default for SolveConfig {
     /// The configuration that measures best in `tests/it/solve.rs`.
     fn default() -> SolveConfig {
         SolveConfig {
             depth_sign: DepthSignRule::Plausible,
             sign_costs: SignCosts::default(),
-            filter: FilterConfig::OneEuro(OneEuroConfig {
-                min_cutoff_hz: 1.5,
-                beta: 0.01,
-                d_cutoff_hz: 1.0,
-            }),
+            filter: FilterConfig::OneEuro(DEFAULT_ONE_EURO),
+            depth_filter: FilterConfig::OneEuro(DEFAULT_ONE_EURO),
             fold_swivel: false,
             root_translation: RootTranslation::HipsPoint,
             root_rotation: RootRotation::HipsToNeck,
@@ -175,7 +185,9 @@ pub struct Solver {
     first_axis_deg: Option<f32>,
     depth_states: [LimbDepthState; 4],
     filters: Option<Vec<[OneEuro; 2]>>,
+    depth_filters: Option<[OneEuro; JOINT_COUNT]>,
     last_time_s: Option<f64>,
+    last_dt_s: f32,
     last: Option<SolveOutput>,
 }
 
@@ -187,6 +199,10 @@ impl Solver {
             FilterConfig::None => None,
             FilterConfig::OneEuro(c) => Some(vec![[OneEuro::new(c); 2]; JOINT_COUNT]),
         };
+        let depth_filters = match cfg.depth_filter {
+            FilterConfig::None => None,
+            FilterConfig::OneEuro(c) => Some([OneEuro::new(c); JOINT_COUNT]),
+        };
         Solver {
             skeleton,
             cfg: *cfg,
@@ -196,7 +212,9 @@ impl Solver {
             first_axis_deg: None,
             depth_states: [LimbDepthState::default(); 4],
             filters,
+            depth_filters,
             last_time_s: None,
+            last_dt_s: 0.0,
             last: None,
         }
     }
@@ -234,6 +252,7 @@ impl Solver {
     fn filtered(&mut self, input: &SolveInput) -> [Vec2; JOINT_COUNT] {
         let dt_s = self.last_time_s.map_or(0.0, |t| (input.time_s - t) as f32);
         self.last_time_s = Some(input.time_s);
+        self.last_dt_s = dt_s;
         let Some(filters) = self.filters.as_mut() else {
             return input.points_in_image;
         };
@@ -310,6 +329,7 @@ impl Solver {
             let parent_world = world_rotations[parent.index()];
             let image = LimbImage {
                 rest: &self.limbs[k],
+                is_arm: limb.is_arm(),
                 parent_world,
                 points_cm: [at(root), at(middle), at(end)],
                 evidence: [
@@ -329,6 +349,12 @@ impl Solver {
             }
             points_cm[middle.index()].z = depths[0];
             points_cm[end.index()].z = depths[0] + depths[1];
+            if let (true, Some(filters)) = (update_depth, self.depth_filters.as_mut()) {
+                for j in [middle, end] {
+                    let z = &mut points_cm[j.index()].z;
+                    *z = filters[j.index()].filter(*z, self.last_dt_s);
+                }
+            }
 
             let to_parent = parent_world.inverse();
             let middle_from_root =
