@@ -241,6 +241,7 @@ fn exact_points_with_true_signs_reproduce_the_arms() {
     let cfg = SolveConfig {
         depth_sign: DepthSignRule::Evidence,
         filter: FilterConfig::None,
+        depth_filter: FilterConfig::None,
         ..SolveConfig::default()
     };
     let estimate = solve_take(&truth, &points, &cfg, true);
