@@ -92,11 +92,25 @@ pub struct SolveConfig {
     /// Apply step 3 of the seed's swivel rule (fold the swivel angle into
     /// (−90°, 90°)).
     pub fold_swivel: bool,
+    /// Lean the trunk toward the camera by the foreshortening of Hips→Neck
+    /// (sqrt(l² − d²) as for the limbs, with l its initial image length
+    /// times `TRUNK_LEAN_DEADBAND`):
+    /// the trunk flexes forward 80° or more but extends only 20–30°, so a
+    /// shortened trunk leans forward. Off, the trunk stays at depth 0 (the
+    /// seed's rule).
+    pub torso_lean: bool,
     /// Source of the root translation.
     pub root_translation: RootTranslation,
     /// Source of the root rotation.
     pub root_rotation: RootRotation,
 }
+
+/// The trunk leans only once its image is shorter than this fraction of its
+/// initial length (a lean beyond acos(0.93) ≈ 22°): below it, 1–2 px of
+/// point noise on a ~100 px trunk would read as a wobbling lean of up to
+/// 10°. Best of 1.0, 0.97, 0.93, 0.90 on the real clips with 1.5 px noise
+/// (`solve::real_clips_filter_effect`).
+const TRUNK_LEAN_DEADBAND: f32 = 0.93;
 
 /// One Euro setting of both filters: the best of the sweep of
 /// `solve::real_clips_filter_effect` on real clips with 1.5 px of noise
@@ -116,6 +130,7 @@ impl Default for SolveConfig {
             filter: FilterConfig::OneEuro(DEFAULT_ONE_EURO),
             depth_filter: FilterConfig::OneEuro(DEFAULT_ONE_EURO),
             fold_swivel: false,
+            torso_lean: true,
             root_translation: RootTranslation::HipsPoint,
             root_rotation: RootRotation::HipsToNeck,
         }
@@ -181,6 +196,7 @@ pub struct Solver {
     cfg: SolveConfig,
     limbs: [LimbRest; 4],
     init_points: [Vec2; JOINT_COUNT],
+    rest_trunk_cm: f32,
     first_centroid: Option<Vec2>,
     first_axis_deg: Option<f32>,
     depth_states: [LimbDepthState; 4],
@@ -203,11 +219,15 @@ impl Solver {
             FilterConfig::None => None,
             FilterConfig::OneEuro(c) => Some([OneEuro::new(c); JOINT_COUNT]),
         };
+        let rest_trunk_cm = init.points_in_image[Joint::Neck.index()]
+            .distance(init.points_in_image[Joint::Hips.index()])
+            * skeleton.cm_per_px;
         Solver {
             skeleton,
             cfg: *cfg,
             limbs,
             init_points: init.points_in_image,
+            rest_trunk_cm,
             first_centroid: None,
             first_axis_deg: None,
             depth_states: [LimbDepthState::default(); 4],
@@ -314,10 +334,23 @@ impl Solver {
             (Chest, roll_of(at(Neck) - at(Chest))),
             (Neck, roll_of(at(Head) - at(Neck))),
         ];
-        let mut parent_roll = 0.0;
+        let lean = if self.cfg.torso_lean {
+            let span_cm = at(Neck).distance(at(Hips));
+            Quat::from_rotation_x(
+                depth::depth_magnitude_cm(TRUNK_LEAN_DEADBAND * self.rest_trunk_cm, span_cm)
+                    .atan2(span_cm),
+            )
+        } else {
+            Quat::IDENTITY
+        };
+        let mut parent_world = Quat::IDENTITY;
         for (joint, roll) in world_rolls {
-            pose.local_rotations[joint.index()] = Quat::from_rotation_z(roll - parent_roll);
-            parent_roll = roll;
+            // Lean toward the camera first, then roll in the image plane: the
+            // bone's image then has the tracked angle and the foreshortened
+            // length.
+            let world = Quat::from_rotation_z(roll) * lean;
+            pose.local_rotations[joint.index()] = parent_world.inverse() * world;
+            parent_world = world;
         }
 
         let world_rotations = self.skeleton.world_rotations(&pose);
