@@ -67,7 +67,16 @@ fn take(kind: MotionKind, seed: u64, projection: &Projection, noise_px: f32) -> 
 
 /// Solved FK joint positions of a take (the solver's skeleton is measured
 /// from the take's first frame, as `convert` does from init.json).
-fn solve(take: &Take, cfg: &SolveConfig, true_signs: bool) -> Vec<[Vec3; JOINT_COUNT]> {
+/// Solved FK joint positions of a take; with `evidence_accuracy` = p, each
+/// limb bone's depth evidence is the true sign with probability p and the
+/// wrong one otherwise (p = 1: the true signs, the calibration case).
+fn solve(
+    take: &Take,
+    cfg: &SolveConfig,
+    evidence_accuracy: Option<f32>,
+) -> Vec<[Vec3; JOINT_COUNT]> {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(take.points.len() as u64);
     let init = InitPoints {
         frame: 0,
         points_in_image: take.points[0],
@@ -80,8 +89,16 @@ fn solve(take: &Take, cfg: &SolveConfig, true_signs: bool) -> Vec<[Vec3; JOINT_C
         .enumerate()
         .map(|(i, (points, truth))| {
             let mut input = SolveInput::from_points(i as f64 / FPS, *points);
-            if true_signs {
-                input.depth_evidence = true_evidence(truth);
+            if let Some(accuracy) = evidence_accuracy {
+                input.depth_evidence = true_evidence(truth).map(|e| {
+                    e.map(|sign| {
+                        if rng.random::<f32>() < accuracy {
+                            sign
+                        } else {
+                            -sign
+                        }
+                    })
+                });
             }
             let out = solver.process(&input).expect("finite input");
             skeleton.forward_kinematics(&out.pose)
@@ -96,11 +113,11 @@ struct Score {
     jitter_cm: f32,
 }
 
-fn score(takes: &[Take], cfg: &SolveConfig, true_signs: bool) -> Score {
+fn score(takes: &[Take], cfg: &SolveConfig, evidence_accuracy: Option<f32>) -> Score {
     let mut mpjpe_sum = 0.0;
     let mut jitter_sum = 0.0;
     for take in takes {
-        let estimate = solve(take, cfg, true_signs);
+        let estimate = solve(take, cfg, evidence_accuracy);
         mpjpe_sum += eval::mpjpe(&take.truth, &estimate)
             .expect("same length")
             .mean_cm;
@@ -115,12 +132,12 @@ fn score(takes: &[Take], cfg: &SolveConfig, true_signs: bool) -> Score {
     }
 }
 
-/// The rules compared: (name, rule, whether the true signs are supplied).
-const RULES: [(&str, DepthSignRule, bool); 4] = [
-    ("true sign", DepthSignRule::Evidence, true),
-    ("depth 0", DepthSignRule::Zero, false),
-    ("toward camera", DepthSignRule::TowardCamera, false),
-    ("plausible", DepthSignRule::Plausible, false),
+/// The rules compared: (name, rule, accuracy of the supplied evidence).
+const RULES: [(&str, DepthSignRule, Option<f32>); 4] = [
+    ("true sign", DepthSignRule::Evidence, Some(1.0)),
+    ("depth 0", DepthSignRule::Zero, None),
+    ("toward camera", DepthSignRule::TowardCamera, None),
+    ("plausible", DepthSignRule::Plausible, None),
 ];
 
 /// Prints one table of MPJPE/jitter per rule and filter setting and
@@ -138,7 +155,7 @@ fn table(label: &str, takes: &[Take]) -> Vec<(Score, Score)> {
     );
     RULES
         .iter()
-        .map(|&(name, rule, true_signs)| {
+        .map(|&(name, rule, evidence)| {
             let filtered = SolveConfig {
                 depth_sign: rule,
                 ..SolveConfig::default()
@@ -148,8 +165,8 @@ fn table(label: &str, takes: &[Take]) -> Vec<(Score, Score)> {
                 ..filtered
             };
             let (r, f) = (
-                score(takes, &raw, true_signs),
-                score(takes, &filtered, true_signs),
+                score(takes, &raw, evidence),
+                score(takes, &filtered, evidence),
             );
             println!(
                 "  {name:<14} {:>10.2} cm {:>6.3} {:>13.2} cm {:>6.3}",
@@ -254,8 +271,8 @@ fn sweep_sign_costs() {
     for (name, cfg) in variants {
         println!(
             "{name}: arms {:.2} body {:.2}",
-            score(&arms, &cfg, false).mpjpe_cm,
-            score(&body, &cfg, false).mpjpe_cm
+            score(&arms, &cfg, None).mpjpe_cm,
+            score(&body, &cfg, None).mpjpe_cm
         );
     }
 }
@@ -432,7 +449,7 @@ fn real_clips_filter_effect() {
             println!("{label}, {noise} px noise (truth jitter {truth_jitter:.3} cm/frame²):");
             let mut results = Vec::new();
             for (name, cfg) in &filters {
-                let s = score(&takes, cfg, false);
+                let s = score(&takes, cfg, None);
                 println!(
                     "  {name:<32} MPJPE {:>6.2} cm  jitter {:>6.3} cm/frame²",
                     s.mpjpe_cm, s.jitter_cm
@@ -478,12 +495,12 @@ fn real_clips_from_true_points() {
             let one = std::slice::from_ref(take);
             let scores: Vec<f32> = RULES
                 .iter()
-                .map(|&(_, rule, true_signs)| {
+                .map(|&(_, rule, evidence)| {
                     let cfg = SolveConfig {
                         depth_sign: rule,
                         ..SolveConfig::default()
                     };
-                    score(one, &cfg, true_signs).mpjpe_cm
+                    score(one, &cfg, evidence).mpjpe_cm
                 })
                 .collect();
             for (s, v) in sums.iter_mut().zip(&scores) {
@@ -512,5 +529,84 @@ fn real_clips_from_true_points() {
             mean[3],
             mean[2]
         );
+    }
+}
+
+/// Per-joint MPJPE of the default configuration on the real clips' true
+/// points, beside depth 0, and the effect of the options (seed's swivel
+/// fold, no trunk lean, occlusion-style evidence of 70 % and 90 %
+/// accuracy).
+#[test]
+fn real_clips_per_joint_and_options() {
+    use mocapd::skeleton::Joint;
+    for (label, clips) in [
+        ("arm motions", &real::ARM_CLIPS[..]),
+        ("whole body", &real::BODY_CLIPS[..]),
+    ] {
+        let takes: Vec<Take> = clip_takes(clips).into_iter().map(|(_, t)| t).collect();
+        if takes.is_empty() {
+            return;
+        }
+        let default = SolveConfig::default();
+        let zero = SolveConfig {
+            depth_sign: DepthSignRule::Zero,
+            ..default
+        };
+        let per_joint = |cfg: &SolveConfig| {
+            let mut sums = [0.0f32; JOINT_COUNT];
+            for take in &takes {
+                let m = eval::mpjpe(&take.truth, &solve(take, cfg, None)).expect("same length");
+                for (s, v) in sums.iter_mut().zip(m.per_joint_cm) {
+                    *s += v;
+                }
+            }
+            sums.map(|s| s / takes.len() as f32)
+        };
+        let started = std::time::Instant::now();
+        let (ours, flat) = (per_joint(&default), per_joint(&zero));
+        let frames: usize = takes.iter().map(|t| t.points.len()).sum();
+        // Measured, not asserted: two solves of every frame (test profile).
+        println!(
+            "{label}: solve {:.1} µs/frame ({frames} frames × 2 configurations)",
+            started.elapsed().as_secs_f64() * 1e6 / (2 * frames) as f64
+        );
+        println!("{label}: per-joint MPJPE cm (true 2D points), default vs depth 0");
+        for joint in Joint::ALL {
+            println!(
+                "  {:<14} {:>6.2} {:>6.2}",
+                joint.name(),
+                ours[joint.index()],
+                flat[joint.index()]
+            );
+        }
+        let options = [
+            ("default", default, None),
+            (
+                "fold_swivel = true",
+                SolveConfig {
+                    fold_swivel: true,
+                    ..default
+                },
+                None,
+            ),
+            (
+                "torso_lean = false",
+                SolveConfig {
+                    torso_lean: false,
+                    ..default
+                },
+                None,
+            ),
+            ("evidence 70 % right", default, Some(0.7)),
+            ("evidence 90 % right", default, Some(0.9)),
+        ];
+        let mut scores = Vec::new();
+        for (name, cfg, evidence) in options {
+            let s = score(&takes, &cfg, evidence);
+            println!("  option {name:<22} MPJPE {:>6.2} cm", s.mpjpe_cm);
+            scores.push(s.mpjpe_cm);
+        }
+        // Good evidence must help the plausible rule.
+        assert!(scores[4] < scores[0], "{label}: {scores:?}");
     }
 }
