@@ -610,3 +610,72 @@ fn real_clips_per_joint_and_options() {
         assert!(scores[4] < scores[0], "{label}: {scores:?}");
     }
 }
+
+/// A solved real clip written as a take: one motion line per input frame
+/// (lost frames repeat the last pose), exact `Frames:`, `Frame Time` of the
+/// source, the 17 joint names, and the file's poses have the solver's
+/// joint positions.
+#[test]
+fn solved_take_writes_one_bvh_frame_per_input_frame() {
+    use mocapd::bvh::{Bvh, TakeWriter};
+    use mocapd::skeleton::{Joint, Pose};
+
+    /// Every this many frames one is marked lost.
+    const LOST_EVERY: usize = 37;
+    /// Largest accepted joint distance between the file and the solver, cm:
+    /// the writer's decimal rounding of angles, far below a millimetre.
+    const ROUND_TRIP_CM: f32 = 0.05;
+
+    let Some(take) = real::clip_take("bandai/dataset-2_wave-both-hands_normal_012.bvh", FPS, 0.0)
+    else {
+        return;
+    };
+    let init = InitPoints {
+        frame: 0,
+        points_in_image: take.points[0],
+    };
+    let skeleton = Skeleton::from_init_points(&init, 170.0).expect("init skeleton");
+    let mut solver = Solver::new(skeleton.clone(), &init, &SolveConfig::default());
+    let dir = tempfile::tempdir().expect("temp dir");
+    let path = dir.path().join("take.bvh");
+    let frame_time_s = 1.0 / FPS;
+    let mut writer =
+        TakeWriter::create(&path, &skeleton.to_bvh_hierarchy(frame_time_s)).expect("take opens");
+    let mut solved = Vec::new();
+    for (i, points) in take.points.iter().enumerate() {
+        let mut input = SolveInput::from_points(i as f64 * frame_time_s, *points);
+        input.lost = i > 0 && i % LOST_EVERY == 0;
+        let out = solver.process(&input).expect("finite input");
+        assert_eq!(out.repeated, input.lost);
+        writer
+            .write_frame(&out.pose.to_bvh_values())
+            .expect("frame writes");
+        solved.push(out.pose);
+    }
+    assert_eq!(
+        writer.finish().expect("take closes"),
+        take.points.len() as u64
+    );
+
+    let bvh = Bvh::read_file(&path).expect("the take parses");
+    assert_eq!(bvh.frame_count(), take.points.len());
+    assert!((bvh.frame_time_s - frame_time_s).abs() < 1e-6);
+    let names: Vec<&str> = bvh.joints.iter().map(|j| j.name.as_str()).collect();
+    let expected: Vec<&str> = Joint::ALL.iter().map(|j| j.name()).collect();
+    assert_eq!(names, expected);
+    for (i, (line, pose)) in bvh.motion.iter().zip(&solved).enumerate() {
+        if i > 0 && i % LOST_EVERY == 0 {
+            assert_eq!(
+                line,
+                &bvh.motion[i - 1],
+                "lost frame {i} repeats the last pose"
+            );
+        }
+        let from_file = Pose::from_bvh_values(line).expect("our own channel layout");
+        let a = skeleton.forward_kinematics(&from_file);
+        let b = skeleton.forward_kinematics(pose);
+        for (p, q) in a.iter().zip(&b) {
+            assert!(p.distance(*q) < ROUND_TRIP_CM, "frame {i}: {p} vs {q}");
+        }
+    }
+}
