@@ -15,6 +15,30 @@
 //!    ([`RootTranslation`]), pixels → cm through the skeleton's scale.
 //!
 //! A lost frame repeats the last pose.
+//!
+//! ## The depth sign rule ([`DepthSignRule::Plausible`], the default)
+//!
+//! Per limb and frame, each of the four sign pairs (upper bone, lower bone)
+//! is scored and the cheapest kept ([`SignCosts`]):
+//! - temporal continuity: distance of each bone's depth from its
+//!   constant-velocity prediction (a bone sweeping through the image plane
+//!   keeps going; the initial pose is taken to lie in the plane);
+//! - joint limits: knees bend one way, so a knee on the back side of the
+//!   hip–foot axis is penalised; elbows likewise, but only while the hand is
+//!   below the shoulder (a raised arm's elbow may point anywhere);
+//! - a weak prior for limbs in front of the body (shoulders and hips flex
+//!   forward far more than they extend);
+//! - evidence when the tracker supplies it (occlusion order, apparent
+//!   thickness), in [`SolveInput::depth_evidence`].
+//!
+//! Measured from the TRUE 2D points of the shared real clips through the
+//! synthetic webcam (`cargo test --test it solve::real -- --nocapture`):
+//! MPJPE on 8 arm motions 3.73 cm (true sign 3.32, depth 0 5.47, toward
+//! the camera 4.60); on 10 whole-body motions 7.90 cm (true sign 5.84,
+//! depth 0 9.35, toward the camera 10.43). The weights were tuned on these
+//! clips (`solve::sweep_sign_costs`); on independent smooth random motion
+//! (`solve::plausible_sign_beats_depth_zero_and_toward_camera`) the rule
+//! also beats depth 0 by 2× or more.
 
 pub mod depth;
 pub mod eval;

@@ -309,3 +309,49 @@ fn config_round_trips_through_toml_and_rejects_unknown_keys() {
     let zero: SolveConfig = toml::from_str("depth_sign = \"zero\"").expect("parses");
     assert_eq!(zero.depth_sign, DepthSignRule::Zero);
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(128))]
+
+    /// Whatever finite points the tracker sends (limbs far too long or
+    /// collapsed, torso upside down), every rule gives finite rotations and
+    /// positions.
+    #[test]
+    fn solver_output_is_finite_for_any_finite_points(
+        coords in proptest::collection::vec((-200.0f32..840.0, -200.0f32..680.0), JOINT_COUNT * 3),
+        rule_index in 0usize..4,
+        lean in any::<bool>(),
+    ) {
+        let skeleton = skeleton();
+        let rest = skeleton.forward_kinematics(&Pose::rest(&skeleton));
+        let init = InitPoints {
+            frame: 0,
+            points_in_image: rest.map(|p| orthographic().project(p)),
+        };
+        let rules = [
+            DepthSignRule::Zero,
+            DepthSignRule::TowardCamera,
+            DepthSignRule::Evidence,
+            DepthSignRule::Plausible,
+        ];
+        let cfg = SolveConfig {
+            depth_sign: rules[rule_index],
+            torso_lean: lean,
+            ..SolveConfig::default()
+        };
+        let mut solver = Solver::new(skeleton.clone(), &init, &cfg);
+        for (frame, chunk) in coords.chunks_exact(JOINT_COUNT).enumerate() {
+            let mut points = [Vec2::ZERO; JOINT_COUNT];
+            for (p, &(x, y)) in points.iter_mut().zip(chunk) {
+                *p = Vec2::new(x, y);
+            }
+            let out = solver
+                .process(&SolveInput::from_points(frame as f64 / 30.0, points))
+                .expect("finite points are accepted");
+            prop_assert!(out.pose.local_rotations.iter().all(|q| q.is_finite()));
+            prop_assert!(out.points_cm.iter().all(|p| p.is_finite()));
+            let positions = skeleton.forward_kinematics(&out.pose);
+            prop_assert!(positions.iter().all(|p| p.is_finite()));
+        }
+    }
+}
