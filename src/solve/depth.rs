@@ -77,25 +77,44 @@ impl Default for SignCosts {
 /// frames, `[upper, lower]`.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct LimbDepthState {
-    previous: Option<[f32; 2]>,
-    before_previous: Option<[f32; 2]>,
+    previous_cm: [f32; 2],
+    velocity_cm: [f32; 2],
 }
 
+/// A bone whose depth magnitude is below this fraction of its length lies
+/// (nearly) in the image plane, where the magnitude carries no sign
+/// information and a bone-length or noise error clamps it to 0 for several
+/// frames: its depth velocity from before is kept through such frames, so
+/// that a bone swinging through the plane (a thigh in walking) keeps its
+/// direction. 5 % of a 40 cm bone is 2 cm, a 3° tilt.
+const IN_PLANE_FRACTION: f32 = 0.05;
+
+/// Per-frame decay of the kept depth velocity while a bone stays in the
+/// image plane, so that a bone resting in the plane (arms hanging) forgets
+/// its last motion in about a second at 30 fps. 0.9, 0.7 and 0.5 measure
+/// within 0.05 cm of each other on the real clips; no decay costs 0.15 cm
+/// on noisy arm motions.
+const IN_PLANE_VELOCITY_DECAY: f32 = 0.9;
+
 impl LimbDepthState {
-    /// Records the depths chosen for this frame.
-    pub fn push(&mut self, depths_cm: [f32; 2]) {
-        self.before_previous = self.previous;
-        self.previous = Some(depths_cm);
+    /// Records the depths chosen for this frame for bones of `lengths_cm`.
+    pub fn push(&mut self, depths_cm: [f32; 2], lengths_cm: [f32; 2]) {
+        for i in 0..2 {
+            let in_plane = depths_cm[i].abs() < IN_PLANE_FRACTION * lengths_cm[i]
+                && self.previous_cm[i].abs() < IN_PLANE_FRACTION * lengths_cm[i];
+            if in_plane {
+                self.velocity_cm[i] *= IN_PLANE_VELOCITY_DECAY;
+            } else {
+                self.velocity_cm[i] = depths_cm[i] - self.previous_cm[i];
+            }
+            self.previous_cm[i] = depths_cm[i];
+        }
     }
 
     /// Predicted bone depths for the next frame (0 before any frame: the
     /// initial pose is assumed to lie in the image plane).
     fn predict(&self, velocity_carry: f32) -> [f32; 2] {
-        match (self.previous, self.before_previous) {
-            (Some(p), Some(b)) => [0, 1].map(|i| p[i] + velocity_carry * (p[i] - b[i])),
-            (Some(p), None) => p,
-            _ => [0.0; 2],
-        }
+        [0, 1].map(|i| self.previous_cm[i] + velocity_carry * self.velocity_cm[i])
     }
 }
 
@@ -145,7 +164,7 @@ pub fn limb_depths(
         DepthSignRule::Evidence => [magnitudes[0] * toward(0), magnitudes[1] * toward(1)],
         DepthSignRule::Plausible => most_plausible(costs, limb, magnitudes, state),
     };
-    state.push(depths);
+    state.push(depths, [upper_cm, lower_cm]);
     depths
 }
 

@@ -552,10 +552,14 @@ fn real_clips_per_joint_and_options() {
             depth_sign: DepthSignRule::Zero,
             ..default
         };
-        let per_joint = |cfg: &SolveConfig| {
+        let truth_sign = SolveConfig {
+            depth_sign: DepthSignRule::Evidence,
+            ..default
+        };
+        let per_joint = |cfg: &SolveConfig, evidence: Option<f32>| {
             let mut sums = [0.0f32; JOINT_COUNT];
             for take in &takes {
-                let m = eval::mpjpe(&take.truth, &solve(take, cfg, None)).expect("same length");
+                let m = eval::mpjpe(&take.truth, &solve(take, cfg, evidence)).expect("same length");
                 for (s, v) in sums.iter_mut().zip(m.per_joint_cm) {
                     *s += v;
                 }
@@ -563,20 +567,23 @@ fn real_clips_per_joint_and_options() {
             sums.map(|s| s / takes.len() as f32)
         };
         let started = std::time::Instant::now();
-        let (ours, flat) = (per_joint(&default), per_joint(&zero));
+        let (ours, flat) = (per_joint(&default, None), per_joint(&zero, None));
+        let truth = per_joint(&truth_sign, Some(1.0));
         let frames: usize = takes.iter().map(|t| t.points.len()).sum();
-        // Measured, not asserted: two solves of every frame (test profile).
+        // Measured, not asserted: three solves of every frame (test profile).
         println!(
-            "{label}: solve {:.1} µs/frame ({frames} frames × 2 configurations)",
-            started.elapsed().as_secs_f64() * 1e6 / (2 * frames) as f64
+            "{label}: solve {:.1} µs/frame ({frames} frames × 3 configurations)",
+            started.elapsed().as_secs_f64() * 1e6 / (3 * frames) as f64
         );
-        println!("{label}: per-joint MPJPE cm (true 2D points), default vs depth 0");
+        println!("{label}: per-joint MPJPE cm (true 2D points): default, depth 0, true sign");
         for joint in Joint::ALL {
+            let i = joint.index();
             println!(
-                "  {:<14} {:>6.2} {:>6.2}",
+                "  {:<14} {:>6.2} {:>6.2} {:>6.2}",
                 joint.name(),
-                ours[joint.index()],
-                flat[joint.index()]
+                ours[i],
+                flat[i],
+                truth[i]
             );
         }
         let options = [
