@@ -62,10 +62,10 @@ impl Default for SignCosts {
     /// (8 arm and 10 whole-body motions).
     fn default() -> SignCosts {
         SignCosts {
-            continuity: 1.0,
+            continuity: 0.5,
             velocity_carry: 0.8,
-            bend_limit_arms: 3.0,
-            bend_limit_legs: 5.0,
+            bend_limit_arms: 6.0,
+            bend_limit_legs: 10.0,
             front_prior_arms: 0.2,
             front_prior_legs: 0.02,
             evidence: 0.5,

@@ -33,9 +33,10 @@
 //!
 //! Measured from the TRUE 2D points of the shared real clips through the
 //! synthetic webcam (`cargo test --test it solve::real -- --nocapture`):
-//! MPJPE on 8 arm motions 3.73 cm (true sign 3.32, depth 0 5.47, toward
-//! the camera 4.60); on 10 whole-body motions 7.90 cm (true sign 5.84,
-//! depth 0 9.35, toward the camera 10.43). The weights were tuned on these
+//! MPJPE on 8 arm motions 3.71 cm (true sign 3.32, depth 0 5.47, toward
+//! the camera 4.60); on 10 whole-body motions 7.66 cm (true sign 5.84,
+//! depth 0 9.35, toward the camera 10.43). With 1.5 px of point noise:
+//! 4.24 and 7.75 cm (`solve::real_clips_filter_effect`). The weights were tuned on these
 //! clips (`solve::sweep_sign_costs`); on independent smooth random motion
 //! (`solve::plausible_sign_beats_depth_zero_and_toward_camera`) the rule
 //! also beats depth 0 by 2× or more.
