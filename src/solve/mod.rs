@@ -71,6 +71,13 @@ pub enum SolveError {
     /// The centroid or principal axis of a frame is NaN or infinite.
     #[error("solve input at time {time_s} s: {field} is not finite")]
     NonFiniteEvidence { time_s: f64, field: &'static str },
+    /// A configuration value is out of its range.
+    #[error("solve config: {key} = {value} is invalid: {expected}")]
+    BadConfig {
+        key: &'static str,
+        value: f32,
+        expected: &'static str,
+    },
 }
 
 /// Where the root translation comes from.
@@ -159,6 +166,72 @@ impl Default for SolveConfig {
             root_translation: RootTranslation::HipsPoint,
             root_rotation: RootRotation::HipsToNeck,
         }
+    }
+}
+
+impl SolveConfig {
+    /// Checks every numeric value; the error names the key.
+    pub fn validate(&self) -> Result<(), SolveError> {
+        let check = |key: &'static str, value: f32, ok: bool, expected: &'static str| {
+            if ok && value.is_finite() {
+                Ok(())
+            } else {
+                Err(SolveError::BadConfig {
+                    key,
+                    value,
+                    expected,
+                })
+            }
+        };
+        let c = &self.sign_costs;
+        for (key, value) in [
+            ("sign_costs.continuity", c.continuity),
+            ("sign_costs.bend_limit_arms", c.bend_limit_arms),
+            ("sign_costs.bend_limit_legs", c.bend_limit_legs),
+            ("sign_costs.front_prior_arms", c.front_prior_arms),
+            ("sign_costs.front_prior_legs", c.front_prior_legs),
+            ("sign_costs.evidence", c.evidence),
+        ] {
+            check(key, value, value >= 0.0, "a finite weight ≥ 0")?;
+        }
+        check(
+            "sign_costs.velocity_carry",
+            c.velocity_carry,
+            (0.0..=1.0).contains(&c.velocity_carry),
+            "a fraction in [0, 1]",
+        )?;
+        let filters = [
+            (
+                self.filter,
+                ["filter.min_cutoff_hz", "filter.beta", "filter.d_cutoff_hz"],
+            ),
+            (
+                self.depth_filter,
+                [
+                    "depth_filter.min_cutoff_hz",
+                    "depth_filter.beta",
+                    "depth_filter.d_cutoff_hz",
+                ],
+            ),
+        ];
+        for (filter, [min_cutoff_key, beta_key, d_cutoff_key]) in filters {
+            if let FilterConfig::OneEuro(f) = filter {
+                check(
+                    min_cutoff_key,
+                    f.min_cutoff_hz,
+                    f.min_cutoff_hz > 0.0,
+                    "a cutoff > 0 Hz",
+                )?;
+                check(beta_key, f.beta, f.beta >= 0.0, "a finite value ≥ 0")?;
+                check(
+                    d_cutoff_key,
+                    f.d_cutoff_hz,
+                    f.d_cutoff_hz > 0.0,
+                    "a cutoff > 0 Hz",
+                )?;
+            }
+        }
+        Ok(())
     }
 }
 

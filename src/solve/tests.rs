@@ -300,6 +300,27 @@ fn non_finite_point_is_an_error_naming_the_joint() {
 }
 
 #[test]
+fn config_validation_names_the_bad_key() {
+    assert!(SolveConfig::default().validate().is_ok());
+    let mut cfg = SolveConfig::default();
+    cfg.sign_costs.velocity_carry = 1.5;
+    let err = cfg.validate().expect_err("carry above 1");
+    assert!(
+        err.to_string().contains("sign_costs.velocity_carry"),
+        "{err}"
+    );
+    let cfg: SolveConfig = toml::from_str(
+        "depth_filter = { kind = \"one_euro\", min_cutoff_hz = 0.0, beta = 0.0, d_cutoff_hz = 1.0 }",
+    )
+    .expect("parses");
+    let err = cfg.validate().expect_err("zero cutoff");
+    assert!(
+        err.to_string().contains("depth_filter.min_cutoff_hz"),
+        "{err}"
+    );
+}
+
+#[test]
 fn config_round_trips_through_toml_and_rejects_unknown_keys() {
     let cfg = SolveConfig::default();
     let text = toml::to_string(&cfg).expect("serialises");
