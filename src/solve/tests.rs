@@ -376,3 +376,42 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn centroid_and_principal_axis_drive_the_root_when_configured() {
+    let skeleton = skeleton();
+    let rest = skeleton.forward_kinematics(&Pose::rest(&skeleton));
+    let points = rest.map(|p| orthographic().project(p));
+    let init = InitPoints {
+        frame: 0,
+        points_in_image: points,
+    };
+    let cfg = SolveConfig {
+        root_translation: RootTranslation::Centroid,
+        root_rotation: RootRotation::PrincipalAxis,
+        filter: FilterConfig::None,
+        depth_filter: FilterConfig::None,
+        ..SolveConfig::default()
+    };
+    let mut solver = Solver::new(skeleton.clone(), &init, &cfg);
+    let mut first = SolveInput::from_points(0.0, points);
+    first.centroid_in_image = Some(Vec2::new(300.0, 250.0));
+    first.axis_deg = Some(2.0);
+    let at_start = solver.process(&first).expect("finite");
+    let mut moved = first;
+    moved.time_s = 1.0 / 30.0;
+    moved.centroid_in_image = Some(Vec2::new(310.0, 245.0));
+    moved.axis_deg = Some(12.0);
+    let out = solver.process(&moved).expect("finite");
+    let shift_cm = out.pose.root_position_cm - at_start.pose.root_position_cm;
+    let s = skeleton.cm_per_px;
+    // Image x right → +X; image y down → −Y.
+    assert!(
+        (shift_cm - Vec3::new(10.0 * s, 5.0 * s, 0.0)).length() < 1e-3,
+        "{shift_cm}"
+    );
+    // The axis leaning 10° more toward image +x is a −10° roll about +Z.
+    let up = out.pose.local_rotations[Joint::Hips.index()] * Vec3::Y;
+    let roll_deg = (-up.x).atan2(up.y).to_degrees();
+    assert!((roll_deg + 10.0).abs() < 0.01, "roll {roll_deg}°");
+}
