@@ -14,4 +14,5 @@ pub mod output;
 pub mod pipeline;
 pub mod segment;
 pub mod skeleton;
+pub mod solve;
 pub mod synth;

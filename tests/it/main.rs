@@ -8,4 +8,5 @@ mod cli;
 mod pipeline;
 mod recorder;
 mod segment;
+mod solve;
 mod synth;
