@@ -32,6 +32,11 @@ impl Similarity {
 /// f64 precision; the loop stops early once the matrix is diagonal.
 const JACOBI_SWEEPS: usize = 30;
 
+/// Squared off-diagonal norm at which the Jacobi iteration stops: the
+/// matrix entries are sums of products of cm coordinates (≥ 1 for any real
+/// take), so 1e-30 is below f64 rounding of the diagonal.
+const JACOBI_CONVERGED: f64 = 1e-30;
+
 /// Eigen-decomposition of a symmetric 4×4 matrix (cyclic Jacobi):
 /// eigenvalues and the matching eigenvectors as columns.
 fn symmetric_eigen4(mut a: [[f64; 4]; 4]) -> ([f64; 4], [[f64; 4]; 4]) {
@@ -44,12 +49,12 @@ fn symmetric_eigen4(mut a: [[f64; 4]; 4]) -> ([f64; 4], [[f64; 4]; 4]) {
             .flat_map(|p| ((p + 1)..4).map(move |q| (p, q)))
             .map(|(p, q)| a[p][q] * a[p][q])
             .sum();
-        if off < 1e-30 {
+        if off < JACOBI_CONVERGED {
             break;
         }
         for p in 0..4 {
             for q in (p + 1)..4 {
-                if a[p][q].abs() < 1e-300 {
+                if a[p][q] == 0.0 {
                     continue;
                 }
                 let theta = (a[q][q] - a[p][p]) / (2.0 * a[p][q]);
@@ -213,16 +218,23 @@ pub enum Projection {
     /// Parallel projection: `x = centre.x + px_per_cm · X`,
     /// `y = centre.y − px_per_cm · (Y − aim_height_cm)`.
     Orthographic {
+        /// Image scale, px per cm.
         px_per_cm: f32,
+        /// Image position of the optical axis, px.
         centre_px: Vec2,
+        /// World height the optical axis passes through, cm.
         aim_height_cm: f32,
     },
     /// A pinhole camera on the +Z axis at `distance_cm` from the subject's
     /// plane (Z = 0), at `aim_height_cm`, looking along −Z.
     Pinhole {
+        /// Focal length, px.
         focal_px: f32,
+        /// Principal point, px.
         centre_px: Vec2,
+        /// Camera to subject-plane distance, cm.
         distance_cm: f32,
+        /// Height of the camera and its (horizontal) optical axis, cm.
         aim_height_cm: f32,
     },
 }
@@ -300,6 +312,8 @@ struct Wiggle {
 
 impl Wiggle {
     fn new(rng: &mut ChaCha8Rng) -> Wiggle {
+        // Amplitudes summing to 1 keep the signal in [−1, 1]; the slowest
+        // term dominates as in everyday motion.
         let weights = [0.5, 0.3, 0.2];
         Wiggle {
             terms: weights.map(|w| {
