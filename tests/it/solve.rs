@@ -251,6 +251,14 @@ fn sweep_sign_costs() {
         .into_iter()
         .map(|(_, t)| t)
         .collect();
+    let noisy_arms: Vec<Take> = noisy_clip_takes(&real::ARM_CLIPS, NOISE_PX)
+        .into_iter()
+        .map(|(_, t)| t)
+        .collect();
+    let noisy_body: Vec<Take> = noisy_clip_takes(&real::BODY_CLIPS, NOISE_PX)
+        .into_iter()
+        .map(|(_, t)| t)
+        .collect();
     if arms.is_empty() || body.is_empty() {
         return;
     }
@@ -270,9 +278,11 @@ fn sweep_sign_costs() {
         .collect();
     for (name, cfg) in variants {
         println!(
-            "{name}: arms {:.2} body {:.2}",
+            "{name}: arms {:.2} body {:.2}; {NOISE_PX} px noise: arms {:.2} body {:.2}",
             score(&arms, &cfg, None).mpjpe_cm,
-            score(&body, &cfg, None).mpjpe_cm
+            score(&body, &cfg, None).mpjpe_cm,
+            score(&noisy_arms, &cfg, None).mpjpe_cm,
+            score(&noisy_body, &cfg, None).mpjpe_cm
         );
     }
 }
