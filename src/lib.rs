@@ -13,3 +13,4 @@ pub mod pipeline;
 pub mod segment;
 pub mod skeleton;
 pub mod synth;
+pub mod track;

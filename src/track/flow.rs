@@ -1,0 +1,210 @@
+//! Pyramidal Lucas–Kanade optical flow (OpenCV's `calcOpticalFlowPyrLK`)
+//! of a few points, checked forward–backward. OpenCV types stay here.
+
+use glam::Vec2;
+use opencv::boxed_ref::BoxedRef;
+use opencv::core::{Mat, Point2f, Size, TermCriteria, TermCriteria_Type, ToInputArray, Vector};
+use opencv::video;
+
+use super::TrackError;
+use crate::image::{ImageBgr8, ImageGray8};
+
+/// Lucas–Kanade parameters (see [`super::TrackConfig`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FlowParams {
+    pub window_px: u32,
+    pub pyramid_levels: u32,
+    pub max_iterations: u32,
+    pub epsilon_px: f64,
+    pub max_forward_backward_px: f32,
+}
+
+/// One point's flow.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FlowPoint {
+    /// Where the point went, pixels (its old position when rejected).
+    pub point_in_image: Vec2,
+    /// Found forward and backward, and back within the allowed error.
+    pub ok: bool,
+    /// Distance between the start and the backward flow's end, pixels
+    /// (infinite when either direction failed).
+    pub forward_backward_px: f32,
+}
+
+/// BT.601 luma weights in 1/256 (OpenCV's `COLOR_BGR2GRAY` uses the same
+/// 0.114 / 0.587 / 0.299).
+const LUMA_B: u32 = 29;
+const LUMA_G: u32 = 150;
+const LUMA_R: u32 = 77;
+
+/// Grey levels of a BGR frame into `out` (resized to the frame).
+pub fn to_gray(frame: &ImageBgr8, out: &mut ImageGray8) {
+    if out.width != frame.width || out.height != frame.height {
+        *out = ImageGray8::new(frame.width, frame.height);
+    }
+    for (g, px) in out.data.iter_mut().zip(frame.data.chunks_exact(3)) {
+        let sum = LUMA_B * px[0] as u32 + LUMA_G * px[1] as u32 + LUMA_R * px[2] as u32;
+        *g = ((sum + 128) >> 8).min(255) as u8;
+    }
+}
+
+fn cv_err(op: &'static str) -> impl FnOnce(opencv::Error) -> TrackError {
+    move |source| TrackError::OpenCv { op, source }
+}
+
+/// A read-only `CV_8UC1` view of a grey image (no copy).
+fn gray_view(img: &ImageGray8) -> Result<BoxedRef<'_, Mat>, TrackError> {
+    Mat::new_rows_cols_with_data::<u8>(img.height as i32, img.width as i32, &img.data)
+        .map_err(cv_err("wrap gray image"))
+}
+
+fn to_cv(points: &[Vec2]) -> Vector<Point2f> {
+    points.iter().map(|p| Point2f::new(p.x, p.y)).collect()
+}
+
+/// Runs one direction of LK; `None` per point when OpenCV lost it.
+fn lk(
+    from: &impl ToInputArray,
+    to: &impl ToInputArray,
+    points: &Vector<Point2f>,
+    p: &FlowParams,
+) -> Result<Vec<Option<Vec2>>, TrackError> {
+    let mut next = Vector::<Point2f>::new();
+    let mut status = Vector::<u8>::new();
+    let mut err = Vector::<f32>::new();
+    let side = p.window_px as i32;
+    let criteria = TermCriteria::new(
+        TermCriteria_Type::COUNT as i32 + TermCriteria_Type::EPS as i32,
+        p.max_iterations as i32,
+        p.epsilon_px,
+    )
+    .map_err(cv_err("TermCriteria"))?;
+    video::calc_optical_flow_pyr_lk(
+        from,
+        to,
+        points,
+        &mut next,
+        &mut status,
+        &mut err,
+        Size::new(side, side),
+        p.pyramid_levels as i32,
+        criteria,
+        0,
+        // OpenCV's default: rejects windows without texture.
+        1e-4,
+    )
+    .map_err(cv_err("calcOpticalFlowPyrLK"))?;
+    Ok(next
+        .iter()
+        .zip(status.iter())
+        .map(|(q, s)| {
+            let v = Vec2::new(q.x, q.y);
+            (s != 0 && v.is_finite()).then_some(v)
+        })
+        .collect())
+}
+
+/// Tracks `points` from `prev` to `next` (same size), forward and back.
+pub fn track_points(
+    prev: &ImageGray8,
+    next: &ImageGray8,
+    points: &[Vec2],
+    p: &FlowParams,
+) -> Result<Vec<FlowPoint>, TrackError> {
+    if points.is_empty() {
+        return Ok(Vec::new());
+    }
+    let (prev_m, next_m) = (gray_view(prev)?, gray_view(next)?);
+    let forward = lk(&prev_m, &next_m, &to_cv(points), p)?;
+    // Backward from the forward ends; lost points start where they were.
+    let starts: Vec<Vec2> = forward
+        .iter()
+        .zip(points)
+        .map(|(f, p0)| f.unwrap_or(*p0))
+        .collect();
+    let backward = lk(&next_m, &prev_m, &to_cv(&starts), p)?;
+    Ok(points
+        .iter()
+        .zip(forward.iter().zip(&backward))
+        .map(|(p0, (f, b))| match (f, b) {
+            (Some(f), Some(b)) => {
+                let fb = b.distance(*p0);
+                let ok = fb <= p.max_forward_backward_px;
+                FlowPoint {
+                    point_in_image: if ok { *f } else { *p0 },
+                    ok,
+                    forward_backward_px: fb,
+                }
+            }
+            _ => FlowPoint {
+                point_in_image: *p0,
+                ok: false,
+                forward_backward_px: f32::INFINITY,
+            },
+        })
+        .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const PARAMS: FlowParams = FlowParams {
+        window_px: 21,
+        pyramid_levels: 3,
+        max_iterations: 30,
+        epsilon_px: 0.01,
+        max_forward_backward_px: 2.0,
+    };
+
+    /// A smooth textured pattern (sum of sines) shifted by `(dx, dy)`.
+    fn pattern(w: u32, h: u32, dx: f32, dy: f32) -> ImageGray8 {
+        let mut img = ImageGray8::new(w, h);
+        for y in 0..h {
+            for x in 0..w {
+                let (u, v) = (x as f32 - dx, y as f32 - dy);
+                let val = 128.0
+                    + 50.0 * (u * 0.21).sin() * (v * 0.17).cos()
+                    + 40.0 * ((u + v) * 0.09).sin();
+                img.set(x, y, val.clamp(0.0, 255.0) as u8);
+            }
+        }
+        img
+    }
+
+    #[test]
+    fn follows_a_shift_and_checks_it_backward() {
+        let a = pattern(160, 120, 0.0, 0.0);
+        let b = pattern(160, 120, 6.0, -4.0);
+        let pts = [Vec2::new(60.0, 60.0), Vec2::new(100.0, 50.0)];
+        let out = track_points(&a, &b, &pts, &PARAMS).expect("test value");
+        for (o, p) in out.iter().zip(&pts) {
+            assert!(o.ok, "{o:?}");
+            assert!(
+                o.point_in_image.distance(*p + Vec2::new(6.0, -4.0)) < 0.3,
+                "{o:?}"
+            );
+            assert!(o.forward_backward_px < 0.3);
+        }
+    }
+
+    #[test]
+    fn rejects_a_point_on_a_flat_image() {
+        let a = ImageGray8::new(80, 80);
+        let out =
+            track_points(&a, &a.clone(), &[Vec2::new(40.0, 40.0)], &PARAMS).expect("test value");
+        assert!(!out[0].ok);
+        assert_eq!(out[0].point_in_image, Vec2::new(40.0, 40.0));
+    }
+
+    #[test]
+    fn gray_weights_match_bt601() {
+        let mut f = ImageBgr8::new(2, 1);
+        f.set(0, 0, [255, 255, 255]);
+        f.set(1, 0, [0, 0, 255]);
+        let mut g = ImageGray8::new(0, 0);
+        to_gray(&f, &mut g);
+        assert_eq!(g.get(0, 0), 255);
+        assert_eq!(g.get(1, 0), 77);
+    }
+}
