@@ -38,8 +38,10 @@ pub struct TrackConfig {
     /// few times the codec noise of a well-tracked point.
     pub max_forward_backward_px: f32,
     /// A hand or foot is corrected toward a skin blob / L(s) maximum no
-    /// farther than this from its flow estimate: one frame of a fast hand
-    /// (0.06 H at 30 fps) with margin, as the segmentation's skin gate.
+    /// farther than this from its flow estimate: a fast hand moves about
+    /// 0.06 H per frame at 30 fps; at 0.15 H the L(s) maxima that slide up
+    /// the legs when the centroid rises (arms raised) captured the feet on
+    /// the arm-raising recording, at 0.08 H they do not.
     pub max_correction_of_height: f32,
     /// An arm segment (shoulder–elbow, elbow–hand) leaves the silhouette
     /// when more than this share of its samples lies outside: a few pixels
@@ -60,7 +62,7 @@ impl Default for TrackConfig {
             flow_max_iterations: 30,
             flow_epsilon_px: 0.01,
             max_forward_backward_px: 2.0,
-            max_correction_of_height: 0.15,
+            max_correction_of_height: 0.08,
             max_outside_fraction: 0.2,
             lost_area_fraction: 0.2,
         }

@@ -111,18 +111,27 @@ pub fn track_points(
     points: &[Vec2],
     p: &FlowParams,
 ) -> Result<Vec<FlowPoint>, TrackError> {
+    let (prev_m, next_m) = (gray_view(prev)?, gray_view(next)?);
+    forward_backward(&prev_m, &next_m, points, p)
+}
+
+fn forward_backward(
+    prev: &impl ToInputArray,
+    next: &impl ToInputArray,
+    points: &[Vec2],
+    p: &FlowParams,
+) -> Result<Vec<FlowPoint>, TrackError> {
     if points.is_empty() {
         return Ok(Vec::new());
     }
-    let (prev_m, next_m) = (gray_view(prev)?, gray_view(next)?);
-    let forward = lk(&prev_m, &next_m, &to_cv(points), p)?;
+    let forward = lk(prev, next, &to_cv(points), p)?;
     // Backward from the forward ends; lost points start where they were.
     let starts: Vec<Vec2> = forward
         .iter()
         .zip(points)
         .map(|(f, p0)| f.unwrap_or(*p0))
         .collect();
-    let backward = lk(&next_m, &prev_m, &to_cv(&starts), p)?;
+    let backward = lk(next, prev, &to_cv(&starts), p)?;
     Ok(points
         .iter()
         .zip(forward.iter().zip(&backward))
@@ -143,6 +152,77 @@ pub fn track_points(
             },
         })
         .collect())
+}
+
+/// Flow between consecutive frames with each frame's image pyramid (and
+/// its derivatives) built once: the forward and the backward pass, and the
+/// next frame's forward pass, reuse them.
+pub struct PyramidFlow {
+    params: FlowParams,
+    prev: Vector<Mat>,
+    next: Vector<Mat>,
+    frames: u64,
+}
+
+impl std::fmt::Debug for PyramidFlow {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PyramidFlow")
+            .field("params", &self.params)
+            .field("levels", &self.next.len())
+            .field("frames", &self.frames)
+            .finish()
+    }
+}
+
+impl PyramidFlow {
+    /// No frame yet.
+    pub fn new(params: FlowParams) -> PyramidFlow {
+        PyramidFlow {
+            params,
+            prev: Vector::new(),
+            next: Vector::new(),
+            frames: 0,
+        }
+    }
+
+    /// Makes `gray` the current frame (the old current one becomes the
+    /// previous one).
+    pub fn push_frame(&mut self, gray: &ImageGray8) -> Result<(), TrackError> {
+        std::mem::swap(&mut self.prev, &mut self.next);
+        let side = self.params.window_px as i32;
+        let view = gray_view(gray)?;
+        self.next.clear();
+        video::build_optical_flow_pyramid(
+            &view,
+            &mut self.next,
+            Size::new(side, side),
+            self.params.pyramid_levels as i32,
+            true,
+            opencv::core::BORDER_REFLECT_101,
+            opencv::core::BORDER_CONSTANT,
+            // Copy level 0: the pyramid must not borrow `gray`.
+            false,
+        )
+        .map_err(cv_err("buildOpticalFlowPyramid"))?;
+        self.frames += 1;
+        Ok(())
+    }
+
+    /// Tracks `points` from the previous frame to the current one; every
+    /// point fails before two frames were pushed.
+    pub fn track(&self, points: &[Vec2]) -> Result<Vec<FlowPoint>, TrackError> {
+        if self.frames < 2 {
+            return Ok(points
+                .iter()
+                .map(|p| FlowPoint {
+                    point_in_image: *p,
+                    ok: false,
+                    forward_backward_px: f32::INFINITY,
+                })
+                .collect());
+        }
+        forward_backward(&self.prev, &self.next, points, &self.params)
+    }
 }
 
 #[cfg(test)]
@@ -186,6 +266,22 @@ mod tests {
             );
             assert!(o.forward_backward_px < 0.3);
         }
+    }
+
+    #[test]
+    fn pyramids_give_the_same_flow_as_images() {
+        let a = pattern(160, 120, 0.0, 0.0);
+        let b = pattern(160, 120, -3.0, 5.0);
+        let pts = [Vec2::new(70.0, 60.0)];
+        let mut flow = PyramidFlow::new(PARAMS);
+        flow.push_frame(&a).expect("pyramid");
+        assert!(!flow.track(&pts).expect("flow")[0].ok, "one frame: no flow");
+        flow.push_frame(&b).expect("pyramid");
+        let by_pyramid = flow.track(&pts).expect("flow")[0];
+        let by_image = track_points(&a, &b, &pts, &PARAMS).expect("flow")[0];
+        assert!(by_pyramid.ok);
+        assert!(by_pyramid.point_in_image.distance(by_image.point_in_image) < 0.05);
+        assert!(by_pyramid.point_in_image.distance(Vec2::new(67.0, 65.0)) < 0.3);
     }
 
     #[test]

@@ -6,6 +6,7 @@
 //! chosen by [`TrackConfig::tracker`]. OpenCV types stay inside this module.
 
 mod config;
+pub mod eval;
 pub mod flow;
 pub mod geometry;
 pub mod seed;

@@ -7,7 +7,7 @@
 
 use glam::Vec2;
 
-use super::flow::{self, FlowParams, FlowPoint};
+use super::flow::{self, FlowParams, FlowPoint, PyramidFlow};
 use super::geometry::{
     axis_change_deg, clamp_to_bones, isolated_regions, move_rigid, outside_fraction,
 };
@@ -99,7 +99,8 @@ const CONF_REACQUIRED: f32 = 0.3;
 /// The seed's tracker state.
 #[derive(Debug)]
 pub struct SeedTracker {
-    flow: FlowParams,
+    flow: PyramidFlow,
+    max_forward_backward_px: f32,
     max_correction_of_height: f32,
     max_outside_fraction: f32,
     lost_area_fraction: f32,
@@ -112,7 +113,6 @@ pub struct SeedTracker {
     init_area_px: u64,
     body_height_px: f32,
     points: [Vec2; JOINT_COUNT],
-    prev_gray: ImageGray8,
     gray: ImageGray8,
     prev_centroid: Vec2,
     prev_axis_deg: f32,
@@ -145,6 +145,26 @@ fn nearest_extremity(
         .min_by(|a, b| a.distance(q).total_cmp(&b.distance(q)))
 }
 
+/// The foot L(s) maxima for the left and right toe predictions: each
+/// maximum goes to the nearer prediction (so one protrusion never serves
+/// both feet), and each foot takes its nearest one within `gate`.
+fn assign_feet(seg: &Segmentation, toes: [Vec2; 2], gate: f32) -> [Option<Vec2>; 2] {
+    let mut best: [Option<(Vec2, f32)>; 2] = [None, None];
+    for e in seg
+        .extremities
+        .iter()
+        .filter(|e| e.label == ExtremityLabel::Foot)
+    {
+        let q = e.point_in_image;
+        let d = toes.map(|t| t.distance(q));
+        let side = usize::from(d[1] < d[0]);
+        if d[side] <= gate && best[side].is_none_or(|(_, bd)| d[side] < bd) {
+            best[side] = Some((q, d[side]));
+        }
+    }
+    best.map(|b| b.map(|(q, _)| q))
+}
+
 /// The skin blob of one hand (as associated by the segmentation).
 fn hand_blob(seg: &Segmentation, label: SkinLabel) -> Option<Vec2> {
     seg.skin_blobs
@@ -175,24 +195,24 @@ impl SeedTracker {
         };
         let mut gray = ImageGray8::new(0, 0);
         flow::to_gray(init_frame, &mut gray);
+        let mut flow = PyramidFlow::new(FlowParams {
+            window_px: cfg.flow_window_px,
+            pyramid_levels: cfg.flow_pyramid_levels,
+            max_iterations: cfg.flow_max_iterations,
+            epsilon_px: cfg.flow_epsilon_px,
+            max_forward_backward_px: cfg.max_forward_backward_px,
+        });
+        flow.push_frame(&gray)?;
         let points = init.points_in_image;
         let h = init_seg.body_height_px;
         let default_toe = Vec2::new(0.0, ANKLE_HEIGHT_PER_STATURE * h);
         let gate = cfg.max_correction_of_height * h;
-        let toe_from_ankle = [Joint::LeftFoot, Joint::RightFoot].map(|foot| {
-            let ankle = points[foot.index()];
-            nearest_extremity(init_seg, ExtremityLabel::Foot, ankle + default_toe, gate)
-                .map(|toe| toe - ankle)
-                .unwrap_or(default_toe)
-        });
+        let ankles = [Joint::LeftFoot, Joint::RightFoot].map(|j| points[j.index()]);
+        let toes = assign_feet(init_seg, ankles.map(|a| a + default_toe), gate);
+        let toe_from_ankle = [0, 1].map(|i| toes[i].map_or(default_toe, |t| t - ankles[i]));
         Ok(SeedTracker {
-            flow: FlowParams {
-                window_px: cfg.flow_window_px,
-                pyramid_levels: cfg.flow_pyramid_levels,
-                max_iterations: cfg.flow_max_iterations,
-                epsilon_px: cfg.flow_epsilon_px,
-                max_forward_backward_px: cfg.max_forward_backward_px,
-            },
+            flow,
+            max_forward_backward_px: cfg.max_forward_backward_px,
             max_correction_of_height: cfg.max_correction_of_height,
             max_outside_fraction: cfg.max_outside_fraction,
             lost_area_fraction: cfg.lost_area_fraction,
@@ -201,8 +221,7 @@ impl SeedTracker {
             init_area_px: init_seg.area_px,
             body_height_px: h,
             points,
-            prev_gray: gray,
-            gray: ImageGray8::new(0, 0),
+            gray,
             prev_centroid: centroid,
             prev_axis_deg: axis,
             lost: false,
@@ -219,13 +238,14 @@ impl SeedTracker {
         frame: &ImageBgr8,
         seg: &Segmentation,
     ) -> Result<TrackOutput, TrackError> {
-        if frame.width != self.prev_gray.width || frame.height != self.prev_gray.height {
+        if frame.width != self.gray.width || frame.height != self.gray.height {
             return Err(TrackError::FrameSize {
-                expected: (self.prev_gray.width, self.prev_gray.height),
+                expected: (self.gray.width, self.gray.height),
                 got: (frame.width, frame.height),
             });
         }
         flow::to_gray(frame, &mut self.gray);
+        self.flow.push_frame(&self.gray)?;
         let min_area = (self.lost_area_fraction * self.init_area_px as f32) as u64;
         let present = match (seg.centroid_in_image, seg.axis_deg) {
             (Some(c), Some(a)) if seg.area_px > 0 && seg.area_px >= min_area => Some((c, a)),
@@ -233,7 +253,6 @@ impl SeedTracker {
         };
         let Some((centroid, axis_deg)) = present else {
             self.lost = true;
-            std::mem::swap(&mut self.prev_gray, &mut self.gray);
             return Ok(TrackOutput {
                 points_in_image: self.points,
                 confidence: [0.0; JOINT_COUNT],
@@ -256,14 +275,14 @@ impl SeedTracker {
 
         // Limb points by flow; a lost flow point moves with the body.
         let starts: Vec<Vec2> = FLOW_JOINTS.iter().map(|j| self.points[j.index()]).collect();
-        let flows = flow::track_points(&self.prev_gray, &self.gray, &starts, &self.flow)?;
+        let flows = self.flow.track(&starts)?;
         for (j, f) in FLOW_JOINTS.iter().zip(&flows) {
             self.points[j.index()] = if f.ok {
                 f.point_in_image
             } else {
                 f.point_in_image + shift
             };
-            conf[j.index()] = flow_confidence(f, self.flow.max_forward_backward_px);
+            conf[j.index()] = flow_confidence(f, self.max_forward_backward_px);
         }
 
         let gate = self.max_correction_of_height * seg.body_height_px;
@@ -289,23 +308,13 @@ impl SeedTracker {
             conf[limb.middle.index()] = conf[limb.middle.index()].min(k);
         }
         // Feet (Fig. 5 right): the toe's L(s) maximum, one per foot.
-        let mut taken: Option<Vec2> = None;
-        let mut feet: Vec<(usize, Vec2, f32)> = Vec::new();
-        for (side, limb) in LEGS.iter().enumerate() {
-            let toe = self.points[limb.end.index()] + self.toe_from_ankle[side];
-            if let Some(e) = nearest_extremity(seg, ExtremityLabel::Foot, toe, gate) {
-                feet.push((side, e, e.distance(toe)));
+        let toes = [0, 1].map(|i| self.points[LEGS[i].end.index()] + self.toe_from_ankle[i]);
+        for (i, toe) in assign_feet(seg, toes, gate).into_iter().enumerate() {
+            if let Some(t) = toe {
+                let end = LEGS[i].end;
+                self.points[end.index()] = t - self.toe_from_ankle[i];
+                conf[end.index()] = CONF_CONTOUR;
             }
-        }
-        feet.sort_by(|a, b| a.2.total_cmp(&b.2));
-        for (side, e, _) in feet {
-            if taken.is_some_and(|t| t.distance(e) < 1e-3) {
-                continue;
-            }
-            taken = Some(e);
-            let end = LEGS[side].end;
-            self.points[end.index()] = e - self.toe_from_ankle[side];
-            conf[end.index()] = CONF_CONTOUR;
         }
         // Knees: flow, then the clamp.
         for limb in LEGS {
@@ -315,7 +324,6 @@ impl SeedTracker {
 
         self.prev_centroid = centroid;
         self.prev_axis_deg = axis_deg;
-        std::mem::swap(&mut self.prev_gray, &mut self.gray);
         Ok(TrackOutput {
             points_in_image: self.points,
             confidence: conf,
@@ -369,7 +377,6 @@ impl SeedTracker {
         self.prev_centroid = centroid;
         self.prev_axis_deg = axis_deg;
         self.lost = false;
-        std::mem::swap(&mut self.prev_gray, &mut self.gray);
         TrackOutput {
             points_in_image: self.points,
             confidence: [CONF_REACQUIRED; JOINT_COUNT],

@@ -7,3 +7,4 @@ mod capture;
 mod cli;
 mod pipeline;
 mod synth;
+mod track;
