@@ -13,6 +13,9 @@ pub enum TrackerKind {
     /// and bone-length clamps.
     #[default]
     Seed,
+    /// Analysis-by-synthesis: a 2D capsule body model fitted to the
+    /// segmentation's label image (see [`super::fit`]).
+    Fit,
 }
 
 /// Parameters of the tracking stage. Lengths given as `*_of_height` are
@@ -20,7 +23,7 @@ pub enum TrackerKind {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TrackConfig {
-    /// The tracker (`"seed"`).
+    /// The tracker (`"seed"` or `"fit"`).
     pub tracker: TrackerKind,
     /// Lucas–Kanade window side, pixels (odd). 21 is OpenCV's default and
     /// covers a hand at 640×480 (about 25 px wide).
@@ -51,6 +54,14 @@ pub struct TrackConfig {
     /// area, the person is gone: the tracker is lost and holds the pose.
     /// A person turning to profile keeps about half the frontal area.
     pub lost_area_fraction: f32,
+    /// The `fit` tracker compares model and label image on a grid of one
+    /// sample per `fit_downscale`² pixels (2: 320×240 samples at 640×480,
+    /// one sample per 1/200 of a standing body's height).
+    pub fit_downscale: u32,
+    /// Pull of the damped constant-velocity prediction in the `fit`
+    /// tracker: a joint 1/50 of the body height off its prediction costs
+    /// as much as this many mismatching grid samples.
+    pub fit_prior_weight: f32,
 }
 
 impl Default for TrackConfig {
@@ -65,6 +76,8 @@ impl Default for TrackConfig {
             max_correction_of_height: 0.08,
             max_outside_fraction: 0.2,
             lost_area_fraction: 0.2,
+            fit_downscale: 2,
+            fit_prior_weight: 1.0,
         }
     }
 }
@@ -101,6 +114,12 @@ impl TrackConfig {
         }
         if !(0.0..1.0).contains(&self.lost_area_fraction) {
             return bad("lost_area_fraction", "must be in [0, 1)");
+        }
+        if !(1..=8).contains(&self.fit_downscale) {
+            return bad("fit_downscale", "must be in 1..=8");
+        }
+        if !(self.fit_prior_weight >= 0.0 && self.fit_prior_weight.is_finite()) {
+            return bad("fit_prior_weight", "must be a finite number >= 0");
         }
         Ok(())
     }

@@ -7,6 +7,7 @@
 
 mod config;
 pub mod eval;
+pub mod fit;
 pub mod flow;
 pub mod geometry;
 pub mod seed;
@@ -16,6 +17,7 @@ mod seed_tests;
 use glam::Vec2;
 
 pub use config::{TrackConfig, TrackerKind};
+pub use fit::FitTracker;
 pub use seed::SeedTracker;
 
 use crate::image::ImageBgr8;
@@ -88,6 +90,8 @@ impl TrackOutput {
 pub enum Tracker {
     /// The seed paper's rules.
     Seed(SeedTracker),
+    /// The capsule-model fit.
+    Fit(Box<FitTracker>),
 }
 
 impl Tracker {
@@ -105,6 +109,9 @@ impl Tracker {
             TrackerKind::Seed => Ok(Tracker::Seed(SeedTracker::new(
                 cfg, init, init_frame, init_seg,
             )?)),
+            TrackerKind::Fit => Ok(Tracker::Fit(Box::new(FitTracker::new(
+                cfg, init, init_frame, init_seg,
+            )?))),
         }
     }
 
@@ -116,6 +123,7 @@ impl Tracker {
     ) -> Result<TrackOutput, TrackError> {
         match self {
             Tracker::Seed(t) => t.process(frame, seg),
+            Tracker::Fit(t) => t.process(frame, seg),
         }
     }
 }

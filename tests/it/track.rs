@@ -71,13 +71,29 @@ const REPORT_CLIPS: [(&str, &str, f64); 6] = [
 ];
 
 #[test]
+fn fit_follows_arm_raising() {
+    let Some(dir) = recording("bandai/dataset-2_raise-up-both-hands_normal_047.bvh", 3.0) else {
+        return;
+    };
+    let r = run(dir.path(), TrackerKind::Fit);
+    eprintln!("fit, raise both hands:\n{}", r.table());
+    assert_eq!(r.lost_frames, 0, "the person never leaves");
+    assert!(
+        r.mean_error_pct_all < 0.5 * r.hold_mean_error_pct_all,
+        "fit {:.2} % vs hold {:.2} %",
+        r.mean_error_pct_all,
+        r.hold_mean_error_pct_all
+    );
+}
+
+#[test]
 #[ignore = "slow: renders and scores several clips; prints the README table"]
 fn report_per_clip_and_tracker() {
     for (name, clip, secs) in REPORT_CLIPS {
         let Some(dir) = recording(clip, secs) else {
             continue;
         };
-        for kind in [TrackerKind::Seed] {
+        for kind in [TrackerKind::Seed, TrackerKind::Fit] {
             let r = run(dir.path(), kind);
             println!("== {name} ({clip}), tracker {kind:?}\n{}", r.table());
         }

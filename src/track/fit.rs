@@ -1,0 +1,1010 @@
+//! The model-fit tracker (`tracker = "fit"`): analysis-by-synthesis of a 2D
+//! body model against the segmentation's label image (skin / upper clothes
+//! / lower clothes / shoes). The model is capsules along the bones and
+//! discs at the head, hands and feet, with thicknesses and classes measured
+//! at the initial frame. Each frame the torso is fitted as one piece
+//! (shift, rotation, shrink in width and height), then the head, arms and
+//! legs joint by joint, by pattern search on a downscaled grid with costs
+//! evaluated only on the bounding box of the parts that moved; bone lengths
+//! are upper limits; a damped constant-velocity prediction pulls weakly.
+
+use glam::Vec2;
+
+use super::geometry::clamp_to_bones;
+use super::seed::{bone_lengths_px, TORSO_GROUP};
+use super::{TrackConfig, TrackError, TrackOutput};
+use crate::image::{ImageBgr8, ImageGray8};
+use crate::segment::{PartClass, Segmentation, SkinLabel};
+use crate::skeleton::{InitPoints, Joint, JOINT_COUNT};
+
+/// One model part: a capsule from `a` to `b` of radius `r` (a disc when
+/// `a == b`), drawn in `class`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Shape {
+    a: Vec2,
+    b: Vec2,
+    r: f32,
+    class: u8,
+}
+
+impl Shape {
+    fn contains(&self, q: Vec2) -> bool {
+        let ab = self.b - self.a;
+        let len2 = ab.length_squared();
+        let t = if len2 > 1e-9 {
+            ((q - self.a).dot(ab) / len2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        (self.a + ab * t).distance_squared(q) <= self.r * self.r
+    }
+
+    /// `[x0, y0, x1, y1]`, pixels.
+    fn bbox(&self) -> [f32; 4] {
+        [
+            self.a.x.min(self.b.x) - self.r,
+            self.a.y.min(self.b.y) - self.r,
+            self.a.x.max(self.b.x) + self.r,
+            self.a.y.max(self.b.y) + self.r,
+        ]
+    }
+}
+
+/// How a part is drawn from its two joints `a`, `b`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum PartKind {
+    /// A capsule from `a` to `b`.
+    Bone,
+    /// A disc at `a`.
+    Disc,
+    /// Elbow `a` to the wrist, half a hand short of the hand point `b`.
+    Forearm,
+    /// The hand about its centre `b`, along the forearm `a`→`b`.
+    Hand,
+    /// The shoe below the ankle `b`, along the shin `a`→`b`.
+    Foot,
+}
+
+/// A model part: its joints, how it is drawn, whether it is part of the
+/// torso (narrows with the torso's width), its typical radius as a
+/// fraction of body height and its default class. Drawn from back to
+/// front: torso, legs, head, arms. Radii follow Drillis and Contini's
+/// proportions as used by the segmentation stage (torso 0.2 H wide, upper
+/// arm 0.054 H, thigh 0.084 H, shin 0.06 H, head radius 0.048 H, hand
+/// 0.04 H, foot 0.05 H thick).
+struct PartDef {
+    a: Joint,
+    b: Joint,
+    kind: PartKind,
+    torso: bool,
+    radius_of_height: f32,
+    class: PartClass,
+}
+
+const fn part(
+    a: Joint,
+    b: Joint,
+    kind: PartKind,
+    torso: bool,
+    r: f32,
+    class: PartClass,
+) -> PartDef {
+    PartDef {
+        a,
+        b,
+        kind,
+        torso,
+        radius_of_height: r,
+        class,
+    }
+}
+
+use Joint as J;
+use PartClass as C;
+use PartKind as K;
+const PARTS: [PartDef; 22] = [
+    part(J::Hips, J::Spine, K::Bone, true, 0.09, C::Upper),
+    part(J::Spine, J::Chest, K::Bone, true, 0.10, C::Upper),
+    part(J::Chest, J::Neck, K::Bone, true, 0.10, C::Upper),
+    part(
+        J::LeftUpperLeg,
+        J::RightUpperLeg,
+        K::Bone,
+        true,
+        0.06,
+        C::Lower,
+    ),
+    part(
+        J::LeftUpperArm,
+        J::RightUpperArm,
+        K::Bone,
+        true,
+        0.04,
+        C::Upper,
+    ),
+    part(J::Hips, J::Hips, K::Disc, true, 0.06, C::Lower),
+    part(
+        J::LeftUpperArm,
+        J::LeftUpperArm,
+        K::Disc,
+        true,
+        0.03,
+        C::Upper,
+    ),
+    part(
+        J::RightUpperArm,
+        J::RightUpperArm,
+        K::Disc,
+        true,
+        0.03,
+        C::Upper,
+    ),
+    part(
+        J::LeftUpperLeg,
+        J::LeftLowerLeg,
+        K::Bone,
+        false,
+        0.042,
+        C::Lower,
+    ),
+    part(J::LeftLowerLeg, J::LeftFoot, K::Bone, false, 0.03, C::Lower),
+    part(
+        J::LeftLowerLeg,
+        J::LeftFoot,
+        K::Foot,
+        false,
+        0.025,
+        C::Shoes,
+    ),
+    part(
+        J::RightUpperLeg,
+        J::RightLowerLeg,
+        K::Bone,
+        false,
+        0.042,
+        C::Lower,
+    ),
+    part(
+        J::RightLowerLeg,
+        J::RightFoot,
+        K::Bone,
+        false,
+        0.03,
+        C::Lower,
+    ),
+    part(
+        J::RightLowerLeg,
+        J::RightFoot,
+        K::Foot,
+        false,
+        0.025,
+        C::Shoes,
+    ),
+    part(J::Neck, J::Head, K::Bone, false, 0.025, C::Skin),
+    part(J::Head, J::Head, K::Disc, false, 0.048, C::Skin),
+    part(
+        J::LeftUpperArm,
+        J::LeftLowerArm,
+        K::Bone,
+        false,
+        0.027,
+        C::Upper,
+    ),
+    part(
+        J::LeftLowerArm,
+        J::LeftHand,
+        K::Forearm,
+        false,
+        0.023,
+        C::Upper,
+    ),
+    part(J::LeftLowerArm, J::LeftHand, K::Hand, false, 0.02, C::Skin),
+    part(
+        J::RightUpperArm,
+        J::RightLowerArm,
+        K::Bone,
+        false,
+        0.027,
+        C::Upper,
+    ),
+    part(
+        J::RightLowerArm,
+        J::RightHand,
+        K::Forearm,
+        false,
+        0.023,
+        C::Upper,
+    ),
+    part(
+        J::RightLowerArm,
+        J::RightHand,
+        K::Hand,
+        false,
+        0.02,
+        C::Skin,
+    ),
+];
+const PART_COUNT: usize = PARTS.len();
+/// Half the hand's drawn segment (hand centre to fingertip is 0.054 H,
+/// Drillis and Contini; minus the capsule's radius 0.02 H).
+const HAND_HALF_OF_HEIGHT: f32 = 0.034;
+/// The shoe's drawn segment below the ankle: ankle height 0.039 H minus
+/// the capsule's radius, so that the sole is at the floor.
+const FOOT_DROP_OF_HEIGHT: f32 = 0.015;
+/// A measured radius is kept within this factor of the typical one: the
+/// measurement across a limb held against the torso sees the torso too.
+const RADIUS_RANGE: (f32, f32) = (0.6, 1.4);
+
+/// Mismatch cost of a model class (rows: background, skin, upper, lower,
+/// shoes) against an evidence code (columns: background, skin, upper,
+/// lower, shoes, unknown). An unknown person pixel is half a mismatch for
+/// any person class: it is the person, of no learnt colour.
+const COST: [[f32; 6]; 5] = [
+    [0.0, 1.0, 1.0, 1.0, 1.0, 1.0],
+    [1.0, 0.0, 1.0, 1.0, 1.0, 0.5],
+    [1.0, 1.0, 0.0, 1.0, 1.0, 0.5],
+    [1.0, 1.0, 1.0, 0.0, 1.0, 0.5],
+    [1.0, 1.0, 1.0, 1.0, 0.0, 0.5],
+];
+
+/// Share of the last frame's velocity kept in the prediction: a damped
+/// constant-velocity model (half: a wrong step is not repeated in full).
+const VELOCITY_DAMPING: f32 = 0.5;
+/// Bone lengths may exceed the initial ones by this share (the initial
+/// clicks and the pixel grid are not exact).
+const BONE_SLACK: f32 = 0.05;
+/// Pattern-search step sizes for a joint, as fractions of body height:
+/// from about a fast hand's per-frame motion (0.06 H) down to 1/400 H.
+const JOINT_STEPS_OF_HEIGHT: [f32; 5] = [0.04, 0.02, 0.01, 0.005, 0.0025];
+/// Torso steps: shift (fraction of height), turn (degrees), shrink.
+const TORSO_SHIFT_STEPS_OF_HEIGHT: [f32; 4] = [0.02, 0.01, 0.005, 0.0025];
+const TORSO_TURN_STEPS_DEG: [f32; 4] = [4.0, 2.0, 1.0, 0.5];
+const TORSO_SCALE_STEPS: [f32; 4] = [0.08, 0.04, 0.02, 0.01];
+/// Torso shrink limits: a full profile keeps about 0.4 of the frontal
+/// width; leaning toward the camera shortens the torso less.
+const TORSO_SCALE_X_RANGE: (f32, f32) = (0.35, 1.1);
+const TORSO_SCALE_Y_RANGE: (f32, f32) = (0.6, 1.1);
+/// Most moves per step size before going finer.
+const MAX_MOVES_PER_STEP: usize = 4;
+const D: f32 = std::f32::consts::FRAC_1_SQRT_2;
+/// Unit pattern directions: the 4 axes and the 4 diagonals.
+const DIRECTIONS: [Vec2; 8] = [
+    Vec2::new(1.0, 0.0),
+    Vec2::new(-1.0, 0.0),
+    Vec2::new(0.0, 1.0),
+    Vec2::new(0.0, -1.0),
+    Vec2::new(D, D),
+    Vec2::new(-D, D),
+    Vec2::new(D, -D),
+    Vec2::new(-D, -D),
+];
+
+/// The torso's pose: root position, turn, and shrink along the body's own
+/// x (width) and y (height) axes relative to the initial frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct TorsoPose {
+    root: Vec2,
+    turn_rad: f32,
+    scale_x: f32,
+    scale_y: f32,
+}
+
+/// The model-fit tracker's state.
+#[derive(Debug)]
+pub struct FitTracker {
+    downscale: u32,
+    prior_weight: f32,
+    lost_area_fraction: f32,
+    bone_px: [f32; JOINT_COUNT],
+    radius_px: [f32; PART_COUNT],
+    class: [u8; PART_COUNT],
+    /// Torso-group joints relative to the root at the initial frame.
+    torso_local: [Vec2; JOINT_COUNT],
+    init_area_px: u64,
+    body_height_px: f32,
+    /// Where the model, fitted to the initial frame from the initial
+    /// points, puts each joint minus the initial point: the model's and the
+    /// segmentation's systematic offsets (a shoe lost in its shadow, a
+    /// garment wider than its capsule), subtracted from every output.
+    bias: [Vec2; JOINT_COUNT],
+    /// The joints in model coordinates (output + bias).
+    points: [Vec2; JOINT_COUNT],
+    prev_points: [Vec2; JOINT_COUNT],
+    torso: TorsoPose,
+    prev_torso: TorsoPose,
+    last_centroid: Option<Vec2>,
+    lost: bool,
+    /// Evidence at the working scale (label codes).
+    grid: ImageGray8,
+    size: (u32, u32),
+}
+
+/// The half-width of the silhouette across the bone a–b at its middle.
+fn measured_radius(silhouette: &ImageGray8, a: Vec2, b: Vec2, max_px: f32) -> Option<f32> {
+    let dir = (b - a).normalize_or_zero();
+    if dir == Vec2::ZERO {
+        return None;
+    }
+    let mid = a.lerp(b, 0.5);
+    let n = dir.perp();
+    let walk = |s: Vec2| {
+        let mut t = 0.0;
+        while t < max_px && super::geometry::mask_at(silhouette, mid + s * t) {
+            t += 1.0;
+        }
+        t
+    };
+    let w = walk(n) + walk(-n);
+    (w > 0.0).then_some(w * 0.5)
+}
+
+/// The most frequent person class of the label pixels inside `shape`.
+fn majority_class(labels: &ImageGray8, shape: &Shape) -> Option<u8> {
+    let [x0, y0, x1, y1] = shape.bbox();
+    let mut counts = [0u32; 5];
+    let (xa, ya) = (x0.max(0.0) as u32, y0.max(0.0) as u32);
+    let (xb, yb) = (
+        (x1.max(0.0) as u32).min(labels.width.saturating_sub(1)),
+        (y1.max(0.0) as u32).min(labels.height.saturating_sub(1)),
+    );
+    for y in ya..=yb {
+        for x in xa..=xb {
+            let q = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
+            let c = labels.get(x, y) as usize;
+            if (1..5).contains(&c) && shape.contains(q) {
+                counts[c] += 1;
+            }
+        }
+    }
+    let (best, n) = counts
+        .iter()
+        .enumerate()
+        .skip(1)
+        .max_by_key(|(_, n)| **n)
+        .map(|(c, n)| (c as u8, *n))?;
+    (n > 0).then_some(best)
+}
+
+impl FitTracker {
+    /// Measures the model on the initial frame.
+    pub fn new(
+        cfg: &TrackConfig,
+        init: &InitPoints,
+        init_frame: &ImageBgr8,
+        init_seg: &Segmentation,
+    ) -> Result<FitTracker, TrackError> {
+        if init_seg.area_px == 0 {
+            return Err(TrackError::NoPersonAtInit { frame: init.frame });
+        }
+        let h = init_seg.body_height_px;
+        let p = init.points_in_image;
+        let mut radius_px = [0.0; PART_COUNT];
+        let mut class = [0u8; PART_COUNT];
+        for (i, d) in PARTS.iter().enumerate() {
+            let typ = d.radius_of_height * h;
+            let measured = if d.kind == PartKind::Bone && d.a != d.b {
+                measured_radius(
+                    &init_seg.silhouette,
+                    p[d.a.index()],
+                    p[d.b.index()],
+                    2.0 * RADIUS_RANGE.1 * typ,
+                )
+            } else {
+                None
+            };
+            radius_px[i] = measured
+                .unwrap_or(typ)
+                .clamp(RADIUS_RANGE.0 * typ, RADIUS_RANGE.1 * typ);
+        }
+        let shapes0 = draw_parts(&p, &radius_px, &[0; PART_COUNT], 1.0, h);
+        for (i, d) in PARTS.iter().enumerate() {
+            class[i] = majority_class(&init_seg.labels, &shapes0[i]).unwrap_or(d.class.code());
+        }
+        let root = p[Joint::Hips.index()];
+        let turn0 = init_seg.axis_deg.unwrap_or(0.0).to_radians();
+        let mut torso_local = [Vec2::ZERO; JOINT_COUNT];
+        for j in TORSO_GROUP {
+            torso_local[j.index()] = Vec2::from_angle(-turn0).rotate(p[j.index()] - root);
+        }
+        let torso = TorsoPose {
+            root,
+            turn_rad: turn0,
+            scale_x: 1.0,
+            scale_y: 1.0,
+        };
+        let mut tracker = FitTracker {
+            downscale: cfg.fit_downscale,
+            prior_weight: cfg.fit_prior_weight,
+            lost_area_fraction: cfg.lost_area_fraction,
+            bone_px: bone_lengths_px(&p),
+            radius_px,
+            class,
+            torso_local,
+            init_area_px: init_seg.area_px,
+            body_height_px: h,
+            points: p,
+            prev_points: p,
+            torso,
+            prev_torso: torso,
+            last_centroid: init_seg.centroid_in_image,
+            lost: false,
+            grid: ImageGray8::new(0, 0),
+            size: (init_frame.width, init_frame.height),
+            bias: [Vec2::ZERO; JOINT_COUNT],
+        };
+        tracker.fill_grid(&init_seg.labels);
+        let (fitted, fitted_torso) = tracker.fit_pose(&p, torso, &[Vec::new(), Vec::new()]);
+        tracker.bias = std::array::from_fn(|i| fitted[i] - p[i]);
+        tracker.points = fitted;
+        tracker.prev_points = fitted;
+        tracker.torso = fitted_torso;
+        tracker.prev_torso = fitted_torso;
+        Ok(tracker)
+    }
+
+    fn torso_points(&self, t: &TorsoPose, points: &mut [Vec2; JOINT_COUNT]) {
+        let rot = Vec2::from_angle(t.turn_rad);
+        for j in TORSO_GROUP {
+            let l = self.torso_local[j.index()];
+            points[j.index()] = t.root + rot.rotate(Vec2::new(l.x * t.scale_x, l.y * t.scale_y));
+        }
+    }
+
+    fn shapes(&self, points: &[Vec2; JOINT_COUNT], t: &TorsoPose) -> [Shape; PART_COUNT] {
+        draw_parts(
+            points,
+            &self.radius_px,
+            &self.class,
+            t.scale_x.min(1.0),
+            self.body_height_px,
+        )
+    }
+
+    /// Mismatches of the model against the evidence inside `bbox` (pixels).
+    fn region_cost(&self, shapes: &[Shape], bbox: [f32; 4]) -> f32 {
+        let f = self.downscale as f32;
+        let (gw, gh) = (self.grid.width as i32, self.grid.height as i32);
+        let x0 = ((bbox[0] / f).floor() as i32).clamp(0, gw);
+        let y0 = ((bbox[1] / f).floor() as i32).clamp(0, gh);
+        let x1 = ((bbox[2] / f).ceil() as i32).clamp(0, gw);
+        let y1 = ((bbox[3] / f).ceil() as i32).clamp(0, gh);
+        // Front to back, only the parts that reach into the box.
+        let mut near = [Shape {
+            a: Vec2::ZERO,
+            b: Vec2::ZERO,
+            r: 0.0,
+            class: 0,
+        }; PART_COUNT];
+        let mut n = 0;
+        for s in shapes.iter().rev() {
+            let b = s.bbox();
+            if b[0] <= bbox[2] && b[2] >= bbox[0] && b[1] <= bbox[3] && b[3] >= bbox[1] {
+                near[n] = *s;
+                n += 1;
+            }
+        }
+        let near = &near[..n];
+        let mut cost = 0.0;
+        for y in y0..y1 {
+            let row = &self.grid.data[(y * gw) as usize..((y + 1) * gw) as usize];
+            let qy = (y as f32 + 0.5) * f;
+            for x in x0..x1 {
+                let q = Vec2::new((x as f32 + 0.5) * f, qy);
+                let model = near
+                    .iter()
+                    .find(|s| s.contains(q))
+                    .map_or(0, |s| s.class as usize);
+                let evidence = (row[x as usize] as usize).min(5);
+                cost += COST[model.min(4)][evidence];
+            }
+        }
+        cost
+    }
+
+    fn prior(&self, p: Vec2, pred: Vec2) -> f32 {
+        // In grid pixels: a joint 1/50 H off its prediction costs
+        // `prior_weight` mismatching grid pixels.
+        let scale = 0.02 * self.body_height_px;
+        self.prior_weight * (p - pred).length_squared() / (scale * scale)
+    }
+
+    /// Tracks one frame.
+    pub fn process(
+        &mut self,
+        frame: &ImageBgr8,
+        seg: &Segmentation,
+    ) -> Result<TrackOutput, TrackError> {
+        if (frame.width, frame.height) != self.size
+            || (seg.labels.width, seg.labels.height) != self.size
+        {
+            return Err(TrackError::FrameSize {
+                expected: self.size,
+                got: (frame.width, frame.height),
+            });
+        }
+        let min_area = (self.lost_area_fraction * self.init_area_px as f32) as u64;
+        let centroid = match seg.centroid_in_image {
+            Some(c) if seg.area_px > 0 && seg.area_px >= min_area => c,
+            _ => {
+                self.lost = true;
+                return Ok(TrackOutput {
+                    points_in_image: self.output_points(),
+                    confidence: [0.0; JOINT_COUNT],
+                    lost: true,
+                });
+            }
+        };
+        self.fill_grid(&seg.labels);
+        let mut pred = self.points;
+        let mut torso = self.torso;
+        if self.lost {
+            // Back after a loss: the held pose follows the centroid; no
+            // velocity.
+            let shift = self.last_centroid.map_or(Vec2::ZERO, |c| centroid - c);
+            for q in &mut pred {
+                *q += shift;
+            }
+            torso.root += shift;
+            self.prev_points = pred;
+            self.prev_torso = torso;
+            self.lost = false;
+        } else {
+            for (q, prev) in pred.iter_mut().zip(&self.prev_points) {
+                *q += VELOCITY_DAMPING * (*q - *prev);
+            }
+            torso.root += VELOCITY_DAMPING * (self.torso.root - self.prev_torso.root);
+            torso.turn_rad += VELOCITY_DAMPING * (self.torso.turn_rad - self.prev_torso.turn_rad);
+        }
+        self.last_centroid = Some(centroid);
+        let hand_cue = |label: SkinLabel| {
+            seg.skin_blobs
+                .iter()
+                .filter(|b| b.label == label)
+                .map(|b| b.center_in_image)
+                .collect::<Vec<_>>()
+        };
+        let cues = [
+            hand_cue(SkinLabel::LeftHand),
+            hand_cue(SkinLabel::RightHand),
+        ];
+        let (points, torso) = self.fit_pose(&pred, torso, &cues);
+        let confidence = self.confidence(&points, &torso);
+        self.prev_points = self.points;
+        self.prev_torso = self.torso;
+        self.points = points;
+        self.torso = torso;
+        Ok(TrackOutput {
+            points_in_image: self.output_points(),
+            confidence,
+            lost: false,
+        })
+    }
+
+    /// The model's joints minus the initial frame's fit bias.
+    fn output_points(&self) -> [Vec2; JOINT_COUNT] {
+        std::array::from_fn(|i| self.points[i] - self.bias[i])
+    }
+
+    /// Fits the model to the current grid from the prediction `pred`
+    /// (model coordinates); `hand_cues` are skin-blob centres (image
+    /// coordinates) tried for the left and right hand.
+    fn fit_pose(
+        &self,
+        pred: &[Vec2; JOINT_COUNT],
+        torso: TorsoPose,
+        hand_cues: &[Vec<Vec2>; 2],
+    ) -> ([Vec2; JOINT_COUNT], TorsoPose) {
+        let mut points = *pred;
+        self.torso_points(&torso, &mut points);
+        let torso = self.fit_torso(torso, &mut points, pred);
+        self.fit_joint(Joint::Head, None, &mut points, pred, &torso, &[]);
+        let cue_in_model = |i: usize, j: Joint| -> Vec<Vec2> {
+            hand_cues[i]
+                .iter()
+                .map(|c| *c + self.bias[j.index()])
+                .collect()
+        };
+        for (root, middle, end, cue) in [
+            (
+                Joint::LeftUpperArm,
+                Joint::LeftLowerArm,
+                Joint::LeftHand,
+                cue_in_model(0, Joint::LeftHand),
+            ),
+            (
+                Joint::RightUpperArm,
+                Joint::RightLowerArm,
+                Joint::RightHand,
+                cue_in_model(1, Joint::RightHand),
+            ),
+            (
+                Joint::LeftUpperLeg,
+                Joint::LeftLowerLeg,
+                Joint::LeftFoot,
+                Vec::new(),
+            ),
+            (
+                Joint::RightUpperLeg,
+                Joint::RightLowerLeg,
+                Joint::RightFoot,
+                Vec::new(),
+            ),
+        ] {
+            // The middle joint first follows the moved root and end.
+            points[middle.index()] = self.clamp_middle(points[middle.index()], root, end, &points);
+            self.fit_joint(end, Some((root, middle)), &mut points, pred, &torso, &cue);
+            self.fit_joint(middle, Some((root, end)), &mut points, pred, &torso, &[]);
+            self.fit_joint(end, Some((root, middle)), &mut points, pred, &torso, &[]);
+        }
+        (points, torso)
+    }
+
+    fn fill_grid(&mut self, labels: &ImageGray8) {
+        let f = self.downscale.max(1);
+        let (gw, gh) = (labels.width / f, labels.height / f);
+        if self.grid.width != gw || self.grid.height != gh {
+            self.grid = ImageGray8::new(gw, gh);
+        }
+        for y in 0..gh {
+            let src = (y * f + f / 2) as usize * labels.width as usize;
+            let dst = (y * gw) as usize;
+            for x in 0..gw {
+                self.grid.data[dst + x as usize] = labels.data[src + (x * f + f / 2) as usize];
+            }
+        }
+    }
+
+    fn clamp_middle(&self, p: Vec2, root: Joint, end: Joint, points: &[Vec2; JOINT_COUNT]) -> Vec2 {
+        let (upper, lower) = match end {
+            Joint::LeftHand => (Joint::LeftLowerArm, Joint::LeftHand),
+            Joint::RightHand => (Joint::RightLowerArm, Joint::RightHand),
+            Joint::LeftFoot => (Joint::LeftLowerLeg, Joint::LeftFoot),
+            _ => (Joint::RightLowerLeg, Joint::RightFoot),
+        };
+        clamp_to_bones(
+            p,
+            points[root.index()],
+            self.bone_px[upper.index()] * (1.0 + BONE_SLACK),
+            points[end.index()],
+            self.bone_px[lower.index()] * (1.0 + BONE_SLACK),
+        )
+    }
+
+    /// Fits the torso's 5 parameters; the other joints move with it.
+    fn fit_torso(
+        &self,
+        start: TorsoPose,
+        points: &mut [Vec2; JOINT_COUNT],
+        pred: &[Vec2; JOINT_COUNT],
+    ) -> TorsoPose {
+        let h = self.body_height_px;
+        let carry = |t: &TorsoPose, base: &[Vec2; JOINT_COUNT]| {
+            let mut out = *base;
+            // The other joints stay at their prediction: carrying the arms
+            // along would let raised arms (the torso's colour) lift the
+            // torso.
+            self.torso_points(t, &mut out);
+            out
+        };
+        let eval = |t: &TorsoPose| {
+            let pts = carry(t, points);
+            let shapes = self.shapes(&pts, t);
+            let bbox = union_bbox(&shapes);
+            let prior = self.prior(pts[Joint::Hips.index()], pred[Joint::Hips.index()])
+                + self.prior(pts[Joint::Neck.index()], pred[Joint::Neck.index()]);
+            (self.region_cost(&shapes, expand(bbox, 0.05 * h)), prior)
+        };
+        let mut best = start;
+        let (c, pr) = eval(&best);
+        let mut best_cost = c + pr;
+        for level in 0..TORSO_SHIFT_STEPS_OF_HEIGHT.len() {
+            let s = TORSO_SHIFT_STEPS_OF_HEIGHT[level] * h;
+            let a = TORSO_TURN_STEPS_DEG[level].to_radians();
+            let k = TORSO_SCALE_STEPS[level];
+            for _ in 0..MAX_MOVES_PER_STEP {
+                let mut improved = false;
+                let b = best;
+                let candidates = [
+                    TorsoPose {
+                        root: b.root + Vec2::new(s, 0.0),
+                        ..b
+                    },
+                    TorsoPose {
+                        root: b.root - Vec2::new(s, 0.0),
+                        ..b
+                    },
+                    TorsoPose {
+                        root: b.root + Vec2::new(0.0, s),
+                        ..b
+                    },
+                    TorsoPose {
+                        root: b.root - Vec2::new(0.0, s),
+                        ..b
+                    },
+                    TorsoPose {
+                        turn_rad: b.turn_rad + a,
+                        ..b
+                    },
+                    TorsoPose {
+                        turn_rad: b.turn_rad - a,
+                        ..b
+                    },
+                    TorsoPose {
+                        scale_x: (b.scale_x + k).min(TORSO_SCALE_X_RANGE.1),
+                        ..b
+                    },
+                    TorsoPose {
+                        scale_x: (b.scale_x - k).max(TORSO_SCALE_X_RANGE.0),
+                        ..b
+                    },
+                    TorsoPose {
+                        scale_y: (b.scale_y + k).min(TORSO_SCALE_Y_RANGE.1),
+                        ..b
+                    },
+                    TorsoPose {
+                        scale_y: (b.scale_y - k).max(TORSO_SCALE_Y_RANGE.0),
+                        ..b
+                    },
+                ];
+                for cand in candidates {
+                    let (c, pr) = eval(&cand);
+                    if c + pr < best_cost {
+                        best_cost = c + pr;
+                        best = cand;
+                        improved = true;
+                    }
+                }
+                if !improved {
+                    break;
+                }
+            }
+        }
+        *points = carry(&best, points);
+        best
+    }
+
+    /// Pattern search of one joint. `limb` is (root, other) for a limb's
+    /// end (other = the middle joint, re-clamped as the end moves) or
+    /// (root, end) for a middle joint; `None` is the head (on the neck).
+    fn fit_joint(
+        &self,
+        j: Joint,
+        limb: Option<(Joint, Joint)>,
+        points: &mut [Vec2; JOINT_COUNT],
+        pred: &[Vec2; JOINT_COUNT],
+        torso: &TorsoPose,
+        cues: &[Vec2],
+    ) {
+        let h = self.body_height_px;
+        let is_middle = matches!(
+            j,
+            Joint::LeftLowerArm | Joint::RightLowerArm | Joint::LeftLowerLeg | Joint::RightLowerLeg
+        );
+        // The candidate pose with `j` at `q`, within the bone limits.
+        let place = |q: Vec2, pts: &[Vec2; JOINT_COUNT]| -> [Vec2; JOINT_COUNT] {
+            let mut out = *pts;
+            match limb {
+                None => {
+                    let neck = pts[Joint::Neck.index()];
+                    let reach = self.bone_px[Joint::Head.index()] * (1.0 + BONE_SLACK);
+                    out[j.index()] = limit_reach(q, neck, reach);
+                }
+                Some((root, end)) if is_middle => {
+                    out[j.index()] = self.clamp_middle(q, root, end, pts);
+                }
+                Some((root, middle)) => {
+                    let reach = (self.bone_px[middle.index()] + self.bone_px[j.index()])
+                        * (1.0 + BONE_SLACK);
+                    out[j.index()] = limit_reach(q, pts[root.index()], reach);
+                    out[middle.index()] = self.clamp_middle(pts[middle.index()], root, j, &out);
+                }
+            }
+            out
+        };
+        let moved_parts = |pts: &[Vec2; JOINT_COUNT]| -> [f32; 4] {
+            let shapes = self.shapes(pts, torso);
+            let mut bbox = [
+                f32::INFINITY,
+                f32::INFINITY,
+                f32::NEG_INFINITY,
+                f32::NEG_INFINITY,
+            ];
+            for (i, d) in PARTS.iter().enumerate() {
+                let touches = |x: Joint| d.a == x || d.b == x;
+                let hit = touches(j) || limb.is_some_and(|(_, o)| !is_middle && touches(o));
+                if hit {
+                    bbox = union(bbox, shapes[i].bbox());
+                }
+            }
+            bbox
+        };
+        let prior_of = |pts: &[Vec2; JOINT_COUNT]| {
+            let mut pr = self.prior(pts[j.index()], pred[j.index()]);
+            if let Some((_, o)) = limb {
+                if !is_middle {
+                    pr += self.prior(pts[o.index()], pred[o.index()]);
+                }
+            }
+            pr
+        };
+        // Compares candidate against current on the union of their boxes.
+        let better = |cand: &[Vec2; JOINT_COUNT], cur: &[Vec2; JOINT_COUNT]| -> bool {
+            let bbox = union(moved_parts(cand), moved_parts(cur));
+            let c_new = self.region_cost(&self.shapes(cand, torso), bbox) + prior_of(cand);
+            let c_old = self.region_cost(&self.shapes(cur, torso), bbox) + prior_of(cur);
+            c_new < c_old
+        };
+        // The two elbow (knee) positions with both bones at full length
+        // for the pose's root and end: a jump out of a wrong bend.
+        let bends = |pts: &[Vec2; JOINT_COUNT]| -> Vec<[Vec2; JOINT_COUNT]> {
+            let Some((root, other)) = limb else {
+                return Vec::new();
+            };
+            let (middle, end) = if is_middle { (j, other) } else { (other, j) };
+            let (upper, lower) = (self.bone_px[middle.index()], self.bone_px[end.index()]);
+            circle_intersections(pts[root.index()], upper, pts[end.index()], lower)
+                .into_iter()
+                .map(|q| {
+                    let mut out = *pts;
+                    out[middle.index()] = q;
+                    out
+                })
+                .collect()
+        };
+        let mut cur = *points;
+        for cand in bends(&cur) {
+            if better(&cand, &cur) {
+                cur = cand;
+            }
+        }
+        for &cue in cues {
+            let placed = place(cue, &cur);
+            let mut best = placed;
+            for alt in bends(&placed) {
+                if better(&alt, &best) {
+                    best = alt;
+                }
+            }
+            if better(&best, &cur) {
+                cur = best;
+            }
+        }
+        for step in JOINT_STEPS_OF_HEIGHT {
+            let s = step * h;
+            for _ in 0..MAX_MOVES_PER_STEP {
+                let mut improved = false;
+                for d in DIRECTIONS {
+                    let cand = place(cur[j.index()] + d * s, &cur);
+                    if better(&cand, &cur) {
+                        cur = cand;
+                        improved = true;
+                    }
+                }
+                if !improved {
+                    break;
+                }
+            }
+        }
+        *points = cur;
+    }
+
+    /// Per joint: the share of its own parts' model pixels that the
+    /// evidence agrees with.
+    fn confidence(&self, points: &[Vec2; JOINT_COUNT], torso: &TorsoPose) -> [f32; JOINT_COUNT] {
+        let shapes = self.shapes(points, torso);
+        let f = self.downscale as f32;
+        std::array::from_fn(|ji| {
+            let j = Joint::ALL[ji];
+            let mut agree = 0.0;
+            let mut total = 0.0;
+            for (i, d) in PARTS.iter().enumerate() {
+                if d.b != j && d.a != j {
+                    continue;
+                }
+                let s = &shapes[i];
+                let [x0, y0, x1, y1] = s.bbox();
+                let (gx0, gy0) = ((x0 / f).max(0.0) as u32, (y0 / f).max(0.0) as u32);
+                let gx1 = ((x1 / f).max(0.0) as u32).min(self.grid.width);
+                let gy1 = ((y1 / f).max(0.0) as u32).min(self.grid.height);
+                for y in gy0..gy1 {
+                    for x in gx0..gx1 {
+                        let q = Vec2::new((x as f32 + 0.5) * f, (y as f32 + 0.5) * f);
+                        if s.contains(q) {
+                            total += 1.0;
+                            let e = (self.grid.get(x, y) as usize).min(5);
+                            agree += 1.0 - COST[(s.class as usize).min(4)][e];
+                        }
+                    }
+                }
+            }
+            if total > 0.0 {
+                agree / total
+            } else {
+                0.0
+            }
+        })
+    }
+}
+
+/// The parts' shapes for a pose; torso parts narrow by `torso_width`.
+fn draw_parts(
+    points: &[Vec2; JOINT_COUNT],
+    radius_px: &[f32; PART_COUNT],
+    class: &[u8; PART_COUNT],
+    torso_width: f32,
+    body_height_px: f32,
+) -> [Shape; PART_COUNT] {
+    std::array::from_fn(|i| {
+        let d = &PARTS[i];
+        let (pa, pb) = (points[d.a.index()], points[d.b.index()]);
+        let along = (pb - pa).normalize_or(Vec2::new(0.0, 1.0));
+        let hand = HAND_HALF_OF_HEIGHT * body_height_px;
+        let (a, b) = match d.kind {
+            PartKind::Bone => (pa, pb),
+            PartKind::Disc => (pa, pa),
+            PartKind::Forearm => (pa, pb - along * hand),
+            PartKind::Hand => (pb - along * hand, pb + along * hand),
+            PartKind::Foot => (pb, pb + along * FOOT_DROP_OF_HEIGHT * body_height_px),
+        };
+        let r = if d.torso {
+            radius_px[i] * torso_width
+        } else {
+            radius_px[i]
+        };
+        Shape {
+            a,
+            b,
+            r,
+            class: class[i],
+        }
+    })
+}
+
+/// The intersections of the circles about `a` (radius `ra`) and `b`
+/// (radius `rb`); none when they do not meet.
+fn circle_intersections(a: Vec2, ra: f32, b: Vec2, rb: f32) -> Vec<Vec2> {
+    let d = a.distance(b);
+    if d < 1e-6 || d > ra + rb || d < (ra - rb).abs() {
+        return Vec::new();
+    }
+    let dir = (b - a) / d;
+    let x = (d * d + ra * ra - rb * rb) / (2.0 * d);
+    let y = (ra * ra - x * x).max(0.0).sqrt();
+    let base = a + dir * x;
+    vec![base + dir.perp() * y, base - dir.perp() * y]
+}
+
+fn limit_reach(q: Vec2, centre: Vec2, reach: f32) -> Vec2 {
+    let v = q - centre;
+    let len = v.length();
+    if len > reach && len > 1e-6 {
+        centre + v * (reach / len)
+    } else {
+        q
+    }
+}
+
+fn union(a: [f32; 4], b: [f32; 4]) -> [f32; 4] {
+    [
+        a[0].min(b[0]),
+        a[1].min(b[1]),
+        a[2].max(b[2]),
+        a[3].max(b[3]),
+    ]
+}
+
+fn union_bbox(shapes: &[Shape]) -> [f32; 4] {
+    shapes.iter().fold(
+        [
+            f32::INFINITY,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NEG_INFINITY,
+        ],
+        |acc, s| union(acc, s.bbox()),
+    )
+}
+
+fn expand(b: [f32; 4], m: f32) -> [f32; 4] {
+    [b[0] - m, b[1] - m, b[2] + m, b[3] + m]
+}
