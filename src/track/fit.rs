@@ -29,6 +29,14 @@ struct Shape {
 
 impl Shape {
     fn contains(&self, q: Vec2) -> bool {
+        // Cheap rejection by the box before the segment distance.
+        if q.x < self.a.x.min(self.b.x) - self.r
+            || q.x > self.a.x.max(self.b.x) + self.r
+            || q.y < self.a.y.min(self.b.y) - self.r
+            || q.y > self.a.y.max(self.b.y) + self.r
+        {
+            return false;
+        }
         let ab = self.b - self.a;
         let len2 = ab.length_squared();
         let t = if len2 > 1e-9 {
@@ -238,18 +246,25 @@ const RADIUS_RANGE: (f32, f32) = (0.6, 1.4);
 /// Mismatch cost of a model class (rows: background, skin, upper, lower,
 /// shoes) against an evidence code (columns: background, skin, upper,
 /// lower, shoes, unknown). An unknown person pixel is half a mismatch for
-/// any person class: it is the person, of no learnt colour.
+/// any person class: it is the person, of no learnt colour. Shoes over
+/// background cost little: dark shoes on their own shadow are often cut
+/// from the silhouette (seen on the synthetic recordings), and a foot
+/// pulled up into the shin by that gap is worse than one held in place.
 const COST: [[f32; 6]; 5] = [
     [0.0, 1.0, 1.0, 1.0, 1.0, 1.0],
     [1.0, 0.0, 1.0, 1.0, 1.0, 0.5],
     [1.0, 1.0, 0.0, 1.0, 1.0, 0.5],
     [1.0, 1.0, 1.0, 0.0, 1.0, 0.5],
-    [1.0, 1.0, 1.0, 1.0, 0.0, 0.5],
+    [0.2, 1.0, 1.0, 1.0, 0.0, 0.5],
 ];
 
 /// Share of the last frame's velocity kept in the prediction: a damped
 /// constant-velocity model (half: a wrong step is not repeated in full).
 const VELOCITY_DAMPING: f32 = 0.5;
+/// The feet's pull toward their prediction is this many times the
+/// others': feet mostly stand still, and their evidence is the weakest
+/// (dark shoes on their shadow drop out of the silhouette).
+const FOOT_PRIOR_FACTOR: f32 = 8.0;
 /// Bone lengths may exceed the initial ones by this share (the initial
 /// clicks and the pixel grid are not exact).
 const BONE_SLACK: f32 = 0.05;
@@ -264,8 +279,10 @@ const TORSO_SCALE_STEPS: [f32; 4] = [0.08, 0.04, 0.02, 0.01];
 /// width; leaning toward the camera shortens the torso less.
 const TORSO_SCALE_X_RANGE: (f32, f32) = (0.35, 1.1);
 const TORSO_SCALE_Y_RANGE: (f32, f32) = (0.6, 1.1);
+/// The first search levels (largest steps) run on the coarse grid.
+const COARSE_LEVELS: usize = 2;
 /// Most moves per step size before going finer.
-const MAX_MOVES_PER_STEP: usize = 4;
+const MAX_MOVES_PER_STEP: usize = 3;
 const D: f32 = std::f32::consts::FRAC_1_SQRT_2;
 /// Unit pattern directions: the 4 axes and the 4 diagonals.
 const DIRECTIONS: [Vec2; 8] = [
@@ -316,6 +333,8 @@ pub struct FitTracker {
     lost: bool,
     /// Evidence at the working scale (label codes).
     grid: ImageGray8,
+    /// The same at twice the step, for the coarse search levels.
+    coarse_grid: ImageGray8,
     size: (u32, u32),
 }
 
@@ -429,6 +448,7 @@ impl FitTracker {
             last_centroid: init_seg.centroid_in_image,
             lost: false,
             grid: ImageGray8::new(0, 0),
+            coarse_grid: ImageGray8::new(0, 0),
             size: (init_frame.width, init_frame.height),
             bias: [Vec2::ZERO; JOINT_COUNT],
         };
@@ -460,10 +480,18 @@ impl FitTracker {
         )
     }
 
-    /// Mismatches of the model against the evidence inside `bbox` (pixels).
-    fn region_cost(&self, shapes: &[Shape], bbox: [f32; 4]) -> f32 {
-        let f = self.downscale as f32;
-        let (gw, gh) = (self.grid.width as i32, self.grid.height as i32);
+    /// Mismatches of the model against the evidence inside `bbox`
+    /// (pixels), on the fine grid or the coarse one (then scaled by the
+    /// area ratio, so that both count in fine-grid samples).
+    fn region_cost(&self, coarse: bool, shapes: &[Shape], bbox: [f32; 4]) -> f32 {
+        let (grid, factor) = if coarse {
+            (&self.coarse_grid, 2 * self.downscale)
+        } else {
+            (&self.grid, self.downscale)
+        };
+        let area_ratio = if coarse { 4.0 } else { 1.0 };
+        let f = factor as f32;
+        let (gw, gh) = (grid.width as i32, grid.height as i32);
         let x0 = ((bbox[0] / f).floor() as i32).clamp(0, gw);
         let y0 = ((bbox[1] / f).floor() as i32).clamp(0, gh);
         let x1 = ((bbox[2] / f).ceil() as i32).clamp(0, gw);
@@ -486,7 +514,7 @@ impl FitTracker {
         let near = &near[..n];
         let mut cost = 0.0;
         for y in y0..y1 {
-            let row = &self.grid.data[(y * gw) as usize..((y + 1) * gw) as usize];
+            let row = &grid.data[(y * gw) as usize..((y + 1) * gw) as usize];
             let qy = (y as f32 + 0.5) * f;
             for x in x0..x1 {
                 let q = Vec2::new((x as f32 + 0.5) * f, qy);
@@ -498,14 +526,19 @@ impl FitTracker {
                 cost += COST[model.min(4)][evidence];
             }
         }
-        cost
+        cost * area_ratio
     }
 
-    fn prior(&self, p: Vec2, pred: Vec2) -> f32 {
+    fn prior(&self, j: Joint, p: Vec2, pred: Vec2) -> f32 {
         // In grid pixels: a joint 1/50 H off its prediction costs
         // `prior_weight` mismatching grid pixels.
         let scale = 0.02 * self.body_height_px;
-        self.prior_weight * (p - pred).length_squared() / (scale * scale)
+        let w = if matches!(j, Joint::LeftFoot | Joint::RightFoot) {
+            FOOT_PRIOR_FACTOR
+        } else {
+            1.0
+        };
+        w * self.prior_weight * (p - pred).length_squared() / (scale * scale)
     }
 
     /// Tracks one frame.
@@ -641,17 +674,8 @@ impl FitTracker {
 
     fn fill_grid(&mut self, labels: &ImageGray8) {
         let f = self.downscale.max(1);
-        let (gw, gh) = (labels.width / f, labels.height / f);
-        if self.grid.width != gw || self.grid.height != gh {
-            self.grid = ImageGray8::new(gw, gh);
-        }
-        for y in 0..gh {
-            let src = (y * f + f / 2) as usize * labels.width as usize;
-            let dst = (y * gw) as usize;
-            for x in 0..gw {
-                self.grid.data[dst + x as usize] = labels.data[src + (x * f + f / 2) as usize];
-            }
-        }
+        sample_grid(labels, f, &mut self.grid);
+        sample_grid(labels, 2 * f, &mut self.coarse_grid);
     }
 
     fn clamp_middle(&self, p: Vec2, root: Joint, end: Joint, points: &[Vec2; JOINT_COUNT]) -> Vec2 {
@@ -686,18 +710,32 @@ impl FitTracker {
             self.torso_points(t, &mut out);
             out
         };
-        let eval = |t: &TorsoPose| {
+        let eval = |t: &TorsoPose, coarse: bool| {
             let pts = carry(t, points);
             let shapes = self.shapes(&pts, t);
             let bbox = union_bbox(&shapes);
-            let prior = self.prior(pts[Joint::Hips.index()], pred[Joint::Hips.index()])
-                + self.prior(pts[Joint::Neck.index()], pred[Joint::Neck.index()]);
-            (self.region_cost(&shapes, expand(bbox, 0.05 * h)), prior)
+            let prior = self.prior(
+                Joint::Hips,
+                pts[Joint::Hips.index()],
+                pred[Joint::Hips.index()],
+            ) + self.prior(
+                Joint::Neck,
+                pts[Joint::Neck.index()],
+                pred[Joint::Neck.index()],
+            );
+            (
+                self.region_cost(coarse, &shapes, expand(bbox, 0.05 * h)),
+                prior,
+            )
         };
         let mut best = start;
-        let (c, pr) = eval(&best);
-        let mut best_cost = c + pr;
+        let mut best_cost = f32::INFINITY;
         for level in 0..TORSO_SHIFT_STEPS_OF_HEIGHT.len() {
+            let coarse = level < COARSE_LEVELS;
+            if level == 0 || level == COARSE_LEVELS {
+                let (c, pr) = eval(&best, coarse);
+                best_cost = c + pr;
+            }
             let s = TORSO_SHIFT_STEPS_OF_HEIGHT[level] * h;
             let a = TORSO_TURN_STEPS_DEG[level].to_radians();
             let k = TORSO_SCALE_STEPS[level];
@@ -747,7 +785,7 @@ impl FitTracker {
                     },
                 ];
                 for cand in candidates {
-                    let (c, pr) = eval(&cand);
+                    let (c, pr) = eval(&cand, coarse);
                     if c + pr < best_cost {
                         best_cost = c + pr;
                         best = cand;
@@ -819,20 +857,21 @@ impl FitTracker {
             bbox
         };
         let prior_of = |pts: &[Vec2; JOINT_COUNT]| {
-            let mut pr = self.prior(pts[j.index()], pred[j.index()]);
+            let mut pr = self.prior(j, pts[j.index()], pred[j.index()]);
             if let Some((_, o)) = limb {
                 if !is_middle {
-                    pr += self.prior(pts[o.index()], pred[o.index()]);
+                    pr += self.prior(o, pts[o.index()], pred[o.index()]);
                 }
             }
             pr
         };
+        let cost_on = |pts: &[Vec2; JOINT_COUNT], bbox: [f32; 4], coarse: bool| {
+            self.region_cost(coarse, &self.shapes(pts, torso), bbox) + prior_of(pts)
+        };
         // Compares candidate against current on the union of their boxes.
         let better = |cand: &[Vec2; JOINT_COUNT], cur: &[Vec2; JOINT_COUNT]| -> bool {
             let bbox = union(moved_parts(cand), moved_parts(cur));
-            let c_new = self.region_cost(&self.shapes(cand, torso), bbox) + prior_of(cand);
-            let c_old = self.region_cost(&self.shapes(cur, torso), bbox) + prior_of(cur);
-            c_new < c_old
+            cost_on(cand, bbox, false) < cost_on(cur, bbox, false)
         };
         // The two elbow (knee) positions with both bones at full length
         // for the pose's root and end: a jump out of a wrong bend.
@@ -869,19 +908,28 @@ impl FitTracker {
                 cur = best;
             }
         }
-        for step in JOINT_STEPS_OF_HEIGHT {
+        for (level, step) in JOINT_STEPS_OF_HEIGHT.iter().enumerate() {
             let s = step * h;
+            let coarse = level < COARSE_LEVELS;
             for _ in 0..MAX_MOVES_PER_STEP {
-                let mut improved = false;
-                for d in DIRECTIONS {
-                    let cand = place(cur[j.index()] + d * s, &cur);
-                    if better(&cand, &cur) {
-                        cur = cand;
-                        improved = true;
+                // All candidates on one box: the current parts' box grown
+                // by the step (an end's move drags its middle joint by at
+                // most as much).
+                let cands = DIRECTIONS.map(|d| place(cur[j.index()] + d * s, &cur));
+                let bbox = cands
+                    .iter()
+                    .fold(moved_parts(&cur), |acc, c| union(acc, moved_parts(c)));
+                let here = cost_on(&cur, bbox, coarse);
+                let mut best = (usize::MAX, here);
+                for (i, c) in cands.iter().enumerate() {
+                    let cost = cost_on(c, bbox, coarse);
+                    if cost < best.1 {
+                        best = (i, cost);
                     }
                 }
-                if !improved {
-                    break;
+                match cands.get(best.0) {
+                    Some(c) => cur = *c,
+                    None => break,
                 }
             }
         }
@@ -923,6 +971,21 @@ impl FitTracker {
                 0.0
             }
         })
+    }
+}
+
+/// Nearest-neighbour sampling of a label image at one pixel in `f`².
+fn sample_grid(labels: &ImageGray8, f: u32, grid: &mut ImageGray8) {
+    let (gw, gh) = (labels.width / f, labels.height / f);
+    if grid.width != gw || grid.height != gh {
+        *grid = ImageGray8::new(gw, gh);
+    }
+    for y in 0..gh {
+        let src = (y * f + f / 2) as usize * labels.width as usize;
+        let dst = (y * gw) as usize;
+        for x in 0..gw {
+            grid.data[dst + x as usize] = labels.data[src + (x * f + f / 2) as usize];
+        }
     }
 }
 

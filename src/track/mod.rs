@@ -89,7 +89,7 @@ impl TrackOutput {
 #[derive(Debug)]
 pub enum Tracker {
     /// The seed paper's rules.
-    Seed(SeedTracker),
+    Seed(Box<SeedTracker>),
     /// The capsule-model fit.
     Fit(Box<FitTracker>),
 }
@@ -106,9 +106,9 @@ impl Tracker {
         cfg.validate()?;
         init.check_inside(init_frame.width, init_frame.height, "initial points")?;
         match cfg.tracker {
-            TrackerKind::Seed => Ok(Tracker::Seed(SeedTracker::new(
+            TrackerKind::Seed => Ok(Tracker::Seed(Box::new(SeedTracker::new(
                 cfg, init, init_frame, init_seg,
-            )?)),
+            )?))),
             TrackerKind::Fit => Ok(Tracker::Fit(Box::new(FitTracker::new(
                 cfg, init, init_frame, init_seg,
             )?))),
