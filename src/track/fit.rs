@@ -10,6 +10,7 @@
 
 use glam::Vec2;
 
+use super::flow::{self, FlowParams, PyramidFlow};
 use super::geometry::clamp_to_bones;
 use super::seed::{bone_lengths_px, TORSO_GROUP};
 use super::{TrackConfig, TrackError, TrackOutput};
@@ -261,10 +262,19 @@ const COST: [[f32; 6]; 5] = [
 /// Share of the last frame's velocity kept in the prediction: a damped
 /// constant-velocity model (half: a wrong step is not repeated in full).
 const VELOCITY_DAMPING: f32 = 0.5;
-/// The feet's pull toward their prediction is this many times the
-/// others': feet mostly stand still, and their evidence is the weakest
-/// (dark shoes on their shadow drop out of the silhouette).
-const FOOT_PRIOR_FACTOR: f32 = 8.0;
+/// Joints whose prediction is their optical flow (when it passes the
+/// forward–backward check) instead of constant velocity.
+const FLOW_JOINTS: [Joint; 2] = [Joint::LeftFoot, Joint::RightFoot];
+/// A foot's own flow track restarts at the fitted foot when they are
+/// this far apart (fraction of body height): a tenth of the height is a
+/// lost track, not a drift.
+const FLOW_RESTART_OF_HEIGHT: f32 = 0.1;
+/// A foot's pull toward its optical-flow position (when the flow passed
+/// its check) is this many times the others' pull: the feet's label
+/// evidence is the weakest (dark shoes on their shadow drop out of the
+/// silhouette). At 8 the arm-raising recording still lost a foot to a gap
+/// in the silhouette; at 50 the flow holds it.
+const FOOT_PRIOR_FACTOR: f32 = 50.0;
 /// Bone lengths may exceed the initial ones by this share (the initial
 /// clicks and the pixel grid are not exact).
 const BONE_SLACK: f32 = 0.05;
@@ -333,6 +343,13 @@ pub struct FitTracker {
     lost: bool,
     /// Evidence at the working scale (label codes).
     grid: ImageGray8,
+    flow: PyramidFlow,
+    /// The feet's own optical-flow tracks (image coordinates).
+    flow_points: [Vec2; 2],
+    /// Whether this frame's flow of each foot passed the check (only then
+    /// the foot's prediction pulls hard).
+    flow_ok: [bool; 2],
+    gray: ImageGray8,
     /// The same at twice the step, for the coarse search levels.
     coarse_grid: ImageGray8,
     size: (u32, u32),
@@ -448,11 +465,23 @@ impl FitTracker {
             last_centroid: init_seg.centroid_in_image,
             lost: false,
             grid: ImageGray8::new(0, 0),
+            flow: PyramidFlow::new(FlowParams {
+                window_px: cfg.flow_window_px,
+                pyramid_levels: cfg.flow_pyramid_levels,
+                max_iterations: cfg.flow_max_iterations,
+                epsilon_px: cfg.flow_epsilon_px,
+                max_forward_backward_px: cfg.max_forward_backward_px,
+            }),
+            gray: ImageGray8::new(0, 0),
+            flow_points: FLOW_JOINTS.map(|j| p[j.index()]),
+            flow_ok: [false; 2],
             coarse_grid: ImageGray8::new(0, 0),
             size: (init_frame.width, init_frame.height),
             bias: [Vec2::ZERO; JOINT_COUNT],
         };
         tracker.fill_grid(&init_seg.labels);
+        flow::to_gray(init_frame, &mut tracker.gray);
+        tracker.flow.push_frame(&tracker.gray)?;
         let (fitted, fitted_torso) = tracker.fit_pose(&p, torso, &[Vec::new(), Vec::new()]);
         tracker.bias = std::array::from_fn(|i| fitted[i] - p[i]);
         tracker.points = fitted;
@@ -533,11 +562,11 @@ impl FitTracker {
         // In grid pixels: a joint 1/50 H off its prediction costs
         // `prior_weight` mismatching grid pixels.
         let scale = 0.02 * self.body_height_px;
-        let w = if matches!(j, Joint::LeftFoot | Joint::RightFoot) {
-            FOOT_PRIOR_FACTOR
-        } else {
-            1.0
-        };
+        let flow_held = FLOW_JOINTS
+            .iter()
+            .zip(self.flow_ok)
+            .any(|(f, ok)| *f == j && ok);
+        let w = if flow_held { FOOT_PRIOR_FACTOR } else { 1.0 };
         w * self.prior_weight * (p - pred).length_squared() / (scale * scale)
     }
 
@@ -568,6 +597,8 @@ impl FitTracker {
             }
         };
         self.fill_grid(&seg.labels);
+        flow::to_gray(frame, &mut self.gray);
+        self.flow.push_frame(&self.gray)?;
         let mut pred = self.points;
         let mut torso = self.torso;
         if self.lost {
@@ -581,12 +612,29 @@ impl FitTracker {
             self.prev_points = pred;
             self.prev_torso = torso;
             self.lost = false;
+            self.flow_ok = [false; 2];
+            for (i, j) in FLOW_JOINTS.iter().enumerate() {
+                self.flow_points[i] = pred[j.index()] - self.bias[j.index()];
+            }
         } else {
             for (q, prev) in pred.iter_mut().zip(&self.prev_points) {
                 *q += VELOCITY_DAMPING * (*q - *prev);
             }
             torso.root += VELOCITY_DAMPING * (self.torso.root - self.prev_torso.root);
             torso.turn_rad += VELOCITY_DAMPING * (self.torso.turn_rad - self.prev_torso.turn_rad);
+            // The feet follow their optical flow where it holds: their
+            // label evidence is the weakest (see FOOT_PRIOR_FACTOR).
+            // They are tracked on their own, from their own last flow
+            // position: restarting from the fit's output would carry its
+            // drift.
+            let flows = self.flow.track(&self.flow_points)?;
+            for (i, (j, f)) in FLOW_JOINTS.iter().zip(flows).enumerate() {
+                self.flow_ok[i] = f.ok;
+                if f.ok {
+                    self.flow_points[i] = f.point_in_image;
+                    pred[j.index()] = f.point_in_image + self.bias[j.index()];
+                }
+            }
         }
         self.last_centroid = Some(centroid);
         let hand_cue = |label: SkinLabel| {
@@ -602,6 +650,14 @@ impl FitTracker {
         ];
         let (points, torso) = self.fit_pose(&pred, torso, &cues);
         let confidence = self.confidence(&points, &torso);
+        // A flow track that has strayed from the fit restarts at it.
+        let limit = FLOW_RESTART_OF_HEIGHT * self.body_height_px;
+        for (i, j) in FLOW_JOINTS.iter().enumerate() {
+            let fitted = points[j.index()] - self.bias[j.index()];
+            if fitted.distance(self.flow_points[i]) > limit {
+                self.flow_points[i] = fitted;
+            }
+        }
         self.prev_points = self.points;
         self.prev_torso = self.torso;
         self.points = points;

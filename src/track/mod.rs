@@ -8,6 +8,8 @@
 mod config;
 pub mod eval;
 pub mod fit;
+#[cfg(test)]
+mod fit_tests;
 pub mod flow;
 pub mod geometry;
 pub mod seed;

@@ -10,13 +10,13 @@ use crate::segment::moments::shape_moments;
 use crate::segment::{Segmentation, SkinBlob, SkinLabel};
 use crate::skeleton::{InitPoints, Joint, JOINT_COUNT};
 
-const W: u32 = 200;
-const H: u32 = 240;
-const LIMB_RADIUS: f32 = 5.0;
-const HEAD_RADIUS: f32 = 10.0;
+pub(super) const W: u32 = 200;
+pub(super) const H: u32 = 240;
+pub(super) const LIMB_RADIUS: f32 = 5.0;
+pub(super) const HEAD_RADIUS: f32 = 10.0;
 
 /// A T-pose of a figure about 170 px tall.
-fn t_pose() -> [Vec2; JOINT_COUNT] {
+pub(super) fn t_pose() -> [Vec2; JOINT_COUNT] {
     let mut p = [Vec2::ZERO; JOINT_COUNT];
     let mut set = |j: Joint, x: f32, y: f32| p[j.index()] = Vec2::new(x, y);
     set(Joint::Hips, 100.0, 140.0);
@@ -39,14 +39,14 @@ fn t_pose() -> [Vec2; JOINT_COUNT] {
     p
 }
 
-fn segment_distance(q: Vec2, a: Vec2, b: Vec2) -> f32 {
+pub(super) fn segment_distance(q: Vec2, a: Vec2, b: Vec2) -> f32 {
     let ab = b - a;
     let t = ((q - a).dot(ab) / ab.length_squared().max(1e-9)).clamp(0.0, 1.0);
     q.distance(a + ab * t)
 }
 
 /// The figure's mask: capsules along the bones, a disc for the head.
-fn mask_of(points: &[Vec2; JOINT_COUNT]) -> ImageGray8 {
+pub(super) fn mask_of(points: &[Vec2; JOINT_COUNT]) -> ImageGray8 {
     let mut m = ImageGray8::new(W, H);
     for y in 0..H {
         for x in 0..W {
@@ -69,7 +69,7 @@ fn mask_of(points: &[Vec2; JOINT_COUNT]) -> ImageGray8 {
 
 /// Texture carried by the body: a pattern in body coordinates (image
 /// coordinates minus the body's shift), flat grey elsewhere.
-fn frame_of(mask: &ImageGray8, shift: Vec2) -> ImageBgr8 {
+pub(super) fn frame_of(mask: &ImageGray8, shift: Vec2) -> ImageBgr8 {
     let mut f = ImageBgr8::new(W, H);
     for y in 0..H {
         for x in 0..W {
@@ -88,7 +88,7 @@ fn frame_of(mask: &ImageGray8, shift: Vec2) -> ImageBgr8 {
     f
 }
 
-fn seg_of(mask: ImageGray8, points: &[Vec2; JOINT_COUNT]) -> Segmentation {
+pub(super) fn seg_of(mask: ImageGray8, points: &[Vec2; JOINT_COUNT]) -> Segmentation {
     let shape = shape_moments(&mask);
     let blob = |label, j: Joint| SkinBlob {
         label,
@@ -119,7 +119,7 @@ fn seg_of(mask: ImageGray8, points: &[Vec2; JOINT_COUNT]) -> Segmentation {
     }
 }
 
-fn moved(points: &[Vec2; JOINT_COUNT], shift: Vec2) -> [Vec2; JOINT_COUNT] {
+pub(super) fn moved(points: &[Vec2; JOINT_COUNT], shift: Vec2) -> [Vec2; JOINT_COUNT] {
     points.map(|p| p + shift)
 }
 
