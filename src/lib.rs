@@ -16,3 +16,4 @@ pub mod segment;
 pub mod skeleton;
 pub mod solve;
 pub mod synth;
+pub mod track;

@@ -10,3 +10,4 @@ mod recorder;
 mod segment;
 mod solve;
 mod synth;
+mod track;
