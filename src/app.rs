@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 use indicatif::{ProgressBar, ProgressStyle};
@@ -12,15 +12,20 @@ use crate::bvh::{self, BvhError};
 use crate::capture::{self, CaptureError, Pacing, ReplayOptions, ReplaySource};
 use crate::cli::{
     BackgroundArg, Cli, Command, ConvertArgs, RepairArgs, RunArgs, SleevesArg, SynthArgs,
+    TrackerArg,
 };
 use crate::config::{Config, ConfigError, PacingConfig};
-use crate::image::ImageBgr8;
+use crate::output::Recorder;
+use crate::pipeline::topology::{
+    JsonLinesKind, JsonLinesSink, MasksSink, OutputError, RecordSink, SegmentStage, SolveStage,
+    TakeSummary, TrackStage,
+};
 use crate::pipeline::{
-    self, EdgeConfig, Msg, Pipeline, PipelineError, RunOptions, RunReport, ShutdownError,
-    SignalError, Sink, StageError,
+    self, EdgeConfig, Pipeline, PipelineError, RunOptions, RunReport, ShutdownError, SignalError,
 };
 use crate::skeleton::{InitError, InitPoints, Skeleton, SkeletonError};
 use crate::synth::{self, Background, Sleeves, SynthError, SynthOptions, SynthReport};
+use crate::track::TrackerKind;
 
 /// Exit status for "this needs a stage that is not built yet".
 pub const EXIT_NOT_IMPLEMENTED: u8 = 2;
@@ -48,6 +53,8 @@ pub enum AppError {
     Signal(#[from] SignalError),
     #[error("{0}")]
     Usage(String),
+    #[error(transparent)]
+    Output(#[from] OutputError),
     #[error("{path}: {source}")]
     Io {
         path: String,
@@ -79,14 +86,14 @@ pub fn execute(cli: Cli) -> Result<(), AppError> {
     }
 }
 
-const ESTIMATION_MISSING: &str = "motion estimation (segmentation, tracking and solve stages) is \
-     not implemented yet, so no take was written";
-
 fn convert(args: &ConvertArgs) -> Result<(), AppError> {
     let mut config = Config::load(args.config.as_deref())?;
     if let Some(fps) = args.fps {
         config.capture.fps = fps;
         config.validate("--fps")?;
+    }
+    if let Some(tracker) = args.tracker {
+        config.track.tracker = tracker_kind(tracker);
     }
     let options = ReplayOptions {
         fps_override: fps_override(&config),
@@ -101,18 +108,17 @@ fn convert(args: &ConvertArgs) -> Result<(), AppError> {
         init_frame = init.frame,
         "converting"
     );
-    let report = replay_through_pipeline(
-        source,
-        &config,
-        EdgeConfig::block(config.pipeline.queue_capacity),
-        None,
-    )?;
-    eprint!("{report}");
-    Err(AppError::NotImplemented(format!(
-        "{}: the recording was replayed through the pipeline, but {ESTIMATION_MISSING} to {}",
-        args.input.display(),
-        args.out.display()
-    )))
+    let outputs = Outputs {
+        take: args.out.clone(),
+        track_out: args.track_out.clone(),
+        segments_out: args.segments_out.clone(),
+        masks_out: args.masks_out.clone(),
+    };
+    let edge = EdgeConfig::block(config.pipeline.queue_capacity);
+    let stop = pipeline::install_signal_flag()?;
+    let result = estimate(source, init, &config, edge, stop, &outputs)?;
+    print_summary(&result, &outputs);
+    Ok(())
 }
 
 fn run(args: &RunArgs) -> Result<(), AppError> {
@@ -122,6 +128,9 @@ fn run(args: &RunArgs) -> Result<(), AppError> {
     }
     if let Some(dir) = &args.record {
         config.record.dir = dir.clone();
+    }
+    if let Some(tracker) = args.tracker {
+        config.track.tracker = tracker_kind(tracker);
     }
     let (video, default_init) = match &args.source {
         None => {
@@ -152,6 +161,7 @@ fn run(args: &RunArgs) -> Result<(), AppError> {
     };
     let source = capture::open_replay(&video, &options)?;
     let init = load_init(&init_path, &source, &config)?;
+    let take = new_take_path(&config.record.dir)?;
     tracing::info!(source = %video.display(), fps = source.fps(), init_frame = init.frame, "running");
     // A live source must not fall behind: the edge right after capture drops
     // the oldest frame (counted) when the pipeline lags (DESIGN §5).
@@ -159,14 +169,184 @@ fn run(args: &RunArgs) -> Result<(), AppError> {
         Pacing::Realtime => EdgeConfig::drop_oldest(config.pipeline.queue_capacity),
         Pacing::Fast => EdgeConfig::block(config.pipeline.queue_capacity),
     };
+    let outputs = Outputs {
+        take,
+        track_out: None,
+        segments_out: None,
+        masks_out: None,
+    };
     let stop = pipeline::install_signal_flag()?;
-    let report = replay_through_pipeline(source, &config, edge, Some(stop))?;
+    let result = estimate(source, init, &config, edge, stop, &outputs)?;
+    print_summary(&result, &outputs);
+    Ok(())
+}
+
+fn tracker_kind(arg: TrackerArg) -> TrackerKind {
+    match arg {
+        TrackerArg::Seed => TrackerKind::Seed,
+        TrackerArg::Fit => TrackerKind::Fit,
+    }
+}
+
+/// `DIR/take-YYYYmmdd-HHMMSS.bvh` (UTC), never overwriting an existing take.
+fn new_take_path(dir: &Path) -> Result<PathBuf, AppError> {
+    std::fs::create_dir_all(dir).map_err(|source| AppError::Io {
+        path: dir.display().to_string(),
+        source,
+    })?;
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    let stamp = utc_stamp(secs);
+    for n in 0.. {
+        let name = if n == 0 {
+            format!("take-{stamp}.bvh")
+        } else {
+            format!("take-{stamp}-{n}.bvh")
+        };
+        let path = dir.join(name);
+        if !path.exists() {
+            return Ok(path);
+        }
+    }
+    unreachable!("an unbounded counter finds a free name")
+}
+
+/// `YYYYmmdd-HHMMSS` of a Unix time, UTC (civil-from-days, Howard Hinnant).
+fn utc_stamp(unix_s: u64) -> String {
+    let days = (unix_s / 86_400) as i64;
+    let rem = unix_s % 86_400;
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!(
+        "{year:04}{month:02}{day:02}-{:02}{:02}{:02}",
+        rem / 3600,
+        (rem / 60) % 60,
+        rem % 60
+    )
+}
+
+/// Where a run's outputs go.
+#[derive(Debug)]
+struct Outputs {
+    take: PathBuf,
+    track_out: Option<PathBuf>,
+    segments_out: Option<PathBuf>,
+    masks_out: Option<PathBuf>,
+}
+
+/// What a finished estimation run reports.
+#[derive(Debug)]
+struct EstimateResult {
+    report: RunReport,
+    take: TakeSummary,
+    fps: f64,
+}
+
+/// Runs capture → segment → track → solve → outputs until the end of the
+/// input or a stop, and closes every output.
+fn estimate(
+    source: ReplaySource,
+    init: InitPoints,
+    config: &Config,
+    capture_edge: EdgeConfig,
+    stop: Arc<AtomicBool>,
+    outputs: &Outputs,
+) -> Result<EstimateResult, AppError> {
+    let fps = source.fps();
+    let skeleton =
+        Skeleton::from_init_points(&init, config.subject.height_cm).map_err(|source| {
+            AppError::Skeleton {
+                path: "initial points".to_string(),
+                source,
+            }
+        })?;
+    let progress = progress_bar(source.frame_count_hint().unwrap_or(0), "frames");
+    let summary = Arc::new(Mutex::new(None));
+    let recorder = Recorder::create(&outputs.take, &skeleton, 1.0 / fps)?;
+    let record = RecordSink {
+        recorder,
+        progress: Some(progress.clone()),
+        summary: summary.clone(),
+    };
+    let block = EdgeConfig::block(config.pipeline.queue_capacity);
+    let mut graph = Pipeline::source("capture", source)
+        .stage(
+            "segment",
+            SegmentStage::new(&config.segment, init.clone()),
+            capture_edge,
+        )
+        .stage("track", TrackStage::new(&config.track, init.clone()), block)
+        .stage(
+            "solve",
+            SolveStage::new(skeleton, &init, &config.solve),
+            block,
+        )
+        .sink("recorder", record, block);
+    if let Some(path) = &outputs.track_out {
+        let sink = JsonLinesSink::create(path, JsonLinesKind::Track)?;
+        graph = graph.sink("track-out", sink, block);
+    }
+    if let Some(path) = &outputs.segments_out {
+        let sink = JsonLinesSink::create(path, JsonLinesKind::Segments)?;
+        graph = graph.sink("segments-out", sink, block);
+    }
+    if let Some(dir) = &outputs.masks_out {
+        graph = graph.sink("masks-out", MasksSink::create(dir)?, block);
+    }
+    let handle = graph.spawn(RunOptions {
+        stop,
+        shutdown_deadline: Duration::from_secs_f64(config.pipeline.shutdown_deadline_s),
+    })?;
+    let report = handle.wait();
+    progress.finish_and_clear();
+    let report = report?;
+    let take = summary.lock().ok().and_then(|s| *s).unwrap_or_default();
+    Ok(EstimateResult { report, take, fps })
+}
+
+fn print_summary(result: &EstimateResult, outputs: &Outputs) {
+    let report = &result.report;
     eprint!("{report}");
-    Err(AppError::NotImplemented(format!(
-        "{}: the source was replayed through the pipeline, but {ESTIMATION_MISSING} to {}",
-        video.display(),
-        config.record.dir.display()
-    )))
+    let elapsed_s = report.elapsed.as_secs_f64();
+    let captured = report.stages.first().map_or(0, |s| s.frames_out);
+    println!(
+        "{captured} frames in {elapsed_s:.2} s ({:.1} fps; source {:.2} fps)",
+        captured as f64 / elapsed_s.max(1e-9),
+        result.fps
+    );
+    for stage in &report.stages {
+        println!(
+            "  {:<13} {:>8.3} ms/frame mean, {:>8.3} p99",
+            stage.name,
+            stage.mean_process.as_secs_f64() * 1e3,
+            stage.p99_process.as_secs_f64() * 1e3
+        );
+    }
+    let dropped: u64 = report.stages.iter().map(|s| s.drops.total()).sum();
+    println!(
+        "take {}: {} frames ({} lost: pose held; {} repeated for dropped frames; {dropped} drops in the pipeline)",
+        outputs.take.display(),
+        result.take.frames,
+        result.take.lost,
+        result.take.repeated
+    );
+    for (what, path) in [
+        ("track", &outputs.track_out),
+        ("segments", &outputs.segments_out),
+        ("masks", &outputs.masks_out),
+    ] {
+        if let Some(path) = path {
+            println!("{what}: {}", path.display());
+        }
+    }
 }
 
 /// `file:PATH` or `v4l2:/dev/videoN`.
@@ -221,52 +401,6 @@ fn load_init(path: &Path, source: &ReplaySource, config: &Config) -> Result<Init
         }
     })?;
     Ok(init)
-}
-
-/// Counts the frames that reach the end of the pipeline built so far.
-#[derive(Debug)]
-struct FrameTally {
-    frames: u64,
-    progress: ProgressBar,
-}
-
-impl Sink for FrameTally {
-    type In = ImageBgr8;
-
-    fn consume(&mut self, _msg: Msg<ImageBgr8>) -> Result<(), StageError> {
-        self.frames += 1;
-        self.progress.set_position(self.frames);
-        Ok(())
-    }
-
-    fn finish(&mut self) -> Result<(), StageError> {
-        tracing::debug!(frames = self.frames, "replay finished");
-        Ok(())
-    }
-}
-
-fn replay_through_pipeline(
-    source: ReplaySource,
-    config: &Config,
-    edge: EdgeConfig,
-    stop: Option<Arc<AtomicBool>>,
-) -> Result<RunReport, AppError> {
-    let stop = stop.unwrap_or_else(|| Arc::new(AtomicBool::new(false)));
-    let progress = progress_bar(source.frame_count_hint().unwrap_or(0), "frames");
-    let tally = FrameTally {
-        frames: 0,
-        progress: progress.clone(),
-    };
-    let handle = Pipeline::source("capture", source)
-        .sink("tally", tally, edge)
-        .spawn(RunOptions {
-            stop,
-            shutdown_deadline: Duration::from_secs_f64(config.pipeline.shutdown_deadline_s),
-        })?;
-    let report = handle.wait();
-    progress.finish_and_clear();
-    let report = report?;
-    Ok(report)
 }
 
 /// A progress bar on stderr; indicatif draws nothing when stderr is not a

@@ -51,6 +51,9 @@ pub struct RunArgs {
     /// Replay a file source again and again.
     #[arg(long = "loop")]
     pub loop_playback: bool,
+    /// The 2D tracker (overrides track.tracker).
+    #[arg(long, value_enum)]
+    pub tracker: Option<TrackerArg>,
 }
 
 #[derive(Debug, Args)]
@@ -69,6 +72,29 @@ pub struct ConvertArgs {
     /// Frame rate override (frames per second).
     #[arg(long)]
     pub fps: Option<f64>,
+    /// Write the 2D track (JSON Lines, one object per frame from the
+    /// initial frame on).
+    #[arg(long, value_name = "FILE.jsonl")]
+    pub track_out: Option<PathBuf>,
+    /// Write the segmentation per frame (JSON Lines: centroid, axis, head
+    /// top, skin blobs, extremities).
+    #[arg(long, value_name = "FILE.jsonl")]
+    pub segments_out: Option<PathBuf>,
+    /// Write each frame's silhouette as DIR/NNNNN.png (255 = person).
+    #[arg(long, value_name = "DIR")]
+    pub masks_out: Option<PathBuf>,
+    /// The 2D tracker (overrides track.tracker).
+    #[arg(long, value_enum)]
+    pub tracker: Option<TrackerArg>,
+}
+
+/// `--tracker`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum TrackerArg {
+    /// The seed paper's rules (optical flow, skin blobs, L(s) maxima).
+    Seed,
+    /// The 2D capsule body model fitted to the colour-class labels.
+    Fit,
 }
 
 #[derive(Debug, Args)]

@@ -33,6 +33,9 @@ pub struct Config {
     pub capture: CaptureConfig,
     pub pipeline: PipelineConfig,
     pub record: RecordConfig,
+    pub segment: crate::segment::SegmentConfig,
+    pub track: crate::track::TrackConfig,
+    pub solve: crate::solve::SolveConfig,
 }
 
 /// The person being captured.

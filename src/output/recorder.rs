@@ -80,6 +80,16 @@ impl Recorder {
         self.repeated_frames
     }
 
+    /// Frames recorded while the subject was lost (the pose held).
+    pub fn lost_frames(&self) -> u64 {
+        self.lost_frames
+    }
+
+    /// Lines written so far.
+    pub fn frames_written(&self) -> u64 {
+        self.writer.as_ref().map_or(0, |w| w.frames_written())
+    }
+
     /// Closes the take with its exact frame count; returns the count.
     /// Later calls return 0 and write nothing.
     pub fn close(&mut self) -> Result<u64, BvhError> {

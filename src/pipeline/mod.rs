@@ -28,6 +28,7 @@ mod msg;
 mod runtime;
 mod stage;
 mod stats;
+pub mod topology;
 
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;

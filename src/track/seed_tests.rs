@@ -93,6 +93,7 @@ pub(super) fn seg_of(mask: ImageGray8, points: &[Vec2; JOINT_COUNT]) -> Segmenta
     let blob = |label, j: Joint| SkinBlob {
         label,
         center_in_image: points[j.index()],
+        distal_in_image: points[j.index()],
         area_px: 80,
         bbox: [0, 0, 1, 1],
     };
