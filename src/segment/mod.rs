@@ -470,9 +470,9 @@ impl Segmenter {
         seg.body_height_px = body_h;
 
         // Labels and skin, over the silhouette's rows only.
-        let (y0, y1) = contour.iter().fold((h, 0u32), |(lo, hi), q| {
-            let y = q.y as u32;
-            (lo.min(y), hi.max(y + 1))
+        let [x0, y0, x1, y1] = contour.iter().fold([w, h, 0u32, 0u32], |b, q| {
+            let (x, y) = (q.x as u32, q.y as u32);
+            [b[0].min(x), b[1].min(y), b[2].max(x + 1), b[3].max(y + 1)]
         });
         let rows = (y0 as usize * w as usize)..(y1.min(h) as usize * w as usize);
         self.skin_mask.data.fill(0);
@@ -494,6 +494,7 @@ impl Segmenter {
         };
         let mut blobs = self.tracker.find_blobs(
             &self.skin_mask,
+            [x0, y0, x1.saturating_sub(x0), y1.saturating_sub(y0)],
             min_blob,
             arm_root,
             HAND_LENGTH_OF_HEIGHT * body_h,

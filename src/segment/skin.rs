@@ -119,15 +119,31 @@ impl SkinTracker {
 
     /// Connected skin regions of `skin_mask` of at least `min_area_px`,
     /// largest first, labelled [`SkinLabel::Other`]; their distal points are
-    /// taken away from `body_centre` over `hand_length_px`.
+    /// taken away from `body_centre` over `hand_length_px`. Only the box
+    /// `roi` = `[x, y, width, height]` is searched (the silhouette's box:
+    /// a sixth of the frame or so).
     pub fn find_blobs(
         &mut self,
         skin_mask: &ImageGray8,
+        roi: [u32; 4],
         min_area_px: u32,
         body_centre: Vec2,
         hand_length_px: f32,
     ) -> Result<Vec<SkinBlob>, SegmentError> {
-        let mask = gray_view(skin_mask)?;
+        let full = gray_view(skin_mask)?;
+        let rx = roi[0].min(skin_mask.width);
+        let ry = roi[1].min(skin_mask.height);
+        let rw = roi[2].min(skin_mask.width - rx);
+        let rh = roi[3].min(skin_mask.height - ry);
+        if rw == 0 || rh == 0 {
+            return Ok(Vec::new());
+        }
+        let mask = Mat::roi(
+            &full,
+            opencv::core::Rect::new(rx as i32, ry as i32, rw as i32, rh as i32),
+        )
+        .map_err(cv_err("roi"))?;
+        let offset = Vec2::new(rx as f32, ry as f32);
         let n = imgproc::connected_components_with_stats(
             &mask,
             &mut self.labels_mat,
@@ -154,22 +170,23 @@ impl SkinTracker {
                 .centroids
                 .at_row::<f64>(i)
                 .map_err(cv_err("centroids"))?;
-            let center = Vec2::new(c[0] as f32 + 0.5, c[1] as f32 + 0.5);
-            let bbox = [
+            let center = Vec2::new(c[0] as f32 + 0.5, c[1] as f32 + 0.5) + offset;
+            let bbox_in_roi = [
                 stat(imgproc::CC_STAT_LEFT)? as u32,
                 stat(imgproc::CC_STAT_TOP)? as u32,
                 stat(imgproc::CC_STAT_WIDTH)? as u32,
                 stat(imgproc::CC_STAT_HEIGHT)? as u32,
             ];
             let distal = self
-                .distal_point(i, bbox, body_centre, hand_length_px)?
-                .unwrap_or(center);
+                .distal_point(i, bbox_in_roi, body_centre - offset, hand_length_px)?
+                .map_or(center, |q| q + offset);
+            let [bx, by, bw, bh] = bbox_in_roi;
             blobs.push(SkinBlob {
                 label: SkinLabel::Other,
                 center_in_image: center,
                 distal_in_image: distal,
                 area_px: area as u32,
-                bbox,
+                bbox: [bx + rx, by + ry, bw, bh],
             });
         }
         blobs.sort_by_key(|b| std::cmp::Reverse(b.area_px));
@@ -177,7 +194,7 @@ impl SkinTracker {
     }
 
     /// Mean of component `id`'s pixels within `reach_px` of its pixel
-    /// farthest from `from`.
+    /// farthest from `from` (coordinates of the searched box).
     fn distal_point(
         &self,
         id: i32,
@@ -381,8 +398,13 @@ mod tests {
         m.set(90, 5, 255);
         let mut t = SkinTracker::default();
         let blobs = t
-            .find_blobs(&m, 20, Vec2::new(50.0, 40.0), 6.0)
+            .find_blobs(&m, [0, 0, 100, 80], 20, Vec2::new(50.0, 40.0), 6.0)
             .expect("blobs");
+        // The same within a box around them, offsets restored.
+        let boxed = t
+            .find_blobs(&m, [15, 10, 70, 55], 20, Vec2::new(50.0, 40.0), 6.0)
+            .expect("blobs");
+        assert_eq!(boxed, blobs);
         assert_eq!(blobs.len(), 2);
         assert!(blobs[0].area_px > blobs[1].area_px);
         assert!((blobs[0].center_in_image - Vec2::new(30.5, 30.5)).length() < 0.1);
@@ -401,7 +423,7 @@ mod tests {
         test_draw::disc(&mut m, 84, 40, 6);
         let mut t = SkinTracker::default();
         let blobs = t
-            .find_blobs(&m, 20, Vec2::new(0.0, 40.0), 14.0)
+            .find_blobs(&m, [10, 20, 90, 40], 20, Vec2::new(0.0, 40.0), 14.0)
             .expect("blobs");
         assert_eq!(blobs.len(), 1);
         let b = blobs[0];
