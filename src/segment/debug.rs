@@ -149,3 +149,57 @@ pub fn draw_debug(frame: &ImageBgr8, seg: &Segmentation) -> Result<ImageBgr8, Se
     drop(img);
     Ok(out)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::image::ImageGray8;
+
+    fn segmentation(w: u32, h: u32) -> Segmentation {
+        let mut labels = ImageGray8::new(w, h);
+        for y in 10..30 {
+            for x in 10..30 {
+                labels.set(x, y, PartClass::Upper.code());
+            }
+        }
+        Segmentation {
+            silhouette: labels.clone(),
+            labels,
+            area_px: 400,
+            centroid_in_image: Some(Vec2::new(20.5, 20.5)),
+            axis_deg: Some(0.0),
+            head_top_in_image: Some(Vec2::new(20.5, 10.5)),
+            skin_blobs: Vec::new(),
+            extremities: vec![super::super::Extremity {
+                label: ExtremityLabel::Foot,
+                point_in_image: Vec2::new(45.5, 45.5),
+                l_value: 50.0,
+                prominence: 10.0,
+            }],
+            face_hand_merged: false,
+            contour_in_image: vec![Vec2::new(10.5, 10.5), Vec2::new(29.5, 10.5)],
+            body_height_px: 40.0,
+        }
+    }
+
+    #[test]
+    fn overlay_tints_classes_and_marks_centroid_and_extremities() {
+        let (w, h) = (60, 60);
+        let mut frame = ImageBgr8::new(w, h);
+        frame.data.fill(100);
+        let out = draw_debug(&frame, &segmentation(w, h)).expect("draw");
+        assert_eq!((out.width, out.height), (w, h));
+        // Untouched far from everything drawn.
+        assert_eq!(out.get(2, 55), [100, 100, 100]);
+        // A labelled pixel away from the drawings leans to the class tint
+        // (blue for upper clothes).
+        let px = out.get(13, 25);
+        assert!(px[0] > 100 && px[2] < 100, "tinted {px:?}");
+        // The centroid dot is white.
+        assert_eq!(out.get(20, 20), [255, 255, 255]);
+        // The foot circle passes 6 px left of its centre.
+        assert_ne!(out.get(39, 45), [100, 100, 100]);
+        // The input is not modified.
+        assert!(frame.data.iter().all(|&v| v == 100));
+    }
+}
