@@ -7,7 +7,7 @@
 //! the person's colour just inside, its share of person is the projection
 //! t = (I - B)·(P - B) / |P - B|², and it is person when t >= 1/2.
 
-use opencv::core::{Mat, Point, Size};
+use opencv::core::{Mat, Point, Rect, Scalar, Size};
 use opencv::imgproc;
 use opencv::prelude::*;
 
@@ -66,18 +66,50 @@ impl EdgeRefiner {
         )
         .map_err(cv_err("getStructuringElement"))?;
         let border = imgproc::morphology_default_border_value().map_err(cv_err("border"))?;
+        let (w, h) = (frame.width as usize, frame.height as usize);
+        let Some([sx0, sy0, sx1, sy1]) = bounding_box(&silhouette.data, w, h) else {
+            return Ok(());
+        };
+        // Morphology over the silhouette's box (grown by the band) only,
+        // into full-frame buffers that are zero elsewhere.
+        let grow = p.band_px as usize + 1;
+        let (rx0, ry0) = (sx0.saturating_sub(grow), sy0.saturating_sub(grow));
+        let (rx1, ry1) = ((sx1 + grow).min(w), (sy1 + grow).min(h));
+        let rect = Rect::new(
+            rx0 as i32,
+            ry0 as i32,
+            (rx1 - rx0) as i32,
+            (ry1 - ry0) as i32,
+        );
+        for buffer in [&mut self.inner, &mut self.outer] {
+            if buffer.rows() != h as i32 || buffer.cols() != w as i32 {
+                *buffer = Mat::new_rows_cols_with_default(
+                    h as i32,
+                    w as i32,
+                    opencv::core::CV_8UC1,
+                    Scalar::all(0.0),
+                )
+                .map_err(cv_err("Mat::new"))?;
+            } else {
+                buffer
+                    .set_to(&Scalar::all(0.0), &opencv::core::no_array())
+                    .map_err(cv_err("setTo"))?;
+            }
+        }
         {
             let view = gray_view(silhouette)?;
+            let src = Mat::roi(&view, rect).map_err(cv_err("roi"))?;
             let anchor = Point::new(-1, -1);
             let constant = opencv::core::BORDER_CONSTANT;
-            imgproc::erode(&view, &mut self.inner, &kernel, anchor, 1, constant, border)
+            let mut inner_roi = Mat::roi_mut(&mut self.inner, rect).map_err(cv_err("roi"))?;
+            imgproc::erode(&src, &mut inner_roi, &kernel, anchor, 1, constant, border)
                 .map_err(cv_err("erode"))?;
-            imgproc::dilate(&view, &mut self.outer, &kernel, anchor, 1, constant, border)
+            let mut outer_roi = Mat::roi_mut(&mut self.outer, rect).map_err(cv_err("roi"))?;
+            imgproc::dilate(&src, &mut outer_roi, &kernel, anchor, 1, constant, border)
                 .map_err(cv_err("dilate"))?;
         }
         let inner = self.inner.data_bytes().map_err(cv_err("inner bytes"))?;
         let outer = self.outer.data_bytes().map_err(cv_err("outer bytes"))?;
-        let (w, h) = (frame.width as usize, frame.height as usize);
         let Some([x0, y0, x1, y1]) = bounding_box(outer, w, h) else {
             return Ok(());
         };
