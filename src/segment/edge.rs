@@ -46,13 +46,15 @@ impl EdgeRefiner {
     /// `band_px` of its edge, and those inside it that the per-pixel test
     /// did not call strong foreground (`strong` is zero there: gaps that the
     /// closing or the hysteresis filled), from the colour of the strong
-    /// person pixels nearby.
+    /// person pixels nearby. `silhouette_box` = `[x0, y0, x1, y1)` bounds
+    /// the silhouette's pixels (from its contour).
     pub fn refine(
         &mut self,
         frame: &ImageBgr8,
         background: &BackgroundModel,
         strong: &ImageGray8,
         silhouette: &mut ImageGray8,
+        silhouette_box: [usize; 4],
         p: &EdgeParams,
     ) -> Result<(), SegmentError> {
         if p.band_px == 0 {
@@ -67,9 +69,10 @@ impl EdgeRefiner {
         .map_err(cv_err("getStructuringElement"))?;
         let border = imgproc::morphology_default_border_value().map_err(cv_err("border"))?;
         let (w, h) = (frame.width as usize, frame.height as usize);
-        let Some([sx0, sy0, sx1, sy1]) = bounding_box(&silhouette.data, w, h) else {
+        let [sx0, sy0, sx1, sy1] = silhouette_box;
+        if sx0 >= sx1.min(w) || sy0 >= sy1.min(h) {
             return Ok(());
-        };
+        }
         // Morphology over the silhouette's box (grown by the band) only,
         // into full-frame buffers that are zero elsewhere.
         let grow = p.band_px as usize + 1;
@@ -110,9 +113,8 @@ impl EdgeRefiner {
         }
         let inner = self.inner.data_bytes().map_err(cv_err("inner bytes"))?;
         let outer = self.outer.data_bytes().map_err(cv_err("outer bytes"))?;
-        let Some([x0, y0, x1, y1]) = bounding_box(outer, w, h) else {
-            return Ok(());
-        };
+        // The band reaches at most band_px beyond the silhouette's box.
+        let [x0, y0, x1, y1] = [rx0, ry0, rx1, ry1];
         // Window sums of the strong interior's colours from a summed-area
         // table over the box: every window mean in constant time.
         let table = SummedArea::build(frame, inner, &strong.data, [x0, y0, x1, y1]);
@@ -147,24 +149,6 @@ impl EdgeRefiner {
         }
         Ok(())
     }
-}
-
-/// `[x0, y0, x1, y1)` of the non-zero pixels of a `w` × `h` mask.
-fn bounding_box(mask: &[u8], w: usize, h: usize) -> Option<[usize; 4]> {
-    let mut bbox: Option<[usize; 4]> = None;
-    for (y, row) in mask.chunks_exact(w).take(h).enumerate() {
-        let (Some(first), Some(last)) = (
-            row.iter().position(|&v| v != 0),
-            row.iter().rposition(|&v| v != 0),
-        ) else {
-            continue;
-        };
-        bbox = Some(match bbox {
-            None => [first, y, last + 1, y + 1],
-            Some([x0, y0, x1, _]) => [x0.min(first), y0, x1.max(last + 1), y + 1],
-        });
-    }
-    bbox
 }
 
 /// Summed-area table of (count, B, G, R) of the pixels that are both
@@ -269,7 +253,7 @@ mod tests {
             min_contrast: 10.0,
         };
         let strong = sil.clone();
-        r.refine(&frame, &model, &strong, &mut sil, &p)
+        r.refine(&frame, &model, &strong, &mut sil, [9, 5, 31, 25], &p)
             .expect("refine");
         assert_eq!(sil.get(9, 15), 0, "30 % person column dropped");
         assert_eq!(sil.get(30, 15), 255, "70 % person column kept");

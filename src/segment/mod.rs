@@ -425,11 +425,13 @@ impl Segmenter {
                     0
                 };
             }
+            let [x0, y0, x1, y1] = contour_box(&contour);
             self.edges.refine(
                 frame,
                 model,
                 &self.foreground,
                 &mut silhouette,
+                [x0 as usize, y0 as usize, x1 as usize, y1 as usize],
                 &EdgeParams {
                     band_px: self.cfg.edge_band_px,
                     min_contrast: self.cfg.edge_min_contrast,
@@ -470,10 +472,7 @@ impl Segmenter {
         seg.body_height_px = body_h;
 
         // Labels and skin, over the silhouette's rows only.
-        let [x0, y0, x1, y1] = contour.iter().fold([w, h, 0u32, 0u32], |b, q| {
-            let (x, y) = (q.x as u32, q.y as u32);
-            [b[0].min(x), b[1].min(y), b[2].max(x + 1), b[3].max(y + 1)]
-        });
+        let [x0, y0, x1, y1] = contour_box(&contour);
         let rows = (y0 as usize * w as usize)..(y1.min(h) as usize * w as usize);
         self.skin_mask.data.fill(0);
         for (((l, s), px), m) in seg.labels.data[rows.clone()]
@@ -548,7 +547,8 @@ impl Segmenter {
             )?;
         }
         seg.contour_in_image = contour;
-        self.previous.store(&seg.silhouette);
+        self.previous
+            .store(&seg.silhouette, contour_box(&seg.contour_in_image));
         Ok(seg)
     }
 
@@ -599,17 +599,20 @@ impl Segmenter {
 #[derive(Debug, Default)]
 struct PreviousSilhouette {
     mask: Option<opencv::core::Mat>,
+    /// `[x0, y0, x1, y1)` of the stored silhouette.
+    bbox: [u32; 4],
     near: opencv::core::Mat,
     empty: Vec<u8>,
 }
 
 impl PreviousSilhouette {
-    fn store(&mut self, silhouette: &ImageGray8) {
+    fn store(&mut self, silhouette: &ImageGray8, bbox: [u32; 4]) {
         use opencv::prelude::*;
         // A copy: the message owns its silhouette.
         self.mask = cv::gray_view(silhouette)
             .and_then(|v| v.try_clone().map_err(cv::cv_err("clone")))
             .ok();
+        self.bbox = bbox;
     }
 
     fn clear(&mut self) {
@@ -618,29 +621,59 @@ impl PreviousSilhouette {
 
     /// The previous silhouette grown by `reach_px`; `len` zeros without one.
     fn reach(&mut self, reach_px: f32, len: usize) -> Result<&[u8], SegmentError> {
+        use opencv::core::{Point, Rect, Scalar, Size};
         use opencv::prelude::*;
         let Some(mask) = self.mask.as_ref().filter(|m| m.total() == len) else {
             self.empty.resize(len, 0);
             return Ok(&self.empty);
         };
-        let side = 2 * reach_px.round().max(0.0) as i32 + 1;
-        // A square kernel: separable, so its cost does not grow with reach.
-        let kernel = opencv::imgproc::get_structuring_element(
-            opencv::imgproc::MORPH_RECT,
-            opencv::core::Size::new(side, side),
-            opencv::core::Point::new(-1, -1),
-        )
-        .map_err(cv::cv_err("getStructuringElement"))?;
-        opencv::imgproc::dilate(
-            mask,
-            &mut self.near,
-            &kernel,
-            opencv::core::Point::new(-1, -1),
-            1,
-            opencv::core::BORDER_CONSTANT,
-            opencv::imgproc::morphology_default_border_value().map_err(cv::cv_err("border"))?,
-        )
-        .map_err(cv::cv_err("dilate"))?;
+        let reach = reach_px.round().max(0.0) as u32;
+        let (w, h) = (mask.cols().max(0) as u32, mask.rows().max(0) as u32);
+        let [x0, y0, x1, y1] = self.bbox;
+        let (rx0, ry0) = (x0.saturating_sub(reach + 1), y0.saturating_sub(reach + 1));
+        let (rx1, ry1) = ((x1 + reach + 1).min(w), (y1 + reach + 1).min(h));
+        if self.near.rows() != mask.rows() || self.near.cols() != mask.cols() {
+            self.near = Mat::new_rows_cols_with_default(
+                mask.rows(),
+                mask.cols(),
+                opencv::core::CV_8UC1,
+                Scalar::all(0.0),
+            )
+            .map_err(cv::cv_err("Mat::new"))?;
+        } else {
+            self.near
+                .set_to(&Scalar::all(0.0), &opencv::core::no_array())
+                .map_err(cv::cv_err("setTo"))?;
+        }
+        if rx0 < rx1 && ry0 < ry1 {
+            let rect = Rect::new(
+                rx0 as i32,
+                ry0 as i32,
+                (rx1 - rx0) as i32,
+                (ry1 - ry0) as i32,
+            );
+            let side = 2 * reach as i32 + 1;
+            // A square kernel: separable, so its cost does not grow with
+            // reach; and only over the silhouette's box grown by the reach.
+            let kernel = opencv::imgproc::get_structuring_element(
+                opencv::imgproc::MORPH_RECT,
+                Size::new(side, side),
+                Point::new(-1, -1),
+            )
+            .map_err(cv::cv_err("getStructuringElement"))?;
+            let src = Mat::roi(mask, rect).map_err(cv::cv_err("roi"))?;
+            let mut dst = Mat::roi_mut(&mut self.near, rect).map_err(cv::cv_err("roi"))?;
+            opencv::imgproc::dilate(
+                &src,
+                &mut dst,
+                &kernel,
+                Point::new(-1, -1),
+                1,
+                opencv::core::BORDER_CONSTANT,
+                opencv::imgproc::morphology_default_border_value().map_err(cv::cv_err("border"))?,
+            )
+            .map_err(cv::cv_err("dilate"))?;
+        }
         self.near.data_bytes().map_err(cv::cv_err("bytes"))
     }
 }
@@ -679,6 +712,21 @@ fn check_frame(frame: &ImageBgr8) -> Result<(), SegmentError> {
             len: frame.data.len(),
             expected,
         })
+    }
+}
+
+/// `[x0, y0, x1, y1)` of the pixels a contour encloses (its points are
+/// pixel centres), or an empty box for no contour.
+fn contour_box(contour: &[Vec2]) -> [u32; 4] {
+    let init = [u32::MAX, u32::MAX, 0, 0];
+    let b = contour.iter().fold(init, |b, q| {
+        let (x, y) = (q.x as u32, q.y as u32);
+        [b[0].min(x), b[1].min(y), b[2].max(x + 1), b[3].max(y + 1)]
+    });
+    if b[0] > b[2] {
+        [0, 0, 0, 0]
+    } else {
+        b
     }
 }
 

@@ -531,6 +531,8 @@ fn errors_are_reported_not_panics() {
 #[test]
 #[ignore]
 fn timing_per_frame_at_640x480() {
+    // One core, as the stage runs in its own thread beside the others.
+    opencv::core::set_num_threads(1).expect("setNumThreads");
     let mut s = scene(Backdrop::Cluttered, &SegmentConfig::default());
     let frames: Vec<ImageBgr8> = (1..=8)
         .map(|k| {
