@@ -6,6 +6,9 @@ use std::sync::OnceLock;
 
 use crate::util::{mocapd, stderr_of};
 
+/// Frames in the tiny recording.
+const TINY_FRAMES: u64 = 60;
+
 /// A tiny demo recording rendered once for all CLI tests.
 fn tiny_recording() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
@@ -16,9 +19,9 @@ fn tiny_recording() -> &'static Path {
             "--out",
             dir.to_str().expect("utf-8 temp path"),
             "--size",
-            "160x120",
+            "320x240",
             "--max-frames",
-            "40",
+            "60",
         ]);
         assert!(out.status.success(), "synth failed: {}", stderr_of(&out));
         dir
@@ -45,9 +48,10 @@ fn every_command_has_help() {
 }
 
 #[test]
-fn convert_replays_but_says_estimation_is_not_implemented() {
+fn convert_writes_a_take_with_one_line_per_frame_from_the_initial_frame() {
     let dir = tiny_recording();
     let take = dir.join("take.bvh");
+    let track = dir.join("track.jsonl");
     let out = mocapd(&[
         "convert",
         dir.join("video.mp4").to_str().expect("utf-8"),
@@ -55,15 +59,33 @@ fn convert_replays_but_says_estimation_is_not_implemented() {
         dir.join("init.json").to_str().expect("utf-8"),
         "--out",
         take.to_str().expect("utf-8"),
+        "--track-out",
+        track.to_str().expect("utf-8"),
     ]);
-    assert_clean_failure(
-        &out,
-        2,
-        &["not implemented", "no take was written", "capture"],
+    assert!(out.status.success(), "convert failed: {}", stderr_of(&out));
+    let init: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("init.json")).expect("init"))
+            .expect("json");
+    let init_frame = init["frame"].as_u64().expect("frame");
+    let parsed = mocapd::bvh::Bvh::read_file(&take).expect("the take parses");
+    assert_eq!(parsed.frame_count() as u64, TINY_FRAMES - init_frame);
+    assert!((parsed.frame_time_s - 1.0 / 30.0).abs() < 1e-6);
+    for joint in mocapd::skeleton::Joint::ALL {
+        assert!(
+            parsed.joint_index(joint.name()).is_some(),
+            "{joint} missing"
+        );
+    }
+    let lines = std::fs::read_to_string(&track).expect("track");
+    let first: serde_json::Value =
+        serde_json::from_str(lines.lines().next().expect("a line")).expect("json");
+    assert_eq!(first["frame"].as_u64(), Some(init_frame));
+    assert_eq!(lines.lines().count() as u64, TINY_FRAMES - init_frame);
+    let summary = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        summary.contains("ms/frame") && summary.contains("take.bvh"),
+        "{summary}"
     );
-    // The pipeline really ran: the capture stage's frame count is in the report.
-    assert!(stderr_of(&out).contains("40"), "{}", stderr_of(&out));
-    assert!(!take.exists(), "no made-up take may be written");
 }
 
 #[test]
