@@ -375,7 +375,7 @@ fn clip_walk_cluttered() {
 }
 
 #[test]
-#[ignore = "known gap since synth draws hair: IoU mean 0.964 (target 0.97), right-hand blob 0.59 on warm wood"]
+#[ignore = "known gap: with the final synth renderer IoU mean is 0.964 (target 0.97) and the right-hand blob 0.59 on warm wood"]
 fn clip_raise_both_hands_wood() {
     run_clip(
         "bandai raise both wood",
