@@ -2,6 +2,7 @@
 //! one module per area.
 mod util;
 
+mod accuracy;
 mod bvh;
 mod capture;
 mod cli;

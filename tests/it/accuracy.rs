@@ -1,0 +1,285 @@
+//! End-to-end accuracy: real mocap clips rendered by `mocapd synth`,
+//! converted by `mocapd convert`, compared with the renderer's truth —
+//! the 2D track in % of body height, the take's 3D joints as MPJPE (cm,
+//! root-relative, one similarity alignment for the whole take), each beside
+//! the same take solved with depth 0 and with every limb toward the camera.
+//!
+//! `accuracy::quick` runs in the suite; `accuracy::table` (ignored) prints
+//! the README's table:
+//! `cargo test --release --test it accuracy::table -- --ignored --nocapture`.
+
+use std::path::{Path, PathBuf};
+
+use glam::{Vec2, Vec3};
+use mocapd::bvh::Bvh;
+use mocapd::skeleton::{Joint, JOINT_COUNT};
+use mocapd::solve::eval::mpjpe;
+use mocapd::synth::TruthLine;
+
+use crate::util::{mocapd, shared_clip, stderr_of};
+
+/// Figures of one clip.
+#[derive(Debug, Clone)]
+struct ClipScore {
+    name: String,
+    frames: usize,
+    track_pct: f32,
+    within_5pct: f32,
+    hold_pct: f32,
+    mpjpe_cm: [f32; 3],
+    per_joint_cm: [f32; JOINT_COUNT],
+}
+
+const SIGN_RULES: [&str; 3] = ["plausible", "zero", "toward_camera"];
+
+fn render(clip: &Path, out: &Path, seconds: f64, background: &str) {
+    let run = mocapd(&[
+        "synth",
+        clip.to_str().expect("utf-8"),
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--duration",
+        &seconds.to_string(),
+        "--background",
+        background,
+    ]);
+    assert!(
+        run.status.success(),
+        "synth {}: {}",
+        clip.display(),
+        stderr_of(&run)
+    );
+}
+
+fn convert(dir: &Path, rule: &str, tracker: &str) -> (PathBuf, PathBuf) {
+    let config = dir.join(format!("{rule}.toml"));
+    std::fs::write(&config, format!("[solve]\ndepth_sign = \"{rule}\"\n")).expect("config");
+    let take = dir.join(format!("take-{rule}-{tracker}.bvh"));
+    let track = dir.join(format!("track-{rule}-{tracker}.jsonl"));
+    let run = mocapd(&[
+        "convert",
+        dir.join("video.mp4").to_str().expect("utf-8"),
+        "--init",
+        dir.join("init.json").to_str().expect("utf-8"),
+        "--out",
+        take.to_str().expect("utf-8"),
+        "--track-out",
+        track.to_str().expect("utf-8"),
+        "--config",
+        config.to_str().expect("utf-8"),
+        "--tracker",
+        tracker,
+    ]);
+    assert!(run.status.success(), "convert: {}", stderr_of(&run));
+    (take, track)
+}
+
+fn point(map: &serde_json::Map<String, serde_json::Value>, name: &str) -> Vec<f32> {
+    map[name]
+        .as_array()
+        .expect("array")
+        .iter()
+        .map(|v| v.as_f64().expect("number") as f32)
+        .collect()
+}
+
+fn read_truth(dir: &Path) -> Vec<TruthLine> {
+    std::fs::read_to_string(dir.join("truth.jsonl"))
+        .expect("truth")
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("truth line"))
+        .collect()
+}
+
+fn score(name: &str, dir: &Path, tracker: &str) -> ClipScore {
+    let truth = read_truth(dir);
+    let init_frame = serde_json::from_str::<serde_json::Value>(
+        &std::fs::read_to_string(dir.join("init.json")).expect("init"),
+    )
+    .expect("json")["frame"]
+        .as_u64()
+        .expect("frame") as usize;
+    let init_line = &truth[init_frame];
+    let head_top = point(&init_line.tips, "HeadTop");
+    let toes = [
+        point(&init_line.tips, "LeftToeTip"),
+        point(&init_line.tips, "RightToeTip"),
+    ];
+    let body_height_px = toes[0][1].max(toes[1][1]) - head_top[1];
+    let init_2d: Vec<Vec2> = Joint::ALL
+        .iter()
+        .map(|j| {
+            let p = point(&init_line.points, j.name());
+            Vec2::new(p[0], p[1])
+        })
+        .collect();
+
+    let mut mpjpe_cm = [0.0; 3];
+    let mut per_joint_cm = [0.0; JOINT_COUNT];
+    let (mut track_pct, mut within_5pct, mut hold_pct, mut frames) = (0.0, 0.0, 0.0, 0);
+    for (k, rule) in SIGN_RULES.iter().enumerate() {
+        let (take, track) = convert(dir, rule, tracker);
+        let take = Bvh::read_file(&take).expect("take parses");
+        let index: Vec<usize> = Joint::ALL
+            .iter()
+            .map(|j| take.joint_index(j.name()).expect("joint"))
+            .collect();
+        let mut truth_3d = Vec::new();
+        let mut take_3d = Vec::new();
+        for f in 0..take.frame_count() {
+            let line = &truth[init_frame + f];
+            let world = take.world_positions(f);
+            let mut t = [Vec3::ZERO; JOINT_COUNT];
+            let mut e = [Vec3::ZERO; JOINT_COUNT];
+            for j in Joint::ALL {
+                let p = point(&line.points_3d_cm, j.name());
+                // Camera frame (x right, y down, z forward) → BVH world
+                // (X the subject's left = image right, Y up, Z toward the camera).
+                t[j.index()] = Vec3::new(p[0], -p[1], -p[2]);
+                e[j.index()] = world[index[j.index()]];
+            }
+            truth_3d.push(t);
+            take_3d.push(e);
+        }
+        let m = mpjpe(&truth_3d, &take_3d).expect("mpjpe");
+        mpjpe_cm[k] = m.mean_cm;
+        if k == 0 {
+            per_joint_cm = m.per_joint_cm;
+            let text = std::fs::read_to_string(track).expect("track");
+            let (mut sum, mut within, mut hold, mut n) = (0.0f64, 0usize, 0.0f64, 0usize);
+            for l in text.lines() {
+                let v: serde_json::Value = serde_json::from_str(l).expect("track line");
+                let frame = v["frame"].as_u64().expect("frame") as usize;
+                let line = &truth[frame];
+                for j in Joint::ALL {
+                    let t = point(&line.points, j.name());
+                    let t = Vec2::new(t[0], t[1]);
+                    let e = v["points"][j.name()].as_array().expect("point");
+                    let e = Vec2::new(
+                        e[0].as_f64().expect("x") as f32,
+                        e[1].as_f64().expect("y") as f32,
+                    );
+                    let err = e.distance(t) / body_height_px;
+                    sum += f64::from(err);
+                    within += usize::from(err <= 0.05);
+                    hold += f64::from(init_2d[j.index()].distance(t) / body_height_px);
+                    n += 1;
+                }
+            }
+            track_pct = (100.0 * sum / n as f64) as f32;
+            within_5pct = 100.0 * within as f32 / n as f32;
+            hold_pct = (100.0 * hold / n as f64) as f32;
+            frames = n / JOINT_COUNT;
+        }
+    }
+    ClipScore {
+        name: name.to_string(),
+        frames,
+        track_pct,
+        within_5pct,
+        hold_pct,
+        mpjpe_cm,
+        per_joint_cm,
+    }
+}
+
+fn print_table(tracker: &str, scores: &[ClipScore]) {
+    println!("\ntracker = {tracker}");
+    println!(
+        "| clip | frames | 2D error, % height | within 5 % | hold initial pose | MPJPE cm | depth 0 | toward camera |"
+    );
+    println!("|---|---|---|---|---|---|---|---|");
+    for s in scores {
+        println!(
+            "| {} | {} | {:.2} | {:.1} | {:.2} | {:.2} | {:.2} | {:.2} |",
+            s.name,
+            s.frames,
+            s.track_pct,
+            s.within_5pct,
+            s.hold_pct,
+            s.mpjpe_cm[0],
+            s.mpjpe_cm[1],
+            s.mpjpe_cm[2]
+        );
+    }
+    println!("\nMPJPE per joint, cm:");
+    print!("| clip |");
+    for j in Joint::ALL {
+        print!(" {} |", j.name());
+    }
+    println!();
+    for s in scores {
+        print!("| {} |", s.name);
+        for v in s.per_joint_cm {
+            print!(" {v:.1} |");
+        }
+        println!();
+    }
+}
+
+/// A quick end-to-end check on one arm clip: the pipeline's output is near
+/// the truth (generous bounds; the table below gives the figures).
+#[test]
+fn quick() {
+    let Some(clip) = shared_clip("bandai/dataset-2_wave-right-hand_normal_018.bvh") else {
+        return;
+    };
+    let dir = tempfile::tempdir().expect("tempdir");
+    render(&clip, dir.path(), 3.0, "plain");
+    let s = score("wave right hand", dir.path(), "seed");
+    print_table("seed", std::slice::from_ref(&s));
+    assert!(s.track_pct < 5.0, "2D error {:.2} % of height", s.track_pct);
+    assert!(s.mpjpe_cm[0] < 15.0, "MPJPE {:.2} cm", s.mpjpe_cm[0]);
+}
+
+#[test]
+#[ignore = "long measurement; prints the README's accuracy table"]
+fn table() {
+    let clips = [
+        (
+            "bandai/dataset-2_raise-up-both-hands_normal_047.bvh",
+            "raise both hands",
+            "plain",
+        ),
+        (
+            "bandai/dataset-2_wave-right-hand_normal_018.bvh",
+            "wave right hand",
+            "cluttered",
+        ),
+        (
+            "bandai/dataset-2_wave-both-hands_normal_012.bvh",
+            "wave both hands",
+            "wood",
+        ),
+        ("accad/Male1_A3_SwingArms.bvh", "ACCAD swing arms", "plain"),
+        (
+            "accad/Male1_B22_SideStepLeft.bvh",
+            "ACCAD side step",
+            "cluttered",
+        ),
+        ("cmu/02_01_leeds.bvh", "CMU walk", "plain"),
+        (
+            "bandai/dataset-1_dance-short_normal_001.bvh",
+            "Bandai dance",
+            "plain",
+        ),
+    ];
+    let trackers = std::env::var("MOCAPD_TRACKERS").unwrap_or_else(|_| "seed,fit".into());
+    let root = tempfile::tempdir().expect("tempdir");
+    let mut rendered = Vec::new();
+    for (i, (rel, name, background)) in clips.iter().enumerate() {
+        let Some(clip) = shared_clip(rel) else {
+            continue;
+        };
+        let dir = root.path().join(format!("clip{i}"));
+        render(&clip, &dir, 8.0, background);
+        rendered.push((name.to_string(), dir));
+    }
+    for tracker in trackers.split(',') {
+        let scores: Vec<ClipScore> = rendered
+            .iter()
+            .map(|(name, dir)| score(name, dir, tracker))
+            .collect();
+        print_table(tracker, &scores);
+    }
+}
