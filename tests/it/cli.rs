@@ -52,6 +52,8 @@ fn convert_writes_a_take_with_one_line_per_frame_from_the_initial_frame() {
     let dir = tiny_recording();
     let take = dir.join("take.bvh");
     let track = dir.join("track.jsonl");
+    let segments = dir.join("segments.jsonl");
+    let masks = dir.join("masks-out");
     let out = mocapd(&[
         "convert",
         dir.join("video.mp4").to_str().expect("utf-8"),
@@ -61,6 +63,10 @@ fn convert_writes_a_take_with_one_line_per_frame_from_the_initial_frame() {
         take.to_str().expect("utf-8"),
         "--track-out",
         track.to_str().expect("utf-8"),
+        "--segments-out",
+        segments.to_str().expect("utf-8"),
+        "--masks-out",
+        masks.to_str().expect("utf-8"),
     ]);
     assert!(out.status.success(), "convert failed: {}", stderr_of(&out));
     let init: serde_json::Value =
@@ -81,6 +87,24 @@ fn convert_writes_a_take_with_one_line_per_frame_from_the_initial_frame() {
         serde_json::from_str(lines.lines().next().expect("a line")).expect("json");
     assert_eq!(first["frame"].as_u64(), Some(init_frame));
     assert_eq!(lines.lines().count() as u64, TINY_FRAMES - init_frame);
+    let segment_lines = std::fs::read_to_string(&segments).expect("segments");
+    assert_eq!(
+        segment_lines.lines().count() as u64,
+        TINY_FRAMES - init_frame
+    );
+    let last: serde_json::Value =
+        serde_json::from_str(segment_lines.lines().last().expect("a line")).expect("json");
+    assert_eq!(last["frame"].as_u64(), Some(TINY_FRAMES - 1));
+    assert!(last["centroid"].is_array(), "{last}");
+    let mask_names: Vec<String> = std::fs::read_dir(&masks)
+        .expect("masks dir")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(mask_names.len() as u64, TINY_FRAMES - init_frame);
+    assert!(
+        mask_names.contains(&format!("{init_frame:05}.png")),
+        "{mask_names:?}"
+    );
     let summary = String::from_utf8_lossy(&out.stdout);
     assert!(
         summary.contains("ms/frame") && summary.contains("take.bvh"),
