@@ -1,5 +1,7 @@
-//! Outputs at the end of the pipeline. Today: the take recorder. The live
-//! BVH stream and VMC sender (DESIGN §4) join here.
+//! Outputs at the end of the pipeline: the take recorder and the debug
+//! video. The live BVH stream and VMC sender (DESIGN §4) join here.
 mod recorder;
+mod video;
 
 pub use recorder::{MotionFrame, Recorder};
+pub use video::{draw_skeleton, VideoError, VideoFileWriter};

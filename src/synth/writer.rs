@@ -4,11 +4,11 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use opencv::core::{Mat, Scalar, Size, Vector, CV_8UC1, CV_8UC3};
+use opencv::core::{Mat, Scalar, Vector, CV_8UC1};
 use opencv::prelude::MatTraitManual;
-use opencv::videoio::{VideoWriter, VideoWriterTrait, VideoWriterTraitConst};
 
 use super::{SynthError, TruthLine};
+use crate::output::VideoFileWriter;
 
 pub const VIDEO_FILE: &str = "video.mp4";
 pub const INIT_FILE: &str = "init.json";
@@ -17,7 +17,6 @@ pub const MASK_DIR: &str = "masks";
 pub const REPORT_FILE: &str = "synth.json";
 /// Codecs tried in order: H.264 (what webcams and phones record), then
 /// MPEG-4 part 2, which every OpenCV FFmpeg build can write.
-const FOURCCS: [[char; 4]; 2] = [['a', 'v', 'c', '1'], ['m', 'p', '4', 'v']];
 
 fn write_error(path: &Path, message: impl std::fmt::Display) -> SynthError {
     SynthError::Write {
@@ -34,9 +33,8 @@ pub fn write_text(path: &Path, text: &str) -> Result<(), SynthError> {
 /// Open output files of one recording.
 pub struct Outputs {
     dir: PathBuf,
-    video: VideoWriter,
+    video: VideoFileWriter,
     codec: String,
-    frame: Mat,
     mask: Mat,
     truth: BufWriter<File>,
 }
@@ -54,29 +52,9 @@ impl Outputs {
         let masks = dir.join(MASK_DIR);
         std::fs::create_dir_all(&masks).map_err(|e| write_error(&masks, e))?;
         let video_path = dir.join(VIDEO_FILE);
-        let size = Size::new(width as i32, height as i32);
-        let mut opened = None;
-        for cc in FOURCCS {
-            let fourcc = VideoWriter::fourcc(cc[0], cc[1], cc[2], cc[3])
-                .map_err(|e| write_error(&video_path, e))?;
-            if let Ok(w) = VideoWriter::new(&video_path, fourcc, fps, size, true) {
-                if w.is_opened().unwrap_or(false) {
-                    opened = Some((w, cc.iter().collect::<String>()));
-                    break;
-                }
-            }
-            tracing::info!(
-                "video codec {} unavailable, trying the next",
-                cc.iter().collect::<String>()
-            );
-        }
-        let (video, codec) = opened.ok_or_else(|| {
-            write_error(
-                &video_path,
-                "OpenCV cannot open a video writer (tried avc1, mp4v)",
-            )
-        })?;
-        tracing::info!("writing {} with codec {codec}", video_path.display());
+        let video = VideoFileWriter::create(&video_path, width, height, fps)
+            .map_err(|e| write_error(&video_path, e.message))?;
+        let codec = video.codec().to_string();
         let truth_path = dir.join(TRUTH_FILE);
         let truth = File::create(&truth_path).map_err(|e| write_error(&truth_path, e))?;
         let mat = |typ| {
@@ -85,7 +63,6 @@ impl Outputs {
         };
         Ok(Outputs {
             dir: dir.to_path_buf(),
-            frame: mat(CV_8UC3)?,
             mask: mat(CV_8UC1)?,
             video,
             codec,
@@ -96,10 +73,9 @@ impl Outputs {
     /// Appends a frame to the video and writes its mask PNG.
     pub fn write_frame(&mut self, index: u64, bgr: &[u8], mask: &[u8]) -> Result<(), SynthError> {
         let video_path = self.dir.join(VIDEO_FILE);
-        copy_into(&mut self.frame, bgr).map_err(|e| write_error(&video_path, e))?;
         self.video
-            .write(&self.frame)
-            .map_err(|e| write_error(&video_path, e))?;
+            .write_bgr(bgr)
+            .map_err(|e| write_error(&video_path, e.message))?;
         let mask_path = self.dir.join(MASK_DIR).join(format!("{index:05}.png"));
         copy_into(&mut self.mask, mask).map_err(|e| write_error(&mask_path, e))?;
         let written = opencv::imgcodecs::imwrite(&mask_path, &self.mask, &Vector::new())
@@ -122,8 +98,8 @@ impl Outputs {
     /// Closes the video and the truth file; returns the codec used.
     pub fn finish(mut self) -> Result<String, SynthError> {
         self.video
-            .release()
-            .map_err(|e| write_error(&self.dir.join(VIDEO_FILE), e))?;
+            .finish()
+            .map_err(|e| write_error(&self.dir.join(VIDEO_FILE), e.message))?;
         self.truth
             .flush()
             .map_err(|e| write_error(&self.dir.join(TRUTH_FILE), e))?;
