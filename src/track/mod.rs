@@ -6,6 +6,7 @@
 //! chosen by [`TrackConfig::tracker`]. OpenCV types stay inside this module.
 
 mod config;
+pub mod draw;
 pub mod eval;
 pub mod fit;
 #[cfg(test)]
@@ -19,6 +20,7 @@ mod seed_tests;
 use glam::Vec2;
 
 pub use config::{TrackConfig, TrackerKind};
+pub use draw::draw_track;
 pub use fit::FitTracker;
 pub use seed::SeedTracker;
 

@@ -53,7 +53,7 @@ fn seed_follows_arm_raising_better_than_holding_the_initial_pose() {
 }
 
 /// Clips of the evaluation table: (name, clip, seconds).
-const REPORT_CLIPS: [(&str, &str, f64); 6] = [
+const REPORT_CLIPS: [(&str, &str, f64); 8] = [
     (
         "raise both",
         "bandai/dataset-2_raise-up-both-hands_normal_047.bvh",
@@ -68,6 +68,8 @@ const REPORT_CLIPS: [(&str, &str, f64); 6] = [
     ("sway", "accad/Male1_A2_Sway.bvh", 6.0),
     ("dance", "bandai/dataset-1_dance-short_normal_001.bvh", 6.0),
     ("dance cmu", "cmu/05_06_leeds.bvh", 6.0),
+    ("walk", "bandai/dataset-2_walk_normal_020.bvh", 6.0),
+    ("hop", "cmu/131_03_3dsmax.bvh", 6.0),
 ];
 
 #[test]
@@ -78,18 +80,33 @@ fn fit_follows_arm_raising() {
     let r = run(dir.path(), TrackerKind::Fit);
     eprintln!("fit, raise both hands:\n{}", r.table());
     assert_eq!(r.lost_frames, 0, "the person never leaves");
+    // The bar for frontal arm motions: mean ≤ 1 % of body
+    // height, ≥ 90 % of points within 5 %.
     assert!(
-        r.mean_error_pct_all < 0.5 * r.hold_mean_error_pct_all,
-        "fit {:.2} % vs hold {:.2} %",
-        r.mean_error_pct_all,
-        r.hold_mean_error_pct_all
+        r.mean_error_pct_all <= 1.0,
+        "fit mean {:.2} %",
+        r.mean_error_pct_all
     );
+    assert!(
+        r.within_pct >= 90.0,
+        "fit within 5 %: {:.1} %",
+        r.within_pct
+    );
+    assert!(r.mean_error_pct_all < 0.5 * r.hold_mean_error_pct_all);
 }
 
 #[test]
 #[ignore = "slow: renders and scores several clips; prints the README table"]
 fn report_per_clip_and_tracker() {
+    // MOCAPD_TRACK_CLIPS=raise,hop limits the table to those names.
+    let only = std::env::var("MOCAPD_TRACK_CLIPS").ok();
     for (name, clip, secs) in REPORT_CLIPS {
+        if only
+            .as_ref()
+            .is_some_and(|o| !o.split(',').any(|n| name.starts_with(n.trim())))
+        {
+            continue;
+        }
         let Some(dir) = recording(clip, secs) else {
             continue;
         };
