@@ -11,10 +11,13 @@ pub enum TrackerKind {
     /// The seed paper's rules (Mizuno et al. 2009, §2.3.1): optical flow,
     /// centroid and principal axis, skin blobs, L(s) maxima, elbow search
     /// and bone-length clamps.
-    #[default]
     Seed,
     /// Analysis-by-synthesis: a 2D capsule body model fitted to the
-    /// segmentation's label image (see [`super::fit`]).
+    /// segmentation's label image (see [`super::fit`]). The default: on
+    /// the synthetic recordings of the shared clips its mean 2D error is
+    /// 0.7 % of body height on arm raising and waving against the seed's
+    /// 3.6 % and 6.5 % (`tests/it/track.rs`, `track::report`).
+    #[default]
     Fit,
 }
 
@@ -23,7 +26,7 @@ pub enum TrackerKind {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TrackConfig {
-    /// The tracker (`"seed"` or `"fit"`).
+    /// The tracker (`"fit"`, the default, or `"seed"`).
     pub tracker: TrackerKind,
     /// Lucas–Kanade window side, pixels (odd). 21 is OpenCV's default and
     /// covers a hand at 640×480 (about 25 px wide).

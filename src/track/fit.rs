@@ -268,13 +268,13 @@ const FLOW_JOINTS: [Joint; 2] = [Joint::LeftFoot, Joint::RightFoot];
 /// A foot's own flow track restarts at the fitted foot when they are
 /// this far apart (fraction of body height): a tenth of the height is a
 /// lost track, not a drift.
-const FLOW_RESTART_OF_HEIGHT: f32 = 0.1;
+const FLOW_RESTART_OF_HEIGHT: f32 = 0.05;
 /// A foot's pull toward its optical-flow position (when the flow passed
 /// its check) is this many times the others' pull: the feet's label
 /// evidence is the weakest (dark shoes on their shadow drop out of the
 /// silhouette). At 8 the arm-raising recording still lost a foot to a gap
 /// in the silhouette; at 50 the flow holds it.
-const FOOT_PRIOR_FACTOR: f32 = 50.0;
+const FOOT_PRIOR_FACTOR: f32 = 20.0;
 /// Bone lengths may exceed the initial ones by this share (the initial
 /// clicks and the pixel grid are not exact).
 const BONE_SLACK: f32 = 0.05;
