@@ -558,6 +558,79 @@ impl FitTracker {
         cost * area_ratio
     }
 
+    /// The grid samples inside `bbox` that one of `only` covers, as (grid
+    /// index, position in pixels).
+    fn dirty_samples(
+        &self,
+        coarse: bool,
+        bbox: [f32; 4],
+        only: &[Shape],
+        out: &mut Vec<(usize, Vec2)>,
+    ) {
+        out.clear();
+        let (grid, factor) = if coarse {
+            (&self.coarse_grid, 2 * self.downscale)
+        } else {
+            (&self.grid, self.downscale)
+        };
+        let f = factor as f32;
+        let (gw, gh) = (grid.width as i32, grid.height as i32);
+        let x0 = ((bbox[0] / f).floor() as i32).clamp(0, gw);
+        let y0 = ((bbox[1] / f).floor() as i32).clamp(0, gh);
+        let x1 = ((bbox[2] / f).ceil() as i32).clamp(0, gw);
+        let y1 = ((bbox[3] / f).ceil() as i32).clamp(0, gh);
+        for y in y0..y1 {
+            let qy = (y as f32 + 0.5) * f;
+            for x in x0..x1 {
+                let q = Vec2::new((x as f32 + 0.5) * f, qy);
+                if only.iter().any(|s| s.contains(q)) {
+                    out.push(((y * gw + x) as usize, q));
+                }
+            }
+        }
+    }
+
+    /// [`Self::region_cost`] over chosen samples only.
+    fn samples_cost(
+        &self,
+        coarse: bool,
+        shapes: &[Shape],
+        bbox: [f32; 4],
+        samples: &[(usize, Vec2)],
+    ) -> f32 {
+        let grid = if coarse {
+            &self.coarse_grid
+        } else {
+            &self.grid
+        };
+        let area_ratio = if coarse { 4.0 } else { 1.0 };
+        let mut near = [Shape {
+            a: Vec2::ZERO,
+            b: Vec2::ZERO,
+            r: 0.0,
+            class: 0,
+        }; PART_COUNT];
+        let mut n = 0;
+        for s in shapes.iter().rev() {
+            let b = s.bbox();
+            if b[0] <= bbox[2] && b[2] >= bbox[0] && b[1] <= bbox[3] && b[3] >= bbox[1] {
+                near[n] = *s;
+                n += 1;
+            }
+        }
+        let near = &near[..n];
+        let mut cost = 0.0;
+        for &(i, q) in samples {
+            let model = near
+                .iter()
+                .find(|s| s.contains(q))
+                .map_or(0, |s| s.class as usize);
+            let evidence = (grid.data[i] as usize).min(5);
+            cost += COST[model.min(4)][evidence];
+        }
+        cost * area_ratio
+    }
+
     fn prior(&self, j: Joint, p: Vec2, pred: Vec2) -> f32 {
         // In grid pixels: a joint 1/50 H off its prediction costs
         // `prior_weight` mismatching grid pixels.
@@ -766,11 +839,8 @@ impl FitTracker {
             self.torso_points(t, &mut out);
             out
         };
-        let eval = |t: &TorsoPose, coarse: bool| {
-            let pts = carry(t, points);
-            let shapes = self.shapes(&pts, t);
-            let bbox = union_bbox(&shapes);
-            let prior = self.prior(
+        let prior = |pts: &[Vec2; JOINT_COUNT]| {
+            self.prior(
                 Joint::Hips,
                 pts[Joint::Hips.index()],
                 pred[Joint::Hips.index()],
@@ -778,25 +848,20 @@ impl FitTracker {
                 Joint::Neck,
                 pts[Joint::Neck.index()],
                 pred[Joint::Neck.index()],
-            );
-            (
-                self.region_cost(coarse, &shapes, expand(bbox, 0.05 * h)),
-                prior,
             )
         };
+        // Parts that move with the torso: those with a torso-group joint.
+        let moves =
+            |i: usize| TORSO_GROUP.contains(&PARTS[i].a) || TORSO_GROUP.contains(&PARTS[i].b);
+        let mut dirty = Vec::new();
+        let mut samples = Vec::new();
         let mut best = start;
-        let mut best_cost = f32::INFINITY;
         for level in 0..TORSO_SHIFT_STEPS_OF_HEIGHT.len() {
             let coarse = level < COARSE_LEVELS;
-            if level == 0 || level == COARSE_LEVELS {
-                let (c, pr) = eval(&best, coarse);
-                best_cost = c + pr;
-            }
             let s = TORSO_SHIFT_STEPS_OF_HEIGHT[level] * h;
             let a = TORSO_TURN_STEPS_DEG[level].to_radians();
             let k = TORSO_SCALE_STEPS[level];
             for _ in 0..MAX_MOVES_PER_STEP {
-                let mut improved = false;
                 let b = best;
                 let candidates = [
                     TorsoPose {
@@ -840,17 +905,38 @@ impl FitTracker {
                         ..b
                     },
                 ];
-                for cand in candidates {
-                    let (c, pr) = eval(&cand, coarse);
-                    if c + pr < best_cost {
-                        best_cost = c + pr;
-                        best = cand;
-                        improved = true;
+                // All candidates on the samples some moving part covers in
+                // some candidate (elsewhere they all render alike).
+                let configs: Vec<([Vec2; JOINT_COUNT], [Shape; PART_COUNT])> = std::iter::once(&b)
+                    .chain(candidates.iter())
+                    .map(|t| {
+                        let pts = carry(t, points);
+                        let shapes = self.shapes(&pts, t);
+                        (pts, shapes)
+                    })
+                    .collect();
+                dirty.clear();
+                for (_, shapes) in &configs {
+                    dirty.extend((0..PART_COUNT).filter(|i| moves(*i)).map(|i| shapes[i]));
+                }
+                let bbox = union_bbox(&dirty);
+                self.dirty_samples(coarse, bbox, &dirty, &mut samples);
+                let costs: Vec<f32> = configs
+                    .iter()
+                    .map(|(pts, shapes)| {
+                        self.samples_cost(coarse, shapes, bbox, &samples) + prior(pts)
+                    })
+                    .collect();
+                let mut pick = 0;
+                for (i, c) in costs.iter().enumerate() {
+                    if *c < costs[pick] {
+                        pick = i;
                     }
                 }
-                if !improved {
+                if pick == 0 {
                     break;
                 }
+                best = candidates[pick - 1];
             }
         }
         *points = carry(&best, points);
@@ -895,6 +981,17 @@ impl FitTracker {
             }
             out
         };
+        let moved_shapes = |pts: &[Vec2; JOINT_COUNT], out: &mut Vec<Shape>| {
+            let shapes = self.shapes(pts, torso);
+            for (i, d) in PARTS.iter().enumerate() {
+                let touches = |x: Joint| d.a == x || d.b == x;
+                if touches(j) || limb.is_some_and(|(_, o)| !is_middle && touches(o)) {
+                    out.push(shapes[i]);
+                }
+            }
+        };
+        let mut samples = Vec::new();
+        let mut dirty = Vec::new();
         let moved_parts = |pts: &[Vec2; JOINT_COUNT]| -> [f32; 4] {
             let shapes = self.shapes(pts, torso);
             let mut bbox = [
@@ -975,10 +1072,22 @@ impl FitTracker {
                 let bbox = cands
                     .iter()
                     .fold(moved_parts(&cur), |acc, c| union(acc, moved_parts(c)));
-                let here = cost_on(&cur, bbox, coarse);
+                // Only samples that some moved part covers in some
+                // candidate can change the cost between candidates.
+                dirty.clear();
+                moved_shapes(&cur, &mut dirty);
+                for c in &cands {
+                    moved_shapes(c, &mut dirty);
+                }
+                self.dirty_samples(coarse, bbox, &dirty, &mut samples);
+                let cost_at = |pts: &[Vec2; JOINT_COUNT]| {
+                    self.samples_cost(coarse, &self.shapes(pts, torso), bbox, &samples)
+                        + prior_of(pts)
+                };
+                let here = cost_at(&cur);
                 let mut best = (usize::MAX, here);
                 for (i, c) in cands.iter().enumerate() {
-                    let cost = cost_on(c, bbox, coarse);
+                    let cost = cost_at(c);
                     if cost < best.1 {
                         best = (i, cost);
                     }
@@ -1122,8 +1231,4 @@ fn union_bbox(shapes: &[Shape]) -> [f32; 4] {
         ],
         |acc, s| union(acc, s.bbox()),
     )
-}
-
-fn expand(b: [f32; 4], m: f32) -> [f32; 4] {
-    [b[0] - m, b[1] - m, b[2] + m, b[3] + m]
 }
