@@ -289,6 +289,10 @@ const TORSO_SCALE_STEPS: [f32; 4] = [0.08, 0.04, 0.02, 0.01];
 /// width; leaning toward the camera shortens the torso less.
 const TORSO_SCALE_X_RANGE: (f32, f32) = (0.35, 1.1);
 const TORSO_SCALE_Y_RANGE: (f32, f32) = (0.6, 1.1);
+/// The samples a joint's candidates are compared on: its parts grown by
+/// this many steps (one for the joint's own move, half for the middle
+/// joint dragged by the bone clamp).
+const JOINT_DIRTY_GROWTH: f32 = 1.5;
 /// The first search levels (largest steps) run on the coarse grid.
 const COARSE_LEVELS: usize = 2;
 /// Most moves per step size before going finer.
@@ -915,10 +919,19 @@ impl FitTracker {
                         (pts, shapes)
                     })
                     .collect();
+                // The moving parts of the current pose, grown by the most
+                // any candidate moves a point: the shift plus the turn and
+                // shrink at the farthest torso joint.
+                let reach = TORSO_GROUP
+                    .iter()
+                    .map(|j| configs[0].0[j.index()].distance(b.root))
+                    .fold(0.0f32, f32::max);
+                let grow = s + (a + k) * reach;
                 dirty.clear();
-                for (_, shapes) in &configs {
-                    dirty.extend((0..PART_COUNT).filter(|i| moves(*i)).map(|i| shapes[i]));
-                }
+                dirty.extend((0..PART_COUNT).filter(|i| moves(*i)).map(|i| Shape {
+                    r: configs[0].1[i].r + grow,
+                    ..configs[0].1[i]
+                }));
                 let bbox = union_bbox(&dirty);
                 self.dirty_samples(coarse, bbox, &dirty, &mut samples);
                 let costs: Vec<f32> = configs
@@ -1074,10 +1087,12 @@ impl FitTracker {
                     .fold(moved_parts(&cur), |acc, c| union(acc, moved_parts(c)));
                 // Only samples that some moved part covers in some
                 // candidate can change the cost between candidates.
+                // The current moved parts grown by the step (and half again
+                // for the middle joint the clamp drags along).
                 dirty.clear();
                 moved_shapes(&cur, &mut dirty);
-                for c in &cands {
-                    moved_shapes(c, &mut dirty);
+                for d in &mut dirty {
+                    d.r += JOINT_DIRTY_GROWTH * s;
                 }
                 self.dirty_samples(coarse, bbox, &dirty, &mut samples);
                 let cost_at = |pts: &[Vec2; JOINT_COUNT]| {
