@@ -265,6 +265,11 @@ const VELOCITY_DAMPING: f32 = 0.5;
 /// Joints whose prediction is their optical flow (when it passes the
 /// forward–backward check) instead of constant velocity.
 const FLOW_JOINTS: [Joint; 2] = [Joint::LeftFoot, Joint::RightFoot];
+/// Below this mean confidence (share of the model's pixels that the
+/// labels agree with) the fit has collapsed and the tracker reports lost.
+/// A well-tracked frame of the synthetic recordings is above 0.6; a tenth
+/// means almost no part lies on its own colour.
+const LOST_MEAN_CONFIDENCE: f32 = 0.1;
 /// A foot's own flow track restarts at the fitted foot when they are
 /// this far apart (fraction of body height): a tenth of the height is a
 /// lost track, not a drift.
@@ -727,6 +732,17 @@ impl FitTracker {
         ];
         let (points, torso) = self.fit_pose(&pred, torso, &cues);
         let confidence = self.confidence(&points, &torso);
+        let mean_confidence = confidence.iter().sum::<f32>() / JOINT_COUNT as f32;
+        if mean_confidence < LOST_MEAN_CONFIDENCE {
+            // Nothing of the model matches: hold the last pose, and
+            // re-acquire from the centroid on the next frame.
+            self.lost = true;
+            return Ok(TrackOutput {
+                points_in_image: self.output_points(),
+                confidence,
+                lost: true,
+            });
+        }
         // A flow track that has strayed from the fit restarts at it.
         let limit = FLOW_RESTART_OF_HEIGHT * self.body_height_px;
         for (i, j) in FLOW_JOINTS.iter().enumerate() {

@@ -150,6 +150,16 @@ fn a_shifting_figure_is_followed_and_a_vanished_one_held() {
         .expect("frame tracks");
     assert!(held.lost);
     assert!(held.confidence.iter().all(|&c| c == 0.0));
+    // Back, but every person pixel of an unlearnt colour: no part
+    // matches, the fit's confidence collapses and it reports lost.
+    let (frame, mut seg) = scene(&truth);
+    for v in &mut seg.labels.data {
+        if *v != 0 {
+            *v = PartClass::Shoes.code();
+        }
+    }
+    let collapsed = tracker.process(&frame, &seg).expect("frame tracks");
+    assert!(collapsed.lost);
     // Back 20 px further right: re-acquired there.
     let back = moved(&truth, Vec2::new(20.0, 0.0));
     let (frame, seg) = scene(&back);
