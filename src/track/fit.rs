@@ -265,16 +265,21 @@ const VELOCITY_DAMPING: f32 = 0.5;
 /// Joints whose prediction is their optical flow (when it passes the
 /// forward–backward check) instead of constant velocity.
 const FLOW_JOINTS: [Joint; 2] = [Joint::LeftFoot, Joint::RightFoot];
+/// Below this mean confidence (share of the model's pixels that the
+/// labels agree with) the fit has collapsed and the tracker reports lost.
+/// A well-tracked frame of the synthetic recordings is above 0.6; a tenth
+/// means almost no part lies on its own colour.
+const LOST_MEAN_CONFIDENCE: f32 = 0.1;
 /// A foot's own flow track restarts at the fitted foot when they are
 /// this far apart (fraction of body height): a tenth of the height is a
 /// lost track, not a drift.
-const FLOW_RESTART_OF_HEIGHT: f32 = 0.1;
+const FLOW_RESTART_OF_HEIGHT: f32 = 0.05;
 /// A foot's pull toward its optical-flow position (when the flow passed
 /// its check) is this many times the others' pull: the feet's label
 /// evidence is the weakest (dark shoes on their shadow drop out of the
 /// silhouette). At 8 the arm-raising recording still lost a foot to a gap
 /// in the silhouette; at 50 the flow holds it.
-const FOOT_PRIOR_FACTOR: f32 = 50.0;
+const FOOT_PRIOR_FACTOR: f32 = 20.0;
 /// Bone lengths may exceed the initial ones by this share (the initial
 /// clicks and the pixel grid are not exact).
 const BONE_SLACK: f32 = 0.05;
@@ -289,6 +294,10 @@ const TORSO_SCALE_STEPS: [f32; 4] = [0.08, 0.04, 0.02, 0.01];
 /// width; leaning toward the camera shortens the torso less.
 const TORSO_SCALE_X_RANGE: (f32, f32) = (0.35, 1.1);
 const TORSO_SCALE_Y_RANGE: (f32, f32) = (0.6, 1.1);
+/// The samples a joint's candidates are compared on: its parts grown by
+/// this many steps (one for the joint's own move, half for the middle
+/// joint dragged by the bone clamp).
+const JOINT_DIRTY_GROWTH: f32 = 1.5;
 /// The first search levels (largest steps) run on the coarse grid.
 const COARSE_LEVELS: usize = 2;
 /// Most moves per step size before going finer.
@@ -558,6 +567,79 @@ impl FitTracker {
         cost * area_ratio
     }
 
+    /// The grid samples inside `bbox` that one of `only` covers, as (grid
+    /// index, position in pixels).
+    fn dirty_samples(
+        &self,
+        coarse: bool,
+        bbox: [f32; 4],
+        only: &[Shape],
+        out: &mut Vec<(usize, Vec2)>,
+    ) {
+        out.clear();
+        let (grid, factor) = if coarse {
+            (&self.coarse_grid, 2 * self.downscale)
+        } else {
+            (&self.grid, self.downscale)
+        };
+        let f = factor as f32;
+        let (gw, gh) = (grid.width as i32, grid.height as i32);
+        let x0 = ((bbox[0] / f).floor() as i32).clamp(0, gw);
+        let y0 = ((bbox[1] / f).floor() as i32).clamp(0, gh);
+        let x1 = ((bbox[2] / f).ceil() as i32).clamp(0, gw);
+        let y1 = ((bbox[3] / f).ceil() as i32).clamp(0, gh);
+        for y in y0..y1 {
+            let qy = (y as f32 + 0.5) * f;
+            for x in x0..x1 {
+                let q = Vec2::new((x as f32 + 0.5) * f, qy);
+                if only.iter().any(|s| s.contains(q)) {
+                    out.push(((y * gw + x) as usize, q));
+                }
+            }
+        }
+    }
+
+    /// [`Self::region_cost`] over chosen samples only.
+    fn samples_cost(
+        &self,
+        coarse: bool,
+        shapes: &[Shape],
+        bbox: [f32; 4],
+        samples: &[(usize, Vec2)],
+    ) -> f32 {
+        let grid = if coarse {
+            &self.coarse_grid
+        } else {
+            &self.grid
+        };
+        let area_ratio = if coarse { 4.0 } else { 1.0 };
+        let mut near = [Shape {
+            a: Vec2::ZERO,
+            b: Vec2::ZERO,
+            r: 0.0,
+            class: 0,
+        }; PART_COUNT];
+        let mut n = 0;
+        for s in shapes.iter().rev() {
+            let b = s.bbox();
+            if b[0] <= bbox[2] && b[2] >= bbox[0] && b[1] <= bbox[3] && b[3] >= bbox[1] {
+                near[n] = *s;
+                n += 1;
+            }
+        }
+        let near = &near[..n];
+        let mut cost = 0.0;
+        for &(i, q) in samples {
+            let model = near
+                .iter()
+                .find(|s| s.contains(q))
+                .map_or(0, |s| s.class as usize);
+            let evidence = (grid.data[i] as usize).min(5);
+            cost += COST[model.min(4)][evidence];
+        }
+        cost * area_ratio
+    }
+
     fn prior(&self, j: Joint, p: Vec2, pred: Vec2) -> f32 {
         // In grid pixels: a joint 1/50 H off its prediction costs
         // `prior_weight` mismatching grid pixels.
@@ -650,6 +732,17 @@ impl FitTracker {
         ];
         let (points, torso) = self.fit_pose(&pred, torso, &cues);
         let confidence = self.confidence(&points, &torso);
+        let mean_confidence = confidence.iter().sum::<f32>() / JOINT_COUNT as f32;
+        if mean_confidence < LOST_MEAN_CONFIDENCE {
+            // Nothing of the model matches: hold the last pose, and
+            // re-acquire from the centroid on the next frame.
+            self.lost = true;
+            return Ok(TrackOutput {
+                points_in_image: self.output_points(),
+                confidence,
+                lost: true,
+            });
+        }
         // A flow track that has strayed from the fit restarts at it.
         let limit = FLOW_RESTART_OF_HEIGHT * self.body_height_px;
         for (i, j) in FLOW_JOINTS.iter().enumerate() {
@@ -766,11 +859,8 @@ impl FitTracker {
             self.torso_points(t, &mut out);
             out
         };
-        let eval = |t: &TorsoPose, coarse: bool| {
-            let pts = carry(t, points);
-            let shapes = self.shapes(&pts, t);
-            let bbox = union_bbox(&shapes);
-            let prior = self.prior(
+        let prior = |pts: &[Vec2; JOINT_COUNT]| {
+            self.prior(
                 Joint::Hips,
                 pts[Joint::Hips.index()],
                 pred[Joint::Hips.index()],
@@ -778,25 +868,20 @@ impl FitTracker {
                 Joint::Neck,
                 pts[Joint::Neck.index()],
                 pred[Joint::Neck.index()],
-            );
-            (
-                self.region_cost(coarse, &shapes, expand(bbox, 0.05 * h)),
-                prior,
             )
         };
+        // Parts that move with the torso: those with a torso-group joint.
+        let moves =
+            |i: usize| TORSO_GROUP.contains(&PARTS[i].a) || TORSO_GROUP.contains(&PARTS[i].b);
+        let mut dirty = Vec::new();
+        let mut samples = Vec::new();
         let mut best = start;
-        let mut best_cost = f32::INFINITY;
         for level in 0..TORSO_SHIFT_STEPS_OF_HEIGHT.len() {
             let coarse = level < COARSE_LEVELS;
-            if level == 0 || level == COARSE_LEVELS {
-                let (c, pr) = eval(&best, coarse);
-                best_cost = c + pr;
-            }
             let s = TORSO_SHIFT_STEPS_OF_HEIGHT[level] * h;
             let a = TORSO_TURN_STEPS_DEG[level].to_radians();
             let k = TORSO_SCALE_STEPS[level];
             for _ in 0..MAX_MOVES_PER_STEP {
-                let mut improved = false;
                 let b = best;
                 let candidates = [
                     TorsoPose {
@@ -840,17 +925,47 @@ impl FitTracker {
                         ..b
                     },
                 ];
-                for cand in candidates {
-                    let (c, pr) = eval(&cand, coarse);
-                    if c + pr < best_cost {
-                        best_cost = c + pr;
-                        best = cand;
-                        improved = true;
+                // All candidates on the samples some moving part covers in
+                // some candidate (elsewhere they all render alike).
+                let configs: Vec<([Vec2; JOINT_COUNT], [Shape; PART_COUNT])> = std::iter::once(&b)
+                    .chain(candidates.iter())
+                    .map(|t| {
+                        let pts = carry(t, points);
+                        let shapes = self.shapes(&pts, t);
+                        (pts, shapes)
+                    })
+                    .collect();
+                // The moving parts of the current pose, grown by the most
+                // any candidate moves a point: the shift plus the turn and
+                // shrink at the farthest torso joint.
+                let reach = TORSO_GROUP
+                    .iter()
+                    .map(|j| configs[0].0[j.index()].distance(b.root))
+                    .fold(0.0f32, f32::max);
+                let grow = s + (a + k) * reach;
+                dirty.clear();
+                dirty.extend((0..PART_COUNT).filter(|i| moves(*i)).map(|i| Shape {
+                    r: configs[0].1[i].r + grow,
+                    ..configs[0].1[i]
+                }));
+                let bbox = union_bbox(&dirty);
+                self.dirty_samples(coarse, bbox, &dirty, &mut samples);
+                let costs: Vec<f32> = configs
+                    .iter()
+                    .map(|(pts, shapes)| {
+                        self.samples_cost(coarse, shapes, bbox, &samples) + prior(pts)
+                    })
+                    .collect();
+                let mut pick = 0;
+                for (i, c) in costs.iter().enumerate() {
+                    if *c < costs[pick] {
+                        pick = i;
                     }
                 }
-                if !improved {
+                if pick == 0 {
                     break;
                 }
+                best = candidates[pick - 1];
             }
         }
         *points = carry(&best, points);
@@ -895,6 +1010,17 @@ impl FitTracker {
             }
             out
         };
+        let moved_shapes = |pts: &[Vec2; JOINT_COUNT], out: &mut Vec<Shape>| {
+            let shapes = self.shapes(pts, torso);
+            for (i, d) in PARTS.iter().enumerate() {
+                let touches = |x: Joint| d.a == x || d.b == x;
+                if touches(j) || limb.is_some_and(|(_, o)| !is_middle && touches(o)) {
+                    out.push(shapes[i]);
+                }
+            }
+        };
+        let mut samples = Vec::new();
+        let mut dirty = Vec::new();
         let moved_parts = |pts: &[Vec2; JOINT_COUNT]| -> [f32; 4] {
             let shapes = self.shapes(pts, torso);
             let mut bbox = [
@@ -975,10 +1101,24 @@ impl FitTracker {
                 let bbox = cands
                     .iter()
                     .fold(moved_parts(&cur), |acc, c| union(acc, moved_parts(c)));
-                let here = cost_on(&cur, bbox, coarse);
+                // Only samples that some moved part covers in some
+                // candidate can change the cost between candidates.
+                // The current moved parts grown by the step (and half again
+                // for the middle joint the clamp drags along).
+                dirty.clear();
+                moved_shapes(&cur, &mut dirty);
+                for d in &mut dirty {
+                    d.r += JOINT_DIRTY_GROWTH * s;
+                }
+                self.dirty_samples(coarse, bbox, &dirty, &mut samples);
+                let cost_at = |pts: &[Vec2; JOINT_COUNT]| {
+                    self.samples_cost(coarse, &self.shapes(pts, torso), bbox, &samples)
+                        + prior_of(pts)
+                };
+                let here = cost_at(&cur);
                 let mut best = (usize::MAX, here);
                 for (i, c) in cands.iter().enumerate() {
-                    let cost = cost_on(c, bbox, coarse);
+                    let cost = cost_at(c);
                     if cost < best.1 {
                         best = (i, cost);
                     }
@@ -1122,8 +1262,4 @@ fn union_bbox(shapes: &[Shape]) -> [f32; 4] {
         ],
         |acc, s| union(acc, s.bbox()),
     )
-}
-
-fn expand(b: [f32; 4], m: f32) -> [f32; 4] {
-    [b[0] - m, b[1] - m, b[2] + m, b[3] + m]
 }
