@@ -17,8 +17,8 @@ use crate::cli::{
 use crate::config::{Config, ConfigError, PacingConfig};
 use crate::output::Recorder;
 use crate::pipeline::topology::{
-    JsonLinesKind, JsonLinesSink, MasksSink, OutputError, RecordSink, SegmentStage, SolveStage,
-    TakeSummary, TrackStage,
+    DebugVideoSink, JsonLinesKind, JsonLinesSink, MasksSink, OutputError, RecordSink, SegmentStage,
+    SolveStage, TakeSummary, TrackStage,
 };
 use crate::pipeline::{
     self, EdgeConfig, Pipeline, PipelineError, RunOptions, RunReport, ShutdownError, SignalError,
@@ -113,6 +113,7 @@ fn convert(args: &ConvertArgs) -> Result<(), AppError> {
         track_out: args.track_out.clone(),
         segments_out: args.segments_out.clone(),
         masks_out: args.masks_out.clone(),
+        debug_video: args.debug_video.clone(),
     };
     let edge = EdgeConfig::block(config.pipeline.queue_capacity);
     let stop = pipeline::install_signal_flag()?;
@@ -174,6 +175,7 @@ fn run(args: &RunArgs) -> Result<(), AppError> {
         track_out: None,
         segments_out: None,
         masks_out: None,
+        debug_video: None,
     };
     let stop = pipeline::install_signal_flag()?;
     let result = estimate(source, init, &config, edge, stop, &outputs)?;
@@ -240,6 +242,7 @@ struct Outputs {
     track_out: Option<PathBuf>,
     segments_out: Option<PathBuf>,
     masks_out: Option<PathBuf>,
+    debug_video: Option<PathBuf>,
 }
 
 /// What a finished estimation run reports.
@@ -301,6 +304,9 @@ fn estimate(
     if let Some(dir) = &outputs.masks_out {
         graph = graph.sink("masks-out", MasksSink::create(dir)?, block);
     }
+    if let Some(path) = &outputs.debug_video {
+        graph = graph.sink("debug-video", DebugVideoSink::new(path, fps), block);
+    }
     let handle = graph.spawn(RunOptions {
         stop,
         shutdown_deadline: Duration::from_secs_f64(config.pipeline.shutdown_deadline_s),
@@ -342,6 +348,7 @@ fn print_summary(result: &EstimateResult, outputs: &Outputs) {
         ("track", &outputs.track_out),
         ("segments", &outputs.segments_out),
         ("masks", &outputs.masks_out),
+        ("debug video", &outputs.debug_video),
     ] {
         if let Some(path) = path {
             println!("{what}: {}", path.display());

@@ -83,6 +83,10 @@ pub struct ConvertArgs {
     /// Write each frame's silhouette as DIR/NNNNN.png (255 = person).
     #[arg(long, value_name = "DIR")]
     pub masks_out: Option<PathBuf>,
+    /// Write the input with the segmentation and the tracked skeleton
+    /// drawn over it (mp4).
+    #[arg(long, value_name = "FILE.mp4")]
+    pub debug_video: Option<PathBuf>,
     /// The 2D tracker (overrides track.tracker).
     #[arg(long, value_enum)]
     pub tracker: Option<TrackerArg>,

@@ -4,4 +4,4 @@ mod recorder;
 mod video;
 
 pub use recorder::{MotionFrame, Recorder};
-pub use video::{draw_skeleton, VideoError, VideoFileWriter};
+pub use video::{VideoError, VideoFileWriter};

@@ -3,13 +3,10 @@
 
 use std::path::{Path, PathBuf};
 
-use glam::Vec2;
-use opencv::core::{Mat, Point, Scalar, Size, Vec3b};
-use opencv::imgproc;
+use opencv::core::{Mat, Size, Vec3b};
 use opencv::videoio::{VideoWriter, VideoWriterTrait, VideoWriterTraitConst};
 
 use crate::image::ImageBgr8;
-use crate::skeleton::{Joint, JOINT_COUNT};
 
 /// Codecs tried in order: H.264 where the FFmpeg build has an encoder for
 /// it (Debian's has libx264), else MPEG-4 part 2, which every build has.
@@ -45,9 +42,14 @@ impl VideoFileWriter {
     /// Opens `path` for `width`×`height` colour frames at `fps`, with the
     /// first codec of [`FOURCCS`] that opens.
     pub fn create(path: &Path, width: u32, height: u32, fps: f64) -> Result<Self, VideoError> {
-        let err = |message: String| VideoError { path: path.to_path_buf(), message };
+        let err = |message: String| VideoError {
+            path: path.to_path_buf(),
+            message,
+        };
         let size = Size::new(width as i32, height as i32);
-        let name = path.to_str().ok_or_else(|| err("path is not valid UTF-8".into()))?;
+        let name = path
+            .to_str()
+            .ok_or_else(|| err("path is not valid UTF-8".into()))?;
         for cc in FOURCCS {
             let fourcc =
                 VideoWriter::fourcc(cc[0], cc[1], cc[2], cc[3]).map_err(|e| err(e.to_string()))?;
@@ -63,9 +65,14 @@ impl VideoFileWriter {
                     });
                 }
             }
-            tracing::info!("video codec {} unavailable, trying the next", cc.iter().collect::<String>());
+            tracing::info!(
+                "video codec {} unavailable, trying the next",
+                cc.iter().collect::<String>()
+            );
         }
-        Err(err("OpenCV cannot open a video writer (tried avc1, mp4v)".into()))
+        Err(err(
+            "OpenCV cannot open a video writer (tried avc1, mp4v)".into()
+        ))
     }
 
     /// The FourCC of the codec in use.
@@ -89,10 +96,16 @@ impl VideoFileWriter {
 
     /// Appends one frame given as packed BGR bytes of the video's size.
     pub fn write_bgr(&mut self, bgr: &[u8]) -> Result<(), VideoError> {
-        let err = |message: String| VideoError { path: self.path.clone(), message };
+        let err = |message: String| VideoError {
+            path: self.path.clone(),
+            message,
+        };
         let (width, height) = self.size;
         if bgr.len() != width as usize * height as usize * 3 {
-            return Err(err(format!("frame has {} bytes, expected {width}x{height}x3", bgr.len())));
+            return Err(err(format!(
+                "frame has {} bytes, expected {width}x{height}x3",
+                bgr.len()
+            )));
         }
         let mat = Mat::new_rows_cols_with_bytes::<Vec3b>(height as i32, width as i32, bgr)
             .map_err(|e| err(e.to_string()))?;
@@ -102,67 +115,16 @@ impl VideoFileWriter {
     /// Closes the file.
     pub fn finish(mut self) -> Result<(), VideoError> {
         let path = self.path.clone();
-        self.writer.release().map_err(|e| VideoError { path, message: e.to_string() })
+        self.writer.release().map_err(|e| VideoError {
+            path,
+            message: e.to_string(),
+        })
     }
-}
-
-/// Colour of the skeleton overlay: the subject's left side orange, right
-/// side cyan, centre white (BGR).
-fn joint_colour(joint: Joint) -> Scalar {
-    let name = joint.name();
-    if name.starts_with("Left") {
-        Scalar::new(0.0, 140.0, 255.0, 0.0)
-    } else if name.starts_with("Right") {
-        Scalar::new(255.0, 220.0, 0.0, 0.0)
-    } else {
-        Scalar::new(255.0, 255.0, 255.0, 0.0)
-    }
-}
-
-/// Draws the 17 points and the bones between them onto `frame`; `lost`
-/// draws them dimmed (the pose is held).
-pub fn draw_skeleton(
-    frame: &mut ImageBgr8,
-    points_in_image: &[Vec2; JOINT_COUNT],
-    lost: bool,
-) -> Result<(), VideoError> {
-    let (width, height) = (frame.width as i32, frame.height as i32);
-    let err = |message: String| VideoError { path: PathBuf::from("(overlay)"), message };
-    let mut mat = Mat::new_rows_cols_with_bytes_mut::<Vec3b>(height, width, &mut frame.data)
-        .map_err(|e| err(e.to_string()))?;
-    let pt = |p: Vec2| Point::new(p.x.round() as i32, p.y.round() as i32);
-    let dim = |s: Scalar| if lost { Scalar::new(s[0] * 0.4, s[1] * 0.4, s[2] * 0.4, 0.0) } else { s };
-    for joint in Joint::ALL {
-        if let Some(parent) = joint.parent() {
-            let (a, b) = (points_in_image[parent.index()], points_in_image[joint.index()]);
-            imgproc::line(&mut mat, pt(a), pt(b), dim(joint_colour(joint)), 2, imgproc::LINE_AA, 0)
-                .map_err(|e| err(e.to_string()))?;
-        }
-    }
-    for joint in Joint::ALL {
-        let p = pt(points_in_image[joint.index()]);
-        imgproc::circle(&mut mat, p, 4, dim(joint_colour(joint)), -1, imgproc::LINE_AA, 0)
-            .map_err(|e| err(e.to_string()))?;
-        imgproc::circle(&mut mat, p, 4, Scalar::all(0.0), 1, imgproc::LINE_AA, 0)
-            .map_err(|e| err(e.to_string()))?;
-    }
-    Ok(())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn skeleton_overlay_draws_on_the_joints() {
-        let mut frame = ImageBgr8::new(64, 64);
-        let mut points = [Vec2::new(32.0, 32.0); JOINT_COUNT];
-        points[Joint::LeftHand.index()] = Vec2::new(50.0, 10.0);
-        draw_skeleton(&mut frame, &points, false).expect("draw");
-        assert_ne!(frame.get(32, 32), [0, 0, 0], "centre joint drawn");
-        assert_ne!(frame.get(50, 10), [0, 0, 0], "hand drawn");
-        assert_eq!(frame.get(5, 60), [0, 0, 0], "far from the skeleton stays black");
-    }
 
     #[test]
     fn written_video_reads_back_with_its_frame_count() {
@@ -174,7 +136,10 @@ mod tests {
             frame.data.fill(i * 20);
             writer.write(&frame).expect("write");
         }
-        assert!(writer.write(&ImageBgr8::new(32, 32)).is_err(), "size mismatch is an error");
+        assert!(
+            writer.write(&ImageBgr8::new(32, 32)).is_err(),
+            "size mismatch is an error"
+        );
         writer.finish().expect("close");
         let mut source = crate::capture::open_replay(&path, &Default::default()).expect("reads");
         let mut n = 0;

@@ -13,11 +13,12 @@ use std::sync::Arc;
 
 use super::{Msg, Sink, Stage, StageError};
 use crate::image::ImageBgr8;
-use crate::output::{MotionFrame, Recorder};
+use crate::output::{MotionFrame, Recorder, VideoFileWriter};
+use crate::segment::debug::draw_debug;
 use crate::segment::{mask_file_name, write_mask_png, SegmentConfig, Segmentation, Segmenter};
 use crate::skeleton::{InitPoints, Skeleton};
 use crate::solve::{SolveConfig, SolveInput, Solver};
-use crate::track::{TrackConfig, TrackOutput, Tracker};
+use crate::track::{draw_track, TrackConfig, TrackOutput, Tracker};
 
 /// A frame and its segmentation, from the initial frame on.
 #[derive(Debug, Clone)]
@@ -324,5 +325,53 @@ impl Sink for MasksSink {
 
     fn finish(&mut self) -> Result<(), StageError> {
         Ok(())
+    }
+}
+
+/// `--debug-video FILE`: the input with the segmentation (class tint,
+/// outline, centroid and axis, skin blobs, extremities) and the tracked
+/// skeleton drawn over it — what a user opens to see why a take went wrong.
+#[derive(Debug)]
+pub struct DebugVideoSink {
+    path: PathBuf,
+    fps: f64,
+    writer: Option<VideoFileWriter>,
+}
+
+impl DebugVideoSink {
+    /// The file is opened at the first frame (its size is known then).
+    pub fn new(path: &Path, fps: f64) -> DebugVideoSink {
+        DebugVideoSink {
+            path: path.to_path_buf(),
+            fps,
+            writer: None,
+        }
+    }
+}
+
+impl Sink for DebugVideoSink {
+    type In = FrameResult;
+
+    fn consume(&mut self, msg: Msg<FrameResult>) -> Result<(), StageError> {
+        let FrameResult {
+            frame, seg, track, ..
+        } = &msg.payload;
+        let mut image = draw_debug(frame, seg).map_err(StageError::frame)?;
+        draw_track(&mut image, track).map_err(StageError::frame)?;
+        let writer = match self.writer.as_mut() {
+            Some(writer) => writer,
+            None => self.writer.insert(
+                VideoFileWriter::create(&self.path, image.width, image.height, self.fps)
+                    .map_err(StageError::fatal)?,
+            ),
+        };
+        writer.write(&image).map_err(StageError::fatal)
+    }
+
+    fn finish(&mut self) -> Result<(), StageError> {
+        match self.writer.take() {
+            Some(writer) => writer.finish().map_err(StageError::fatal),
+            None => Ok(()),
+        }
     }
 }

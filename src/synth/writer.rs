@@ -15,8 +15,6 @@ pub const INIT_FILE: &str = "init.json";
 pub const TRUTH_FILE: &str = "truth.jsonl";
 pub const MASK_DIR: &str = "masks";
 pub const REPORT_FILE: &str = "synth.json";
-/// Codecs tried in order: H.264 (what webcams and phones record), then
-/// MPEG-4 part 2, which every OpenCV FFmpeg build can write.
 
 fn write_error(path: &Path, message: impl std::fmt::Display) -> SynthError {
     SynthError::Write {

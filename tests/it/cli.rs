@@ -54,6 +54,7 @@ fn convert_writes_a_take_with_one_line_per_frame_from_the_initial_frame() {
     let track = dir.join("track.jsonl");
     let segments = dir.join("segments.jsonl");
     let masks = dir.join("masks-out");
+    let debug = dir.join("debug.mp4");
     let out = mocapd(&[
         "convert",
         dir.join("video.mp4").to_str().expect("utf-8"),
@@ -67,6 +68,8 @@ fn convert_writes_a_take_with_one_line_per_frame_from_the_initial_frame() {
         segments.to_str().expect("utf-8"),
         "--masks-out",
         masks.to_str().expect("utf-8"),
+        "--debug-video",
+        debug.to_str().expect("utf-8"),
     ]);
     assert!(out.status.success(), "convert failed: {}", stderr_of(&out));
     let init: serde_json::Value =
