@@ -268,7 +268,13 @@ fn parse_joint(
     parent: Option<usize>,
     keyword_line: usize,
 ) -> Result<(), BvhError> {
-    let name = cursor.rest_of_line().join(" ");
+    let mut words = cursor.rest_of_line();
+    // Some exporters open the block on the name's line: `JOINT Spine {`.
+    let brace_on_name_line = words.last() == Some(&"{");
+    if brace_on_name_line {
+        words.pop();
+    }
+    let name = words.join(" ");
     if name.is_empty() {
         return Err(BvhError::Unexpected {
             origin: cursor.origin.to_owned(),
@@ -284,7 +290,9 @@ fn parse_joint(
             name,
         });
     }
-    cursor.keyword("{")?;
+    if !brace_on_name_line {
+        cursor.keyword("{")?;
+    }
     cursor.keyword("OFFSET")?;
     let offset = cursor.vec3("OFFSET value (finite number)")?;
     cursor.keyword("CHANNELS")?;
@@ -320,9 +328,11 @@ fn parse_joint(
             parse_joint(cursor, joints, Some(index), token.line)?;
         } else if token.text.eq_ignore_ascii_case("End") && joints[index].end_site.is_none() {
             cursor.keyword("Site")?;
-            // Some exporters name the End Site; Blender ignores the name too.
-            cursor.rest_of_line();
-            cursor.keyword("{")?;
+            // Some exporters name the End Site (Blender ignores the name
+            // too), or open its block on the same line.
+            if cursor.rest_of_line().last() != Some(&"{") {
+                cursor.keyword("{")?;
+            }
             cursor.keyword("OFFSET")?;
             let end_offset = cursor.vec3("End Site OFFSET value (finite number)")?;
             cursor.keyword("}")?;
@@ -466,6 +476,18 @@ mod tests {
             ),
             "{err:?}"
         );
+    }
+
+    #[test]
+    fn braces_on_the_name_line_parse_like_braces_on_their_own_line() {
+        let inline = SMALL
+            .replace("ROOT Hips\r\n{", "ROOT Hips {")
+            .replace("JOINT Spine\r\t{", "JOINT Spine {")
+            .replace("End Site\n\t\t{", "End Site {");
+        assert_ne!(inline, SMALL);
+        let a = Bvh::parse(SMALL, "own-line").expect("own line");
+        let b = Bvh::parse(&inline, "inline").expect("inline braces");
+        assert_eq!(a, b);
     }
 
     #[test]

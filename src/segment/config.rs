@@ -27,7 +27,8 @@ pub struct SegmentConfig {
     /// levels is a webcam's noise after H.264 compression.
     pub noise_floor: f32,
     /// Chromaticity distortion (in spreads) above which a pixel is the
-    /// person. 6 spreads keeps codec noise and penumbra tint out and still
+    /// person. 4 spreads (tuned on the synthetic recordings) keeps codec
+    /// noise and penumbra tint out and still
     /// takes clothes close in colour to the wall.
     pub chroma_sigmas: f32,
     /// Darker than this fraction of the background brightness is the person
