@@ -381,3 +381,65 @@ fn blender_imports_our_takes_and_agrees_on_positions() {
         );
     }
 }
+
+/// A take written by `mocapd convert` from a synthetic recording (solved
+/// motion, not a made-up pose sequence) imports in Blender with its frame
+/// count and names, and Blender's joints agree with our forward
+/// kinematics of the same file.
+#[test]
+fn blender_imports_a_converted_take_and_agrees_with_our_fk() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let rec = dir.path().join("rec");
+    let rec_s = rec.to_str().expect("utf-8");
+    let out = crate::util::mocapd(&[
+        "synth",
+        "--out",
+        rec_s,
+        "--size",
+        "320x240",
+        "--max-frames",
+        "75",
+    ]);
+    assert!(
+        out.status.success(),
+        "synth: {}",
+        crate::util::stderr_of(&out)
+    );
+    let take = dir.path().join("take.bvh");
+    let out = crate::util::mocapd(&[
+        "convert",
+        rec.join("video.mp4").to_str().expect("utf-8"),
+        "--init",
+        rec.join("init.json").to_str().expect("utf-8"),
+        "--out",
+        take.to_str().expect("utf-8"),
+    ]);
+    assert!(
+        out.status.success(),
+        "convert: {}",
+        crate::util::stderr_of(&out)
+    );
+    let parsed = mocapd::bvh::Bvh::read_file(&take).expect("take parses");
+    let frames = parsed.frame_count();
+    assert_eq!(frames, 60, "75 frames from the initial frame 15 on");
+    let check = [0, frames / 2, frames - 1];
+    let Some(results) = blender_import(&[(&take, &check)]) else {
+        return;
+    };
+    let result = &results[0];
+    assert_eq!(result["frames"].as_u64(), Some(frames as u64));
+    let mut worst_cm = 0.0f32;
+    for frame in check {
+        let ours = parsed.world_positions(frame);
+        for joint in Joint::ALL {
+            let index = parsed.joint_index(joint.name()).expect("joint");
+            let error = head_at(result, frame, joint.name()).distance(ours[index]);
+            worst_cm = worst_cm.max(error);
+            assert!(
+                error < BLENDER_TOLERANCE_CM,
+                "{joint} at frame {frame}: {error} cm"
+            );
+        }
+    }
+    eprintln!("converted take vs Blender: worst joint error {worst_cm:.5} cm");
+}
