@@ -158,6 +158,8 @@ pub enum VmcError {
 pub struct VmcStats {
     /// Frames whose datagrams all left the socket.
     pub frames_sent: u64,
+    /// Frames of which at least one datagram was refused by the socket.
+    pub frames_failed: u64,
     /// Frames skipped by `max_rate_hz`.
     pub frames_skipped_by_rate: u64,
     /// Datagrams handed to the socket successfully.
@@ -242,6 +244,8 @@ impl VmcSender {
         }
         if all_sent {
             self.stats.frames_sent += 1;
+        } else {
+            self.stats.frames_failed += 1;
         }
         self.last_sent_time_s = Some(time_s);
         Ok(())

@@ -12,3 +12,4 @@ mod segment;
 mod solve;
 mod synth;
 mod track;
+mod vmc;
