@@ -137,7 +137,7 @@ fn transform(message: &OscMessage) -> (String, Vec3, Quat) {
     )
 }
 
-fn bone<'a>(messages: &'a [OscMessage], joint: Joint) -> &'a OscMessage {
+fn bone(messages: &[OscMessage], joint: Joint) -> &OscMessage {
     messages
         .iter()
         .find(|m| m.addr == BONE_ADDRESS && name(m) == joint.name())
