@@ -8,6 +8,10 @@
 //!   of the 17 joints (our joint names are Unity's `HumanBodyBones` names);
 //! - `/VMC/Ext/OK` `1` (model loaded) and `/VMC/Ext/T` time (s), both optional.
 //!
+//! The messages go in OSC bundles (time tag "immediately") of at most
+//! `max_datagram_bytes`; a whole frame is 1440 bytes, so with the default
+//! limit it is one bundle in one datagram.
+//!
 //! # Frames
 //!
 //! Ours is right-handed, Y up, cm, the subject facing +Z with its left arm
@@ -446,6 +450,12 @@ impl VmcSink {
     pub fn stats(&self) -> VmcStats {
         self.sender.stats()
     }
+
+    /// Sends later poses on `skeleton` (after the subject is initialised
+    /// again).
+    pub fn set_skeleton(&mut self, skeleton: Skeleton) {
+        self.skeleton = skeleton;
+    }
 }
 
 impl Sink for VmcSink {
@@ -601,5 +611,82 @@ mod tests {
             "{}",
             datagrams[0].len()
         );
+    }
+
+    fn test_skeleton() -> Skeleton {
+        use crate::skeleton::{InitPoints, JOINT_COUNT};
+        let xy = [
+            (320.0, 250.0),
+            (320.0, 222.0),
+            (320.0, 194.0),
+            (320.0, 166.0),
+            (320.0, 140.0),
+            (345.0, 170.0),
+            (350.0, 215.0),
+            (352.0, 255.0),
+            (295.0, 170.0),
+            (290.0, 215.0),
+            (288.0, 255.0),
+            (332.0, 252.0),
+            (333.0, 310.0),
+            (334.0, 365.0),
+            (308.0, 252.0),
+            (307.0, 310.0),
+            (306.0, 365.0),
+        ];
+        let mut points_in_image = [glam::Vec2::ZERO; JOINT_COUNT];
+        for (p, (x, y)) in points_in_image.iter_mut().zip(xy) {
+            *p = glam::Vec2::new(x, y);
+        }
+        let init = InitPoints {
+            frame: 0,
+            points_in_image,
+        };
+        Skeleton::from_init_points(&init, 170.0).expect("plausible skeleton")
+    }
+
+    fn msg(pose: Pose, frame_time_s: f64) -> Msg<MotionFrame> {
+        Msg {
+            header: crate::pipeline::Header {
+                seq: 0,
+                source_seq: 0,
+                capture_time: std::time::Instant::now(),
+                frame_time_s,
+            },
+            payload: MotionFrame { pose, lost: false },
+        }
+    }
+
+    #[test]
+    fn sink_sends_at_the_media_time_and_skips_bad_frames_without_failing_the_run() {
+        let receiver = UdpSocket::bind("127.0.0.1:0").expect("bind receiver");
+        receiver
+            .set_read_timeout(Some(std::time::Duration::from_secs(5)))
+            .expect("timeout");
+        let target = receiver.local_addr().expect("address");
+        let skeleton = test_skeleton();
+        let sender = VmcSender::new(target, &VmcConfig::default()).expect("sender");
+        let mut sink = VmcSink::new(sender, skeleton.clone());
+
+        let mut bad = Pose::rest(&skeleton);
+        bad.root_position_cm.x = f32::NAN;
+        let error = sink.consume(msg(bad, 0.0)).expect_err("NaN root");
+        assert!(matches!(error, StageError::Frame(_)), "{error:?}");
+
+        sink.consume(msg(Pose::rest(&skeleton), 2.5)).expect("sent");
+        let mut buf = [0u8; 4096];
+        let n = receiver.recv(&mut buf).expect("one datagram");
+        let (_, packet) = rosc::decoder::decode_udp(&buf[..n]).expect("OSC");
+        let OscPacket::Bundle(bundle) = packet else {
+            panic!("expected a bundle");
+        };
+        let last = bundle.content.last().cloned();
+        let Some(OscPacket::Message(time)) = last else {
+            panic!("expected /VMC/Ext/T last");
+        };
+        assert_eq!(time.addr, TIME_ADDRESS);
+        assert_eq!(time.args, vec![OscType::Float(2.5)]);
+        assert_eq!(sink.stats().frames_sent, 1);
+        sink.finish().expect("finish");
     }
 }

@@ -229,10 +229,10 @@ fn one_pose_decodes_into_the_vmc_messages_with_unity_frame_values() {
         }
     }
 
-    // Datagrams stay under the default Ethernet-sized limit.
-    for &size in &got.datagram_sizes {
-        assert!(size <= DEFAULT_MAX_DATAGRAM_BYTES, "{size} bytes");
-    }
+    // The whole frame is one bundle under the default Ethernet-sized limit,
+    // so a receiver applies it atomically.
+    assert_eq!(got.datagram_sizes.len(), 1, "{:?}", got.datagram_sizes);
+    assert!(got.datagram_sizes[0] <= DEFAULT_MAX_DATAGRAM_BYTES);
     assert_eq!(sender.stats().frames_sent, 1);
     assert_eq!(sender.stats().send_errors, 0);
     assert_eq!(
