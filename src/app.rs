@@ -15,10 +15,10 @@ use crate::cli::{
     TrackerArg,
 };
 use crate::config::{Config, ConfigError, PacingConfig};
-use crate::output::Recorder;
+use crate::output::{Recorder, VmcSender, VmcSink};
 use crate::pipeline::topology::{
     DebugVideoSink, JsonLinesKind, JsonLinesSink, MasksSink, OutputError, RecordSink, SegmentStage,
-    SolveStage, TakeSummary, TrackStage,
+    SolveStage, TakeSummary, TrackStage, VmcOut,
 };
 use crate::pipeline::{
     self, EdgeConfig, Pipeline, PipelineError, RunOptions, RunReport, ShutdownError, SignalError,
@@ -55,6 +55,8 @@ pub enum AppError {
     Usage(String),
     #[error(transparent)]
     Output(#[from] OutputError),
+    #[error(transparent)]
+    Vmc(#[from] crate::output::VmcError),
     #[error("{path}: {source}")]
     Io {
         path: String,
@@ -114,6 +116,7 @@ fn convert(args: &ConvertArgs) -> Result<(), AppError> {
         segments_out: args.segments_out.clone(),
         masks_out: args.masks_out.clone(),
         debug_video: args.debug_video.clone(),
+        vmc: None,
     };
     let edge = EdgeConfig::block(config.pipeline.queue_capacity);
     let stop = pipeline::install_signal_flag()?;
@@ -132,6 +135,11 @@ fn run(args: &RunArgs) -> Result<(), AppError> {
     }
     if let Some(tracker) = args.tracker {
         config.track.tracker = tracker_kind(tracker);
+    }
+    if let Some(target) = &args.vmc {
+        config.vmc.enabled = true;
+        config.vmc.target = target.clone();
+        config.validate("--vmc")?;
     }
     let (video, default_init) = match &args.source {
         None => {
@@ -176,6 +184,7 @@ fn run(args: &RunArgs) -> Result<(), AppError> {
         segments_out: None,
         masks_out: None,
         debug_video: None,
+        vmc: config.vmc.enabled.then(|| config.vmc.target.clone()),
     };
     let stop = pipeline::install_signal_flag()?;
     let result = estimate(source, init, &config, edge, stop, &outputs)?;
@@ -243,6 +252,8 @@ struct Outputs {
     segments_out: Option<PathBuf>,
     masks_out: Option<PathBuf>,
     debug_video: Option<PathBuf>,
+    /// VMC target (host:port) when VMC is on.
+    vmc: Option<String>,
 }
 
 /// What a finished estimation run reports.
@@ -274,6 +285,7 @@ fn estimate(
     let progress = progress_bar(source.frame_count_hint().unwrap_or(0), "frames");
     let summary = Arc::new(Mutex::new(None));
     let recorder = Recorder::create(&outputs.take, &skeleton, 1.0 / fps)?;
+    let vmc_skeleton = skeleton.clone();
     let record = RecordSink {
         recorder,
         progress: Some(progress.clone()),
@@ -306,6 +318,14 @@ fn estimate(
     }
     if let Some(path) = &outputs.debug_video {
         graph = graph.sink("debug-video", DebugVideoSink::new(path, fps), block);
+    }
+    if let Some(target) = &outputs.vmc {
+        let addr: std::net::SocketAddr = target.parse().map_err(|_| {
+            AppError::Usage(format!("VMC target \"{target}\": expected host:port"))
+        })?;
+        let sender = VmcSender::new(addr, &config.vmc.sender)?;
+        eprintln!("mocapd: sending VMC (OSC/UDP) to {addr}");
+        graph = graph.sink("vmc", VmcOut(VmcSink::new(sender, vmc_skeleton)), block);
     }
     let handle = graph.spawn(RunOptions {
         stop,

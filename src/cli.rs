@@ -54,6 +54,10 @@ pub struct RunArgs {
     /// The 2D tracker (overrides track.tracker).
     #[arg(long, value_enum)]
     pub tracker: Option<TrackerArg>,
+    /// Send the live pose to a VMC receiver at ADDR (host:port, e.g.
+    /// 127.0.0.1:39539); overrides vmc.target and turns VMC on.
+    #[arg(long, value_name = "ADDR")]
+    pub vmc: Option<String>,
 }
 
 #[derive(Debug, Args)]

@@ -36,6 +36,30 @@ pub struct Config {
     pub segment: crate::segment::SegmentConfig,
     pub track: crate::track::TrackConfig,
     pub solve: crate::solve::SolveConfig,
+    pub vmc: VmcSection,
+}
+
+/// The VMC (OSC over UDP) sender of `mocapd run`, off by default.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct VmcSection {
+    /// Send the live pose to a VMC receiver (VSeeFace, Warudo, VMC4B,
+    /// EVMC4U) while `mocapd run` runs; `--vmc ADDR` turns it on.
+    pub enabled: bool,
+    /// Where to send, `host:port` (39539 is the VMC receivers' default port).
+    pub target: String,
+    /// The sender's settings.
+    pub sender: crate::output::VmcConfig,
+}
+
+impl Default for VmcSection {
+    fn default() -> Self {
+        VmcSection {
+            enabled: false,
+            target: crate::output::vmc::DEFAULT_VMC_TARGET.to_string(),
+            sender: crate::output::VmcConfig::default(),
+        }
+    }
 }
 
 /// The person being captured.

@@ -298,6 +298,13 @@ impl VmcSender {
     }
 }
 
+impl VmcConfig {
+    /// Checks the values (the same checks [`VmcSender::new`] makes).
+    pub fn validate(&self) -> Result<(), VmcError> {
+        validate(self)
+    }
+}
+
 fn validate(cfg: &VmcConfig) -> Result<(), VmcError> {
     if !cfg.max_rate_hz.is_finite() || cfg.max_rate_hz < 0.0 {
         return Err(VmcError::BadRate {

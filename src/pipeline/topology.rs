@@ -375,3 +375,20 @@ impl Sink for DebugVideoSink {
         }
     }
 }
+
+/// The VMC sender at the end of the pipeline.
+#[derive(Debug)]
+pub struct VmcOut(pub crate::output::VmcSink);
+
+impl Sink for VmcOut {
+    type In = FrameResult;
+
+    fn consume(&mut self, msg: Msg<FrameResult>) -> Result<(), StageError> {
+        let motion = msg.with_payload(msg.payload.motion.clone());
+        self.0.consume(motion)
+    }
+
+    fn finish(&mut self) -> Result<(), StageError> {
+        self.0.finish()
+    }
+}
