@@ -1,7 +1,12 @@
 //! Outputs at the end of the pipeline: the take recorder and the debug
 //! video. The live BVH stream and VMC sender (DESIGN §4) join here.
 mod recorder;
+mod stream;
 mod video;
 
 pub use recorder::{MotionFrame, Recorder};
+pub use stream::{
+    ClientStats, StreamConfig, StreamError, StreamFormat, StreamHeader, StreamServer, StreamStats,
+    DEFAULT_AVATAR_NAME, NEURON_AVATAR_INDEX, NEURON_FRAME_END,
+};
 pub use video::{VideoError, VideoFileWriter};
