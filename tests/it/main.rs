@@ -10,5 +10,6 @@ mod pipeline;
 mod recorder;
 mod segment;
 mod solve;
+mod stream;
 mod synth;
 mod track;
