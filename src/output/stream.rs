@@ -54,6 +54,14 @@ pub struct StreamConfig {
     /// A socket write blocked this long (the client's kernel buffers are
     /// full: it is not reading) disconnects the client, in milliseconds.
     pub write_timeout_ms: u64,
+    /// Kernel send buffer per client (`SO_SNDBUF`, bytes; Linux doubles
+    /// it), 0 to leave the OS default. Bytes in kernel buffers are beyond
+    /// drop-oldest, so they decide how stale a lagging client's frames get.
+    /// Measured on loopback (tests/it/stream.rs, stuck client): with the OS
+    /// default a client that never read absorbed ~33 000 lines (18 min at
+    /// 30 fps) before its ring overflowed; with 16 KiB, ~1 250 (most of
+    /// them in the client's own receive buffer, which only it can size).
+    pub send_buffer_bytes: usize,
 }
 
 impl Default for StreamConfig {
@@ -62,6 +70,7 @@ impl Default for StreamConfig {
             client_buffer_lines: 64,
             disconnect_after_overflows: 90,
             write_timeout_ms: 2000,
+            send_buffer_bytes: 16 * 1024,
         }
     }
 }
@@ -259,6 +268,7 @@ impl StreamServer {
             greeting,
             buffer_lines: cfg.client_buffer_lines,
             write_timeout: Duration::from_millis(cfg.write_timeout_ms),
+            send_buffer_bytes: cfg.send_buffer_bytes,
         };
         let accept_thread = std::thread::Builder::new()
             .name("stream-accept".to_owned())
@@ -406,6 +416,7 @@ struct AcceptLoop {
     greeting: Arc<[u8]>,
     buffer_lines: usize,
     write_timeout: Duration,
+    send_buffer_bytes: usize,
 }
 
 impl AcceptLoop {
@@ -446,6 +457,9 @@ impl AcceptLoop {
         // Frames are small and latency matters more than packet count.
         socket.set_nodelay(true)?;
         socket.set_write_timeout(Some(self.write_timeout))?;
+        if self.send_buffer_bytes > 0 {
+            socket2::SockRef::from(&socket).set_send_buffer_size(self.send_buffer_bytes)?;
+        }
         let queue = Arc::new(ClientQueue::new(
             peer,
             socket.try_clone()?,

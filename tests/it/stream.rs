@@ -200,6 +200,7 @@ fn a_client_that_never_reads_delays_nobody_and_is_dropped() {
         client_buffer_lines: 64,
         disconnect_after_overflows: 30,
         write_timeout_ms: 500,
+        ..StreamConfig::default()
     };
     let write_timeout = Duration::from_millis(cfg.write_timeout_ms);
     let mut server = bind(StreamFormat::Bvh, header, &cfg);
@@ -459,4 +460,66 @@ fn bad_settings_and_headers_are_refused_by_field() {
     assert!(error.to_string().contains("avatar_name"), "{error}");
     let parsed: Result<StreamConfig, _> = toml::from_str("client_buffer_line = 3");
     assert!(parsed.is_err(), "unknown keys are refused");
+}
+
+#[test]
+fn a_lagging_client_loses_its_oldest_lines_and_gets_the_newest() {
+    let (_, header) = header();
+    let skeleton = skeleton();
+    let cfg = StreamConfig {
+        client_buffer_lines: 64,
+        // Trim only: never disconnect for overflows, and a write timeout
+        // far beyond this test's pause in reading.
+        disconnect_after_overflows: 0,
+        write_timeout_ms: 30_000,
+        ..StreamConfig::default()
+    };
+    let mut server = bind(StreamFormat::Bvh, header, &cfg);
+    let lagging = connect(server.local_addr());
+    wait_until("the client", || server.stats().clients == 1);
+    const MAX_FRAMES: u64 = 20_000;
+    const FRAMES_AFTER_OVERFLOW: u64 = 100;
+    let mut index = 0;
+    let mut overflow_at = None;
+    while index < MAX_FRAMES {
+        server.send_frame(&frame_values(&skeleton, index));
+        index += 1;
+        std::thread::sleep(FRAME_PAUSE);
+        let dropped = server.stats().lines_dropped;
+        match overflow_at {
+            None if dropped > 0 => overflow_at = Some(index),
+            Some(at) if index >= at + FRAMES_AFTER_OVERFLOW => break,
+            _ => {}
+        }
+    }
+    assert!(overflow_at.is_some(), "the buffer never overflowed");
+    // Now the client catches up; later frames reach it without loss.
+    let reader = std::thread::spawn(move || read_bvh(lagging));
+    const FRAMES_WHILE_READING: u64 = 100;
+    for _ in 0..FRAMES_WHILE_READING {
+        server.send_frame(&frame_values(&skeleton, index));
+        index += 1;
+        std::thread::sleep(FRAME_PAUSE);
+    }
+    wait_until("the client to drain", || {
+        server.client_stats().first().map(|c| c.lines_sent)
+            == Some(index - server.stats().lines_dropped)
+    });
+    let client = server.client_stats()[0];
+    let stats = server.close();
+    assert_eq!(stats.disconnected_slow, 0, "{stats:?}");
+    assert_eq!(client.lines_dropped, stats.lines_dropped);
+    let got = reader.join().expect("reader").first_values();
+    eprintln!(
+        "lagging client: {index} frames, received {}, dropped {}",
+        got.len(),
+        client.lines_dropped
+    );
+    assert_eq!(got.len() as u64 + client.lines_dropped, index);
+    assert!(got.windows(2).all(|w| w[0] < w[1]), "in order");
+    // The newest frames all arrived; the loss is one run of old lines.
+    assert_eq!(got.last().copied(), Some(index - 1));
+    let gaps: Vec<_> = got.windows(2).filter(|w| w[1] != w[0] + 1).collect();
+    assert_eq!(gaps.len(), 1, "one contiguous run dropped: {gaps:?}");
+    assert_eq!(gaps[0][1] - gaps[0][0] - 1, client.lines_dropped);
 }
