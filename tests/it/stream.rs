@@ -87,7 +87,7 @@ fn connect(addr: SocketAddr) -> TcpStream {
     socket
 }
 
-/// Waits (bounded) until `condition` holds, sending `keepalive` meanwhile.
+/// Waits (bounded by [`WAIT_DEADLINE`]) until `condition` holds.
 fn wait_until(what: &str, mut condition: impl FnMut() -> bool) {
     let deadline = Instant::now() + WAIT_DEADLINE;
     while !condition() {

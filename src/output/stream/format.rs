@@ -22,7 +22,9 @@ pub enum StreamFormat {
     /// No header; each frame `0 <avatar name> v1 … vN ||\r\n` (Axis Neuron
     /// string BVH broadcast). The values are those of our BVH motion line:
     /// Hips position (cm) then Z, X, Y rotations (degrees) of each joint in
-    /// `Joint::ALL` order, 54 values for our 17 joints.
+    /// `Joint::ALL` order, 54 values for our 17 joints. This is our
+    /// skeleton, not Axis Neuron's 59-bone one: a receiver maps the values
+    /// with our hierarchy (from the `bvh` format or a take).
     Neuron,
 }
 
