@@ -7,6 +7,6 @@ mod video;
 pub use recorder::{MotionFrame, Recorder};
 pub use stream::{
     ClientStats, StreamConfig, StreamError, StreamFormat, StreamHeader, StreamServer, StreamStats,
-    DEFAULT_AVATAR_NAME, NEURON_AVATAR_INDEX, NEURON_FRAME_END,
+    DEFAULT_AVATAR_NAME, LATENCY_WINDOW_LINES, NEURON_AVATAR_INDEX, NEURON_FRAME_END,
 };
 pub use video::{VideoError, VideoFileWriter};

@@ -19,6 +19,7 @@ use std::sync::{Arc, Mutex, MutexGuard};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
+pub use client::LATENCY_WINDOW_LINES;
 use client::{ClientQueue, EndReason, Line, ServerCounters};
 pub use format::{StreamFormat, NEURON_AVATAR_INDEX, NEURON_FRAME_END};
 
@@ -107,7 +108,7 @@ impl StreamHeader {
 }
 
 /// Counters of a stream server.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct StreamStats {
     /// Clients connected now.
     pub clients: usize,
@@ -119,6 +120,11 @@ pub struct StreamStats {
     pub lines_dropped: u64,
     /// Clients disconnected for not keeping up.
     pub disconnected_slow: u64,
+    /// Median time from capture (or `send_frame`) to the line written to a
+    /// socket, over the last [`LATENCY_WINDOW_LINES`] lines of all clients.
+    pub write_latency_p50: Duration,
+    /// 99th percentile of the same.
+    pub write_latency_p99: Duration,
 }
 
 /// Counters of one connected client.
@@ -294,9 +300,18 @@ impl StreamServer {
     /// every client. Never waits on a client: a full buffer loses its
     /// oldest line. Also reaps clients whose connection has ended.
     pub fn send_frame(&mut self, values: &[f32]) {
-        let line: Line = format::frame_line(self.format, &self.avatar_name, values)
-            .into_bytes()
-            .into();
+        self.send_frame_captured_at(values, Instant::now());
+    }
+
+    /// [`StreamServer::send_frame`] for a frame captured at `capture_time`,
+    /// so that [`StreamStats`] latencies run from capture to socket.
+    pub fn send_frame_captured_at(&mut self, values: &[f32], capture_time: Instant) {
+        let line = Line {
+            bytes: format::frame_line(self.format, &self.avatar_name, values)
+                .into_bytes()
+                .into(),
+            capture_time,
+        };
         let limit = self.disconnect_after_overflows;
         let counters = &self.shared.counters;
         let mut clients = self.shared.clients();
@@ -305,7 +320,7 @@ impl StreamServer {
             if slot.queue.end_reason() != EndReason::Open {
                 continue;
             }
-            if slot.queue.push(Arc::clone(&line)) {
+            if slot.queue.push(line.clone()) {
                 counters.lines_dropped.fetch_add(1, Ordering::Relaxed);
                 slot.consecutive_overflows = slot.consecutive_overflows.saturating_add(1);
                 if limit > 0
@@ -334,6 +349,8 @@ impl StreamServer {
             lines_sent: counters.lines_sent.load(Ordering::Relaxed),
             lines_dropped: counters.lines_dropped.load(Ordering::Relaxed),
             disconnected_slow: counters.disconnected_slow.load(Ordering::Relaxed),
+            write_latency_p50: counters.latency_percentile(50),
+            write_latency_p99: counters.latency_percentile(99),
         }
     }
 

@@ -157,11 +157,20 @@ fn three_clients_get_the_header_and_every_frame_in_order() {
     wait_until("three clients", || server.stats().clients == 3);
     const FRAMES: u64 = 300;
     let sent: Vec<Vec<f32>> = (0..FRAMES).map(|i| frame_values(&skeleton, i)).collect();
+    // Frames stamped as captured CAPTURE_AGE ago: the latency the server
+    // reports must run from that stamp, not from `send_frame`.
+    const CAPTURE_AGE: Duration = Duration::from_millis(20);
     for values in &sent {
-        server.send_frame(values);
+        let captured = Instant::now()
+            .checked_sub(CAPTURE_AGE)
+            .expect("a past instant");
+        server.send_frame_captured_at(values, captured);
         std::thread::sleep(FRAME_PAUSE);
     }
     let stats = server.close();
+    eprintln!("three clients: {stats:?}");
+    assert!(stats.write_latency_p50 >= CAPTURE_AGE, "{stats:?}");
+    assert!(stats.write_latency_p99 >= stats.write_latency_p50);
     assert_eq!(stats.connected_total, 3);
     assert_eq!(stats.lines_dropped, 0, "{stats:?}");
     assert_eq!(stats.lines_sent, 3 * FRAMES, "{stats:?}");

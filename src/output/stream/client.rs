@@ -1,11 +1,12 @@
 //! One connected client: its bounded line buffer (filled by the pipeline
 //! side, drained by the client's writer thread) and that thread's loop.
 
+use std::collections::VecDeque;
 use std::io::{ErrorKind, Write};
 use std::net::{Shutdown, SocketAddr, TcpStream};
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicU8, Ordering};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use ringbuf::HeapRb;
 
@@ -13,8 +14,18 @@ use ringbuf::HeapRb;
 /// a new line wakes it at once, so this only bounds the reaction to close.
 const WRITER_IDLE_WAIT: Duration = Duration::from_millis(50);
 
-/// A frame line shared by every client's buffer (formatted once per frame).
-pub(super) type Line = Arc<[u8]>;
+/// Write latencies kept for the percentiles: the last 4096 lines written
+/// (all clients together), the window of the pipeline's own p99
+/// (`pipeline::P99_WINDOW_FRAMES`), about 45 s at 30 fps for 3 clients.
+pub const LATENCY_WINDOW_LINES: usize = crate::pipeline::P99_WINDOW_FRAMES;
+
+/// A frame line, formatted once per frame and shared by every client's
+/// buffer, with the capture time of its frame.
+#[derive(Debug, Clone)]
+pub(super) struct Line {
+    pub bytes: Arc<[u8]>,
+    pub capture_time: Instant,
+}
 
 /// Why a client's connection ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -47,6 +58,43 @@ pub(super) struct ServerCounters {
     pub lines_sent: AtomicU64,
     pub lines_dropped: AtomicU64,
     pub disconnected_slow: AtomicU64,
+    /// Capture time → line written to the socket, newest last.
+    pub write_latencies: Mutex<VecDeque<Duration>>,
+}
+
+impl ServerCounters {
+    fn record_latency(&self, latency: Duration) {
+        let mut window = self
+            .write_latencies
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner());
+        if window.len() >= LATENCY_WINDOW_LINES {
+            window.pop_front();
+        }
+        window.push_back(latency);
+    }
+
+    /// The `percent`th percentile of the latency window (zero if empty).
+    pub fn latency_percentile(&self, percent: usize) -> Duration {
+        let mut sorted: Vec<Duration> = self
+            .write_latencies
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner())
+            .iter()
+            .copied()
+            .collect();
+        sorted.sort_unstable();
+        percentile(&sorted, percent)
+    }
+}
+
+/// The `percent`th percentile (nearest rank) of sorted samples.
+fn percentile(sorted: &[Duration], percent: usize) -> Duration {
+    if sorted.is_empty() {
+        return Duration::ZERO;
+    }
+    let rank = (sorted.len() * percent.min(100)).div_ceil(100);
+    sorted[rank.saturating_sub(1)]
 }
 
 /// The state one client shares between the pipeline side and its writer.
@@ -189,8 +237,9 @@ pub(super) fn run_writer(
     while ok {
         match queue.next_line() {
             Some(line) => {
-                ok = write_or_end(&queue, &mut socket, &line, &counters);
+                ok = write_or_end(&queue, &mut socket, &line.bytes, &counters);
                 if ok {
+                    counters.record_latency(line.capture_time.elapsed());
                     queue.lines_sent.fetch_add(1, Ordering::Relaxed);
                     counters.lines_sent.fetch_add(1, Ordering::Relaxed);
                 }
@@ -229,5 +278,32 @@ fn write_or_end(
             }
             false
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn percentile_is_nearest_rank() {
+        let ms = |v: u64| Duration::from_millis(v);
+        let sorted: Vec<Duration> = (1..=100).map(ms).collect();
+        assert_eq!(percentile(&sorted, 50), ms(50));
+        assert_eq!(percentile(&sorted, 99), ms(99));
+        assert_eq!(percentile(&sorted, 100), ms(100));
+        assert_eq!(percentile(&[ms(7)], 99), ms(7));
+        assert_eq!(percentile(&[], 99), Duration::ZERO);
+    }
+
+    #[test]
+    fn the_latency_window_keeps_the_newest_samples() {
+        let counters = ServerCounters::default();
+        for i in 0..(LATENCY_WINDOW_LINES + 10) {
+            counters.record_latency(Duration::from_micros(i as u64));
+        }
+        let window = counters.write_latencies.lock().expect("lock");
+        assert_eq!(window.len(), LATENCY_WINDOW_LINES);
+        assert_eq!(window.front(), Some(&Duration::from_micros(10)));
     }
 }
