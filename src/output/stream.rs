@@ -3,7 +3,9 @@
 //! The pipeline's sink thread calls [`StreamServer::send_frame`] once per
 //! frame. The line is formatted once and pushed into every client's own
 //! bounded buffer (a `ringbuf` ring behind a mutex held only for the push
-//! or pop); a writer thread per client drains it to the socket. So a slow
+//! or pop: dropping the *oldest* line means the producer evicts, which a
+//! split lock-free SPSC ring cannot do); a writer thread per client drains
+//! it to the socket. So a slow
 //! or stuck client costs the pipeline one O(1) push: when its buffer is
 //! full its oldest line is dropped (counted), and after
 //! [`StreamConfig::disconnect_after_overflows`] consecutive overflowing
