@@ -5,9 +5,9 @@
 //! bounded buffer (a `ringbuf` ring behind a mutex held only for the push
 //! or pop: dropping the *oldest* line means the producer evicts, which a
 //! split lock-free SPSC ring cannot do); a writer thread per client drains
-//! it to the socket. So a slow
-//! or stuck client costs the pipeline one O(1) push: when its buffer is
-//! full its oldest line is dropped (counted), and after
+//! it to the socket. So a slow or stuck client costs the pipeline one O(1)
+//! push: when its buffer is full its oldest line is dropped (counted), and
+//! after
 //! [`StreamConfig::disconnect_after_overflows`] consecutive overflowing
 //! frames, or a write blocked longer than [`StreamConfig::write_timeout_ms`],
 //! it is disconnected. The threads (one accept loop, one writer per client)
