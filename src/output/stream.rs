@@ -7,10 +7,9 @@
 //! split lock-free SPSC ring cannot do); a writer thread per client drains
 //! it to the socket. So a slow or stuck client costs the pipeline one O(1)
 //! push: when its buffer is full its oldest line is dropped (counted), and
-//! after
-//! [`StreamConfig::disconnect_after_overflows`] consecutive overflowing
-//! frames, or a write blocked longer than [`StreamConfig::write_timeout_ms`],
-//! it is disconnected. The threads (one accept loop, one writer per client)
+//! after [`StreamConfig::disconnect_after_overflows`] consecutive
+//! overflowing frames, or a write blocked longer than
+//! [`StreamConfig::write_timeout_ms`], it is disconnected. The threads (one accept loop, one writer per client)
 //! exist only inside this server and are joined by [`StreamServer::close`].
 mod client;
 mod format;
