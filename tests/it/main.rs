@@ -10,6 +10,7 @@ mod pipeline;
 mod recorder;
 mod segment;
 mod solve;
+mod stream;
 mod synth;
 mod track;
 mod vmc;
