@@ -11,14 +11,14 @@ use indicatif::{ProgressBar, ProgressStyle};
 use crate::bvh::{self, BvhError};
 use crate::capture::{self, CaptureError, Pacing, ReplayOptions, ReplaySource};
 use crate::cli::{
-    BackgroundArg, Cli, Command, ConvertArgs, RepairArgs, RunArgs, SleevesArg, SynthArgs,
-    TrackerArg,
+    BackgroundArg, Cli, Command, ConvertArgs, FormatArg, RepairArgs, RunArgs, SleevesArg,
+    SynthArgs, TrackerArg,
 };
 use crate::config::{Config, ConfigError, PacingConfig};
-use crate::output::{Recorder, VmcSender, VmcSink};
+use crate::output::{Recorder, StreamFormat, StreamHeader, StreamServer, VmcSender, VmcSink};
 use crate::pipeline::topology::{
     DebugVideoSink, JsonLinesKind, JsonLinesSink, MasksSink, OutputError, RecordSink, SegmentStage,
-    SolveStage, TakeSummary, TrackStage, VmcOut,
+    SolveStage, StreamSink, TakeSummary, TrackStage, VmcOut,
 };
 use crate::pipeline::{
     self, EdgeConfig, Pipeline, PipelineError, RunOptions, RunReport, ShutdownError, SignalError,
@@ -57,6 +57,8 @@ pub enum AppError {
     Output(#[from] OutputError),
     #[error(transparent)]
     Vmc(#[from] crate::output::VmcError),
+    #[error(transparent)]
+    Stream(#[from] crate::output::StreamError),
     #[error("{path}: {source}")]
     Io {
         path: String,
@@ -117,6 +119,7 @@ fn convert(args: &ConvertArgs) -> Result<(), AppError> {
         masks_out: args.masks_out.clone(),
         debug_video: args.debug_video.clone(),
         vmc: None,
+        stream: false,
     };
     let edge = EdgeConfig::block(config.pipeline.queue_capacity);
     let stop = pipeline::install_signal_flag()?;
@@ -136,6 +139,20 @@ fn run(args: &RunArgs) -> Result<(), AppError> {
     if let Some(tracker) = args.tracker {
         config.track.tracker = tracker_kind(tracker);
     }
+    if let Some(addr) = &args.stream {
+        config.stream.enabled = true;
+        config.stream.addr = addr.clone();
+    }
+    if args.no_stream {
+        config.stream.enabled = false;
+    }
+    if let Some(format) = args.format {
+        config.stream.format = match format {
+            FormatArg::Bvh => StreamFormat::Bvh,
+            FormatArg::Neuron => StreamFormat::Neuron,
+        };
+    }
+    config.validate("--stream/--format")?;
     if let Some(target) = &args.vmc {
         config.vmc.enabled = true;
         config.vmc.target = target.clone();
@@ -185,6 +202,7 @@ fn run(args: &RunArgs) -> Result<(), AppError> {
         masks_out: None,
         debug_video: None,
         vmc: config.vmc.enabled.then(|| config.vmc.target.clone()),
+        stream: config.stream.enabled,
     };
     let stop = pipeline::install_signal_flag()?;
     let result = estimate(source, init, &config, edge, stop, &outputs)?;
@@ -254,6 +272,8 @@ struct Outputs {
     debug_video: Option<PathBuf>,
     /// VMC target (host:port) when VMC is on.
     vmc: Option<String>,
+    /// Serve the BVH stream of `config.stream`.
+    stream: bool,
 }
 
 /// What a finished estimation run reports.
@@ -319,10 +339,28 @@ fn estimate(
     if let Some(path) = &outputs.debug_video {
         graph = graph.sink("debug-video", DebugVideoSink::new(path, fps), block);
     }
-    if let Some(target) = &outputs.vmc {
-        let addr: std::net::SocketAddr = target.parse().map_err(|_| {
-            AppError::Usage(format!("VMC target \"{target}\": expected host:port"))
+    if outputs.stream {
+        let addr: std::net::SocketAddr = config.stream.addr.parse().map_err(|_| {
+            AppError::Usage(format!(
+                "stream address \"{}\": expected host:port",
+                config.stream.addr
+            ))
         })?;
+        let header = StreamHeader::from_bvh(&vmc_skeleton.to_bvh_hierarchy(1.0 / fps))
+            .with_avatar_name(&config.stream.avatar_name);
+        let server =
+            StreamServer::bind(addr, config.stream.format, header, &config.stream.clients)?;
+        eprintln!(
+            "mocapd: BVH stream ({} format) on tcp://{} — connect your client there",
+            config.stream.format,
+            server.local_addr()
+        );
+        graph = graph.sink("stream", StreamSink(Some(server)), block);
+    }
+    if let Some(target) = &outputs.vmc {
+        let addr: std::net::SocketAddr = target
+            .parse()
+            .map_err(|_| AppError::Usage(format!("VMC target \"{target}\": expected host:port")))?;
         let sender = VmcSender::new(addr, &config.vmc.sender)?;
         eprintln!("mocapd: sending VMC (OSC/UDP) to {addr}");
         graph = graph.sink("vmc", VmcOut(VmcSink::new(sender, vmc_skeleton)), block);

@@ -54,6 +54,17 @@ pub struct RunArgs {
     /// The 2D tracker (overrides track.tracker).
     #[arg(long, value_enum)]
     pub tracker: Option<TrackerArg>,
+    /// Serve the live BVH stream on ADDR (host:port; default
+    /// stream.addr, 127.0.0.1:7001).
+    #[arg(long, value_name = "ADDR")]
+    pub stream: Option<String>,
+    /// Stream format: bvh (header + motion lines) or neuron (Axis Neuron
+    /// string frames).
+    #[arg(long, value_enum)]
+    pub format: Option<FormatArg>,
+    /// Do not serve the BVH stream.
+    #[arg(long, conflicts_with = "stream")]
+    pub no_stream: bool,
     /// Send the live pose to a VMC receiver at ADDR (host:port, e.g.
     /// 127.0.0.1:39539); overrides vmc.target and turns VMC on.
     #[arg(long, value_name = "ADDR")]
@@ -94,6 +105,13 @@ pub struct ConvertArgs {
     /// The 2D tracker (overrides track.tracker).
     #[arg(long, value_enum)]
     pub tracker: Option<TrackerArg>,
+}
+
+/// `--format`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum FormatArg {
+    Bvh,
+    Neuron,
 }
 
 /// `--tracker`.

@@ -36,7 +36,39 @@ pub struct Config {
     pub segment: crate::segment::SegmentConfig,
     pub track: crate::track::TrackConfig,
     pub solve: crate::solve::SolveConfig,
+    pub stream: StreamSection,
     pub vmc: VmcSection,
+}
+
+/// The live BVH stream server of `mocapd run` (DESIGN §4).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct StreamSection {
+    /// Serve the stream while `mocapd run` runs (`--no-stream` turns it off).
+    pub enabled: bool,
+    /// Address to listen on, `host:port`; 7001 is the port Axis Neuron's
+    /// BVH broadcast uses, so clients written for it connect unchanged.
+    /// Loopback by default: another machine needs e.g. `0.0.0.0:7001`.
+    pub addr: String,
+    /// `bvh`: the HIERARCHY header, then one motion line per frame;
+    /// `neuron`: Axis Neuron's string frames `0 <avatar> v1 … vN ||`.
+    pub format: crate::output::StreamFormat,
+    /// The avatar name in `neuron` frames (no spaces).
+    pub avatar_name: String,
+    /// Per-client buffering and the slow-client policy.
+    pub clients: crate::output::StreamConfig,
+}
+
+impl Default for StreamSection {
+    fn default() -> Self {
+        StreamSection {
+            enabled: true,
+            addr: "127.0.0.1:7001".to_string(),
+            format: crate::output::StreamFormat::Bvh,
+            avatar_name: crate::output::DEFAULT_AVATAR_NAME.to_string(),
+            clients: crate::output::StreamConfig::default(),
+        }
+    }
 }
 
 /// The VMC (OSC over UDP) sender of `mocapd run`, off by default.

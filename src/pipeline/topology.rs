@@ -392,3 +392,34 @@ impl Sink for VmcOut {
         self.0.finish()
     }
 }
+
+/// The live BVH stream server at the end of the pipeline; it never blocks
+/// on a client (each has its own bounded buffer).
+#[derive(Debug)]
+pub struct StreamSink(pub Option<crate::output::StreamServer>);
+
+impl Sink for StreamSink {
+    type In = FrameResult;
+
+    fn consume(&mut self, msg: Msg<FrameResult>) -> Result<(), StageError> {
+        if let Some(server) = self.0.as_mut() {
+            let values = msg.payload.motion.pose.to_bvh_values();
+            server.send_frame_captured_at(&values, msg.header.capture_time);
+        }
+        Ok(())
+    }
+
+    fn finish(&mut self) -> Result<(), StageError> {
+        if let Some(server) = self.0.take() {
+            let stats = server.close();
+            tracing::info!(
+                lines_sent = stats.lines_sent,
+                lines_dropped = stats.lines_dropped,
+                clients_total = stats.connected_total,
+                disconnected_slow = stats.disconnected_slow,
+                "stream closed"
+            );
+        }
+        Ok(())
+    }
+}

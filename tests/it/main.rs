@@ -6,6 +6,7 @@ mod accuracy;
 mod bvh;
 mod capture;
 mod cli;
+mod daemon;
 mod pipeline;
 mod recorder;
 mod segment;

@@ -1,0 +1,152 @@
+//! Integration tests: `mocapd run` with a recording as the camera — the
+//! BVH stream carries the take's frames and closes at the end; SIGTERM
+//! mid-take leaves a closed take and exit status 0.
+
+use std::io::{BufRead, BufReader, Read};
+use std::net::TcpStream;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use mocapd::bvh::Bvh;
+
+use crate::util::{mocapd, stderr_of};
+
+fn recording(dir: &Path, frames: u32) -> PathBuf {
+    let rec = dir.join("rec");
+    let frames = frames.to_string();
+    let out = mocapd(&[
+        "synth",
+        "--out",
+        rec.to_str().expect("utf-8"),
+        "--size",
+        "320x240",
+        "--max-frames",
+        &frames,
+    ]);
+    assert!(out.status.success(), "synth: {}", stderr_of(&out));
+    rec
+}
+
+fn spawn_run(rec: &Path, takes: &Path) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_mocapd"))
+        .args([
+            "run",
+            "--source",
+            &format!("file:{}", rec.join("video.mp4").display()),
+            "--init",
+            rec.join("init.json").to_str().expect("utf-8"),
+            "--record",
+            takes.to_str().expect("utf-8"),
+            "--stream",
+            "127.0.0.1:0",
+            "--tracker",
+            "seed",
+        ])
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("mocapd run starts")
+}
+
+/// Reads stderr until the stream announces its address.
+fn stream_port(child: &mut Child) -> u16 {
+    let stderr = child.stderr.take().expect("piped");
+    let mut lines = BufReader::new(stderr).lines().map_while(Result::ok);
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while Instant::now() < deadline {
+        let Some(line) = lines.next() else { break };
+        if let Some(rest) = line.split("tcp://127.0.0.1:").nth(1) {
+            let port: String = rest.chars().take_while(char::is_ascii_digit).collect();
+            // Keep draining stderr so the child never blocks on a full pipe.
+            std::thread::spawn(move || for _ in lines {});
+            return port.parse().expect("port");
+        }
+    }
+    panic!("mocapd run never announced its stream");
+}
+
+fn wait_with_deadline(child: &mut Child, limit: Duration) -> std::process::ExitStatus {
+    let deadline = Instant::now() + limit;
+    loop {
+        if let Some(status) = child.try_wait().expect("wait") {
+            return status;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "mocapd run did not exit within {limit:?}"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn only_take(dir: &Path) -> PathBuf {
+    let takes: Vec<PathBuf> = std::fs::read_dir(dir)
+        .expect("takes dir")
+        .map(|e| e.expect("entry").path())
+        .filter(|p| p.extension().is_some_and(|e| e == "bvh"))
+        .collect();
+    assert_eq!(takes.len(), 1, "{takes:?}");
+    takes[0].clone()
+}
+
+#[test]
+fn run_streams_the_take_and_closes_the_stream_at_the_end() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let rec = recording(dir.path(), 75);
+    let takes = dir.path().join("takes");
+    let mut child = spawn_run(&rec, &takes);
+    let port = stream_port(&mut child);
+    let mut client = TcpStream::connect(("127.0.0.1", port)).expect("connect");
+    client
+        .set_read_timeout(Some(Duration::from_secs(30)))
+        .expect("timeout");
+    let mut text = String::new();
+    client
+        .read_to_string(&mut text)
+        .expect("the stream closes at the end");
+    let status = wait_with_deadline(&mut child, Duration::from_secs(60));
+    assert!(status.success(), "{status:?}");
+
+    let take = Bvh::read_file(&only_take(&takes)).expect("take parses");
+    assert_eq!(take.frame_count(), 60);
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.first().copied(), Some("HIERARCHY"));
+    let motion = lines.iter().position(|l| *l == "MOTION").expect("MOTION");
+    assert_eq!(lines[motion + 1].trim(), "Frames: 0");
+    let streamed = &lines[motion + 3..];
+    assert!(
+        !streamed.is_empty() && streamed.len() <= 60,
+        "{} lines",
+        streamed.len()
+    );
+    // The stream is the take: its lines are the take's last lines.
+    let take_text = std::fs::read_to_string(only_take(&takes)).expect("read take");
+    let take_lines: Vec<&str> = take_text.lines().collect();
+    assert_eq!(&take_lines[take_lines.len() - streamed.len()..], streamed);
+}
+
+#[test]
+fn sigterm_during_run_closes_the_take_and_exits_zero() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let rec = recording(dir.path(), 150);
+    let takes = dir.path().join("takes");
+    let mut child = spawn_run(&rec, &takes);
+    let _ = stream_port(&mut child);
+    // Realtime pacing: after 2.5 s the take is under way, 2.5 s from its end.
+    std::thread::sleep(Duration::from_millis(2500));
+    let status = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .expect("kill runs");
+    assert!(status.success());
+    let status = wait_with_deadline(&mut child, Duration::from_secs(20));
+    assert!(status.success(), "{status:?}");
+    let take = Bvh::read_file(&only_take(&takes)).expect("a take closed on SIGTERM parses");
+    assert!(
+        take.frame_count() > 0 && take.frame_count() < 135,
+        "{}",
+        take.frame_count()
+    );
+}
