@@ -282,6 +282,8 @@ struct EstimateResult {
     report: RunReport,
     take: TakeSummary,
     fps: f64,
+    /// The BVH stream's final counters, when it ran.
+    stream: Option<crate::output::StreamStats>,
 }
 
 /// Runs capture → segment → track → solve → outputs until the end of the
@@ -306,6 +308,7 @@ fn estimate(
     let summary = Arc::new(Mutex::new(None));
     let recorder = Recorder::create(&outputs.take, &skeleton, 1.0 / fps)?;
     let vmc_skeleton = skeleton.clone();
+    let stream_summary = Arc::new(Mutex::new(None));
     let record = RecordSink {
         recorder,
         progress: Some(progress.clone()),
@@ -355,7 +358,11 @@ fn estimate(
             config.stream.format,
             server.local_addr()
         );
-        graph = graph.sink("stream", StreamSink(Some(server)), block);
+        let sink = StreamSink {
+            server: Some(server),
+            summary: stream_summary.clone(),
+        };
+        graph = graph.sink("stream", sink, block);
     }
     if let Some(target) = &outputs.vmc {
         let addr: std::net::SocketAddr = target
@@ -373,7 +380,13 @@ fn estimate(
     progress.finish_and_clear();
     let report = report?;
     let take = summary.lock().ok().and_then(|s| *s).unwrap_or_default();
-    Ok(EstimateResult { report, take, fps })
+    let stream = stream_summary.lock().ok().and_then(|s| *s);
+    Ok(EstimateResult {
+        report,
+        take,
+        fps,
+        stream,
+    })
 }
 
 fn print_summary(result: &EstimateResult, outputs: &Outputs) {
@@ -402,6 +415,18 @@ fn print_summary(result: &EstimateResult, outputs: &Outputs) {
         result.take.lost,
         result.take.repeated
     );
+    if let Some(stream) = &result.stream {
+        println!(
+            "stream: {} clients in all, {} lines sent, {} dropped, {} disconnected as slow; \
+             capture → socket p50 {:.1} ms, p99 {:.1} ms",
+            stream.connected_total,
+            stream.lines_sent,
+            stream.lines_dropped,
+            stream.disconnected_slow,
+            stream.write_latency_p50.as_secs_f64() * 1e3,
+            stream.write_latency_p99.as_secs_f64() * 1e3
+        );
+    }
     for (what, path) in [
         ("track", &outputs.track_out),
         ("segments", &outputs.segments_out),

@@ -396,13 +396,17 @@ impl Sink for VmcOut {
 /// The live BVH stream server at the end of the pipeline; it never blocks
 /// on a client (each has its own bounded buffer).
 #[derive(Debug)]
-pub struct StreamSink(pub Option<crate::output::StreamServer>);
+pub struct StreamSink {
+    pub server: Option<crate::output::StreamServer>,
+    /// Filled with the server's final counters when it closes.
+    pub summary: Arc<std::sync::Mutex<Option<crate::output::StreamStats>>>,
+}
 
 impl Sink for StreamSink {
     type In = FrameResult;
 
     fn consume(&mut self, msg: Msg<FrameResult>) -> Result<(), StageError> {
-        if let Some(server) = self.0.as_mut() {
+        if let Some(server) = self.server.as_mut() {
             let values = msg.payload.motion.pose.to_bvh_values();
             server.send_frame_captured_at(&values, msg.header.capture_time);
         }
@@ -410,8 +414,11 @@ impl Sink for StreamSink {
     }
 
     fn finish(&mut self) -> Result<(), StageError> {
-        if let Some(server) = self.0.take() {
+        if let Some(server) = self.server.take() {
             let stats = server.close();
+            if let Ok(mut slot) = self.summary.lock() {
+                *slot = Some(stats);
+            }
             tracing::info!(
                 lines_sent = stats.lines_sent,
                 lines_dropped = stats.lines_dropped,
