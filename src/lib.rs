@@ -17,3 +17,6 @@ pub mod skeleton;
 pub mod solve;
 pub mod synth;
 pub mod track;
+
+#[cfg(test)]
+mod test_support;

@@ -85,6 +85,8 @@ fn any_bvh() -> impl Strategy<Value = Bvh> {
 }
 
 proptest! {
+    #![proptest_config(crate::test_support::property_config(256))]
+
     #[test]
     fn to_text_parses_back_to_the_same_document(bvh in any_bvh()) {
         let text = bvh.to_text();

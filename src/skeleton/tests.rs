@@ -165,6 +165,8 @@ fn zxy_degrees() -> impl Strategy<Value = (f32, f32, f32)> {
 }
 
 proptest! {
+    #![proptest_config(crate::test_support::property_config(256))]
+
     /// The required check of the rotation order against explicit matrices.
     #[test]
     fn rotation_order_is_rz_rx_ry((z, x, y) in zxy_degrees()) {

@@ -7,6 +7,7 @@ use super::eval::{self, MotionKind, Projection};
 use super::ik::{fold_swivel, solve_limb, swivel_from_middle, Limb};
 use super::*;
 use crate::skeleton::{InitPoints, Joint, Pose, Skeleton, JOINT_COUNT};
+use crate::test_support::property_config;
 
 fn skeleton() -> Skeleton {
     eval::synthetic_skeleton().expect("synthetic skeleton")
@@ -23,12 +24,74 @@ fn unit_vector(theta: f32, z: f32) -> Vec3 {
     Vec3::new(r * theta.cos(), r * theta.sin(), z)
 }
 
-proptest! {
-    #![proptest_config(ProptestConfig::with_cases(512))]
+/// FK(IK(target)) reaches the target within 1e-4 of the limb length and
+/// the middle joint lands at the requested swivel.
+fn check_ik_case(
+    limb_index: usize,
+    parent_axis: (f32, f32),
+    parent_angle: f32,
+    dir: (f32, f32),
+    reach_fraction: f32,
+    swivel: f32,
+) -> Result<(), TestCaseError> {
+    let skeleton = skeleton();
+    let limb = Limb::ALL[limb_index];
+    let rest = limb.rest(&skeleton);
+    let (upper_cm, lower_cm) = rest.lengths_cm();
+    let axis = unit_vector(dir.0, dir.1);
+    // The swivel-zero direction is singular only for an axis opposite
+    // to the rest limb (through the body); stay clear of it.
+    prop_assume!(axis.dot(rest.upper_offset_cm.normalize()) > -0.95);
+    let min_reach = (upper_cm - lower_cm).abs();
+    let max_reach = upper_cm + lower_cm;
+    let distance = min_reach + reach_fraction * (max_reach - min_reach);
+    let target_local = axis * distance;
 
-    /// FK(IK(target)) reaches the target within 1e-4 of the limb length and
-    /// the middle joint lands at the requested swivel, for random parent
-    /// rotations, reachable targets and swivel angles.
+    let [root, middle, end] = limb.joints();
+    let parent = root.parent().expect("limb roots have parents");
+    let mut pose = Pose::rest(&skeleton);
+    pose.local_rotations[parent.index()] =
+        Quat::from_axis_angle(unit_vector(parent_axis.0, parent_axis.1), parent_angle);
+    let parent_world = skeleton.world_rotations(&pose)[parent.index()];
+    let root_world = skeleton.forward_kinematics(&pose)[root.index()];
+    let target_world = root_world + parent_world * target_local;
+
+    let solution = solve_limb(&rest, target_local, swivel);
+    prop_assert!(solution.reached);
+    pose.local_rotations[root.index()] = solution.root_local;
+    pose.local_rotations[middle.index()] = solution.middle_local;
+    let positions = skeleton.forward_kinematics(&pose);
+    let limb_cm = upper_cm + lower_cm;
+    let miss_cm = positions[end.index()].distance(target_world);
+    prop_assert!(miss_cm <= 1e-4 * limb_cm, "end misses by {miss_cm} cm");
+    prop_assert!(
+        (positions[middle.index()].distance(root_world) - upper_cm).abs() <= 1e-4 * limb_cm
+    );
+
+    let middle_local = parent_world.inverse() * (positions[middle.index()] - root_world);
+    let radius = (middle_local - middle_local.dot(axis) * axis).length();
+    // The swivel is only defined when the middle joint is off the axis.
+    prop_assume!(radius > 0.01 * upper_cm);
+    let measured = swivel_from_middle(&rest, target_local, middle_local, false);
+    prop_assert!(
+        angle_gap(measured, swivel) < 1e-3,
+        "swivel {measured} for {swivel}"
+    );
+    Ok(())
+}
+
+/// A case proptest once shrank to: the target at the limb's minimum reach
+/// with zero rotations everywhere.
+#[test]
+fn ik_reaches_target_at_minimum_reach_from_rest() {
+    check_ik_case(0, (0.0, 0.0), 0.0, (0.0, 0.0), 0.02, 0.0).expect("IK case holds");
+}
+
+proptest! {
+    #![proptest_config(property_config(512))]
+
+    /// The IK property for random parent rotations, reachable targets and
+    /// swivel angles.
     #[test]
     fn ik_reaches_target_at_requested_swivel(
         limb_index in 0usize..4,
@@ -38,44 +101,7 @@ proptest! {
         reach_fraction in 0.02f32..0.98,
         swivel in -3.1f32..3.1,
     ) {
-        let skeleton = skeleton();
-        let limb = Limb::ALL[limb_index];
-        let rest = limb.rest(&skeleton);
-        let (upper_cm, lower_cm) = rest.lengths_cm();
-        let axis = unit_vector(dir.0, dir.1);
-        // The swivel-zero direction is singular only for an axis opposite
-        // to the rest limb (through the body); stay clear of it.
-        prop_assume!(axis.dot(rest.upper_offset_cm.normalize()) > -0.95);
-        let min_reach = (upper_cm - lower_cm).abs();
-        let max_reach = upper_cm + lower_cm;
-        let distance = min_reach + reach_fraction * (max_reach - min_reach);
-        let target_local = axis * distance;
-
-        let [root, middle, end] = limb.joints();
-        let parent = root.parent().expect("limb roots have parents");
-        let mut pose = Pose::rest(&skeleton);
-        pose.local_rotations[parent.index()] =
-            Quat::from_axis_angle(unit_vector(parent_axis.0, parent_axis.1), parent_angle);
-        let parent_world = skeleton.world_rotations(&pose)[parent.index()];
-        let root_world = skeleton.forward_kinematics(&pose)[root.index()];
-        let target_world = root_world + parent_world * target_local;
-
-        let solution = solve_limb(&rest, target_local, swivel);
-        prop_assert!(solution.reached);
-        pose.local_rotations[root.index()] = solution.root_local;
-        pose.local_rotations[middle.index()] = solution.middle_local;
-        let positions = skeleton.forward_kinematics(&pose);
-        let limb_cm = upper_cm + lower_cm;
-        let miss_cm = positions[end.index()].distance(target_world);
-        prop_assert!(miss_cm <= 1e-4 * limb_cm, "end misses by {miss_cm} cm");
-        prop_assert!((positions[middle.index()].distance(root_world) - upper_cm).abs() <= 1e-4 * limb_cm);
-
-        let middle_local = parent_world.inverse() * (positions[middle.index()] - root_world);
-        let radius = (middle_local - middle_local.dot(axis) * axis).length();
-        // The swivel is only defined when the middle joint is off the axis.
-        prop_assume!(radius > 0.01 * upper_cm);
-        let measured = swivel_from_middle(&rest, target_local, middle_local, false);
-        prop_assert!(angle_gap(measured, swivel) < 1e-3, "swivel {measured} for {swivel}");
+        check_ik_case(limb_index, parent_axis, parent_angle, dir, reach_fraction, swivel)?;
     }
 
     /// The elbow and knee are pure hinges bending their natural way: the
@@ -332,7 +358,7 @@ fn config_round_trips_through_toml_and_rejects_unknown_keys() {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig::with_cases(128))]
+    #![proptest_config(property_config(128))]
 
     /// Whatever finite points the tracker sends (limbs far too long or
     /// collapsed, torso upside down), every rule gives finite rotations and
