@@ -105,11 +105,11 @@ fn convert(args: &ConvertArgs) -> Result<(), AppError> {
         loop_playback: false,
     };
     let source = capture::open_replay(&args.input, &options)?;
-    let init = load_init(&args.init, &source, &config)?;
+    let subject = load_init(&args.init, &source, &config)?;
     tracing::info!(
         input = %args.input.display(),
         fps = source.fps(),
-        init_frame = init.frame,
+        init_frame = subject.init.frame,
         "converting"
     );
     let outputs = Outputs {
@@ -123,7 +123,7 @@ fn convert(args: &ConvertArgs) -> Result<(), AppError> {
     };
     let edge = EdgeConfig::block(config.pipeline.queue_capacity);
     let stop = pipeline::install_signal_flag()?;
-    let result = estimate(source, init, &config, edge, stop, &outputs)?;
+    let result = estimate(source, subject, &config, edge, stop, &outputs)?;
     print_summary(&result, &outputs);
     Ok(())
 }
@@ -139,9 +139,9 @@ fn run(args: &RunArgs) -> Result<(), AppError> {
     if let Some(tracker) = args.tracker {
         config.track.tracker = tracker_kind(tracker);
     }
-    if let Some(addr) = &args.stream {
+    if let Some(addr) = args.stream {
         config.stream.enabled = true;
-        config.stream.addr = addr.clone();
+        config.stream.addr = addr;
     }
     if args.no_stream {
         config.stream.enabled = false;
@@ -152,11 +152,9 @@ fn run(args: &RunArgs) -> Result<(), AppError> {
             FormatArg::Neuron => StreamFormat::Neuron,
         };
     }
-    config.validate("--stream/--format")?;
-    if let Some(target) = &args.vmc {
+    if let Some(target) = args.vmc {
         config.vmc.enabled = true;
-        config.vmc.target = target.clone();
-        config.validate("--vmc")?;
+        config.vmc.target = target;
     }
     let (video, default_init) = match &args.source {
         None => {
@@ -186,9 +184,9 @@ fn run(args: &RunArgs) -> Result<(), AppError> {
         loop_playback: config.capture.loop_playback,
     };
     let source = capture::open_replay(&video, &options)?;
-    let init = load_init(&init_path, &source, &config)?;
+    let subject = load_init(&init_path, &source, &config)?;
     let take = new_take_path(&config.record.dir)?;
-    tracing::info!(source = %video.display(), fps = source.fps(), init_frame = init.frame, "running");
+    tracing::info!(source = %video.display(), fps = source.fps(), init_frame = subject.init.frame, "running");
     // A live source must not fall behind: the edge right after capture drops
     // the oldest frame (counted) when the pipeline lags (DESIGN §5).
     let edge = match pacing {
@@ -201,11 +199,11 @@ fn run(args: &RunArgs) -> Result<(), AppError> {
         segments_out: None,
         masks_out: None,
         debug_video: None,
-        vmc: config.vmc.enabled.then(|| config.vmc.target.clone()),
+        vmc: config.vmc.enabled.then_some(config.vmc.target),
         stream: config.stream.enabled,
     };
     let stop = pipeline::install_signal_flag()?;
-    let result = estimate(source, init, &config, edge, stop, &outputs)?;
+    let result = estimate(source, subject, &config, edge, stop, &outputs)?;
     print_summary(&result, &outputs);
     Ok(())
 }
@@ -223,43 +221,23 @@ fn new_take_path(dir: &Path) -> Result<PathBuf, AppError> {
         path: dir.display().to_string(),
         source,
     })?;
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_secs());
-    let stamp = utc_stamp(secs);
-    for n in 0.. {
-        let name = if n == 0 {
-            format!("take-{stamp}.bvh")
-        } else {
-            format!("take-{stamp}-{n}.bvh")
-        };
-        let path = dir.join(name);
-        if !path.exists() {
-            return Ok(path);
-        }
+    let now = time::OffsetDateTime::now_utc();
+    let stamp = format!(
+        "{:04}{:02}{:02}-{:02}{:02}{:02}",
+        now.year(),
+        u8::from(now.month()),
+        now.day(),
+        now.hour(),
+        now.minute(),
+        now.second()
+    );
+    let mut path = dir.join(format!("take-{stamp}.bvh"));
+    let mut n = 1;
+    while path.exists() {
+        path = dir.join(format!("take-{stamp}-{n}.bvh"));
+        n += 1;
     }
-    unreachable!("an unbounded counter finds a free name")
-}
-
-/// `YYYYmmdd-HHMMSS` of a Unix time, UTC (civil-from-days, Howard Hinnant).
-fn utc_stamp(unix_s: u64) -> String {
-    let days = (unix_s / 86_400) as i64;
-    let rem = unix_s % 86_400;
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let day = doy - (153 * mp + 2) / 5 + 1;
-    let month = if mp < 10 { mp + 3 } else { mp - 9 };
-    let year = yoe + era * 400 + i64::from(month <= 2);
-    format!(
-        "{year:04}{month:02}{day:02}-{:02}{:02}{:02}",
-        rem / 3600,
-        (rem / 60) % 60,
-        rem % 60
-    )
+    Ok(path)
 }
 
 /// Where a run's outputs go.
@@ -270,8 +248,8 @@ struct Outputs {
     segments_out: Option<PathBuf>,
     masks_out: Option<PathBuf>,
     debug_video: Option<PathBuf>,
-    /// VMC target (host:port) when VMC is on.
-    vmc: Option<String>,
+    /// VMC target when VMC is on.
+    vmc: Option<std::net::SocketAddr>,
     /// Serve the BVH stream of `config.stream`.
     stream: bool,
 }
@@ -290,20 +268,14 @@ struct EstimateResult {
 /// input or a stop, and closes every output.
 fn estimate(
     source: ReplaySource,
-    init: InitPoints,
+    subject: Subject,
     config: &Config,
     capture_edge: EdgeConfig,
     stop: Arc<AtomicBool>,
     outputs: &Outputs,
 ) -> Result<EstimateResult, AppError> {
     let fps = source.fps();
-    let skeleton =
-        Skeleton::from_init_points(&init, config.subject.height_cm).map_err(|source| {
-            AppError::Skeleton {
-                path: "initial points".to_string(),
-                source,
-            }
-        })?;
+    let Subject { init, skeleton } = subject;
     let progress = progress_bar(source.frame_count_hint().unwrap_or(0), "frames");
     let summary = Arc::new(Mutex::new(None));
     let recorder = Recorder::create(&outputs.take, &skeleton, 1.0 / fps)?;
@@ -343,16 +315,14 @@ fn estimate(
         graph = graph.sink("debug-video", DebugVideoSink::new(path, fps), block);
     }
     if outputs.stream {
-        let addr: std::net::SocketAddr = config.stream.addr.parse().map_err(|_| {
-            AppError::Usage(format!(
-                "stream address \"{}\": expected host:port",
-                config.stream.addr
-            ))
-        })?;
         let header = StreamHeader::from_bvh(&vmc_skeleton.to_bvh_hierarchy(1.0 / fps))
             .with_avatar_name(&config.stream.avatar_name);
-        let server =
-            StreamServer::bind(addr, config.stream.format, header, &config.stream.clients)?;
+        let server = StreamServer::bind(
+            config.stream.addr,
+            config.stream.format,
+            header,
+            &config.stream.clients,
+        )?;
         eprintln!(
             "mocapd: BVH stream ({} format) on tcp://{} — connect your client there",
             config.stream.format,
@@ -364,10 +334,7 @@ fn estimate(
         };
         graph = graph.sink("stream", sink, block);
     }
-    if let Some(target) = &outputs.vmc {
-        let addr: std::net::SocketAddr = target
-            .parse()
-            .map_err(|_| AppError::Usage(format!("VMC target \"{target}\": expected host:port")))?;
+    if let Some(addr) = outputs.vmc {
         let sender = VmcSender::new(addr, &config.vmc.sender)?;
         eprintln!("mocapd: sending VMC (OSC/UDP) to {addr}");
         graph = graph.sink("vmc", VmcOut(VmcSink::new(sender, vmc_skeleton)), block);
@@ -464,10 +431,17 @@ fn fps_override(config: &Config) -> Option<f64> {
     (config.capture.fps > 0.0).then_some(config.capture.fps)
 }
 
-/// Reads init.json and checks it against the source: points inside the
-/// frame, the initial frame inside the recording, bones long enough to
-/// build a skeleton from.
-fn load_init(path: &Path, source: &ReplaySource, config: &Config) -> Result<InitPoints, AppError> {
+/// The initial points and the subject's skeleton built from them.
+#[derive(Debug)]
+struct Subject {
+    init: InitPoints,
+    skeleton: Skeleton,
+}
+
+/// Reads init.json and checks it against the source (points inside the
+/// frame, the initial frame inside the recording), then builds the
+/// skeleton, which fails on bones too short to measure.
+fn load_init(path: &Path, source: &ReplaySource, config: &Config) -> Result<Subject, AppError> {
     let init = InitPoints::read_file(path)?;
     let origin = path.display().to_string();
     let (width, height) = source.frame_size();
@@ -484,13 +458,14 @@ fn load_init(path: &Path, source: &ReplaySource, config: &Config) -> Result<Init
             }));
         }
     }
-    Skeleton::from_init_points(&init, config.subject.height_cm).map_err(|source| {
-        AppError::Skeleton {
-            path: origin,
-            source,
-        }
-    })?;
-    Ok(init)
+    let skeleton =
+        Skeleton::from_init_points(&init, config.subject.height_cm).map_err(|source| {
+            AppError::Skeleton {
+                path: origin,
+                source,
+            }
+        })?;
+    Ok(Subject { init, skeleton })
 }
 
 /// A progress bar on stderr; indicatif draws nothing when stderr is not a

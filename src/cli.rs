@@ -57,7 +57,7 @@ pub struct RunArgs {
     /// Serve the live BVH stream on ADDR (host:port; default
     /// stream.addr, 127.0.0.1:7001).
     #[arg(long, value_name = "ADDR")]
-    pub stream: Option<String>,
+    pub stream: Option<std::net::SocketAddr>,
     /// Stream format: bvh (header + motion lines) or neuron (Axis Neuron
     /// string frames).
     #[arg(long, value_enum)]
@@ -68,7 +68,7 @@ pub struct RunArgs {
     /// Send the live pose to a VMC receiver at ADDR (host:port, e.g.
     /// 127.0.0.1:39539); overrides vmc.target and turns VMC on.
     #[arg(long, value_name = "ADDR")]
-    pub vmc: Option<String>,
+    pub vmc: Option<std::net::SocketAddr>,
 }
 
 #[derive(Debug, Args)]

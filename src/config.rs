@@ -49,7 +49,7 @@ pub struct StreamSection {
     /// Address to listen on, `host:port`; 7001 is the port Axis Neuron's
     /// BVH broadcast uses, so clients written for it connect unchanged.
     /// Loopback by default: another machine needs e.g. `0.0.0.0:7001`.
-    pub addr: String,
+    pub addr: std::net::SocketAddr,
     /// `bvh`: the HIERARCHY header, then one motion line per frame;
     /// `neuron`: Axis Neuron's string frames `0 <avatar> v1 … vN ||`.
     pub format: crate::output::StreamFormat,
@@ -63,7 +63,7 @@ impl Default for StreamSection {
     fn default() -> Self {
         StreamSection {
             enabled: true,
-            addr: "127.0.0.1:7001".to_string(),
+            addr: std::net::SocketAddr::from(([127, 0, 0, 1], 7001)),
             format: crate::output::StreamFormat::Bvh,
             avatar_name: crate::output::DEFAULT_AVATAR_NAME.to_string(),
             clients: crate::output::StreamConfig::default(),
@@ -79,7 +79,7 @@ pub struct VmcSection {
     /// EVMC4U) while `mocapd run` runs; `--vmc ADDR` turns it on.
     pub enabled: bool,
     /// Where to send, `host:port` (39539 is the VMC receivers' default port).
-    pub target: String,
+    pub target: std::net::SocketAddr,
     /// The sender's settings.
     pub sender: crate::output::VmcConfig,
 }
@@ -88,7 +88,7 @@ impl Default for VmcSection {
     fn default() -> Self {
         VmcSection {
             enabled: false,
-            target: crate::output::vmc::DEFAULT_VMC_TARGET.to_string(),
+            target: crate::output::vmc::DEFAULT_VMC_TARGET,
             sender: crate::output::VmcConfig::default(),
         }
     }
@@ -242,6 +242,18 @@ impl Config {
         if self.record.dir.as_os_str().is_empty() {
             problems.push("record.dir: must not be empty".to_string());
         }
+        // Each stage checks its own section; their messages name the key.
+        let sections = [
+            self.segment.validate().err().map(|e| e.to_string()),
+            self.track.validate().err().map(|e| e.to_string()),
+            self.solve.validate().err().map(|e| e.to_string()),
+            self.stream.clients.validate().err().map(|e| e.to_string()),
+            crate::output::validate_avatar_name(&self.stream.avatar_name)
+                .err()
+                .map(|e| e.to_string()),
+            self.vmc.sender.validate().err().map(|e| e.to_string()),
+        ];
+        problems.extend(sections.into_iter().flatten());
         if problems.is_empty() {
             Ok(())
         } else {
@@ -285,6 +297,24 @@ mod tests {
         ] {
             assert!(msg.contains(key), "{key} missing from: {msg}");
         }
+    }
+
+    #[test]
+    fn stage_sections_are_validated_with_the_rest() {
+        let text = "[subject]\nheight_cm = 5.0\n[stream]\navatar_name = \"two words\"\n[stream.clients]\nclient_buffer_lines = 0\n[solve.filter]\nkind = \"one_euro\"\nmin_cutoff_hz = 0.0\nbeta = 0.0\nd_cutoff_hz = 1.0\n";
+        let msg = Config::parse(text, "c.toml").expect_err("bad").to_string();
+        for key in [
+            "subject.height_cm",
+            "avatar_name",
+            "client_buffer_lines",
+            "cutoff",
+        ] {
+            assert!(msg.contains(key), "{key} missing from: {msg}");
+        }
+        let msg = Config::parse("[vmc]\ntarget = \"localhost\"\n", "c.toml")
+            .expect_err("bad address")
+            .to_string();
+        assert!(msg.contains("target"), "{msg}");
     }
 
     #[test]

@@ -7,8 +7,9 @@ pub mod vmc;
 
 pub use recorder::{MotionFrame, Recorder};
 pub use stream::{
-    ClientStats, StreamConfig, StreamError, StreamFormat, StreamHeader, StreamServer, StreamStats,
-    DEFAULT_AVATAR_NAME, LATENCY_WINDOW_LINES, NEURON_AVATAR_INDEX, NEURON_FRAME_END,
+    validate_avatar_name, ClientStats, StreamConfig, StreamError, StreamFormat, StreamHeader,
+    StreamServer, StreamStats, DEFAULT_AVATAR_NAME, LATENCY_WINDOW_LINES, NEURON_AVATAR_INDEX,
+    NEURON_FRAME_END,
 };
 pub use video::{VideoError, VideoFileWriter};
 pub use vmc::{VmcConfig, VmcError, VmcSender, VmcSink, VmcStats};

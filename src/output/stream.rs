@@ -200,47 +200,69 @@ pub struct StreamServer {
     accept_thread: Option<JoinHandle<()>>,
 }
 
+impl StreamConfig {
+    /// Checks the values; errors name the key (`stream.clients.…`).
+    pub fn validate(&self) -> Result<(), StreamError> {
+        if self.client_buffer_lines == 0 {
+            return Err(invalid(
+                "stream.clients.client_buffer_lines",
+                "must be at least 1",
+            ));
+        }
+        if self.write_timeout_ms == 0 {
+            return Err(invalid(
+                "stream.clients.write_timeout_ms",
+                "must be at least 1 ms",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Checks an avatar name for `neuron` frames: the frame is split on
+/// whitespace, so the name must be one non-empty word.
+pub fn validate_avatar_name(name: &str) -> Result<(), StreamError> {
+    if name.is_empty() || name.chars().any(char::is_whitespace) {
+        return Err(invalid(
+            "stream.avatar_name",
+            &format!("{name:?} must be non-empty without whitespace"),
+        ));
+    }
+    Ok(())
+}
+
+fn invalid(field: &'static str, problem: &str) -> StreamError {
+    StreamError::Invalid {
+        field,
+        problem: problem.to_owned(),
+    }
+}
+
 fn validate(
     format: StreamFormat,
     header: &StreamHeader,
     cfg: &StreamConfig,
 ) -> Result<(), StreamError> {
-    let invalid = |field, problem: &str| {
-        Err(StreamError::Invalid {
-            field,
-            problem: problem.to_owned(),
-        })
-    };
-    if cfg.client_buffer_lines == 0 {
-        return invalid("stream.client_buffer_lines", "must be at least 1");
-    }
-    if cfg.write_timeout_ms == 0 {
-        return invalid("stream.write_timeout_ms", "must be at least 1 ms");
-    }
+    cfg.validate()?;
     match format {
         StreamFormat::Bvh => {
             if !header.hierarchy_text.trim_start().starts_with("HIERARCHY") {
-                return invalid("header.hierarchy_text", "does not start with HIERARCHY");
+                return Err(invalid(
+                    "header.hierarchy_text",
+                    "does not start with HIERARCHY",
+                ));
             }
             if !(header.frame_time_s.is_finite() && header.frame_time_s > 0.0) {
-                return invalid(
+                return Err(invalid(
                     "header.frame_time_s",
                     &format!(
                         "{} is not a positive number of seconds",
                         header.frame_time_s
                     ),
-                );
+                ));
             }
         }
-        StreamFormat::Neuron => {
-            let name = &header.avatar_name;
-            if name.is_empty() || name.chars().any(char::is_whitespace) {
-                return invalid(
-                    "header.avatar_name",
-                    &format!("{name:?} must be non-empty without whitespace"),
-                );
-            }
-        }
+        StreamFormat::Neuron => validate_avatar_name(&header.avatar_name)?,
     }
     Ok(())
 }
