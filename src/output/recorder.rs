@@ -130,35 +130,11 @@ impl Sink for Recorder {
 mod tests {
     use super::*;
     use crate::bvh::Bvh;
-    use crate::skeleton::{InitPoints, Joint, JOINT_COUNT};
-    use glam::{Quat, Vec2};
+    use crate::skeleton::Joint;
+    use glam::Quat;
 
-    pub(crate) fn test_skeleton() -> Skeleton {
-        let mut p = [Vec2::ZERO; JOINT_COUNT];
-        let set =
-            |p: &mut [Vec2; JOINT_COUNT], j: Joint, x: f32, y: f32| p[j.index()] = Vec2::new(x, y);
-        set(&mut p, Joint::Hips, 320.0, 250.0);
-        set(&mut p, Joint::Spine, 320.0, 222.0);
-        set(&mut p, Joint::Chest, 320.0, 194.0);
-        set(&mut p, Joint::Neck, 320.0, 166.0);
-        set(&mut p, Joint::Head, 320.0, 140.0);
-        set(&mut p, Joint::LeftUpperArm, 345.0, 170.0);
-        set(&mut p, Joint::LeftLowerArm, 350.0, 215.0);
-        set(&mut p, Joint::LeftHand, 352.0, 255.0);
-        set(&mut p, Joint::RightUpperArm, 295.0, 170.0);
-        set(&mut p, Joint::RightLowerArm, 290.0, 215.0);
-        set(&mut p, Joint::RightHand, 288.0, 255.0);
-        set(&mut p, Joint::LeftUpperLeg, 332.0, 252.0);
-        set(&mut p, Joint::LeftLowerLeg, 333.0, 310.0);
-        set(&mut p, Joint::LeftFoot, 334.0, 365.0);
-        set(&mut p, Joint::RightUpperLeg, 308.0, 252.0);
-        set(&mut p, Joint::RightLowerLeg, 307.0, 310.0);
-        set(&mut p, Joint::RightFoot, 306.0, 365.0);
-        let init = InitPoints {
-            frame: 0,
-            points_in_image: p,
-        };
-        Skeleton::from_init_points(&init, 170.0).expect("plausible skeleton")
+    fn test_skeleton() -> Skeleton {
+        crate::solve::eval::synthetic_skeleton().expect("plausible skeleton")
     }
 
     fn frame(skeleton: &Skeleton, angle_deg: f32) -> MotionFrame {

@@ -15,6 +15,7 @@ use mocapd::bvh::Bvh;
 use mocapd::skeleton::{Joint, JOINT_COUNT};
 use mocapd::solve::eval::mpjpe;
 use mocapd::synth::TruthLine;
+use mocapd::track::eval;
 
 use crate::util::{mocapd, shared_clip, stderr_of};
 
@@ -84,11 +85,7 @@ fn point(map: &serde_json::Map<String, serde_json::Value>, name: &str) -> Vec<f3
 }
 
 fn read_truth(dir: &Path) -> Vec<TruthLine> {
-    std::fs::read_to_string(dir.join("truth.jsonl"))
-        .expect("truth")
-        .lines()
-        .map(|l| serde_json::from_str(l).expect("truth line"))
-        .collect()
+    eval::read_truth(&dir.join("truth.jsonl")).expect("truth")
 }
 
 fn score(name: &str, dir: &Path, tracker: &str) -> ClipScore {
@@ -106,13 +103,7 @@ fn score(name: &str, dir: &Path, tracker: &str) -> ClipScore {
         point(&init_line.tips, "RightToeTip"),
     ];
     let body_height_px = toes[0][1].max(toes[1][1]) - head_top[1];
-    let init_2d: Vec<Vec2> = Joint::ALL
-        .iter()
-        .map(|j| {
-            let p = point(&init_line.points, j.name());
-            Vec2::new(p[0], p[1])
-        })
-        .collect();
+    let init_2d = eval::truth_points(init_line).expect("true initial points");
 
     let mut mpjpe_cm = [0.0; 3];
     let mut per_joint_cm = [0.0; JOINT_COUNT];
@@ -150,10 +141,9 @@ fn score(name: &str, dir: &Path, tracker: &str) -> ClipScore {
             for l in text.lines() {
                 let v: serde_json::Value = serde_json::from_str(l).expect("track line");
                 let frame = v["frame"].as_u64().expect("frame") as usize;
-                let line = &truth[frame];
+                let true_2d = eval::truth_points(&truth[frame]).expect("true points");
                 for j in Joint::ALL {
-                    let t = point(&line.points, j.name());
-                    let t = Vec2::new(t[0], t[1]);
+                    let t = true_2d[j.index()];
                     let e = v["points"][j.name()].as_array().expect("point");
                     let e = Vec2::new(
                         e[0].as_f64().expect("x") as f32,

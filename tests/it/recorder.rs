@@ -10,11 +10,11 @@ use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use glam::{Quat, Vec2};
+use glam::Quat;
 use mocapd::bvh::Bvh;
 use mocapd::output::{MotionFrame, Recorder};
 use mocapd::pipeline::{self, EdgeConfig, Pipeline, RunOptions, Source, Sourced, StageError};
-use mocapd::skeleton::{InitPoints, Joint, Pose, Skeleton, JOINT_COUNT};
+use mocapd::skeleton::{Joint, Pose, Skeleton};
 
 use crate::util::mocapd;
 
@@ -22,37 +22,7 @@ const CHILD_ENV: &str = "MOCAPD_IT_RECORDER_TAKE";
 const CHILD_FPS: f64 = 100.0;
 
 fn skeleton() -> Skeleton {
-    let xy = [
-        (320.0, 250.0),
-        (320.0, 222.0),
-        (320.0, 194.0),
-        (320.0, 166.0),
-        (320.0, 140.0),
-        (345.0, 170.0),
-        (350.0, 215.0),
-        (352.0, 255.0),
-        (295.0, 170.0),
-        (290.0, 215.0),
-        (288.0, 255.0),
-        (332.0, 252.0),
-        (333.0, 310.0),
-        (334.0, 365.0),
-        (308.0, 252.0),
-        (307.0, 310.0),
-        (306.0, 365.0),
-    ];
-    let mut points_in_image = [Vec2::ZERO; JOINT_COUNT];
-    for (p, (x, y)) in points_in_image.iter_mut().zip(xy) {
-        *p = Vec2::new(x, y);
-    }
-    Skeleton::from_init_points(
-        &InitPoints {
-            frame: 0,
-            points_in_image,
-        },
-        170.0,
-    )
-    .expect("plausible skeleton")
+    mocapd::solve::eval::synthetic_skeleton().expect("plausible skeleton")
 }
 
 /// Poses paced like a camera, forever, reporting progress on stdout.
