@@ -1,0 +1,151 @@
+//! Live latency and memory soak of `mocapd run` (a bench command, not a
+//! test: the figures depend on the machine and its load).
+//!
+//! `cargo bench --bench latency` renders the built-in demo motion at
+//! 640×480, 30 fps, replays it in real time and in a loop as the camera
+//! (`mocapd run --source file:… --loop`), reads the BVH stream with one
+//! client, samples the daemon's resident memory once a second, and after
+//! `MOCAPD_SOAK_S` seconds (default 60; the soak is 600) stops it
+//! with SIGTERM. It prints the daemon's own capture → socket latency
+//! (p50/p99 over the whole run), its drops, the lines the client got, and
+//! the memory at the end of the warm-up against the end of the run.
+//!
+//! Options (environment): `MOCAPD_SOAK_S` (seconds), `MOCAPD_TRACKER`
+//! (`seed` or `fit`, default: the config's default).
+
+use std::io::{BufRead, BufReader};
+use std::net::TcpStream;
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use mocapd::synth::{demo_motion, synthesize_bvh, SynthOptions};
+
+/// Memory before this is start-up (OpenCV, the first frames, the stream's
+/// buffers filling); the soak compares memory after it with the end.
+const WARM_UP_S: u64 = 10;
+
+fn main() {
+    let soak_s: u64 = std::env::var("MOCAPD_SOAK_S")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(60)
+        .max(WARM_UP_S + 5);
+    let tracker = std::env::var("MOCAPD_TRACKER").ok();
+    let dir = tempfile::tempdir().expect("tempdir");
+    let rec = dir.path().join("rec");
+    synthesize_bvh(
+        &demo_motion(),
+        "demo",
+        &rec,
+        &SynthOptions::default(),
+        &mut |_, _| {},
+    )
+    .expect("render the demo recording");
+    let takes = dir.path().join("takes");
+    let mut child = spawn(&rec, &takes, tracker.as_deref());
+    let port = stream_port(&mut child);
+    let lines = Arc::new(AtomicU64::new(0));
+    let client = {
+        let lines = lines.clone();
+        let stream = TcpStream::connect(("127.0.0.1", port)).expect("connect to the stream");
+        std::thread::spawn(move || {
+            // Motion lines follow the header's `Frame Time:` line.
+            let mut in_motion = false;
+            for line in BufReader::new(stream).lines() {
+                let Ok(line) = line else { break };
+                if in_motion {
+                    lines.fetch_add(1, Ordering::Relaxed);
+                } else {
+                    in_motion = line.starts_with("Frame Time:");
+                }
+            }
+        })
+    };
+    let pid = child.id();
+    let started = Instant::now();
+    let mut rss_kib = Vec::new();
+    while started.elapsed() < Duration::from_secs(soak_s) {
+        std::thread::sleep(Duration::from_secs(1));
+        match resident_kib(pid) {
+            Some(kib) => rss_kib.push((started.elapsed().as_secs(), kib)),
+            None => break,
+        }
+    }
+    let status = Command::new("kill")
+        .args(["-TERM", &pid.to_string()])
+        .status()
+        .expect("kill runs");
+    assert!(status.success(), "kill -TERM failed");
+    let output = child.wait_with_output().expect("mocapd run exits");
+    client.join().expect("client thread");
+    let stdout = String::from_utf8_lossy(&output.stdout);
+    println!("mocapd run, demo 640×480 30 fps looped, {soak_s} s, one stream client:");
+    for line in stdout.lines() {
+        if line.starts_with("stream:") || line.starts_with("take ") || line.contains(" fps") {
+            println!("  {line}");
+        }
+    }
+    println!(
+        "  client received {} motion lines",
+        lines.load(Ordering::Relaxed)
+    );
+    let after_warm_up = rss_kib.iter().find(|(t, _)| *t >= WARM_UP_S);
+    if let (Some((t0, first)), Some((t1, last))) = (after_warm_up, rss_kib.last()) {
+        let peak = rss_kib.iter().map(|(_, k)| *k).max().unwrap_or(0);
+        println!(
+            "  resident memory: {first} KiB at {t0} s, {last} KiB at {t1} s ({:+.1} KiB/min), peak {peak} KiB",
+            (*last as f64 - *first as f64) / ((t1 - t0).max(1) as f64 / 60.0)
+        );
+    }
+    assert!(
+        output.status.success(),
+        "mocapd run exit status {}",
+        output.status
+    );
+}
+
+fn spawn(rec: &Path, takes: &Path, tracker: Option<&str>) -> Child {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_mocapd"));
+    cmd.args(["run", "--loop", "--stream", "127.0.0.1:0", "--source"])
+        .arg(format!("file:{}", rec.join("video.mp4").display()))
+        .arg("--init")
+        .arg(rec.join("init.json"))
+        .arg("--record")
+        .arg(takes);
+    if let Some(tracker) = tracker {
+        cmd.args(["--tracker", tracker]);
+    }
+    cmd.env("RUST_LOG", "warn")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("mocapd run starts")
+}
+
+/// Reads stderr until the stream announces its address, then keeps
+/// draining it so the daemon never blocks on a full pipe.
+fn stream_port(child: &mut Child) -> u16 {
+    let stderr = child.stderr.take().expect("piped");
+    let mut lines = BufReader::new(stderr).lines().map_while(Result::ok);
+    for line in lines.by_ref() {
+        if let Some(rest) = line.split("tcp://127.0.0.1:").nth(1) {
+            let port: String = rest.chars().take_while(char::is_ascii_digit).collect();
+            std::thread::spawn(move || for _ in lines {});
+            return port.parse().expect("port");
+        }
+    }
+    panic!("mocapd run never announced its stream");
+}
+
+/// `VmRSS` of a process, from /proc (Linux).
+fn resident_kib(pid: u32) -> Option<u64> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))
+        .and_then(|v| v.split_whitespace().next())
+        .and_then(|v| v.parse().ok())
+}
