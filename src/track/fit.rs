@@ -15,7 +15,7 @@ use super::geometry::clamp_to_bones;
 use super::seed::{bone_lengths_px, TORSO_GROUP};
 use super::{TrackConfig, TrackError, TrackOutput};
 use crate::image::{ImageBgr8, ImageGray8};
-use crate::segment::{PartClass, Segmentation, SkinLabel};
+use crate::segment::{ExtremityLabel, PartClass, Segmentation, SkinLabel};
 use crate::skeleton::{InitPoints, Joint, JOINT_COUNT};
 
 /// One model part: a capsule from `a` to `b` of radius `r` (a disc when
@@ -280,6 +280,18 @@ const FLOW_RESTART_OF_HEIGHT: f32 = 0.05;
 /// silhouette). At 8 the arm-raising recording still lost a foot to a gap
 /// in the silhouette; at 50 the flow holds it.
 const FOOT_PRIOR_FACTOR: f32 = 20.0;
+/// A foot extremity of L(s) is a candidate for a foot predicted within
+/// this distance (fraction of body height): a fast foot moves about 0.05 H
+/// per frame at 30 fps, and the other foot is usually farther.
+const FOOT_CUE_RADIUS_OF_HEIGHT: f32 = 0.2;
+/// At the initial frame a foot extremity within this distance of the foot
+/// point (fraction of height) is that foot's: it fixes the offset from the
+/// contour's extremity (the sole or the toe) to the ankle point.
+const FOOT_CUE_MATCH_OF_HEIGHT: f32 = 0.08;
+/// The ankle's height above the sole when the initial frame shows no foot
+/// extremity (fraction of height; the synthetic and real ankles are about
+/// 0.04 H above the ground).
+const ANKLE_ABOVE_SOLE_OF_HEIGHT: f32 = 0.04;
 /// Bone lengths may exceed the initial ones by this share (the initial
 /// clicks and the pixel grid are not exact).
 const BONE_SLACK: f32 = 0.05;
@@ -343,6 +355,9 @@ pub struct FitTracker {
     /// segmentation's systematic offsets (a shoe lost in its shadow, a
     /// garment wider than its capsule), subtracted from every output.
     bias: [Vec2; JOINT_COUNT],
+    /// Left and right foot: from an L(s) foot extremity to the ankle point
+    /// ([`foot_cue_offset`]).
+    foot_cue_offset: [Vec2; 2],
     /// The joints in model coordinates (output + bias).
     points: [Vec2; JOINT_COUNT],
     prev_points: [Vec2; JOINT_COUNT],
@@ -487,11 +502,13 @@ impl FitTracker {
             coarse_grid: ImageGray8::new(0, 0),
             size: (init_frame.width, init_frame.height),
             bias: [Vec2::ZERO; JOINT_COUNT],
+            foot_cue_offset: FLOW_JOINTS.map(|j| foot_cue_offset(init_seg, p[j.index()], h)),
         };
         tracker.fill_grid(&init_seg.labels);
         flow::to_gray(init_frame, &mut tracker.gray);
         tracker.flow.push_frame(&tracker.gray)?;
-        let (fitted, fitted_torso) = tracker.fit_pose(&p, torso, &[Vec::new(), Vec::new()]);
+        let no_cues = [Vec::new(), Vec::new(), Vec::new(), Vec::new()];
+        let (fitted, fitted_torso) = tracker.fit_pose(&p, torso, &no_cues);
         tracker.bias = std::array::from_fn(|i| fitted[i] - p[i]);
         tracker.points = fitted;
         tracker.prev_points = fitted;
@@ -726,9 +743,21 @@ impl FitTracker {
                 .map(|b| b.center_in_image)
                 .collect::<Vec<_>>()
         };
+        let foot_cue = |side: usize| {
+            let j = FLOW_JOINTS[side];
+            let near = FOOT_CUE_RADIUS_OF_HEIGHT * self.body_height_px;
+            seg.extremities
+                .iter()
+                .filter(|e| e.label == ExtremityLabel::Foot)
+                .map(|e| e.point_in_image + self.foot_cue_offset[side])
+                .filter(|c| c.distance(pred[j.index()] - self.bias[j.index()]) <= near)
+                .collect::<Vec<_>>()
+        };
         let cues = [
             hand_cue(SkinLabel::LeftHand),
             hand_cue(SkinLabel::RightHand),
+            foot_cue(0),
+            foot_cue(1),
         ];
         let (points, torso) = self.fit_pose(&pred, torso, &cues);
         let confidence = self.confidence(&points, &torso);
@@ -768,23 +797,21 @@ impl FitTracker {
     }
 
     /// Fits the model to the current grid from the prediction `pred`
-    /// (model coordinates); `hand_cues` are skin-blob centres (image
-    /// coordinates) tried for the left and right hand.
+    /// (model coordinates); `cues` are positions (image coordinates) tried
+    /// for the left hand, right hand, left foot and right foot: skin-blob
+    /// centres and L(s) foot extremities.
     fn fit_pose(
         &self,
         pred: &[Vec2; JOINT_COUNT],
         torso: TorsoPose,
-        hand_cues: &[Vec<Vec2>; 2],
+        cues: &[Vec<Vec2>; 4],
     ) -> ([Vec2; JOINT_COUNT], TorsoPose) {
         let mut points = *pred;
         self.torso_points(&torso, &mut points);
         let torso = self.fit_torso(torso, &mut points, pred);
         self.fit_joint(Joint::Head, None, &mut points, pred, &torso, &[]);
         let cue_in_model = |i: usize, j: Joint| -> Vec<Vec2> {
-            hand_cues[i]
-                .iter()
-                .map(|c| *c + self.bias[j.index()])
-                .collect()
+            cues[i].iter().map(|c| *c + self.bias[j.index()]).collect()
         };
         for (root, middle, end, cue) in [
             (
@@ -803,13 +830,13 @@ impl FitTracker {
                 Joint::LeftUpperLeg,
                 Joint::LeftLowerLeg,
                 Joint::LeftFoot,
-                Vec::new(),
+                cue_in_model(2, Joint::LeftFoot),
             ),
             (
                 Joint::RightUpperLeg,
                 Joint::RightLowerLeg,
                 Joint::RightFoot,
-                Vec::new(),
+                cue_in_model(3, Joint::RightFoot),
             ),
         ] {
             // The middle joint first follows the moved root and end.
@@ -1221,6 +1248,19 @@ fn draw_parts(
 
 /// The intersections of the circles about `a` (radius `ra`) and `b`
 /// (radius `rb`); none when they do not meet.
+/// From a foot's L(s) extremity to its ankle point, measured at the
+/// initial frame (image pixels).
+fn foot_cue_offset(init_seg: &Segmentation, foot_in_image: Vec2, h: f32) -> Vec2 {
+    init_seg
+        .extremities
+        .iter()
+        .filter(|e| e.label == ExtremityLabel::Foot)
+        .map(|e| foot_in_image - e.point_in_image)
+        .filter(|d| d.length() <= FOOT_CUE_MATCH_OF_HEIGHT * h)
+        .min_by(|a, b| a.length().total_cmp(&b.length()))
+        .unwrap_or(Vec2::new(0.0, -ANKLE_ABOVE_SOLE_OF_HEIGHT * h))
+}
+
 fn circle_intersections(a: Vec2, ra: f32, b: Vec2, rb: f32) -> Vec<Vec2> {
     let d = a.distance(b);
     if d < 1e-6 || d > ra + rb || d < (ra - rb).abs() {
