@@ -134,6 +134,8 @@ pub struct LimbImage<'a> {
     pub rest: &'a LimbRest,
     /// The limb is an arm (else a leg).
     pub is_arm: bool,
+    /// [`super::SolveConfig::limb_deadband`].
+    pub deadband: f32,
     /// World rotation of the limb root's parent (Chest, Hips).
     pub parent_world: Quat,
     /// Root, middle and end points, cm.
@@ -154,8 +156,8 @@ pub fn limb_depths(
     let (upper_cm, lower_cm) = limb.rest.lengths_cm();
     let [root, middle, end] = limb.points_cm;
     let magnitudes = [
-        depth_magnitude_cm(upper_cm, middle.distance(root)),
-        depth_magnitude_cm(lower_cm, end.distance(middle)),
+        depth_magnitude_cm(limb.deadband * upper_cm, middle.distance(root)),
+        depth_magnitude_cm(limb.deadband * lower_cm, end.distance(middle)),
     ];
     let toward = |i: usize| limb.evidence[i].map_or(1.0, |e| if e < 0.0 { -1.0 } else { 1.0 });
     let depths = match rule {

@@ -131,6 +131,16 @@ pub struct SolveConfig {
     /// shortened trunk leans forward. Off, the trunk stays at depth 0 (the
     /// seed's rule).
     pub torso_lean: bool,
+    /// A limb bone takes depth only once its image is shorter than this
+    /// fraction of its length (1: the seed's sqrt(l² − d²) as written).
+    /// Tracked bones come out a few per cent short of their length even
+    /// when they lie in the image plane, and sqrt(l² − d²) turns 4 %
+    /// of shortening into 28 % of the bone's length in depth. Measured by
+    /// `accuracy::deadband_sweep` on 9 real clips: 0.98 takes the `fit`
+    /// tracker's mean MPJPE from 5.76 to 5.68 cm, but costs 0.2 cm on the
+    /// true points (0.34 cm on arm motions), so it stays off (1.0): it
+    /// only hides tracker error.
+    pub limb_deadband: f32,
     /// Source of the root translation.
     pub root_translation: RootTranslation,
     /// Source of the root rotation.
@@ -163,6 +173,7 @@ impl Default for SolveConfig {
             depth_filter: FilterConfig::OneEuro(DEFAULT_ONE_EURO),
             fold_swivel: false,
             torso_lean: true,
+            limb_deadband: 1.0,
             root_translation: RootTranslation::HipsPoint,
             root_rotation: RootRotation::HipsToNeck,
         }
@@ -199,6 +210,12 @@ impl SolveConfig {
             c.velocity_carry,
             (0.0..=1.0).contains(&c.velocity_carry),
             "a fraction in [0, 1]",
+        )?;
+        check(
+            "limb_deadband",
+            self.limb_deadband,
+            self.limb_deadband > 0.5 && self.limb_deadband <= 1.0,
+            "a fraction in (0.5, 1]",
         )?;
         let filters = [
             (
@@ -461,6 +478,7 @@ impl Solver {
             let image = LimbImage {
                 rest: &self.limbs[k],
                 is_arm: limb.is_arm(),
+                deadband: self.cfg.limb_deadband,
                 parent_world,
                 points_cm: [at(root), at(middle), at(end)],
                 evidence: [

@@ -264,10 +264,12 @@ fn exact_points_with_true_signs_reproduce_the_arms() {
     let poses = eval::random_motion(&truth_skeleton, MotionKind::Arms, 7, 150, 30.0);
     let truth = truth_frames(&truth_skeleton, &poses);
     let points = eval::project_take(&truth, &orthographic(), 0.0, 1);
+    // The method as written: exact points, no filter, no deadband.
     let cfg = SolveConfig {
         depth_sign: DepthSignRule::Evidence,
         filter: FilterConfig::None,
         depth_filter: FilterConfig::None,
+        limb_deadband: 1.0,
         ..SolveConfig::default()
     };
     let estimate = solve_take(&truth, &points, &cfg, true);

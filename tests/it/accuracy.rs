@@ -273,3 +273,124 @@ fn table() {
         print_table(tracker, &scores);
     }
 }
+
+/// The clips of the deadband sweep: the table's and two more walks.
+const SWEEP_CLIPS: [(&str, &str); 9] = [
+    (
+        "bandai/dataset-2_raise-up-both-hands_normal_047.bvh",
+        "plain",
+    ),
+    (
+        "bandai/dataset-2_wave-right-hand_normal_018.bvh",
+        "cluttered",
+    ),
+    ("bandai/dataset-2_wave-both-hands_normal_012.bvh", "wood"),
+    ("accad/Male1_A3_SwingArms.bvh", "plain"),
+    ("accad/Male1_B22_SideStepLeft.bvh", "cluttered"),
+    ("cmu/02_01_leeds.bvh", "plain"),
+    ("bandai/dataset-1_dance-short_normal_001.bvh", "plain"),
+    ("bandai/dataset-2_walk_normal_020.bvh", "plain"),
+    ("accad/Male1_B3_Walk.bvh", "cluttered"),
+];
+
+/// Solves 2D points in process (root from the hips point, as `convert`).
+fn solve_points(
+    init: &mocapd::skeleton::InitPoints,
+    points: &[[Vec2; JOINT_COUNT]],
+    cfg: &mocapd::solve::SolveConfig,
+    fps: f64,
+) -> Vec<[Vec3; JOINT_COUNT]> {
+    use mocapd::solve::{SolveInput, Solver};
+    let skeleton = mocapd::skeleton::Skeleton::from_init_points(init, 170.0).expect("skeleton");
+    let mut solver = Solver::new(skeleton.clone(), init, cfg);
+    points
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let out = solver
+                .process(&SolveInput::from_points(i as f64 / fps, *p))
+                .expect("finite points");
+            skeleton.forward_kinematics(&out.pose)
+        })
+        .collect()
+}
+
+/// `solve.limb_deadband` on the `fit` tracker's points and on the true 2D
+/// points of the same frames (MPJPE, cm), beside depth 0 on the tracked
+/// points: how much of the end-to-end error is tracking, and what the
+/// deadband buys back. The default comes from this table:
+/// `cargo test --release --test it accuracy::deadband -- --ignored --nocapture`.
+#[test]
+#[ignore = "long measurement; prints the deadband sweep"]
+fn deadband_sweep() {
+    use mocapd::skeleton::InitPoints;
+    use mocapd::solve::{DepthSignRule, SolveConfig};
+    const DEADBANDS: [f32; 5] = [1.0, 0.98, 0.96, 0.94, 0.92];
+    let root = tempfile::tempdir().expect("tempdir");
+    let mut rows = Vec::new();
+    for (i, (rel, background)) in SWEEP_CLIPS.iter().enumerate() {
+        let Some(clip) = shared_clip(rel) else {
+            continue;
+        };
+        let dir = root.path().join(format!("clip{i}"));
+        render(&clip, &dir, 8.0, background);
+        let (_, track) = convert(&dir, "plausible", "fit");
+        let truth = read_truth(&dir);
+        let init = InitPoints::read_file(&dir.join("init.json")).expect("init");
+        let (mut tracked, mut true_2d, mut true_3d) = (Vec::new(), Vec::new(), Vec::new());
+        for line in std::fs::read_to_string(&track).expect("track").lines() {
+            let v: serde_json::Value = serde_json::from_str(line).expect("track line");
+            let frame = v["frame"].as_u64().expect("frame") as usize;
+            let mut points = [Vec2::ZERO; JOINT_COUNT];
+            let mut joints = [Vec3::ZERO; JOINT_COUNT];
+            for j in Joint::ALL {
+                let e = v["points"][j.name()].as_array().expect("point");
+                points[j.index()] = Vec2::new(
+                    e[0].as_f64().expect("x") as f32,
+                    e[1].as_f64().expect("y") as f32,
+                );
+                let p = point(&truth[frame].points_3d_cm, j.name());
+                joints[j.index()] = Vec3::new(p[0], -p[1], -p[2]);
+            }
+            tracked.push(points);
+            true_2d.push(eval::truth_points(&truth[frame]).expect("true points"));
+            true_3d.push(joints);
+        }
+        let fps = 1.0 / (truth[1].time_s - truth[0].time_s);
+        let score = |points: &[[Vec2; JOINT_COUNT]], cfg: &SolveConfig| {
+            mpjpe(&true_3d, &solve_points(&init, points, cfg, fps))
+                .expect("same length")
+                .mean_cm
+        };
+        let mut row = Vec::new();
+        for deadband in DEADBANDS {
+            let cfg = SolveConfig {
+                limb_deadband: deadband,
+                ..SolveConfig::default()
+            };
+            row.push(score(&tracked, &cfg));
+            row.push(score(&true_2d, &cfg));
+        }
+        let zero = SolveConfig {
+            depth_sign: DepthSignRule::Zero,
+            ..SolveConfig::default()
+        };
+        row.push(score(&tracked, &zero));
+        rows.push((rel.to_string(), row));
+    }
+    if rows.is_empty() {
+        return;
+    }
+    println!("MPJPE cm per limb_deadband {DEADBANDS:?}: (fit points, true points) each, then depth 0 on fit points");
+    let columns = rows[0].1.len();
+    let mut mean = vec![0.0; columns];
+    for (name, row) in &rows {
+        let cells: Vec<String> = row.iter().map(|v| format!("{v:6.2}")).collect();
+        println!("{name:<55} {}", cells.join(" "));
+        for (m, v) in mean.iter_mut().zip(row) {
+            *m += v / rows.len() as f32;
+        }
+    }
+    let cells: Vec<String> = mean.iter().map(|v| format!("{v:6.2}")).collect();
+    println!("{:<55} {}", "mean", cells.join(" "));
+}
