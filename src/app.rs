@@ -11,8 +11,8 @@ use indicatif::{ProgressBar, ProgressStyle};
 use crate::bvh::{self, BvhError};
 use crate::capture::{self, CaptureError, Pacing, ReplayOptions, ReplaySource};
 use crate::cli::{
-    BackgroundArg, Cli, Command, ConvertArgs, FormatArg, RepairArgs, RunArgs, SleevesArg,
-    SynthArgs, TrackerArg,
+    BackgroundArg, BuiltinMotion, Cli, Command, ConvertArgs, FormatArg, RepairArgs, RunArgs,
+    SleevesArg, SynthArgs, TrackerArg,
 };
 use crate::config::{Config, ConfigError, PacingConfig};
 use crate::output::{Recorder, StreamFormat, StreamHeader, StreamServer, VmcSender, VmcSink};
@@ -523,13 +523,17 @@ fn synth_command(args: &SynthArgs) -> Result<(), AppError> {
     };
     let report = match &args.motion {
         Some(motion) => synth::synthesize(motion, &args.out, &options, &mut progress)?,
-        None => synth::synthesize_bvh(
-            &synth::demo_motion(),
-            "built-in demo motion",
-            &args.out,
-            &options,
-            &mut progress,
-        )?,
+        None => {
+            let (motion, name) = match args.builtin.unwrap_or(BuiltinMotion::Demo) {
+                BuiltinMotion::Demo => (synth::demo_motion(), "built-in demo motion"),
+                BuiltinMotion::HandsCrossFace => (
+                    synth::hands_cross_face_motion(),
+                    "built-in hands crossing the face",
+                ),
+                BuiltinMotion::LegsCross => (synth::legs_cross_motion(), "built-in legs crossing"),
+            };
+            synth::synthesize_bvh(&motion, name, &args.out, &options, &mut progress)?
+        }
     };
     bar.finish_and_clear();
     print_synth_report(&args.out, &report);

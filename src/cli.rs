@@ -123,10 +123,26 @@ pub enum TrackerArg {
     Fit,
 }
 
+/// A motion built into `mocapd synth`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum BuiltinMotion {
+    Demo,
+    HandsCrossFace,
+    LegsCross,
+}
+
+/// `mocapd synth` options.
 #[derive(Debug, Args)]
 pub struct SynthArgs {
-    /// Mocap clip (BVH) to render; without it, the built-in demo motion.
+    /// Mocap clip (BVH) to render; without it, a built-in motion
+    /// (`--builtin`, default the demo).
+    #[arg(conflicts_with = "builtin")]
     pub motion: Option<PathBuf>,
+    /// Built-in motion to render instead of a clip: `demo` (raise the right
+    /// arm and wave), `hands-cross-face` and `legs-cross` (the seed paper's
+    /// failure cases D and E).
+    #[arg(long, value_enum)]
+    pub builtin: Option<BuiltinMotion>,
     /// Output folder (created).
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,

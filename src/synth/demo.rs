@@ -48,11 +48,11 @@ fn ramp(t: f32, t0: f32, t1: f32) -> f32 {
     s * s * (3.0 - 2.0 * s)
 }
 
-/// The demo clip: a real BVH (hierarchy and motion) in cm, Y up, facing +Z.
-/// Proportions follow Drillis & Contini for a 170 cm subject.
-pub fn demo_motion() -> Bvh {
+/// The skeleton of the built-in motions: DESIGN §2 names, T-pose rest, cm,
+/// Y up, facing +Z; proportions after Drillis & Contini for 170 cm.
+fn hierarchy() -> Vec<BvhJoint> {
     // Indices follow push order; parents precede children.
-    let joints = vec![
+    vec![
         joint("Hips", None, [0.0, 0.0, 0.0], None),      // 0
         joint("Spine", Some(0), [0.0, 10.0, 0.0], None), // 1
         joint("Chest", Some(1), [0.0, 15.0, 0.0], None), // 2
@@ -90,7 +90,13 @@ pub fn demo_motion() -> Bvh {
             [0.0, -41.5, 0.0],
             Some([0.0, -4.5, 15.0]),
         ), // 16
-    ];
+    ]
+}
+
+/// The demo clip: a real BVH (hierarchy and motion) in cm, Y up, facing +Z.
+/// Proportions follow Drillis & Contini for a 170 cm subject.
+pub fn demo_motion() -> Bvh {
+    let joints = hierarchy();
     let frames = (DEMO_DURATION_S * DEMO_FPS).round() as usize;
     let channel_count: usize = joints.iter().map(|j| j.channels.len()).sum();
     let motion = (0..frames)
@@ -144,4 +150,87 @@ pub fn demo_motion() -> Bvh {
         frame_time_s: 1.0 / DEMO_FPS,
         motion,
     }
+}
+
+/// Sets joint `i`'s rotation channels (Z, X, Y, degrees) in a motion line
+/// of [`hierarchy`]: 6 channels for the root, 3 for every other joint.
+fn set_rotation(line: &mut [f32], i: usize, [z, x, y]: [f32; 3]) {
+    let start = if i == 0 { 3 } else { 6 + 3 * (i - 1) };
+    line[start..start + 3].copy_from_slice(&[z, x, y]);
+}
+
+/// A motion of [`hierarchy`] from a per-time pose function (the root's
+/// position is set to standing height; `pose` sets rotations).
+fn scripted(duration_s: f64, pose: impl Fn(f32, &mut [f32])) -> Bvh {
+    let joints = hierarchy();
+    let channel_count: usize = joints.iter().map(|j| j.channels.len()).sum();
+    let frames = (duration_s * DEMO_FPS).round() as usize;
+    let motion = (0..frames)
+        .map(|k| {
+            let mut line = vec![0.0f32; channel_count];
+            line[1] = STANDING_HIPS_CM;
+            pose((k as f64 / DEMO_FPS) as f32, &mut line);
+            line
+        })
+        .collect();
+    Bvh {
+        joints,
+        frame_time_s: 1.0 / DEMO_FPS,
+        motion,
+    }
+}
+
+/// Hips height of the built-in skeleton standing (its legs are 83.5 cm,
+/// plus the feet's 4.5 cm and a slightly bent knee).
+const STANDING_HIPS_CM: f32 = 95.0;
+
+/// Linear blend of two rotation triples.
+fn mix3(a: [f32; 3], b: [f32; 3], s: f32) -> [f32; 3] {
+    std::array::from_fn(|i| a[i] + s * (b[i] - a[i]))
+}
+
+/// The seed paper's failure case D: both hands rise and cross in front of
+/// the face (the left hand passes to the right of the face and the right
+/// hand to the left, one above the other), hold, and go back down.
+/// Arms down until 0.8 s, crossing 0.8–1.8 s, held to 2.6 s, uncrossing
+/// 2.6–3.6 s, down again until 5 s. The hands are over the face from about
+/// 1.4 s to 3.0 s.
+pub fn hands_cross_face_motion() -> Bvh {
+    scripted(5.0, |t, line| {
+        let s = ramp(t, 0.8, 1.8) * (1.0 - ramp(t, 2.6, 3.6));
+        // Upper arm: from hanging (Z ∓78°) to forward and 30–36° up
+        // (Y ∓90° turns the arm forward, X tilts it up); the forearm turns
+        // 90° inward about Y, so the hand ends in front of the face on the
+        // other side. The left arm is a little higher so the hands pass
+        // one above the other.
+        set_rotation(
+            line,
+            5,
+            mix3([-ARM_DOWN_DEG, 0.0, 0.0], [0.0, -36.0, -90.0], s),
+        );
+        set_rotation(line, 6, mix3([0.0, 0.0, -8.0], [0.0, 0.0, -95.0], s));
+        set_rotation(
+            line,
+            8,
+            mix3([ARM_DOWN_DEG, 0.0, 0.0], [0.0, -28.0, 90.0], s),
+        );
+        set_rotation(line, 9, mix3([0.0, 0.0, 8.0], [0.0, 0.0, 95.0], s));
+    })
+}
+
+/// The seed paper's failure case E: the left leg crosses in front of the
+/// right one (a cross-step: the left foot swings inward past the right
+/// foot and forward), holds, and comes back. Standing until 0.8 s,
+/// crossing 0.8–1.8 s, held to 2.4 s, back 2.4–3.4 s, standing until
+/// 5 s. The legs overlap in the image from about 1.2 s to 3.0 s.
+pub fn legs_cross_motion() -> Bvh {
+    scripted(5.0, |t, line| {
+        let s = ramp(t, 0.8, 1.8) * (1.0 - ramp(t, 2.4, 3.4));
+        set_rotation(line, 5, [-ARM_DOWN_DEG, 0.0, 0.0]);
+        set_rotation(line, 8, [ARM_DOWN_DEG, 0.0, 0.0]);
+        // Hip: 24° inward (Z) and 18° forward (X); the knee bends a little
+        // so the crossing foot clears the standing one.
+        set_rotation(line, 11, [-24.0 * s, -18.0 * s, 0.0]);
+        set_rotation(line, 12, [0.0, 10.0 * s, 0.0]);
+    })
 }

@@ -40,7 +40,7 @@ use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
 pub use body::Sleeves;
-pub use demo::demo_motion;
+pub use demo::{demo_motion, hands_cross_face_motion, legs_cross_motion};
 pub use scene::Background;
 
 use crate::bvh::{Bvh, BvhError};

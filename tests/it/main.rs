@@ -7,6 +7,7 @@ mod bvh;
 mod capture;
 mod cli;
 mod daemon;
+mod overlap;
 mod pipeline;
 mod recorder;
 mod segment;
