@@ -9,7 +9,7 @@ use std::time::Duration;
 use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::bvh::{self, BvhError};
-use crate::capture::{self, CaptureError, Pacing, ReplayOptions, ReplaySource};
+use crate::capture::{self, CameraError, CaptureError, FrameSource, Pacing, ReplayOptions};
 use crate::cli::{
     BackgroundArg, Cli, Command, ConvertArgs, FormatArg, RepairArgs, RunArgs, SleevesArg,
     SynthArgs, TrackerArg,
@@ -45,6 +45,8 @@ pub enum AppError {
     Synth(#[from] SynthError),
     #[error(transparent)]
     Capture(#[from] CaptureError),
+    #[error(transparent)]
+    Camera(#[from] CameraError),
     #[error(transparent)]
     Pipeline(#[from] PipelineError),
     #[error(transparent)]
@@ -87,6 +89,7 @@ pub fn execute(cli: Cli) -> Result<(), AppError> {
         Command::Convert(args) => convert(&args),
         Command::Synth(args) => synth_command(&args),
         Command::Repair(args) => repair(&args),
+        Command::Devices => devices(),
     }
 }
 
@@ -106,6 +109,7 @@ fn convert(args: &ConvertArgs) -> Result<(), AppError> {
     };
     let source = capture::open_replay(&args.input, &options)?;
     let subject = load_init(&args.init, &source, &config)?;
+    let source: Box<dyn FrameSource> = Box::new(source);
     tracing::info!(
         input = %args.input.display(),
         fps = source.fps(),
@@ -156,42 +160,42 @@ fn run(args: &RunArgs) -> Result<(), AppError> {
         config.vmc.enabled = true;
         config.vmc.target = target;
     }
-    let (video, default_init) = match &args.source {
+    let spec = match &args.source {
         None => {
             let dir = demo_recording()?;
             eprintln!(
                 "mocapd: no --source given: replaying the demo recording {}",
                 dir.display()
             );
-            (dir.join("video.mp4"), Some(dir.join("init.json")))
+            SourceSpec::Demo(dir)
         }
-        Some(spec) => (parse_source(spec)?, None),
+        Some(spec) => parse_source(spec)?,
     };
-    let init_path = args.init.clone().or(default_init).ok_or_else(|| {
-        AppError::Usage(
-            "--init FILE is required with --source (automatic initialisation is not \
-             implemented yet)"
-                .to_string(),
-        )
-    })?;
-    let pacing = match config.capture.pacing {
-        PacingConfig::Realtime => Pacing::Realtime,
-        PacingConfig::Fast => Pacing::Fast,
+    let init_path = match (&args.init, &spec) {
+        (Some(path), _) => path.clone(),
+        (None, SourceSpec::Demo(dir)) => dir.join("init.json"),
+        (None, SourceSpec::File(_)) => {
+            return Err(AppError::Usage(
+                "--init FILE is required with --source (automatic initialisation is not \
+                 implemented yet)"
+                    .to_string(),
+            ))
+        }
+        (None, _) => return Err(AppError::Usage(CAMERA_NEEDS_INIT.to_string())),
     };
-    let options = ReplayOptions {
-        fps_override: fps_override(&config),
-        pacing,
-        loop_playback: config.capture.loop_playback,
-    };
-    let source = capture::open_replay(&video, &options)?;
-    let subject = load_init(&init_path, &source, &config)?;
+    // Installed before a camera opens: its reconnect wait watches the flag.
+    let stop = pipeline::install_signal_flag()?;
+    let source = open_source(&spec, &config, stop.clone())?;
+    let live_counters = source.live_counters();
+    let subject = load_init(&init_path, source.as_ref(), &config)?;
     let take = new_take_path(&config.record.dir)?;
-    tracing::info!(source = %video.display(), fps = source.fps(), init_frame = subject.init.frame, "running");
+    tracing::info!(source = %source.describe(), fps = source.fps(), init_frame = subject.init.frame, "running");
     // A live source must not fall behind: the edge right after capture drops
     // the oldest frame (counted) when the pipeline lags (DESIGN §5).
-    let edge = match pacing {
-        Pacing::Realtime => EdgeConfig::drop_oldest(config.pipeline.queue_capacity),
-        Pacing::Fast => EdgeConfig::block(config.pipeline.queue_capacity),
+    let edge = if source.is_live() {
+        EdgeConfig::drop_oldest(config.pipeline.queue_capacity)
+    } else {
+        EdgeConfig::block(config.pipeline.queue_capacity)
     };
     let outputs = Outputs {
         take,
@@ -202,9 +206,136 @@ fn run(args: &RunArgs) -> Result<(), AppError> {
         vmc: config.vmc.enabled.then_some(config.vmc.target),
         stream: config.stream.enabled,
     };
-    let stop = pipeline::install_signal_flag()?;
     let result = estimate(source, subject, &config, edge, stop, &outputs)?;
     print_summary(&result, &outputs);
+    if let Some(counters) = live_counters {
+        let c = counters.snapshot();
+        println!(
+            "camera: {} frames dropped by the driver, {} dequeue timeouts, {} reconnects, \
+             {} corrupt frames skipped",
+            c.driver_drops, c.timeouts, c.reconnects, c.corrupt_frames
+        );
+    }
+    Ok(())
+}
+
+/// Why a camera run needs `--init`, and what its `frame` means there.
+const CAMERA_NEEDS_INIT: &str = "--init FILE is required with a camera source (automatic \
+     initialisation is not implemented yet). Its \"frame\" is the camera frame at which \
+     tracking starts: the frames before it are learnt as the background, so stay out of view \
+     until then (at 30 fps, \"frame\": 60 is 2 s after start), and its points are where you \
+     will stand.";
+
+/// Opens the source of `mocapd run`: a replayed file or a camera.
+fn open_source(
+    spec: &SourceSpec,
+    config: &Config,
+    stop: Arc<AtomicBool>,
+) -> Result<Box<dyn FrameSource>, AppError> {
+    match spec {
+        SourceSpec::Demo(dir) => open_file_source(&dir.join("video.mp4"), config),
+        SourceSpec::File(path) => open_file_source(path, config),
+        SourceSpec::V4l2(path) => open_v4l2(path, config, stop),
+        SourceSpec::Nokhwa(index) => open_nokhwa(*index, config, stop),
+    }
+}
+
+fn open_file_source(path: &Path, config: &Config) -> Result<Box<dyn FrameSource>, AppError> {
+    let options = ReplayOptions {
+        fps_override: fps_override(config),
+        pacing: match config.capture.pacing {
+            PacingConfig::Realtime => Pacing::Realtime,
+            PacingConfig::Fast => Pacing::Fast,
+        },
+        loop_playback: config.capture.loop_playback,
+    };
+    Ok(Box::new(capture::open_replay(path, &options)?))
+}
+
+/// The camera settings of `config.capture`.
+fn live_options(config: &Config) -> capture::live::LiveOptions {
+    use crate::config::CameraFormatConfig;
+    let request = capture::live::FormatRequest {
+        width: config.capture.width,
+        height: config.capture.height,
+        fps: fps_override(config).unwrap_or(capture::DEFAULT_FPS),
+        format: match config.capture.format {
+            CameraFormatConfig::Auto => None,
+            CameraFormatConfig::Mjpg => Some(capture::live::PixelFormat::Mjpeg),
+            CameraFormatConfig::Yuyv => Some(capture::live::PixelFormat::Yuyv),
+        },
+    };
+    let lock_after_s = config
+        .capture
+        .lock_controls
+        .then_some(config.capture.lock_controls_after_s);
+    capture::live::LiveOptions::new(request, lock_after_s)
+}
+
+#[cfg(target_os = "linux")]
+fn open_v4l2(
+    path: &Path,
+    config: &Config,
+    stop: Arc<AtomicBool>,
+) -> Result<Box<dyn FrameSource>, AppError> {
+    let opener = capture::v4l2::V4l2Opener {
+        path: path.to_path_buf(),
+    };
+    Ok(Box::new(capture::live::open_live(
+        opener,
+        live_options(config),
+        stop,
+    )?))
+}
+
+#[cfg(not(target_os = "linux"))]
+fn open_v4l2(
+    path: &Path,
+    _config: &Config,
+    _stop: Arc<AtomicBool>,
+) -> Result<Box<dyn FrameSource>, AppError> {
+    Err(AppError::Usage(format!(
+        "--source v4l2:{}: V4L2 is Linux only; use nokhwa:INDEX (a build with \
+         --features nokhwa)",
+        path.display()
+    )))
+}
+
+#[cfg(feature = "nokhwa")]
+fn open_nokhwa(
+    index: u32,
+    config: &Config,
+    stop: Arc<AtomicBool>,
+) -> Result<Box<dyn FrameSource>, AppError> {
+    let opener = capture::nokhwa::NokhwaOpener { index };
+    Ok(Box::new(capture::live::open_live(
+        opener,
+        live_options(config),
+        stop,
+    )?))
+}
+
+#[cfg(not(feature = "nokhwa"))]
+fn open_nokhwa(
+    index: u32,
+    _config: &Config,
+    _stop: Arc<AtomicBool>,
+) -> Result<Box<dyn FrameSource>, AppError> {
+    Err(AppError::Usage(format!(
+        "--source nokhwa:{index}: this mocapd was built without the nokhwa feature \
+         (cargo build --release --features nokhwa); on Linux use v4l2:/dev/videoN"
+    )))
+}
+
+/// `mocapd devices`.
+fn devices() -> Result<(), AppError> {
+    #[cfg(target_os = "linux")]
+    print!(
+        "{}",
+        capture::v4l2::describe_devices(&capture::v4l2::list_devices())
+    );
+    #[cfg(not(target_os = "linux"))]
+    println!("V4L2 cameras are listed on Linux only");
     Ok(())
 }
 
@@ -267,7 +398,7 @@ struct EstimateResult {
 /// Runs capture → segment → track → solve → outputs until the end of the
 /// input or a stop, and closes every output.
 fn estimate(
-    source: ReplaySource,
+    source: Box<dyn FrameSource>,
     subject: Subject,
     config: &Config,
     capture_edge: EdgeConfig,
@@ -406,24 +537,43 @@ fn print_summary(result: &EstimateResult, outputs: &Outputs) {
     }
 }
 
-/// `file:PATH` or `v4l2:/dev/videoN`.
-fn parse_source(spec: &str) -> Result<PathBuf, AppError> {
+/// What `--source` names.
+#[derive(Debug, Clone, PartialEq)]
+enum SourceSpec {
+    /// No `--source`: the built-in demo recording in this folder.
+    Demo(PathBuf),
+    File(PathBuf),
+    V4l2(PathBuf),
+    /// A camera index for nokhwa.
+    Nokhwa(u32),
+}
+
+/// `file:PATH`, `v4l2:/dev/videoN` or `nokhwa:INDEX`.
+fn parse_source(spec: &str) -> Result<SourceSpec, AppError> {
+    let usage = |message: String| Err(AppError::Usage(message));
     if let Some(path) = spec.strip_prefix("file:") {
         if path.is_empty() {
-            return Err(AppError::Usage(
-                "--source file: needs a path, e.g. file:clip.mp4".into(),
-            ));
+            return usage("--source file: needs a path, e.g. file:clip.mp4".into());
         }
-        Ok(PathBuf::from(path))
-    } else if spec.starts_with("v4l2:") {
-        Err(AppError::NotImplemented(format!(
-            "--source {spec}: live camera capture (V4L2) is not implemented yet; replay a \
-             recording with --source file:PATH"
-        )))
+        Ok(SourceSpec::File(PathBuf::from(path)))
+    } else if let Some(path) = spec.strip_prefix("v4l2:") {
+        if path.is_empty() {
+            return usage(
+                "--source v4l2: needs a device, e.g. v4l2:/dev/video0 (see mocapd devices)".into(),
+            );
+        }
+        Ok(SourceSpec::V4l2(PathBuf::from(path)))
+    } else if let Some(index) = spec.strip_prefix("nokhwa:") {
+        match index.parse::<u32>() {
+            Ok(index) => Ok(SourceSpec::Nokhwa(index)),
+            Err(_) => usage(format!(
+                "--source {spec}: nokhwa: needs a camera index, e.g. nokhwa:0"
+            )),
+        }
     } else {
-        Err(AppError::Usage(format!(
-            "--source {spec}: unknown source; use file:PATH or v4l2:/dev/videoN"
-        )))
+        usage(format!(
+            "--source {spec}: unknown source; use file:PATH, v4l2:/dev/videoN or nokhwa:INDEX"
+        ))
     }
 }
 
@@ -441,7 +591,7 @@ struct Subject {
 /// Reads init.json and checks it against the source (points inside the
 /// frame, the initial frame inside the recording), then builds the
 /// skeleton, which fails on bones too short to measure.
-fn load_init(path: &Path, source: &ReplaySource, config: &Config) -> Result<Subject, AppError> {
+fn load_init(path: &Path, source: &dyn FrameSource, config: &Config) -> Result<Subject, AppError> {
     let init = InitPoints::read_file(path)?;
     let origin = path.display().to_string();
     let (width, height) = source.frame_size();
@@ -453,7 +603,7 @@ fn load_init(path: &Path, source: &ReplaySource, config: &Config) -> Result<Subj
                 message: format!(
                     "\"frame\": {} is past the end of {} ({count} frames)",
                     init.frame,
-                    source.path().display()
+                    source.describe()
                 ),
             }));
         }

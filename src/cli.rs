@@ -31,6 +31,9 @@ pub enum Command {
     /// Repair a take that was cut short (killed process, power cut) so
     /// that it imports again.
     Repair(RepairArgs),
+    /// List the cameras (/dev/video*: name, driver, bus) with each one's
+    /// pixel formats, frame sizes and frame rates.
+    Devices,
 }
 
 #[derive(Debug, Args)]
@@ -39,7 +42,9 @@ pub struct RunArgs {
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
     /// Video source: `file:PATH` (a video file or a folder of numbered
-    /// images, paced in real time) or `v4l2:/dev/videoN`.
+    /// images, paced in real time), `v4l2:/dev/videoN` (a Linux camera;
+    /// see `mocapd devices`) or `nokhwa:INDEX` (a camera through nokhwa,
+    /// in builds with the `nokhwa` feature).
     #[arg(long, value_name = "SOURCE")]
     pub source: Option<String>,
     /// Initial points of the person (init.json, DESIGN §3).

@@ -102,7 +102,7 @@ pub struct SubjectConfig {
     pub height_cm: f32,
 }
 
-/// How a file source is replayed by `mocapd run`.
+/// How `mocapd run` replays a file source or runs a camera.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CaptureConfig {
@@ -115,6 +115,32 @@ pub struct CaptureConfig {
     /// Replay the file again and again instead of stopping at its end.
     #[serde(rename = "loop")]
     pub loop_playback: bool,
+    /// Camera frame width wanted, pixels (the nearest size the driver
+    /// offers is used, and logged).
+    pub width: u32,
+    /// Camera frame height wanted, pixels.
+    pub height: u32,
+    /// Camera pixel format: `auto` (YUYV where it reaches the size and
+    /// rate, else MJPEG), `mjpg` or `yuyv`. A camera's rate is
+    /// `capture.fps`, 30 when 0.
+    pub format: CameraFormatConfig,
+    /// Lock a camera's automatic exposure, white balance and gain (restored
+    /// on exit) so that the camera does not re-adjust when the person walks
+    /// into the learnt background.
+    pub lock_controls: bool,
+    /// Seconds after the first camera frame at which the controls lock:
+    /// the background-learning time, during which the automatic controls
+    /// settle on the empty scene.
+    pub lock_controls_after_s: f64,
+}
+
+/// `capture.format`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CameraFormatConfig {
+    Auto,
+    Mjpg,
+    Yuyv,
 }
 
 /// Replay pacing.
@@ -158,6 +184,14 @@ impl Default for CaptureConfig {
             pacing: PacingConfig::Realtime,
             fps: 0.0,
             loop_playback: false,
+            // The common webcam size, and the one the seed paper used.
+            width: 640,
+            height: 480,
+            format: CameraFormatConfig::Auto,
+            lock_controls: true,
+            // synth's default background time is 0.5 s; a real camera's
+            // auto exposure needs about a second to settle after opening.
+            lock_controls_after_s: 1.0,
         }
     }
 }
@@ -186,6 +220,8 @@ const MIN_HEIGHT_CM: f32 = 50.0;
 const MAX_HEIGHT_CM: f32 = 250.0;
 // No webcam or video container goes beyond this.
 const MAX_FPS: f64 = 1000.0;
+/// Largest camera side asked for: 8K video is 7680 wide.
+const MAX_CAMERA_SIDE: u32 = 8192;
 // Beyond this a queue only hides lag behind memory.
 const MAX_QUEUE_CAPACITY: usize = 1024;
 
@@ -227,6 +263,18 @@ impl Config {
         if !(fps == 0.0 || (fps > 0.0 && fps <= MAX_FPS)) {
             problems.push(format!(
                 "capture.fps = {fps}: must be 0 (the file's rate) or in (0, {MAX_FPS}]"
+            ));
+        }
+        let (w, h) = (self.capture.width, self.capture.height);
+        if !(1..=MAX_CAMERA_SIDE).contains(&w) || !(1..=MAX_CAMERA_SIDE).contains(&h) {
+            problems.push(format!(
+                "capture.width/height = {w}x{h}: each must be between 1 and {MAX_CAMERA_SIDE}"
+            ));
+        }
+        let lock_s = self.capture.lock_controls_after_s;
+        if !(lock_s.is_finite() && lock_s >= 0.0) {
+            problems.push(format!(
+                "capture.lock_controls_after_s = {lock_s}: must be a number >= 0"
             ));
         }
         let q = self.pipeline.queue_capacity;

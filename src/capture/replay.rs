@@ -193,7 +193,7 @@ fn open_folder(path: &Path) -> Result<Opened, CaptureError> {
 }
 
 /// Copies an 8-bit BGR `Mat` into an [`ImageBgr8`].
-fn image_from_mat(mat: &Mat) -> Result<ImageBgr8, String> {
+pub(crate) fn image_from_mat(mat: &Mat) -> Result<ImageBgr8, String> {
     if mat.typ() != CV_8UC3 {
         return Err(format!(
             "expected 8-bit BGR pixels, got OpenCV type {}",
@@ -245,6 +245,11 @@ impl ReplaySource {
     /// The input's path.
     pub fn path(&self) -> &Path {
         &self.path
+    }
+
+    /// Whether frames are paced in real time, like a camera.
+    pub fn is_realtime(&self) -> bool {
+        self.options.pacing == Pacing::Realtime
     }
 
     fn decode_error(&self, reason: impl Into<String>) -> CaptureError {
