@@ -134,7 +134,11 @@ impl ControlLock {
             match device.set_control(step.id, value) {
                 Ok(()) => self.saved.push((step.id, original)),
                 Err(e) => {
-                    tracing::warn!(camera = name, "cannot set control {:#x} to {value}: {e}", step.id)
+                    tracing::warn!(
+                        camera = name,
+                        "cannot set control {:#x} to {value}: {e}",
+                        step.id
+                    )
                 }
             }
         }
@@ -152,7 +156,10 @@ impl ControlLock {
         let mut first_error = None;
         for (id, original) in self.saved.drain(..).rev() {
             if let Err(e) = device.set_control(id, original) {
-                tracing::warn!(camera = name, "cannot restore control {id:#x} to {original}: {e}");
+                tracing::warn!(
+                    camera = name,
+                    "cannot restore control {id:#x} to {original}: {e}"
+                );
                 first_error.get_or_insert(e);
             }
         }
@@ -296,7 +303,10 @@ mod tests {
         lock.unlock(&mut device, "cam").expect("unlock");
         assert_eq!(
             device.writes(),
-            vec![Write(CID_EXPOSURE_ABSOLUTE, 300), Write(CID_EXPOSURE_AUTO, 3)]
+            vec![
+                Write(CID_EXPOSURE_ABSOLUTE, 300),
+                Write(CID_EXPOSURE_AUTO, 3)
+            ]
         );
     }
 

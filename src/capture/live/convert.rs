@@ -38,12 +38,20 @@ pub fn convert_frame(format: &CaptureFormat, data: &[u8]) -> Result<ImageBgr8, S
 /// the driver's bytes per row, 0 for packed rows.
 pub fn yuyv_to_bgr(data: &[u8], width: u32, height: u32, stride: u32) -> Result<ImageBgr8, String> {
     if width == 0 || height == 0 || width % 2 != 0 {
-        return Err(format!("YUYV needs an even, non-zero width, got {width}x{height}"));
+        return Err(format!(
+            "YUYV needs an even, non-zero width, got {width}x{height}"
+        ));
     }
     let row_bytes = width as usize * YUYV_BYTES_PER_PIXEL;
-    let stride = if stride == 0 { row_bytes } else { stride as usize };
+    let stride = if stride == 0 {
+        row_bytes
+    } else {
+        stride as usize
+    };
     if stride < row_bytes {
-        return Err(format!("row stride {stride} is shorter than a {width}-pixel row"));
+        return Err(format!(
+            "row stride {stride} is shorter than a {width}-pixel row"
+        ));
     }
     let rows = height as usize;
     let needed = stride * (rows - 1) + row_bytes;
@@ -141,13 +149,19 @@ mod tests {
         let data: Vec<u8> = row.iter().chain(row.iter()).copied().collect();
         let image = yuyv_to_bgr(&data, 2, 2, 8).expect("converts");
         for (x, y) in [(0, 0), (1, 0), (0, 1), (1, 1)] {
-            assert!(close(image.get(x, y), [128, 128, 128], 1), "{:?}", image.get(x, y));
+            assert!(
+                close(image.get(x, y), [128, 128, 128], 1),
+                "{:?}",
+                image.get(x, y)
+            );
         }
     }
 
     #[test]
     fn short_or_odd_yuyv_buffers_are_errors() {
-        assert!(yuyv_to_bgr(&[0u8; 7], 2, 2, 0).unwrap_err().contains("needs 8"));
+        assert!(yuyv_to_bgr(&[0u8; 7], 2, 2, 0)
+            .unwrap_err()
+            .contains("needs 8"));
         assert!(yuyv_to_bgr(&[0u8; 6], 3, 1, 0).is_err());
         assert!(yuyv_to_bgr(&[0u8; 16], 2, 2, 2).is_err());
     }
@@ -203,10 +217,18 @@ mod tests {
         for (x, y) in [(3, 3), (12, 3), (3, 12), (12, 12)] {
             let want = image.get(x, y);
             let got = decoded.get(x, y);
-            assert!(close(got, want, JPEG_TOLERANCE), "({x},{y}): {got:?} vs {want:?}");
+            assert!(
+                close(got, want, JPEG_TOLERANCE),
+                "({x},{y}): {got:?} vs {want:?}"
+            );
         }
-        let wrong_size = CaptureFormat { width: 32, ..format };
-        assert!(convert_frame(&wrong_size, &jpeg).unwrap_err().contains("16x16"));
+        let wrong_size = CaptureFormat {
+            width: 32,
+            ..format
+        };
+        assert!(convert_frame(&wrong_size, &jpeg)
+            .unwrap_err()
+            .contains("16x16"));
     }
 
     #[test]

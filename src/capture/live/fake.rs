@@ -110,10 +110,14 @@ impl VideoDevice for FakeDevice {
     }
 
     fn control(&mut self, id: u32) -> Result<i64, CameraError> {
-        self.lock().values.get(&id).copied().ok_or(CameraError::Backend {
-            device: "fake".into(),
-            message: format!("no control {id:#x}"),
-        })
+        self.lock()
+            .values
+            .get(&id)
+            .copied()
+            .ok_or(CameraError::Backend {
+                device: "fake".into(),
+                message: format!("no control {id:#x}"),
+            })
     }
 
     fn set_control(&mut self, id: u32, value: i64) -> Result<(), CameraError> {

@@ -22,8 +22,8 @@ pub use controls::{
 };
 pub use convert::{convert_frame, mjpeg_to_bgr, yuyv_to_bgr};
 pub use device::{
-    fourcc_text, CameraError, CaptureFormat, DeviceOpener, FormatOffer, Interval, PixelFormat, RawFrame,
-    VideoDevice,
+    fourcc_text, CameraError, CaptureFormat, DeviceOpener, FormatOffer, Interval, PixelFormat,
+    RawFrame, VideoDevice,
 };
 pub use negotiate::{negotiate, FormatRequest};
 pub use source::{

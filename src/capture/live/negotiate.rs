@@ -80,7 +80,12 @@ fn rank(
         PixelFormat::Yuyv => 0,
         PixelFormat::Mjpeg => 1,
     };
-    (format_mismatch, size_distance, fps_distance, format_preference)
+    (
+        format_mismatch,
+        size_distance,
+        fps_distance,
+        format_preference,
+    )
 }
 
 /// Distance from the wanted rate; a rate above the wanted one is slightly
@@ -113,14 +118,23 @@ pub(crate) fn describe_offers(offers: &[FormatOffer]) -> String {
             let rates: Vec<String> = o
                 .intervals
                 .iter()
-                .map(|i| format!("{:.4}", i.fps()).trim_end_matches('0').trim_end_matches('.').to_string())
+                .map(|i| {
+                    format!("{:.4}", i.fps())
+                        .trim_end_matches('0')
+                        .trim_end_matches('.')
+                        .to_string()
+                })
                 .collect();
             format!(
                 "{} {}x{} ({} fps)",
                 fourcc_text(o.fourcc),
                 o.width,
                 o.height,
-                if rates.is_empty() { "?".to_string() } else { rates.join(", ") }
+                if rates.is_empty() {
+                    "?".to_string()
+                } else {
+                    rates.join(", ")
+                }
             )
         })
         .collect::<Vec<_>>()
@@ -212,10 +226,16 @@ mod tests {
 
     #[test]
     fn unconvertible_formats_are_ignored_and_none_left_is_an_error_listing_them() {
-        let offers = vec![offer(b"H264", 640, 480, &[30]), offer(b"NV12", 640, 480, &[30])];
+        let offers = vec![
+            offer(b"H264", 640, 480, &[30]),
+            offer(b"NV12", 640, 480, &[30]),
+        ];
         let err = negotiate("/dev/video3", &offers, &request(None)).expect_err("none usable");
         let msg = err.to_string();
-        assert!(msg.contains("/dev/video3") && msg.contains("H264 640x480 (30 fps)"), "{msg}");
+        assert!(
+            msg.contains("/dev/video3") && msg.contains("H264 640x480 (30 fps)"),
+            "{msg}"
+        );
         let mut with_yuyv = offers.clone();
         with_yuyv.push(offer(b"YUYV", 160, 120, &[]));
         let got = negotiate("cam", &with_yuyv, &request(None)).expect("YUYV usable");

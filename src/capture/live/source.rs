@@ -456,14 +456,13 @@ impl<O: DeviceOpener> Source for LiveSource<O> {
     type Out = ImageBgr8;
 
     fn next(&mut self) -> Result<Option<Sourced<ImageBgr8>>, StageError> {
-        Ok(self
-            .next_frame()
-            .map_err(StageError::fatal)?
-            .map(|(source_seq, frame_time_s, payload)| Sourced {
+        Ok(self.next_frame().map_err(StageError::fatal)?.map(
+            |(source_seq, frame_time_s, payload)| Sourced {
                 source_seq,
                 frame_time_s,
                 payload,
-            }))
+            },
+        ))
     }
 }
 
@@ -679,6 +678,9 @@ mod tests {
         std::thread::sleep(Duration::from_millis(40));
         source.next_frame().expect("ok");
         assert!(source.controls().is_locked());
-        assert_eq!(shared.lock().expect("s").writes, vec![Write(CID_AUTOGAIN, 0)]);
+        assert_eq!(
+            shared.lock().expect("s").writes,
+            vec![Write(CID_AUTOGAIN, 0)]
+        );
     }
 }

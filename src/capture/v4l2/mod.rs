@@ -28,7 +28,13 @@ pub const V4L2_BUFFERS: u32 = 4;
 
 /// Standard sizes offered for a camera whose driver states a size range
 /// (stepwise) instead of a list: the common webcam sizes within the range.
-const STEPWISE_SIZES: [(u32, u32); 5] = [(320, 240), (640, 480), (800, 600), (1280, 720), (1920, 1080)];
+const STEPWISE_SIZES: [(u32, u32); 5] = [
+    (320, 240),
+    (640, 480),
+    (800, 600),
+    (1280, 720),
+    (1920, 1080),
+];
 
 /// Standard rates offered within a driver's continuous interval range.
 const STEPWISE_FPS: [u32; 4] = [15, 25, 30, 60];
@@ -76,7 +82,10 @@ impl V4l2Device {
             .query_caps()
             .map_err(|e| CameraError::from_io(&name, "VIDIOC_QUERYCAP", e))?;
         use v4l::capability::Flags;
-        if !caps.capabilities.contains(Flags::VIDEO_CAPTURE | Flags::STREAMING) {
+        if !caps
+            .capabilities
+            .contains(Flags::VIDEO_CAPTURE | Flags::STREAMING)
+        {
             return Err(CameraError::Backend {
                 device: name,
                 message: format!(
@@ -211,7 +220,10 @@ impl VideoDevice for V4l2Device {
         };
         // Some drivers do not support rate setting at all: their rate is
         // whatever they run at.
-        let interval = params.ok().map(|p| interval_of(p.interval)).filter(|i| i.fps() > 0.0);
+        let interval = params
+            .ok()
+            .map(|p| interval_of(p.interval))
+            .filter(|i| i.fps() > 0.0);
         Ok(CaptureFormat {
             fourcc: got.fourcc.repr,
             width: got.width,
@@ -446,7 +458,12 @@ mod tests {
         }
         let nodes: Vec<String> = video_nodes_in(dir.path())
             .iter()
-            .map(|p| p.file_name().unwrap_or_default().to_string_lossy().into_owned())
+            .map(|p| {
+                p.file_name()
+                    .unwrap_or_default()
+                    .to_string_lossy()
+                    .into_owned()
+            })
             .collect();
         assert_eq!(nodes, vec!["video0", "video2", "video10"]);
         assert!(video_nodes_in(&dir.path().join("absent")).is_empty());
@@ -465,14 +482,15 @@ mod tests {
         // 800x600: 600 - 120 = 480 is a multiple of 8, 800 - 160 = 640 of
         // 16; 1920x1080 is outside.
         assert_eq!(sizes, vec![(320, 240), (640, 480), (800, 600), (1280, 720)]);
-        let rates: Vec<f64> = intervals_of(FrameIntervalEnum::Stepwise(v4l::frameinterval::Stepwise {
-            min: Fraction::new(1, 30),
-            max: Fraction::new(1, 5),
-            step: Fraction::new(1, 1),
-        }))
-        .iter()
-        .map(|i| i.fps())
-        .collect();
+        let rates: Vec<f64> =
+            intervals_of(FrameIntervalEnum::Stepwise(v4l::frameinterval::Stepwise {
+                min: Fraction::new(1, 30),
+                max: Fraction::new(1, 5),
+                step: Fraction::new(1, 1),
+            }))
+            .iter()
+            .map(|i| i.fps())
+            .collect();
         assert_eq!(rates, vec![30.0, 15.0, 25.0, 5.0]);
     }
 
@@ -480,6 +498,9 @@ mod tests {
     fn a_missing_device_is_an_open_error_naming_it() {
         let err = V4l2Device::open(Path::new("/dev/video-does-not-exist")).expect_err("absent");
         let msg = err.to_string();
-        assert!(msg.contains("/dev/video-does-not-exist") && msg.contains("cannot open"), "{msg}");
+        assert!(
+            msg.contains("/dev/video-does-not-exist") && msg.contains("cannot open"),
+            "{msg}"
+        );
     }
 }
