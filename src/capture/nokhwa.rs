@@ -181,7 +181,7 @@ impl DeviceOpener for NokhwaOpener {
         let camera = Camera::new(CameraIndex::Index(self.index), request).map_err(|e| {
             CameraError::Open {
                 device: name.clone(),
-                source: std::io::Error::other(e.to_string()),
+                cause: std::io::Error::other(e.to_string()),
             }
         })?;
         Ok(NokhwaDevice {

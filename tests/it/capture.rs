@@ -427,3 +427,112 @@ fn measure_replay_decode_rate() {
         );
     }
 }
+
+// ---- Live cameras ----
+
+/// Reads a few frames from the first `/dev/video*` capture camera, where
+/// the machine has one.
+#[cfg(target_os = "linux")]
+#[test]
+fn first_v4l2_camera_delivers_bgr_frames() {
+    use mocapd::capture::live::{open_live, FormatRequest, LiveOptions};
+    use mocapd::capture::v4l2::{list_devices, V4l2Opener};
+    use mocapd::capture::FrameSource;
+    use std::sync::atomic::AtomicBool;
+    use std::sync::Arc;
+
+    const FRAMES: usize = 5;
+    let cameras = list_devices();
+    let Some(camera) = cameras.first() else {
+        eprintln!("SKIPPED: no /dev/video* camera on this machine");
+        return;
+    };
+    let request = FormatRequest {
+        width: 640,
+        height: 480,
+        fps: 30.0,
+        format: None,
+    };
+    let opener = V4l2Opener {
+        path: camera.path.clone(),
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    let mut source =
+        open_live(opener, LiveOptions::new(request, None), stop).expect("the camera opens");
+    let (width, height) = source.frame_size();
+    assert!(width > 0 && height > 0 && source.fps() > 0.0);
+    let mut last_time_s = -1.0;
+    for expected in 0..FRAMES as u64 {
+        let frame = source
+            .next()
+            .expect("no capture error")
+            .expect("a camera does not end");
+        assert_eq!(frame.source_seq, expected);
+        assert!(frame.frame_time_s > last_time_s);
+        last_time_s = frame.frame_time_s;
+        assert_eq!((frame.payload.width, frame.payload.height), (width, height));
+        assert_eq!(frame.payload.data.len(), (width * height * 3) as usize);
+    }
+    eprintln!(
+        "{}: {FRAMES} frames, {:?}",
+        source.describe(),
+        source.counters().snapshot()
+    );
+}
+
+#[test]
+fn devices_lists_cameras_or_says_there_are_none() {
+    let out = crate::util::mocapd(&["devices"]);
+    assert!(out.status.success(), "{}", crate::util::stderr_of(&out));
+    let text = String::from_utf8_lossy(&out.stdout);
+    let has_camera = text.lines().any(|l| l.starts_with("/dev/video"));
+    assert!(
+        has_camera || text.trim() == "no cameras found (looked at /dev/video*)",
+        "{text}"
+    );
+}
+
+#[test]
+fn a_missing_camera_is_an_error_naming_it() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let init = dir.path().join("init.json");
+    let out = crate::util::mocapd(&[
+        "run",
+        "--source",
+        "v4l2:/dev/video-mocapd-absent",
+        "--init",
+        init.to_str().expect("utf-8 path"),
+        "--record",
+        dir.path().to_str().expect("utf-8 path"),
+    ]);
+    assert!(!out.status.success());
+    let err = crate::util::stderr_of(&out);
+    assert!(
+        err.contains("/dev/video-mocapd-absent") && err.contains("cannot open"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_camera_without_init_and_an_unknown_scheme_are_usage_errors() {
+    let out = crate::util::mocapd(&["run", "--source", "v4l2:/dev/video0"]);
+    assert!(!out.status.success());
+    let err = crate::util::stderr_of(&out);
+    assert!(
+        err.contains("--init FILE is required with a camera"),
+        "{err}"
+    );
+    assert!(err.contains("\"frame\""), "{err}");
+
+    let out = crate::util::mocapd(&["run", "--source", "rtsp://cam/stream"]);
+    assert!(!out.status.success());
+    let err = crate::util::stderr_of(&out);
+    assert!(
+        err.contains("rtsp://cam/stream") && err.contains("unknown source"),
+        "{err}"
+    );
+
+    let out = crate::util::mocapd(&["run", "--source", "nokhwa:front", "--init", "x.json"]);
+    assert!(!out.status.success());
+    assert!(crate::util::stderr_of(&out).contains("nokhwa:front"));
+}

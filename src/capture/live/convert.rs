@@ -160,7 +160,7 @@ mod tests {
     #[test]
     fn short_or_odd_yuyv_buffers_are_errors() {
         assert!(yuyv_to_bgr(&[0u8; 7], 2, 2, 0)
-            .unwrap_err()
+            .expect_err("an error")
             .contains("needs 8"));
         assert!(yuyv_to_bgr(&[0u8; 6], 3, 1, 0).is_err());
         assert!(yuyv_to_bgr(&[0u8; 16], 2, 2, 2).is_err());
@@ -227,7 +227,7 @@ mod tests {
             ..format
         };
         assert!(convert_frame(&wrong_size, &jpeg)
-            .unwrap_err()
+            .expect_err("an error")
             .contains("16x16"));
     }
 

@@ -167,16 +167,16 @@ pub trait DeviceOpener: Send {
 /// Errors of a live camera; each names the device.
 #[derive(Debug, thiserror::Error)]
 pub enum CameraError {
-    #[error("camera {device}: cannot open it: {source}")]
+    #[error("camera {device}: cannot open it: {cause}")]
     Open {
         device: String,
-        source: std::io::Error,
+        cause: std::io::Error,
     },
-    #[error("camera {device}: {op} failed: {source}")]
+    #[error("camera {device}: {op} failed: {cause}")]
     Io {
         device: String,
         op: &'static str,
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     #[error("camera {device}: the device is gone (unplugged?): {reason}")]
     Gone { device: String, reason: String },
@@ -230,7 +230,7 @@ impl CameraError {
             _ => CameraError::Io {
                 device: device.to_string(),
                 op,
-                source,
+                cause: source,
             },
         }
     }

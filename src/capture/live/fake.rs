@@ -192,7 +192,7 @@ impl DeviceOpener for FakeOpener {
             }
             _ => Err(CameraError::Open {
                 device: "fake".into(),
-                source: std::io::Error::from(std::io::ErrorKind::NotFound),
+                cause: std::io::Error::from(std::io::ErrorKind::NotFound),
             }),
         }
     }

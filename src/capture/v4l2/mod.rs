@@ -74,9 +74,9 @@ impl V4l2Device {
     /// `/dev/video*` nodes are metadata nodes of the same camera).
     pub fn open(path: &Path) -> Result<V4l2Device, CameraError> {
         let name = path.display().to_string();
-        let device = Device::with_path(path).map_err(|source| CameraError::Open {
+        let device = Device::with_path(path).map_err(|cause| CameraError::Open {
             device: name.clone(),
-            source,
+            cause,
         })?;
         let caps = device
             .query_caps()
