@@ -336,6 +336,8 @@ fn devices() -> Result<(), AppError> {
     );
     #[cfg(not(target_os = "linux"))]
     println!("V4L2 cameras are listed on Linux only");
+    #[cfg(feature = "nokhwa")]
+    print!("{}", capture::nokhwa::describe_nokhwa_cameras());
     Ok(())
 }
 
@@ -782,5 +784,50 @@ fn cache_dir() -> PathBuf {
     match std::env::var_os("HOME") {
         Some(home) => PathBuf::from(home).join(".cache/mocapd"),
         None => std::env::temp_dir().join("mocapd-cache"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn source_specs_parse_by_scheme_and_bad_ones_name_themselves() {
+        assert_eq!(
+            parse_source("file:clip.mp4").expect("file"),
+            SourceSpec::File(PathBuf::from("clip.mp4"))
+        );
+        assert_eq!(
+            parse_source("v4l2:/dev/video2").expect("v4l2"),
+            SourceSpec::V4l2(PathBuf::from("/dev/video2"))
+        );
+        assert_eq!(
+            parse_source("nokhwa:1").expect("nokhwa"),
+            SourceSpec::Nokhwa(1)
+        );
+        for bad in ["v4l2:", "file:", "nokhwa:-1", "usb:0", "/dev/video0"] {
+            let msg = parse_source(bad).expect_err(bad).to_string();
+            assert!(msg.contains(bad), "{bad}: {msg}");
+        }
+    }
+
+    #[test]
+    fn camera_options_follow_the_capture_section() {
+        let mut config = Config::default();
+        let options = live_options(&config);
+        assert_eq!((options.request.width, options.request.height), (640, 480));
+        assert_eq!(options.request.fps, capture::DEFAULT_FPS);
+        assert_eq!(options.request.format, None);
+        assert_eq!(options.lock_controls_after_s, Some(1.0));
+        config.capture.fps = 15.0;
+        config.capture.format = crate::config::CameraFormatConfig::Mjpg;
+        config.capture.lock_controls = false;
+        let options = live_options(&config);
+        assert_eq!(options.request.fps, 15.0);
+        assert_eq!(
+            options.request.format,
+            Some(capture::live::PixelFormat::Mjpeg)
+        );
+        assert_eq!(options.lock_controls_after_s, None);
     }
 }

@@ -324,6 +324,16 @@ mod tests {
     }
 
     #[test]
+    fn camera_keys_are_validated_and_named() {
+        let text = "[capture]\nwidth = 0\nlock_controls_after_s = -1.0\nformat = \"yuyv\"\n";
+        let msg = Config::parse(text, "c.toml").expect_err("bad").to_string();
+        assert!(msg.contains("capture.width/height = 0x480"), "{msg}");
+        assert!(msg.contains("capture.lock_controls_after_s = -1"), "{msg}");
+        let err = Config::parse("[capture]\nformat = \"h264\"\n", "c.toml").expect_err("bad");
+        assert!(err.to_string().contains("h264"), "{err}");
+    }
+
+    #[test]
     fn unknown_key_is_named() {
         let err = Config::parse("[subject]\nheight_cn = 170.0\n", "c.toml").expect_err("bad");
         let msg = err.to_string();

@@ -196,6 +196,26 @@ impl DeviceOpener for NokhwaOpener {
     }
 }
 
+/// What `mocapd devices` prints of the cameras nokhwa sees, one line
+/// each with the index for `--source nokhwa:INDEX`.
+pub fn describe_nokhwa_cameras() -> String {
+    match nokhwa::query(nokhwa::utils::ApiBackend::Auto) {
+        Ok(cameras) if cameras.is_empty() => "nokhwa: no cameras found\n".to_string(),
+        Ok(cameras) => cameras
+            .iter()
+            .map(|c| {
+                format!(
+                    "nokhwa:{}: {} ({})\n",
+                    c.index(),
+                    c.human_name(),
+                    c.description()
+                )
+            })
+            .collect(),
+        Err(e) => format!("nokhwa: cannot list cameras: {e}\n"),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

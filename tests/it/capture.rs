@@ -536,3 +536,51 @@ fn a_camera_without_init_and_an_unknown_scheme_are_usage_errors() {
     assert!(!out.status.success());
     assert!(crate::util::stderr_of(&out).contains("nokhwa:front"));
 }
+
+/// What converting a camera frame to BGR costs in the capture thread at
+/// 640×480: YUYV through cvtColor, MJPEG through imdecode.
+/// `cargo test --release --test it capture::measure_camera -- --ignored --nocapture`.
+#[test]
+#[ignore = "measurement; prints figures"]
+fn measure_camera_conversion_rate() {
+    use mocapd::capture::live::{mjpeg_to_bgr, yuyv_to_bgr};
+    const FRAMES: u32 = 300;
+    // A textured frame (gradients plus noise from a small LCG), so that
+    // the JPEG is webcam-sized rather than a few kB of flat colour.
+    let mut state = 12345u32;
+    let textured: Vec<u8> = (0..640 * 480 * 3)
+        .map(|i: u32| {
+            state = state.wrapping_mul(1_103_515_245).wrapping_add(12345);
+            let (x, y) = ((i / 3) % 640, (i / 3) / 640);
+            ((x / 3 + y / 2 + (i % 3) * 40) as u8).wrapping_add((state >> 27) as u8)
+        })
+        .collect();
+    let bgr = Mat::new_rows_cols_with_data::<u8>(480, 640 * 3, &textured)
+        .expect("wrap")
+        .reshape(3, 480)
+        .expect("reshape")
+        .try_clone()
+        .expect("clone");
+    let mut jpeg = Vector::<u8>::new();
+    let params = Vector::<i32>::from_slice(&[imgcodecs::IMWRITE_JPEG_QUALITY, 80]);
+    imgcodecs::imencode(".jpg", &bgr, &mut jpeg, &params).expect("encode");
+    let jpeg = jpeg.to_vec();
+    // A mid-grey YUYV frame with a luma ramp, the size a webcam sends.
+    let yuyv: Vec<u8> = (0..640 * 480)
+        .flat_map(|i| [(i % 220 + 16) as u8, 128])
+        .collect();
+    let started = Instant::now();
+    for _ in 0..FRAMES {
+        yuyv_to_bgr(&yuyv, 640, 480, 0).expect("yuyv");
+    }
+    let yuyv_ms = started.elapsed().as_secs_f64() * 1e3 / f64::from(FRAMES);
+    let started = Instant::now();
+    for _ in 0..FRAMES {
+        mjpeg_to_bgr(&jpeg).expect("mjpeg");
+    }
+    let mjpeg_ms = started.elapsed().as_secs_f64() * 1e3 / f64::from(FRAMES);
+    println!(
+        "640x480 to BGR: YUYV {yuyv_ms:.3} ms/frame, MJPEG ({} kB) {mjpeg_ms:.3} ms/frame",
+        jpeg.len() / 1024
+    );
+}
