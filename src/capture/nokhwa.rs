@@ -166,6 +166,34 @@ impl Drop for NokhwaDevice {
     }
 }
 
+/// How long to wait for the user to answer macOS's camera permission
+/// dialog on the first run.
+const PERMISSION_WAIT: Duration = Duration::from_secs(60);
+
+/// macOS asks the user before an app may use a camera; nokhwa must be
+/// initialised (which shows the dialog) before anything else. Elsewhere
+/// nokhwa reports the permission as given at once.
+fn ensure_permission(name: &str) -> Result<(), CameraError> {
+    if nokhwa::nokhwa_check() {
+        return Ok(());
+    }
+    let (tx, rx) = std::sync::mpsc::channel();
+    nokhwa::nokhwa_initialize(move |granted| {
+        let _ = tx.send(granted);
+    });
+    match rx.recv_timeout(PERMISSION_WAIT) {
+        Ok(true) => Ok(()),
+        Ok(false) | Err(_) => Err(CameraError::Open {
+            device: name.to_string(),
+            cause: std::io::Error::new(
+                std::io::ErrorKind::PermissionDenied,
+                "camera permission not granted (macOS: System Settings → Privacy & \
+                 Security → Camera)",
+            ),
+        }),
+    }
+}
+
 /// Opens camera `index` through nokhwa.
 #[derive(Debug, Clone)]
 pub struct NokhwaOpener {
@@ -177,6 +205,7 @@ impl DeviceOpener for NokhwaOpener {
 
     fn open(&mut self) -> Result<NokhwaDevice, CameraError> {
         let name = self.name();
+        ensure_permission(&name)?;
         let request = RequestedFormat::new::<RgbFormat>(RequestedFormatType::None);
         let camera = Camera::new(CameraIndex::Index(self.index), request).map_err(|e| {
             CameraError::Open {
