@@ -15,10 +15,15 @@ use crate::cli::{
     SynthArgs, TrackerArg,
 };
 use crate::config::{Config, ConfigError, PacingConfig};
+use crate::control::{
+    ApiConfig, ApiContext, ApiError, ApiServer, ControlChannels, InitOrigin, PhaseMachine,
+    StatusBoard, Subject,
+};
 use crate::output::{Recorder, StreamFormat, StreamHeader, StreamServer, VmcSender, VmcSink};
 use crate::pipeline::topology::{
-    DebugVideoSink, JsonLinesKind, JsonLinesSink, MasksSink, OutputError, RecordSink, SegmentStage,
-    SolveStage, StreamSink, TakeSummary, TrackStage, VmcOut,
+    spawn_api, DebugVideoSink, JsonLinesKind, JsonLinesSink, MasksSink, OutputError, RecordSink,
+    SegmentStage, SolveStage, StageControl, StreamSink, TakeReport, TakeSummary, TakesConfig,
+    TakesSink, TrackStage, VmcOut,
 };
 use crate::pipeline::{
     self, EdgeConfig, Pipeline, PipelineError, RunOptions, RunReport, ShutdownError, SignalError,
@@ -59,6 +64,10 @@ pub enum AppError {
     Vmc(#[from] crate::output::VmcError),
     #[error(transparent)]
     Stream(#[from] crate::output::StreamError),
+    #[error(transparent)]
+    Api(#[from] ApiError),
+    #[error("default skeleton of subject.height_cm: {0}")]
+    DefaultSkeleton(SkeletonError),
     #[error("{path}: {source}")]
     Io {
         path: String,
@@ -113,7 +122,8 @@ fn convert(args: &ConvertArgs) -> Result<(), AppError> {
         "converting"
     );
     let outputs = Outputs {
-        take: args.out.clone(),
+        takes: TakesOut::File(args.out.clone()),
+        api: None,
         track_out: args.track_out.clone(),
         segments_out: args.segments_out.clone(),
         masks_out: args.masks_out.clone(),
@@ -123,7 +133,7 @@ fn convert(args: &ConvertArgs) -> Result<(), AppError> {
     };
     let edge = EdgeConfig::block(config.pipeline.queue_capacity);
     let stop = pipeline::install_signal_flag()?;
-    let result = estimate(source, subject, &config, edge, stop, &outputs)?;
+    let result = estimate(source, Some(subject), &config, edge, stop, &outputs)?;
     print_summary(&result, &outputs);
     Ok(())
 }
@@ -156,6 +166,14 @@ fn run(args: &RunArgs) -> Result<(), AppError> {
         config.vmc.enabled = true;
         config.vmc.target = target;
     }
+    if let Some(addr) = args.api {
+        config.api.enabled = true;
+        config.api.addr = addr;
+        config.validate("--api")?;
+    }
+    if args.no_api {
+        config.api.enabled = false;
+    }
     let (video, default_init) = match &args.source {
         None => {
             let dir = demo_recording()?;
@@ -167,13 +185,14 @@ fn run(args: &RunArgs) -> Result<(), AppError> {
         }
         Some(spec) => (parse_source(spec)?, None),
     };
-    let init_path = args.init.clone().or(default_init).ok_or_else(|| {
-        AppError::Usage(
-            "--init FILE is required with --source (automatic initialisation is not \
-             implemented yet)"
+    let init_path = args.init.clone().or(default_init);
+    if init_path.is_none() && !config.api.enabled {
+        return Err(AppError::Usage(
+            "without --init FILE the initial points come from the control API (POST /init); \
+             drop --no-api (or set api.enabled = true) or give --init"
                 .to_string(),
-        )
-    })?;
+        ));
+    }
     let pacing = match config.capture.pacing {
         PacingConfig::Realtime => Pacing::Realtime,
         PacingConfig::Fast => Pacing::Fast,
@@ -184,9 +203,16 @@ fn run(args: &RunArgs) -> Result<(), AppError> {
         loop_playback: config.capture.loop_playback,
     };
     let source = capture::open_replay(&video, &options)?;
-    let subject = load_init(&init_path, &source, &config)?;
-    let take = new_take_path(&config.record.dir)?;
-    tracing::info!(source = %video.display(), fps = source.fps(), init_frame = subject.init.frame, "running");
+    let subject = match &init_path {
+        Some(path) => Some(load_init(path, &source, &config)?),
+        None => None,
+    };
+    tracing::info!(
+        source = %video.display(),
+        fps = source.fps(),
+        init_frame = subject.as_ref().map(|s| s.init.frame),
+        "running"
+    );
     // A live source must not fall behind: the edge right after capture drops
     // the oldest frame (counted) when the pipeline lags (DESIGN §5).
     let edge = match pacing {
@@ -194,7 +220,8 @@ fn run(args: &RunArgs) -> Result<(), AppError> {
         Pacing::Fast => EdgeConfig::block(config.pipeline.queue_capacity),
     };
     let outputs = Outputs {
-        take,
+        takes: TakesOut::Dir,
+        api: config.api.enabled.then(|| config.api.clone()),
         track_out: None,
         segments_out: None,
         masks_out: None,
@@ -215,35 +242,22 @@ fn tracker_kind(arg: TrackerArg) -> TrackerKind {
     }
 }
 
-/// `DIR/take-YYYYmmdd-HHMMSS.bvh` (UTC), never overwriting an existing take.
-fn new_take_path(dir: &Path) -> Result<PathBuf, AppError> {
-    std::fs::create_dir_all(dir).map_err(|source| AppError::Io {
-        path: dir.display().to_string(),
-        source,
-    })?;
-    let now = time::OffsetDateTime::now_utc();
-    let stamp = format!(
-        "{:04}{:02}{:02}-{:02}{:02}{:02}",
-        now.year(),
-        u8::from(now.month()),
-        now.day(),
-        now.hour(),
-        now.minute(),
-        now.second()
-    );
-    let mut path = dir.join(format!("take-{stamp}.bvh"));
-    let mut n = 1;
-    while path.exists() {
-        path = dir.join(format!("take-{stamp}-{n}.bvh"));
-        n += 1;
-    }
-    Ok(path)
+/// Where the takes of a run go.
+#[derive(Debug)]
+enum TakesOut {
+    /// `convert --out`: one take, the whole recording from the initial
+    /// frame on.
+    File(PathBuf),
+    /// `run`: a take per tracking session in `record.dir` (`[record]`).
+    Dir,
 }
 
 /// Where a run's outputs go.
 #[derive(Debug)]
 struct Outputs {
-    take: PathBuf,
+    takes: TakesOut,
+    /// Serve the control API with these settings.
+    api: Option<ApiConfig>,
     track_out: Option<PathBuf>,
     segments_out: Option<PathBuf>,
     masks_out: Option<PathBuf>,
@@ -258,48 +272,98 @@ struct Outputs {
 #[derive(Debug)]
 struct EstimateResult {
     report: RunReport,
-    take: TakeSummary,
+    /// The closed takes, in the order they closed.
+    takes: Vec<TakeReport>,
     fps: f64,
     /// The BVH stream's final counters, when it ran.
     stream: Option<crate::output::StreamStats>,
 }
 
 /// Runs capture → segment → track → solve → outputs until the end of the
-/// input or a stop, and closes every output.
+/// input or a stop, and closes every output. With `subject` (from `--init`)
+/// the background is learnt up to its frame and tracking starts there;
+/// without, the daemon learns `capture.background_s` of background and
+/// waits for `POST /init`.
 fn estimate(
     source: ReplaySource,
-    subject: Subject,
+    subject: Option<Subject>,
     config: &Config,
     capture_edge: EdgeConfig,
     stop: Arc<AtomicBool>,
     outputs: &Outputs,
 ) -> Result<EstimateResult, AppError> {
-    let fps = source.fps();
-    let Subject { init, skeleton } = subject;
-    let progress = progress_bar(source.frame_count_hint().unwrap_or(0), "frames");
-    let summary = Arc::new(Mutex::new(None));
-    let recorder = Recorder::create(&outputs.take, &skeleton, 1.0 / fps)?;
-    let vmc_skeleton = skeleton.clone();
-    let stream_summary = Arc::new(Mutex::new(None));
-    let record = RecordSink {
-        recorder,
-        progress: Some(progress.clone()),
-        summary: summary.clone(),
+    // First, so that a busy port fails before any file is created.
+    let api = match &outputs.api {
+        Some(cfg) => Some(ApiServer::bind(cfg)?),
+        None => None,
     };
+    let fps = source.fps();
+    let frame_time_s = 1.0 / fps;
+    let board = Arc::new(StatusBoard::new());
+    let channels = ControlChannels::new();
+    // The stream and VMC need a skeleton before any init exists: the one
+    // of `--init` when given, else default proportions at the configured
+    // stature. BVH rotations do not depend on the offsets, so the stream
+    // header stays fixed for the daemon's life; later inits only change
+    // the takes' headers.
+    let header_skeleton = match &subject {
+        Some(subject) => subject.skeleton.clone(),
+        None => default_skeleton(config.subject.height_cm)?,
+    };
+    let machine = match subject {
+        Some(subject) => PhaseMachine::from_file(subject, config.capture.background_s),
+        None => PhaseMachine::live(config.capture.background_s),
+    };
+    let progress = progress_bar(source.frame_count_hint().unwrap_or(0), "frames");
+    let stream_summary = Arc::new(Mutex::new(None));
     let block = EdgeConfig::block(config.pipeline.queue_capacity);
-    let mut graph = Pipeline::source("capture", source)
+    let segment = SegmentStage::new(
+        &config.segment,
+        machine,
+        StageControl {
+            board: board.clone(),
+            commands: Some(channels.segment),
+        },
+    );
+    let graph = Pipeline::source("capture", source)
+        .stage("segment", segment, capture_edge)
         .stage(
-            "segment",
-            SegmentStage::new(&config.segment, init.clone()),
-            capture_edge,
-        )
-        .stage("track", TrackStage::new(&config.track, init.clone()), block)
-        .stage(
-            "solve",
-            SolveStage::new(skeleton, &init, &config.solve),
+            "track",
+            TrackStage::new(&config.track, board.clone()),
             block,
         )
-        .sink("recorder", record, block);
+        .stage("solve", SolveStage::new(&config.solve), block);
+    let (mut graph, takes) = match &outputs.takes {
+        TakesOut::File(path) => {
+            let summary = Arc::new(Mutex::new(None));
+            let record = RecordSink {
+                recorder: Recorder::create(path, &header_skeleton, frame_time_s)?,
+                progress: Some(progress.clone()),
+                summary: summary.clone(),
+            };
+            (
+                graph.sink("recorder", record, block),
+                TakesHandle::File(path.clone(), summary),
+            )
+        }
+        TakesOut::Dir => {
+            let mut sink = TakesSink::new(
+                TakesConfig {
+                    dir: config.record.dir.clone(),
+                    frame_time_s,
+                    auto: config.record.auto,
+                    close_after_lost_s: config.record.close_after_lost_s,
+                },
+                StageControl {
+                    board: board.clone(),
+                    commands: Some(channels.record),
+                },
+            )?;
+            sink.progress = Some(progress.clone());
+            let takes = sink.takes.clone();
+            (graph.sink("recorder", sink, block), TakesHandle::Dir(takes))
+        }
+    };
     if let Some(path) = &outputs.track_out {
         let sink = JsonLinesSink::create(path, JsonLinesKind::Track)?;
         graph = graph.sink("track-out", sink, block);
@@ -315,7 +379,7 @@ fn estimate(
         graph = graph.sink("debug-video", DebugVideoSink::new(path, fps), block);
     }
     if outputs.stream {
-        let header = StreamHeader::from_bvh(&vmc_skeleton.to_bvh_hierarchy(1.0 / fps))
+        let header = StreamHeader::from_bvh(&header_skeleton.to_bvh_hierarchy(frame_time_s))
             .with_avatar_name(&config.stream.avatar_name);
         let server = StreamServer::bind(
             config.stream.addr,
@@ -328,8 +392,10 @@ fn estimate(
             config.stream.format,
             server.local_addr()
         );
+        board.set_stream(server.stats());
         let sink = StreamSink {
             server: Some(server),
+            board: Some((board.clone(), None)),
             summary: stream_summary.clone(),
         };
         graph = graph.sink("stream", sink, block);
@@ -337,23 +403,100 @@ fn estimate(
     if let Some(addr) = outputs.vmc {
         let sender = VmcSender::new(addr, &config.vmc.sender)?;
         eprintln!("mocapd: sending VMC (OSC/UDP) to {addr}");
-        graph = graph.sink("vmc", VmcOut(VmcSink::new(sender, vmc_skeleton)), block);
+        graph = graph.sink("vmc", VmcOut(VmcSink::new(sender, header_skeleton)), block);
     }
     let handle = graph.spawn(RunOptions {
         stop,
         shutdown_deadline: Duration::from_secs_f64(config.pipeline.shutdown_deadline_s),
     })?;
+    let api_done = Arc::new(AtomicBool::new(false));
+    let api_thread = match api {
+        Some(server) => {
+            eprintln!(
+                "mocapd: control API on http://{} — GET /status, POST /init, /background, \
+                 /record/start, /record/stop",
+                server.local_addr()
+            );
+            let ctx = ApiContext {
+                board: board.clone(),
+                commands: channels.sender.clone(),
+                stats: handle.stats_reader(),
+                subject_height_cm: config.subject.height_cm,
+            };
+            match spawn_api(server, ctx, api_done.clone()) {
+                Ok(thread) => Some(thread),
+                Err(error) => {
+                    // The pipeline runs already: stop it and report.
+                    handle.stop();
+                    let _ = handle.wait();
+                    return Err(error.into());
+                }
+            }
+        }
+        None => None,
+    };
     let report = handle.wait();
+    api_done.store(true, std::sync::atomic::Ordering::SeqCst);
+    if let Some(thread) = api_thread {
+        if thread.join().is_err() {
+            tracing::error!("control API thread panicked");
+        }
+    }
     progress.finish_and_clear();
     let report = report?;
-    let take = summary.lock().ok().and_then(|s| *s).unwrap_or_default();
     let stream = stream_summary.lock().ok().and_then(|s| *s);
     Ok(EstimateResult {
         report,
-        take,
+        takes: takes.reports(),
         fps,
         stream,
     })
+}
+
+/// Where the recorder sink leaves its closed takes.
+enum TakesHandle {
+    File(PathBuf, Arc<Mutex<Option<TakeSummary>>>),
+    Dir(Arc<Mutex<Vec<TakeReport>>>),
+}
+
+impl TakesHandle {
+    fn reports(&self) -> Vec<TakeReport> {
+        match self {
+            TakesHandle::File(path, summary) => summary
+                .lock()
+                .ok()
+                .and_then(|s| *s)
+                .map(|summary| TakeReport {
+                    path: path.clone(),
+                    summary,
+                })
+                .into_iter()
+                .collect(),
+            TakesHandle::Dir(takes) => takes.lock().map(|t| t.clone()).unwrap_or_default(),
+        }
+    }
+}
+
+/// Offsets of the image points the default skeleton is measured from, px:
+/// keeps every projected point at positive coordinates.
+const DEFAULT_SKELETON_ORIGIN_PX: f32 = 1000.0;
+
+/// A skeleton of default proportions at `height_cm`: the canonical
+/// synthetic subject's rest pose, seen from the front at 1 px per cm and
+/// measured like any initial points.
+fn default_skeleton(height_cm: f32) -> Result<Skeleton, AppError> {
+    let canonical = crate::solve::eval::synthetic_skeleton().map_err(AppError::DefaultSkeleton)?;
+    let points_in_image = canonical.rest_positions_cm().map(|p| {
+        glam::Vec2::new(
+            DEFAULT_SKELETON_ORIGIN_PX + p.x,
+            DEFAULT_SKELETON_ORIGIN_PX - p.y,
+        )
+    });
+    let init = InitPoints {
+        frame: 0,
+        points_in_image,
+    };
+    Skeleton::from_init_points(&init, height_cm).map_err(AppError::DefaultSkeleton)
 }
 
 fn print_summary(result: &EstimateResult, outputs: &Outputs) {
@@ -375,13 +518,19 @@ fn print_summary(result: &EstimateResult, outputs: &Outputs) {
         );
     }
     let dropped: u64 = report.stages.iter().map(|s| s.drops.total()).sum();
-    println!(
-        "take {}: {} frames ({} lost: pose held; {} repeated for dropped frames; {dropped} drops in the pipeline)",
-        outputs.take.display(),
-        result.take.frames,
-        result.take.lost,
-        result.take.repeated
-    );
+    println!("{dropped} drops in the pipeline");
+    if result.takes.is_empty() {
+        println!("no take recorded (tracking never started)");
+    }
+    for take in &result.takes {
+        println!(
+            "take {}: {} frames ({} lost: pose held; {} repeated for dropped frames)",
+            take.path.display(),
+            take.summary.frames,
+            take.summary.lost,
+            take.summary.repeated
+        );
+    }
     if let Some(stream) = &result.stream {
         println!(
             "stream: {} clients in all, {} lines sent, {} dropped, {} disconnected as slow; \
@@ -431,13 +580,6 @@ fn fps_override(config: &Config) -> Option<f64> {
     (config.capture.fps > 0.0).then_some(config.capture.fps)
 }
 
-/// The initial points and the subject's skeleton built from them.
-#[derive(Debug)]
-struct Subject {
-    init: InitPoints,
-    skeleton: Skeleton,
-}
-
 /// Reads init.json and checks it against the source (points inside the
 /// frame, the initial frame inside the recording), then builds the
 /// skeleton, which fails on bones too short to measure.
@@ -465,7 +607,11 @@ fn load_init(path: &Path, source: &ReplaySource, config: &Config) -> Result<Subj
                 source,
             }
         })?;
-    Ok(Subject { init, skeleton })
+    Ok(Subject {
+        init,
+        skeleton,
+        origin: InitOrigin::File,
+    })
 }
 
 /// A progress bar on stderr; indicatif draws nothing when stderr is not a

@@ -69,6 +69,13 @@ pub struct RunArgs {
     /// 127.0.0.1:39539); overrides vmc.target and turns VMC on.
     #[arg(long, value_name = "ADDR")]
     pub vmc: Option<std::net::SocketAddr>,
+    /// Serve the control API on ADDR (host:port; default api.addr,
+    /// 127.0.0.1:8080; port 0 picks a free port, printed at start).
+    #[arg(long, value_name = "ADDR")]
+    pub api: Option<std::net::SocketAddr>,
+    /// Do not serve the control API (then --init is required).
+    #[arg(long, conflicts_with = "api")]
+    pub no_api: bool,
 }
 
 #[derive(Debug, Args)]

@@ -38,6 +38,7 @@ pub struct Config {
     pub solve: crate::solve::SolveConfig,
     pub stream: StreamSection,
     pub vmc: VmcSection,
+    pub api: crate::control::ApiConfig,
 }
 
 /// The live BVH stream server of `mocapd run` (DESIGN §4).
@@ -115,6 +116,9 @@ pub struct CaptureConfig {
     /// Replay the file again and again instead of stopping at its end.
     #[serde(rename = "loop")]
     pub loop_playback: bool,
+    /// Without `--init`: seconds of frames learnt as the empty scene before
+    /// the daemon waits for the subject (`POST /background` learns again).
+    pub background_s: f64,
 }
 
 /// Replay pacing.
@@ -143,6 +147,13 @@ pub struct RecordConfig {
     /// Folder for takes recorded by `mocapd run` (relative to the working
     /// directory).
     pub dir: PathBuf,
+    /// Open a new take whenever tracking starts (a new init, or the subject
+    /// re-acquired after a take was closed); `false`: only on
+    /// `POST /record/start`.
+    pub auto: bool,
+    /// Close the take once the subject has been lost for longer than this,
+    /// seconds of media time; the next re-acquisition opens a new take.
+    pub close_after_lost_s: f64,
 }
 
 impl Default for SubjectConfig {
@@ -158,6 +169,7 @@ impl Default for CaptureConfig {
             pacing: PacingConfig::Realtime,
             fps: 0.0,
             loop_playback: false,
+            background_s: DEFAULT_BACKGROUND_S,
         }
     }
 }
@@ -177,9 +189,23 @@ impl Default for RecordConfig {
     fn default() -> Self {
         RecordConfig {
             dir: PathBuf::from("takes"),
+            auto: true,
+            close_after_lost_s: DEFAULT_CLOSE_AFTER_LOST_S,
         }
     }
 }
+
+/// One second of frames (30 at a webcam's 30 fps) gives every pixel's mean
+/// and spread enough samples to settle, and is short enough that a user who
+/// starts the daemon and then steps in front of the camera is not kept
+/// waiting; the synthetic recordings show the empty room for 0.5 s by
+/// default, so tests of this path render a longer empty start.
+pub const DEFAULT_BACKGROUND_S: f64 = 1.0;
+/// A subject who steps out of view for a moment (to fetch something) stays
+/// in the same take; 3 s out of view ends the take.
+pub const DEFAULT_CLOSE_AFTER_LOST_S: f64 = 3.0;
+// A background learnt for longer than this has seen the lighting change.
+const MAX_BACKGROUND_S: f64 = 60.0;
 
 // Plausible human statures; outside this a typo is far likelier than a person.
 const MIN_HEIGHT_CM: f32 = 50.0;
@@ -239,6 +265,17 @@ impl Config {
         if !(d.is_finite() && d > 0.0) {
             problems.push(format!("pipeline.shutdown_deadline_s = {d}: must be > 0"));
         }
+        let b = self.capture.background_s;
+        if !(b.is_finite() && b > 0.0 && b <= MAX_BACKGROUND_S) {
+            problems.push(format!(
+                "capture.background_s = {b}: must be in (0, {MAX_BACKGROUND_S}]"
+            ));
+        }
+        let c = self.record.close_after_lost_s;
+        if !(c.is_finite() && c >= 0.0) {
+            problems.push(format!("record.close_after_lost_s = {c}: must be >= 0"));
+        }
+        problems.extend(self.api.problems());
         if self.record.dir.as_os_str().is_empty() {
             problems.push("record.dir: must not be empty".to_string());
         }
@@ -315,6 +352,20 @@ mod tests {
             .expect_err("bad address")
             .to_string();
         assert!(msg.contains("target"), "{msg}");
+    }
+
+    #[test]
+    fn api_and_session_keys_are_validated() {
+        let text = "[api]\naddr = \"0.0.0.0:8080\"\nmax_body_bytes = 1\n[capture]\nbackground_s = 0.0\n[record]\nclose_after_lost_s = -1.0\n";
+        let msg = Config::parse(text, "c.toml").expect_err("bad").to_string();
+        for key in [
+            "api.token",
+            "api.max_body_bytes",
+            "capture.background_s",
+            "record.close_after_lost_s",
+        ] {
+            assert!(msg.contains(key), "{key} missing from: {msg}");
+        }
     }
 
     #[test]

@@ -9,6 +9,7 @@ pub mod bvh;
 pub mod capture;
 pub mod cli;
 pub mod config;
+pub mod control;
 pub mod image;
 pub mod output;
 pub mod pipeline;

@@ -37,7 +37,7 @@ pub use edge::{EdgeConfig, EdgePolicy, POLL_INTERVAL};
 pub use msg::{Header, Msg};
 pub use runtime::{
     Pipeline, PipelineBuilder, PipelineError, PipelineHandle, RunOptions, RunReport, ShutdownError,
-    StageFailure, StopReason, WithSinks, DEFAULT_SHUTDOWN_DEADLINE,
+    StageFailure, StatsReader, StopReason, WithSinks, DEFAULT_SHUTDOWN_DEADLINE,
 };
 pub use stage::{BoxError, Sink, Source, Sourced, Stage, StageError};
 pub use stats::{DropCounts, NodeKind, StageStats, StatsTable, P99_WINDOW_FRAMES};

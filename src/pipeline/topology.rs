@@ -9,22 +9,34 @@
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use crossbeam_channel::Receiver;
 
 use super::{Msg, Sink, Stage, StageError};
+use crate::control::{
+    drain, ApiContext, ApiServer, DaemonState, InitOrigin, PhaseMachine, RecordCommand,
+    SegmentAction, SegmentCommand, Session, StatusBoard, Subject, TakeAction, TakePolicy,
+};
 use crate::image::ImageBgr8;
 use crate::output::{MotionFrame, Recorder, VideoFileWriter};
 use crate::segment::debug::draw_debug;
 use crate::segment::{mask_file_name, write_mask_png, SegmentConfig, Segmentation, Segmenter};
-use crate::skeleton::{InitPoints, Skeleton};
+use crate::skeleton::Skeleton;
 use crate::solve::{SolveConfig, SolveInput, Solver};
 use crate::track::{draw_track, TrackConfig, TrackOutput, Tracker};
 
-/// A frame and its segmentation, from the initial frame on.
+/// A frame and its segmentation, from a session's initial frame on.
 #[derive(Debug, Clone)]
 pub struct Segmented {
     pub frame: Arc<ImageBgr8>,
     pub seg: Arc<Segmentation>,
+    /// The tracking session the frame belongs to.
+    pub session: Arc<Session>,
+    /// The session's initial frame: the tracker and solver start here.
+    pub starts: bool,
 }
 
 /// A segmented frame with its tracked 2D points.
@@ -33,6 +45,8 @@ pub struct Tracked {
     pub frame: Arc<ImageBgr8>,
     pub seg: Arc<Segmentation>,
     pub track: TrackOutput,
+    pub session: Arc<Session>,
+    pub starts: bool,
 }
 
 /// Everything known about one frame at the end of the pipeline; the sinks
@@ -43,25 +57,100 @@ pub struct FrameResult {
     pub seg: Arc<Segmentation>,
     pub track: TrackOutput,
     pub motion: MotionFrame,
+    pub session: Arc<Session>,
 }
 
-/// Segmentation: learns the background from the frames before the initial
-/// frame (which it does not pass on), learns the subject's colours at the
-/// initial frame, then segments every frame.
+/// What connects a stage to the control API: the board it reports on and,
+/// for the stages that take commands, the receiving end of their channel.
+#[derive(Debug, Clone)]
+pub struct StageControl<C> {
+    pub board: Arc<StatusBoard>,
+    pub commands: Option<Receiver<C>>,
+}
+
+impl<C> StageControl<C> {
+    /// A stage that reports on `board` and takes no commands (`convert`).
+    pub fn board_only(board: Arc<StatusBoard>) -> StageControl<C> {
+        StageControl {
+            board,
+            commands: None,
+        }
+    }
+}
+
+/// Segmentation: learns the background (the frames before a file init's
+/// frame, or the first `capture.background_s` seconds), waits for the
+/// subject and an init, learns the subject's colours at the initial frame,
+/// then segments every frame. Frames before a session starts are not
+/// passed on.
 #[derive(Debug)]
 pub struct SegmentStage {
+    cfg: SegmentConfig,
     segmenter: Segmenter,
-    init: InitPoints,
-    initialised: bool,
+    machine: PhaseMachine,
+    session: Option<Arc<Session>>,
+    sessions_started: u64,
+    control: StageControl<SegmentCommand>,
 }
 
 impl SegmentStage {
-    pub fn new(cfg: &SegmentConfig, init: InitPoints) -> SegmentStage {
+    /// `machine` decides per frame (see [`PhaseMachine::from_file`] and
+    /// [`PhaseMachine::live`]).
+    pub fn new(
+        cfg: &SegmentConfig,
+        machine: PhaseMachine,
+        control: StageControl<SegmentCommand>,
+    ) -> SegmentStage {
         SegmentStage {
+            cfg: cfg.clone(),
             segmenter: Segmenter::new(cfg),
-            init,
-            initialised: false,
+            machine,
+            session: None,
+            sessions_started: 0,
+            control,
         }
+    }
+
+    fn apply_commands(&mut self) {
+        for command in drain(self.control.commands.as_ref()) {
+            if matches!(command, SegmentCommand::RelearnBackground) {
+                self.segmenter = Segmenter::new(&self.cfg);
+                self.session = None;
+                self.control
+                    .board
+                    .end_sessions(DaemonState::LearningBackground);
+            }
+            self.machine.command(command);
+        }
+    }
+
+    /// Learns the subject at `frame`; `None` when an API init fails (the
+    /// failure is on the board and the daemon waits for another init).
+    fn start_session(
+        &mut self,
+        frame: &ImageBgr8,
+        subject: Subject,
+    ) -> Result<Option<Arc<Session>>, StageError> {
+        if let Err(error) = self.segmenter.set_initial(frame, &subject.init) {
+            return match subject.origin {
+                InitOrigin::File => Err(StageError::fatal(error)),
+                InitOrigin::Api => {
+                    self.control
+                        .board
+                        .set_last_error(format!("init not applied: {error}"));
+                    self.machine.session_failed();
+                    Ok(None)
+                }
+            };
+        }
+        self.sessions_started += 1;
+        let session = Arc::new(Session {
+            id: self.sessions_started,
+            subject,
+        });
+        self.control.board.start_session(session.id);
+        self.session = Some(session.clone());
+        Ok(Some(session))
     }
 }
 
@@ -70,45 +159,65 @@ impl Stage for SegmentStage {
     type Out = Segmented;
 
     fn process(&mut self, msg: Msg<ImageBgr8>) -> Result<Option<Segmented>, StageError> {
-        let index = msg.header.source_seq;
+        self.apply_commands();
         let frame = msg.payload;
-        if index < self.init.frame {
-            self.segmenter
-                .learn_background(&frame)
-                .map_err(StageError::fatal)?;
-            return Ok(None);
-        }
-        if !self.initialised {
-            // On a live edge the initial frame itself may have been dropped:
-            // the first frame at or after it stands in (the person holds the
-            // initial pose for a while).
-            self.segmenter
-                .set_initial(&frame, &self.init)
-                .map_err(StageError::fatal)?;
-            self.initialised = true;
-        }
+        self.control.board.set_frame_size(frame.width, frame.height);
+        let action = self
+            .machine
+            .next_action(msg.header.source_seq, msg.header.frame_time_s);
+        let (session, starts) = match action {
+            SegmentAction::LearnBackground => {
+                self.control
+                    .board
+                    .set_state(DaemonState::LearningBackground);
+                self.segmenter
+                    .learn_background(&frame)
+                    .map_err(StageError::fatal)?;
+                return Ok(None);
+            }
+            SegmentAction::LookForSubject => {
+                let seg = self.segmenter.process(&frame).map_err(StageError::frame)?;
+                self.machine.subject_seen(seg.area_px > 0);
+                if let Some(state) = self.machine.state() {
+                    self.control.board.set_state(state);
+                }
+                return Ok(None);
+            }
+            SegmentAction::StartSession(subject) => match self.start_session(&frame, *subject)? {
+                Some(session) => (session, true),
+                None => return Ok(None),
+            },
+            SegmentAction::Track => match &self.session {
+                Some(session) => (session.clone(), false),
+                None => return Ok(None),
+            },
+        };
         let seg = self.segmenter.process(&frame).map_err(StageError::frame)?;
         Ok(Some(Segmented {
             frame: Arc::new(frame),
             seg: Arc::new(seg),
+            session,
+            starts,
         }))
     }
 }
 
-/// Tracking: starts at the initial points on the first segmented frame.
+/// Tracking: starts at a session's initial points on its first frame and
+/// reports tracking or lost for the daemon state.
 #[derive(Debug)]
 pub struct TrackStage {
     cfg: TrackConfig,
-    init: InitPoints,
-    tracker: Option<Tracker>,
+    /// The tracker and the session it tracks.
+    tracker: Option<(u64, Tracker)>,
+    board: Arc<StatusBoard>,
 }
 
 impl TrackStage {
-    pub fn new(cfg: &TrackConfig, init: InitPoints) -> TrackStage {
+    pub fn new(cfg: &TrackConfig, board: Arc<StatusBoard>) -> TrackStage {
         TrackStage {
             cfg: cfg.clone(),
-            init,
             tracker: None,
+            board,
         }
     }
 }
@@ -118,34 +227,68 @@ impl Stage for TrackStage {
     type Out = Tracked;
 
     fn process(&mut self, msg: Msg<Segmented>) -> Result<Option<Tracked>, StageError> {
-        let Segmented { frame, seg } = msg.payload;
-        let track = match self.tracker.as_mut() {
-            Some(tracker) => tracker.process(&frame, &seg).map_err(StageError::frame)?,
-            None => {
-                let tracker =
-                    Tracker::new(&self.cfg, &self.init, &frame, &seg).map_err(StageError::fatal)?;
-                self.tracker = Some(tracker);
-                TrackOutput {
-                    points_in_image: self.init.points_in_image,
-                    confidence: [1.0; crate::skeleton::JOINT_COUNT],
-                    lost: false,
+        let Segmented {
+            frame,
+            seg,
+            session,
+            starts,
+        } = msg.payload;
+        let track = if starts {
+            let init = &session.subject.init;
+            match Tracker::new(&self.cfg, init, &frame, &seg) {
+                Ok(tracker) => self.tracker = Some((session.id, tracker)),
+                Err(error) => {
+                    self.tracker = None;
+                    return match session.subject.origin {
+                        InitOrigin::File => Err(StageError::fatal(error)),
+                        InitOrigin::Api => {
+                            self.board
+                                .set_last_error(format!("init not applied: {error}"));
+                            self.board.set_state(DaemonState::Initialising);
+                            Ok(None)
+                        }
+                    };
                 }
             }
+            TrackOutput {
+                points_in_image: init.points_in_image,
+                confidence: [1.0; crate::skeleton::JOINT_COUNT],
+                lost: false,
+            }
+        } else {
+            match self.tracker.as_mut() {
+                Some((id, tracker)) if *id == session.id => {
+                    tracker.process(&frame, &seg).map_err(StageError::frame)?
+                }
+                // The session's start failed: nothing to track until the
+                // next init.
+                _ => return Ok(None),
+            }
         };
-        Ok(Some(Tracked { frame, seg, track }))
+        self.board.report_tracking(session.id, track.lost);
+        Ok(Some(Tracked {
+            frame,
+            seg,
+            track,
+            session,
+            starts,
+        }))
     }
 }
 
-/// Solve: 3D points, limb IK and root motion → a pose per frame.
+/// Solve: 3D points, limb IK and root motion → a pose per frame, with a
+/// solver for each session's skeleton.
 #[derive(Debug)]
 pub struct SolveStage {
-    solver: Solver,
+    cfg: SolveConfig,
+    solver: Option<(u64, Solver)>,
 }
 
 impl SolveStage {
-    pub fn new(skeleton: Skeleton, init: &InitPoints, cfg: &SolveConfig) -> SolveStage {
+    pub fn new(cfg: &SolveConfig) -> SolveStage {
         SolveStage {
-            solver: Solver::new(skeleton, init, cfg),
+            cfg: *cfg,
+            solver: None,
         }
     }
 }
@@ -155,7 +298,22 @@ impl Stage for SolveStage {
     type Out = FrameResult;
 
     fn process(&mut self, msg: Msg<Tracked>) -> Result<Option<FrameResult>, StageError> {
-        let Tracked { frame, seg, track } = msg.payload;
+        let Tracked {
+            frame,
+            seg,
+            track,
+            session,
+            starts,
+        } = msg.payload;
+        if starts {
+            let subject = &session.subject;
+            let solver = Solver::new(subject.skeleton.clone(), &subject.init, &self.cfg);
+            self.solver = Some((session.id, solver));
+        }
+        let solver = match self.solver.as_mut() {
+            Some((id, solver)) if *id == session.id => solver,
+            _ => return Ok(None),
+        };
         let input = SolveInput {
             time_s: msg.header.frame_time_s,
             points_in_image: track.points_in_image,
@@ -165,7 +323,7 @@ impl Stage for SolveStage {
             axis_deg: seg.axis_deg,
             depth_evidence: [None; crate::skeleton::JOINT_COUNT],
         };
-        let out = self.solver.process(&input).map_err(StageError::frame)?;
+        let out = solver.process(&input).map_err(StageError::frame)?;
         let motion = MotionFrame {
             pose: out.pose,
             lost: track.lost || out.repeated,
@@ -175,6 +333,7 @@ impl Stage for SolveStage {
             seg,
             track,
             motion,
+            session,
         }))
     }
 }
@@ -225,6 +384,172 @@ impl Sink for RecordSink {
         }
         Ok(())
     }
+}
+
+/// A closed take and what it holds.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TakeReport {
+    pub path: PathBuf,
+    pub summary: TakeSummary,
+}
+
+/// Where a [`TakesSink`] puts takes and when it opens and closes them.
+#[derive(Debug, Clone)]
+pub struct TakesConfig {
+    /// Folder for the takes (created).
+    pub dir: PathBuf,
+    /// Seconds per motion line.
+    pub frame_time_s: f64,
+    /// Open a take whenever tracking starts.
+    pub auto: bool,
+    /// Close a take after the subject has been lost this long (media s).
+    pub close_after_lost_s: f64,
+}
+
+/// The daemon's recorder: a take per tracking session in a folder (see
+/// [`TakePolicy`]), each crash-safe through the [`Recorder`]; commands
+/// from `/record/start` and `/record/stop`. The closed takes are listed in
+/// `takes` as they close.
+#[derive(Debug)]
+pub struct TakesSink {
+    cfg: TakesConfig,
+    policy: TakePolicy,
+    current: Option<(PathBuf, Recorder)>,
+    control: StageControl<RecordCommand>,
+    pub progress: Option<indicatif::ProgressBar>,
+    pub takes: Arc<std::sync::Mutex<Vec<TakeReport>>>,
+}
+
+impl TakesSink {
+    /// Creates the folder now, so that a bad `record.dir` fails at start.
+    pub fn new(
+        cfg: TakesConfig,
+        control: StageControl<RecordCommand>,
+    ) -> Result<TakesSink, OutputError> {
+        std::fs::create_dir_all(&cfg.dir).map_err(|source| OutputError {
+            path: cfg.dir.display().to_string(),
+            source,
+        })?;
+        Ok(TakesSink {
+            policy: TakePolicy::new(cfg.auto, cfg.close_after_lost_s),
+            cfg,
+            current: None,
+            control,
+            progress: None,
+            takes: Arc::new(std::sync::Mutex::new(Vec::new())),
+        })
+    }
+
+    fn open(&mut self, skeleton: &Skeleton) -> Result<(), StageError> {
+        let path = new_take_path(&self.cfg.dir).map_err(StageError::fatal)?;
+        let recorder =
+            Recorder::create(&path, skeleton, self.cfg.frame_time_s).map_err(StageError::fatal)?;
+        tracing::info!(take = %path.display(), "take opened");
+        self.control.board.set_take(Some(path.clone()));
+        self.current = Some((path, recorder));
+        Ok(())
+    }
+
+    fn close(&mut self) -> Result<(), StageError> {
+        let Some((path, mut recorder)) = self.current.take() else {
+            return Ok(());
+        };
+        self.control.board.set_take(None);
+        let (repeated, lost) = (recorder.repeated_frames(), recorder.lost_frames());
+        let frames = recorder.close().map_err(StageError::fatal)?;
+        if let Ok(mut takes) = self.takes.lock() {
+            takes.push(TakeReport {
+                path,
+                summary: TakeSummary {
+                    frames,
+                    repeated,
+                    lost,
+                },
+            });
+        }
+        Ok(())
+    }
+}
+
+impl Sink for TakesSink {
+    type In = FrameResult;
+
+    fn consume(&mut self, msg: Msg<FrameResult>) -> Result<(), StageError> {
+        for command in drain(self.control.commands.as_ref()) {
+            if self.policy.command(command) == Some(TakeAction::Close) {
+                self.close()?;
+            }
+        }
+        let index = msg.header.source_seq;
+        let result = &msg.payload;
+        let action = self.policy.frame(
+            result.session.id,
+            msg.header.frame_time_s,
+            result.motion.lost,
+        );
+        match action {
+            TakeAction::Keep => {}
+            TakeAction::Open => self.open(&result.session.subject.skeleton)?,
+            TakeAction::Close => self.close()?,
+            TakeAction::CloseAndOpen => {
+                self.close()?;
+                self.open(&result.session.subject.skeleton)?;
+            }
+        }
+        if let Some((_, recorder)) = self.current.as_mut() {
+            recorder
+                .record(index, &result.motion)
+                .map_err(StageError::fatal)?;
+        }
+        if let Some(progress) = &self.progress {
+            progress.set_position(index + 1);
+        }
+        Ok(())
+    }
+
+    fn finish(&mut self) -> Result<(), StageError> {
+        self.close()
+    }
+}
+
+/// `DIR/take-YYYYmmdd-HHMMSS.bvh` (UTC), never overwriting an existing take.
+pub fn new_take_path(dir: &Path) -> Result<PathBuf, OutputError> {
+    std::fs::create_dir_all(dir).map_err(|source| OutputError {
+        path: dir.display().to_string(),
+        source,
+    })?;
+    let now = time::OffsetDateTime::now_utc();
+    let stamp = format!(
+        "{:04}{:02}{:02}-{:02}{:02}{:02}",
+        now.year(),
+        u8::from(now.month()),
+        now.day(),
+        now.hour(),
+        now.minute(),
+        now.second()
+    );
+    let mut path = dir.join(format!("take-{stamp}.bvh"));
+    let mut n = 1;
+    while path.exists() {
+        path = dir.join(format!("take-{stamp}-{n}.bvh"));
+        n += 1;
+    }
+    Ok(path)
+}
+
+/// Starts the control API's one thread, serving until `done` is raised.
+pub fn spawn_api(
+    server: ApiServer,
+    ctx: ApiContext,
+    done: Arc<AtomicBool>,
+) -> Result<std::thread::JoinHandle<()>, super::PipelineError> {
+    std::thread::Builder::new()
+        .name("api".to_string())
+        .spawn(move || server.serve(&ctx, &done))
+        .map_err(|source| super::PipelineError::Spawn {
+            stage: "api".to_string(),
+            source,
+        })
 }
 
 /// Errors opening an output file.
@@ -393,11 +718,19 @@ impl Sink for VmcOut {
     }
 }
 
+/// How often the stream sink publishes its counters for `/status`: the
+/// latency percentiles sort a window of lines, not worth doing per frame,
+/// and a person reading /status sees no difference.
+const STREAM_STATUS_INTERVAL: Duration = Duration::from_millis(250);
+
 /// The live BVH stream server at the end of the pipeline; it never blocks
 /// on a client (each has its own bounded buffer).
 #[derive(Debug)]
 pub struct StreamSink {
     pub server: Option<crate::output::StreamServer>,
+    /// Where the live counters go for `/status`, with the time they were
+    /// last published.
+    pub board: Option<(Arc<StatusBoard>, Option<Instant>)>,
     /// Filled with the server's final counters when it closes.
     pub summary: Arc<std::sync::Mutex<Option<crate::output::StreamStats>>>,
 }
@@ -409,6 +742,12 @@ impl Sink for StreamSink {
         if let Some(server) = self.server.as_mut() {
             let values = msg.payload.motion.pose.to_bvh_values();
             server.send_frame_captured_at(&values, msg.header.capture_time);
+            if let Some((board, published)) = self.board.as_mut() {
+                if published.is_none_or(|t| t.elapsed() >= STREAM_STATUS_INTERVAL) {
+                    board.set_stream(server.stats());
+                    *published = Some(Instant::now());
+                }
+            }
         }
         Ok(())
     }
