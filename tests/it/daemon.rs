@@ -12,10 +12,16 @@ use mocapd::bvh::Bvh;
 
 use crate::util::{mocapd, stderr_of};
 
-fn recording(dir: &Path, frames: u32) -> PathBuf {
+pub(crate) fn recording(dir: &Path, frames: u32) -> PathBuf {
+    recording_with(dir, frames, &[])
+}
+
+/// A 320×240 synthetic recording of `frames` frames in `dir/rec`, with
+/// extra `mocapd synth` arguments.
+pub(crate) fn recording_with(dir: &Path, frames: u32, extra: &[&str]) -> PathBuf {
     let rec = dir.join("rec");
     let frames = frames.to_string();
-    let out = mocapd(&[
+    let mut args = vec![
         "synth",
         "--out",
         rec.to_str().expect("utf-8"),
@@ -23,19 +29,21 @@ fn recording(dir: &Path, frames: u32) -> PathBuf {
         "320x240",
         "--max-frames",
         &frames,
-    ]);
+    ];
+    args.extend_from_slice(extra);
+    let out = mocapd(&args);
     assert!(out.status.success(), "synth: {}", stderr_of(&out));
     rec
 }
 
-fn spawn_run(rec: &Path, takes: &Path) -> Child {
+/// `mocapd run` on the recording as a camera, recording into `takes`, the
+/// stream and the control API on free ports, with `extra` arguments.
+pub(crate) fn spawn_daemon(rec: &Path, takes: &Path, extra: &[&str]) -> Child {
     Command::new(env!("CARGO_BIN_EXE_mocapd"))
         .args([
             "run",
             "--source",
             &format!("file:{}", rec.join("video.mp4").display()),
-            "--init",
-            rec.join("init.json").to_str().expect("utf-8"),
             "--record",
             takes.to_str().expect("utf-8"),
             "--stream",
@@ -43,6 +51,7 @@ fn spawn_run(rec: &Path, takes: &Path) -> Child {
             "--tracker",
             "seed",
         ])
+        .args(extra)
         .env("RUST_LOG", "warn")
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -50,24 +59,61 @@ fn spawn_run(rec: &Path, takes: &Path) -> Child {
         .expect("mocapd run starts")
 }
 
-/// Reads stderr until the stream announces its address.
-fn stream_port(child: &mut Child) -> u16 {
+fn spawn_run(rec: &Path, takes: &Path) -> Child {
+    let init = rec.join("init.json");
+    spawn_daemon(
+        rec,
+        takes,
+        &[
+            "--init",
+            init.to_str().expect("utf-8"),
+            "--api",
+            "127.0.0.1:0",
+        ],
+    )
+}
+
+/// The ports `mocapd run` announced on stderr.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Announced {
+    pub stream: u16,
+    pub api: u16,
+}
+
+fn port_after(line: &str, prefix: &str) -> Option<u16> {
+    let rest = line.split(prefix).nth(1)?;
+    let port: String = rest.chars().take_while(char::is_ascii_digit).collect();
+    port.parse().ok()
+}
+
+/// Reads stderr until the stream and the control API announce their
+/// addresses, then keeps draining it so the child never blocks on a full
+/// pipe.
+pub(crate) fn announced(child: &mut Child) -> Announced {
     let stderr = child.stderr.take().expect("piped");
     let mut lines = BufReader::new(stderr).lines().map_while(Result::ok);
     let deadline = Instant::now() + Duration::from_secs(60);
+    let (mut stream, mut api) = (None, None);
+    let mut seen = Vec::new();
     while Instant::now() < deadline {
         let Some(line) = lines.next() else { break };
-        if let Some(rest) = line.split("tcp://127.0.0.1:").nth(1) {
-            let port: String = rest.chars().take_while(char::is_ascii_digit).collect();
-            // Keep draining stderr so the child never blocks on a full pipe.
+        stream = stream.or_else(|| port_after(&line, "tcp://127.0.0.1:"));
+        api = api.or_else(|| port_after(&line, "control API on http://127.0.0.1:"));
+        seen.push(line);
+        if let (Some(stream), Some(api)) = (stream, api) {
             std::thread::spawn(move || for _ in lines {});
-            return port.parse().expect("port");
+            return Announced { stream, api };
         }
     }
-    panic!("mocapd run never announced its stream");
+    panic!("mocapd run never announced its stream and API: {seen:#?}");
 }
 
-fn wait_with_deadline(child: &mut Child, limit: Duration) -> std::process::ExitStatus {
+/// Reads stderr until the stream announces its address.
+fn stream_port(child: &mut Child) -> u16 {
+    announced(child).stream
+}
+
+pub(crate) fn wait_with_deadline(child: &mut Child, limit: Duration) -> std::process::ExitStatus {
     let deadline = Instant::now() + limit;
     loop {
         if let Some(status) = child.try_wait().expect("wait") {
@@ -81,12 +127,19 @@ fn wait_with_deadline(child: &mut Child, limit: Duration) -> std::process::ExitS
     }
 }
 
-fn only_take(dir: &Path) -> PathBuf {
-    let takes: Vec<PathBuf> = std::fs::read_dir(dir)
+/// The takes in `dir`, sorted by name.
+pub(crate) fn takes_in(dir: &Path) -> Vec<PathBuf> {
+    let mut takes: Vec<PathBuf> = std::fs::read_dir(dir)
         .expect("takes dir")
         .map(|e| e.expect("entry").path())
         .filter(|p| p.extension().is_some_and(|e| e == "bvh"))
         .collect();
+    takes.sort();
+    takes
+}
+
+pub(crate) fn only_take(dir: &Path) -> PathBuf {
+    let takes = takes_in(dir);
     assert_eq!(takes.len(), 1, "{takes:?}");
     takes[0].clone()
 }

@@ -3,6 +3,7 @@
 mod util;
 
 mod accuracy;
+mod api;
 mod bvh;
 mod capture;
 mod cli;

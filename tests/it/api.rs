@@ -1,0 +1,393 @@
+//! Integration tests of the control API: `mocapd run` with a synthetic
+//! recording as the camera, driven over HTTP (a raw TcpStream client).
+
+use std::io::{Read, Write};
+use std::net::{TcpListener, TcpStream};
+use std::path::{Path, PathBuf};
+use std::process::Child;
+use std::time::{Duration, Instant};
+
+use mocapd::bvh::Bvh;
+use serde_json::Value;
+
+use crate::daemon::{announced, recording_with, spawn_daemon, takes_in, wait_with_deadline};
+use crate::util::{mocapd, stderr_of};
+
+/// One HTTP answer.
+#[derive(Debug)]
+struct Answer {
+    status: u16,
+    json: Value,
+}
+
+/// Sends one request (`Connection: close`) and reads the whole answer.
+fn http(port: u16, method: &str, path: &str, body: &[u8], headers: &[&str]) -> Answer {
+    let mut stream = TcpStream::connect(("127.0.0.1", port)).expect("connect to the API");
+    stream
+        .set_read_timeout(Some(Duration::from_secs(10)))
+        .expect("timeout");
+    let mut request = format!(
+        "{method} {path} HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\nContent-Length: {}\r\n",
+        body.len()
+    );
+    for header in headers {
+        request.push_str(header);
+        request.push_str("\r\n");
+    }
+    request.push_str("\r\n");
+    stream.write_all(request.as_bytes()).expect("send head");
+    // The server may answer (413) before reading a big body and close.
+    let _ = stream.write_all(body);
+    let mut text = Vec::new();
+    let _ = stream.read_to_end(&mut text);
+    let text = String::from_utf8_lossy(&text);
+    let status: u16 = text
+        .split_whitespace()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| panic!("no status line in {text:?}"));
+    let body = text.split_once("\r\n\r\n").map_or("", |(_, b)| b);
+    let json = serde_json::from_str(body).unwrap_or_else(|e| panic!("{e}: body {body:?}"));
+    Answer { status, json }
+}
+
+fn get(port: u16, path: &str) -> Answer {
+    http(port, "GET", path, b"", &[])
+}
+
+fn post(port: u16, path: &str, body: &[u8]) -> Answer {
+    http(port, "POST", path, body, &[])
+}
+
+/// Polls `/status` until `pred` holds; returns that status.
+fn wait_for(port: u16, what: &str, limit: Duration, pred: impl Fn(&Value) -> bool) -> Value {
+    let deadline = Instant::now() + limit;
+    let mut last = Value::Null;
+    while Instant::now() < deadline {
+        let answer = get(port, "/status");
+        assert_eq!(answer.status, 200, "{:?}", answer.json);
+        if pred(&answer.json) {
+            return answer.json;
+        }
+        last = answer.json;
+        std::thread::sleep(Duration::from_millis(40));
+    }
+    panic!("/status never showed {what}; last: {last}");
+}
+
+fn take_of(status: &Value) -> Option<PathBuf> {
+    status["take"].as_str().map(PathBuf::from)
+}
+
+fn state_of(status: &Value) -> &str {
+    status["state"].as_str().unwrap_or("")
+}
+
+/// A closed take parses (the parser rejects a Frames count that disagrees
+/// with the motion lines) and has frames.
+fn closed_frames(take: &Path) -> usize {
+    let bvh = Bvh::read_file(take).unwrap_or_else(|e| panic!("{}: {e}", take.display()));
+    bvh.frame_count()
+}
+
+fn init_frame(rec: &Path) -> usize {
+    let text = std::fs::read_to_string(rec.join("init.json")).expect("init.json");
+    let json: Value = serde_json::from_str(&text).expect("init.json is JSON");
+    json["frame"].as_u64().expect("frame") as usize
+}
+
+fn init_arg(rec: &Path) -> String {
+    rec.join("init.json").to_str().expect("utf-8").to_string()
+}
+
+fn finish(child: &mut Child) {
+    let status = wait_with_deadline(child, Duration::from_secs(60));
+    assert!(status.success(), "{status:?}");
+}
+
+#[test]
+fn status_shows_tracking_and_record_stop_and_start_split_the_take() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    // 8 s in real time: long enough to stop and start a take mid-run.
+    let rec = recording_with(dir.path(), 240, &[]);
+    let takes = dir.path().join("takes");
+    let init = init_arg(&rec);
+    let mut child = spawn_daemon(&rec, &takes, &["--init", &init, "--api", "127.0.0.1:0"]);
+    let port = announced(&mut child).api;
+
+    let status = wait_for(port, "tracking with a take", Duration::from_secs(20), |s| {
+        state_of(s) == "tracking" && take_of(s).is_some()
+    });
+    assert_eq!(status["recording"], true);
+    let first = take_of(&status).expect("take");
+    assert!(first.starts_with(&takes), "{first:?}");
+    // Counters: frames captured, a measured input rate near the file's
+    // 30 fps (the window fills within 2 s), drops by cause, the stream.
+    let status = wait_for(port, "a measured fps", Duration::from_secs(10), |s| {
+        s["fps"].as_f64().is_some_and(|f| f > 0.0) && s["frames"].as_u64() > Some(60)
+    });
+    let fps = status["fps"].as_f64().expect("fps");
+    assert!((10.0..=45.0).contains(&fps), "fps {fps}");
+    for cause in ["queue_full", "stage_error", "shutdown", "downstream_closed"] {
+        assert!(status["drops"][cause].is_u64(), "{status}");
+    }
+    assert_eq!(status["stream_clients"], 0);
+    assert!(status["latency_ms"].is_object(), "{status}");
+
+    let stop = post(port, "/record/stop", b"");
+    assert_eq!(stop.status, 202, "{:?}", stop.json);
+    wait_for(port, "the take closed", Duration::from_secs(10), |s| {
+        s["take"].is_null() && s["recording"] == false
+    });
+    let first_frames = closed_frames(&first);
+    assert!(first_frames > 0);
+    // Stopped: no automatic take reopens while the session goes on.
+    std::thread::sleep(Duration::from_millis(300));
+    let status = get(port, "/status").json;
+    assert!(status["take"].is_null(), "{status}");
+
+    let start = post(port, "/record/start", b"");
+    assert_eq!(start.status, 202, "{:?}", start.json);
+    let status = wait_for(port, "a new take", Duration::from_secs(10), |s| {
+        take_of(s).is_some()
+    });
+    let second = take_of(&status).expect("take");
+    assert_ne!(first, second);
+    finish(&mut child);
+
+    let all = takes_in(&takes);
+    assert_eq!(all.len(), 2, "{all:?}");
+    let second_frames = closed_frames(&second);
+    assert!(second_frames > 0);
+    let total = 240 - init_frame(&rec);
+    // The gap between the stop and the start is not recorded.
+    assert!(
+        first_frames + second_frames < total,
+        "{first_frames} + {second_frames} vs {total}"
+    );
+    // The first take was closed once, on the stop: it did not grow after.
+    assert_eq!(closed_frames(&first), first_frames);
+}
+
+#[test]
+fn without_init_the_daemon_waits_and_post_init_starts_tracking() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    // 2 s of empty room: the 1 s of capture.background_s, then waiting.
+    let rec = recording_with(dir.path(), 210, &["--background-s", "2.0"]);
+    let takes = dir.path().join("takes");
+    let mut child = spawn_daemon(&rec, &takes, &["--api", "127.0.0.1:0"]);
+    let port = announced(&mut child).api;
+
+    let mut states: Vec<String> = Vec::new();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while Instant::now() < deadline {
+        let status = get(port, "/status").json;
+        let state = state_of(&status).to_string();
+        assert!(status["take"].is_null(), "no take before an init: {status}");
+        if states.last() != Some(&state) {
+            states.push(state.clone());
+        }
+        if state == "initialising" {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    assert_eq!(
+        states,
+        ["learning_background", "waiting_for_subject", "initialising"]
+    );
+    // The person holds the initial pose for 1 s: post the points now.
+    let init = std::fs::read(rec.join("init.json")).expect("init.json");
+    let answer = post(port, "/init", &init);
+    assert_eq!(answer.status, 202, "{:?}", answer.json);
+    let status = wait_for(port, "tracking", Duration::from_secs(10), |s| {
+        state_of(s) == "tracking" && take_of(s).is_some()
+    });
+    assert_eq!(status["session"], 1);
+    let take = take_of(&status).expect("take");
+    finish(&mut child);
+    assert_eq!(takes_in(&takes), [take.clone()]);
+    let frames = closed_frames(&take);
+    // From the frame after the post to the end.
+    assert!(frames > 0 && frames < 210 - init_frame(&rec), "{frames}");
+}
+
+/// The recording's init.json with `edit` applied to its JSON.
+fn edited_init(rec: &Path, edit: impl FnOnce(&mut Value)) -> Vec<u8> {
+    let text = std::fs::read_to_string(rec.join("init.json")).expect("init.json");
+    let mut json: Value = serde_json::from_str(&text).expect("JSON");
+    edit(&mut json);
+    json.to_string().into_bytes()
+}
+
+#[test]
+fn bad_requests_get_4xx_and_the_running_take_keeps_every_frame() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let frames = 120;
+    let rec = recording_with(dir.path(), frames, &[]);
+    let takes = dir.path().join("takes");
+    let init = init_arg(&rec);
+    let mut child = spawn_daemon(&rec, &takes, &["--init", &init, "--api", "127.0.0.1:0"]);
+    let port = announced(&mut child).api;
+    wait_for(port, "tracking", Duration::from_secs(20), |s| {
+        take_of(s).is_some()
+    });
+
+    let missing = edited_init(&rec, |j| {
+        j["points"]
+            .as_object_mut()
+            .expect("points")
+            .remove("LeftFoot");
+    });
+    let outside = edited_init(&rec, |j| {
+        j["points"]["RightHand"] = serde_json::json!([5000.0, 10.0])
+    });
+    let not_a_number = edited_init(&rec, |j| {
+        j["points"]["Head"] = serde_json::json!(["NaN", 3.0])
+    });
+    let nan_literal = String::from_utf8(edited_init(&rec, |j| {
+        j["points"]["Head"] = serde_json::json!([1.5, 3.0])
+    }))
+    .expect("utf-8")
+    .replace("[1.5,3.0]", "[NaN,3.0]");
+    let cases: Vec<(&str, Vec<u8>, u16, &str)> = vec![
+        ("missing joint", missing, 422, "LeftFoot"),
+        ("outside the image", outside, 422, "RightHand"),
+        ("a string for a number", not_a_number, 422, "Head"),
+        ("a NaN literal", nan_literal.into_bytes(), 400, "JSON"),
+        ("not JSON", b"frame: 3, points: []".to_vec(), 400, "JSON"),
+        ("empty", Vec::new(), 400, "JSON"),
+    ];
+    for (what, body, status, names) in cases {
+        let answer = post(port, "/init", &body);
+        assert_eq!(answer.status, status, "{what}: {:?}", answer.json);
+        let message = answer.json["error"].as_str().unwrap_or_default();
+        assert!(message.contains(names), "{what}: {message}");
+    }
+    let big = vec![b' '; 65 * 1024];
+    let answer = post(port, "/init", &big);
+    assert_eq!(answer.status, 413, "{:?}", answer.json);
+    assert!(answer.json["error"]
+        .as_str()
+        .is_some_and(|m| m.contains("max_body_bytes")));
+    let answer = get(port, "/nowhere");
+    assert_eq!(answer.status, 404);
+    assert!(answer.json["error"].is_string());
+    let answer = get(port, "/init");
+    assert_eq!(answer.status, 405);
+    assert!(answer.json["error"]
+        .as_str()
+        .is_some_and(|m| m.contains("POST")));
+    let answer = http(port, "DELETE", "/status", b"", &[]);
+    assert_eq!(answer.status, 405);
+
+    // Nothing of that reached the pipeline: still session 1, still tracking.
+    let status = get(port, "/status").json;
+    assert_eq!(status["session"], 1, "{status}");
+    let take = take_of(&status).expect("still recording");
+    finish(&mut child);
+    assert_eq!(takes_in(&takes), [take.clone()]);
+    // Every frame from the initial frame on, none lost to the requests.
+    assert_eq!(closed_frames(&take), frames as usize - init_frame(&rec));
+}
+
+#[test]
+fn a_configured_token_is_required_on_every_request() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let rec = recording_with(dir.path(), 60, &[]);
+    let takes = dir.path().join("takes");
+    let config = dir.path().join("api.toml");
+    std::fs::write(
+        &config,
+        "[api]\naddr = \"127.0.0.1:0\"\ntoken = \"open-sesame\"\n",
+    )
+    .expect("write config");
+    let init = init_arg(&rec);
+    let mut child = spawn_daemon(
+        &rec,
+        &takes,
+        &["--init", &init, "--config", config.to_str().expect("utf-8")],
+    );
+    let port = announced(&mut child).api;
+    for headers in [
+        &[][..],
+        &["Authorization: Bearer open-sesam"][..],
+        &["Authorization: open-sesame"][..],
+    ] {
+        let answer = http(port, "GET", "/status", b"", headers);
+        assert_eq!(answer.status, 401, "{headers:?}");
+        assert!(answer.json["error"]
+            .as_str()
+            .is_some_and(|m| m.contains("token")));
+    }
+    let answer = http(port, "POST", "/record/stop", b"", &[]);
+    assert_eq!(answer.status, 401);
+    let answer = http(
+        port,
+        "GET",
+        "/status",
+        b"",
+        &["Authorization: Bearer open-sesame"],
+    );
+    assert_eq!(answer.status, 200, "{:?}", answer.json);
+    assert!(answer.json["state"].is_string());
+    finish(&mut child);
+    // The refused stop did not stop the take: one take, every frame.
+    let all = takes_in(&takes);
+    assert_eq!(all.len(), 1);
+    assert_eq!(closed_frames(&all[0]), 60 - init_frame(&rec));
+}
+
+#[test]
+fn busy_api_port_and_open_address_without_token_are_clear_errors() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let rec = recording_with(dir.path(), 30, &[]);
+    let init = init_arg(&rec);
+    let source = format!("file:{}", rec.join("video.mp4").display());
+    let takes = dir.path().join("takes");
+    let busy = TcpListener::bind("127.0.0.1:0").expect("bind");
+    let addr = busy.local_addr().expect("addr").to_string();
+    let out = mocapd(&[
+        "run",
+        "--source",
+        &source,
+        "--init",
+        &init,
+        "--record",
+        takes.to_str().expect("utf-8"),
+        "--stream",
+        "127.0.0.1:0",
+        "--api",
+        &addr,
+    ]);
+    assert!(!out.status.success());
+    let err = stderr_of(&out);
+    assert!(err.contains(&addr) && err.contains("control API"), "{err}");
+    assert!(
+        !takes.exists() || takes_in(&takes).is_empty(),
+        "no take for a run that never started"
+    );
+
+    let out = mocapd(&[
+        "run",
+        "--source",
+        &source,
+        "--init",
+        &init,
+        "--stream",
+        "127.0.0.1:0",
+        "--api",
+        "0.0.0.0:0",
+    ]);
+    assert!(!out.status.success());
+    let err = stderr_of(&out);
+    assert!(
+        err.contains("api.token") && err.contains("0.0.0.0:0"),
+        "{err}"
+    );
+
+    // Without --init and without the API nothing could start tracking.
+    let out = mocapd(&["run", "--source", &source, "--no-api"]);
+    assert!(!out.status.success());
+    assert!(stderr_of(&out).contains("--init"), "{}", stderr_of(&out));
+}
