@@ -206,7 +206,7 @@ fn without_init_the_daemon_waits_and_post_init_starts_tracking() {
     assert_eq!(status["session"], 1);
     let take = take_of(&status).expect("take");
     finish(&mut child);
-    assert_eq!(takes_in(&takes), [take.clone()]);
+    assert_eq!(takes_in(&takes), std::slice::from_ref(&take));
     let frames = closed_frames(&take);
     // From the frame after the post to the end.
     assert!(frames > 0 && frames < 210 - init_frame(&rec), "{frames}");
@@ -286,7 +286,7 @@ fn bad_requests_get_4xx_and_the_running_take_keeps_every_frame() {
     assert_eq!(status["session"], 1, "{status}");
     let take = take_of(&status).expect("still recording");
     finish(&mut child);
-    assert_eq!(takes_in(&takes), [take.clone()]);
+    assert_eq!(takes_in(&takes), std::slice::from_ref(&take));
     // Every frame from the initial frame on, none lost to the requests.
     assert_eq!(closed_frames(&take), frames as usize - init_frame(&rec));
 }
