@@ -489,7 +489,8 @@ pub fn status_json(ctx: &ApiContext, fps: Option<f64>) -> Value {
     json!({
         "state": ctx.board.state().name(),
         "fps": fps,
-        "latency_ms": stream.map(|s| json!({
+        // Null until a line has reached a client: no latency measured yet.
+        "latency_ms": stream.filter(|s| s.lines_sent > 0).map(|s| json!({
             "p50": ms(s.write_latency_p50),
             "p99": ms(s.write_latency_p99),
         })),

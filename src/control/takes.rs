@@ -75,6 +75,12 @@ impl TakePolicy {
         }
     }
 
+    /// The session has ended (the background is learnt again): its take,
+    /// if open, is closed by the caller.
+    pub fn end_session(&mut self) {
+        self.open = None;
+    }
+
     /// Decides for a frame of `session` at `frame_time_s`, `lost` or not.
     pub fn frame(&mut self, session: u64, frame_time_s: f64, lost: bool) -> TakeAction {
         if self.last_session != Some(session) {
@@ -167,6 +173,9 @@ mod tests {
         assert_eq!(policy.frame(1, 0.3, false), TakeAction::Keep);
         assert_eq!(policy.command(RecordCommand::Stop), Some(TakeAction::Close));
         assert_eq!(policy.frame(2, 0.4, false), TakeAction::Open);
+        policy.end_session();
+        assert!(!policy.is_open());
+        assert_eq!(policy.frame(3, 0.5, false), TakeAction::Open);
     }
 
     #[test]

@@ -37,6 +37,9 @@ pub struct Segmented {
     pub session: Arc<Session>,
     /// The session's initial frame: the tracker and solver start here.
     pub starts: bool,
+    /// The session's last frame (the background is being learnt again):
+    /// the recorder closes its take after it.
+    pub ends: bool,
 }
 
 /// A segmented frame with its tracked 2D points.
@@ -47,6 +50,7 @@ pub struct Tracked {
     pub track: TrackOutput,
     pub session: Arc<Session>,
     pub starts: bool,
+    pub ends: bool,
 }
 
 /// Everything known about one frame at the end of the pipeline; the sinks
@@ -58,6 +62,8 @@ pub struct FrameResult {
     pub track: TrackOutput,
     pub motion: MotionFrame,
     pub session: Arc<Session>,
+    /// See [`Segmented::ends`].
+    pub ends: bool,
 }
 
 /// What connects a stage to the control API: the board it reports on and,
@@ -111,17 +117,43 @@ impl SegmentStage {
         }
     }
 
-    fn apply_commands(&mut self) {
-        for command in drain(self.control.commands.as_ref()) {
-            if matches!(command, SegmentCommand::RelearnBackground) {
-                self.segmenter = Segmenter::new(&self.cfg);
-                self.session = None;
-                self.control
-                    .board
-                    .end_sessions(DaemonState::LearningBackground);
+    /// Applies the queued commands. A relearn during a session makes
+    /// `frame` that session's last (segmented with the old background and
+    /// returned), so that the recorder closes its take now rather than
+    /// when the next session starts.
+    fn apply_commands(&mut self, frame: &mut Option<ImageBgr8>) -> Option<Segmented> {
+        let commands = drain(self.control.commands.as_ref());
+        let relearn = commands
+            .iter()
+            .any(|c| matches!(c, SegmentCommand::RelearnBackground));
+        let mut last = None;
+        if relearn {
+            if let (Some(session), Some(image)) = (self.session.take(), frame.take()) {
+                last = match self.segmenter.process(&image) {
+                    Ok(seg) => Some(Segmented {
+                        frame: Arc::new(image),
+                        seg: Arc::new(seg),
+                        session,
+                        starts: false,
+                        ends: true,
+                    }),
+                    // The frame cannot end the session: the take closes
+                    // when the next one starts.
+                    Err(error) => {
+                        tracing::warn!("last frame before relearning skipped: {error}");
+                        None
+                    }
+                };
             }
+            self.segmenter = Segmenter::new(&self.cfg);
+            self.control
+                .board
+                .end_sessions(DaemonState::LearningBackground);
+        }
+        for command in commands {
             self.machine.command(command);
         }
+        last
     }
 
     /// Learns the subject at `frame`; `None` when an API init fails (the
@@ -159,8 +191,13 @@ impl Stage for SegmentStage {
     type Out = Segmented;
 
     fn process(&mut self, msg: Msg<ImageBgr8>) -> Result<Option<Segmented>, StageError> {
-        self.apply_commands();
-        let frame = msg.payload;
+        let mut frame = Some(msg.payload);
+        if let Some(last) = self.apply_commands(&mut frame) {
+            return Ok(Some(last));
+        }
+        let Some(frame) = frame else {
+            return Ok(None);
+        };
         self.control.board.set_frame_size(frame.width, frame.height);
         let action = self
             .machine
@@ -198,6 +235,7 @@ impl Stage for SegmentStage {
             seg: Arc::new(seg),
             session,
             starts,
+            ends: false,
         }))
     }
 }
@@ -232,6 +270,7 @@ impl Stage for TrackStage {
             seg,
             session,
             starts,
+            ends,
         } = msg.payload;
         let track = if starts {
             let init = &session.subject.init;
@@ -272,6 +311,7 @@ impl Stage for TrackStage {
             track,
             session,
             starts,
+            ends,
         }))
     }
 }
@@ -304,6 +344,7 @@ impl Stage for SolveStage {
             track,
             session,
             starts,
+            ends,
         } = msg.payload;
         if starts {
             let subject = &session.subject;
@@ -334,6 +375,7 @@ impl Stage for SolveStage {
             track,
             motion,
             session,
+            ends,
         }))
     }
 }
@@ -500,6 +542,10 @@ impl Sink for TakesSink {
             recorder
                 .record(index, &result.motion)
                 .map_err(StageError::fatal)?;
+        }
+        if result.ends {
+            self.policy.end_session();
+            self.close()?;
         }
         if let Some(progress) = &self.progress {
             progress.set_position(index + 1);

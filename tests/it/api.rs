@@ -113,7 +113,15 @@ fn status_shows_tracking_and_record_stop_and_start_split_the_take() {
     let takes = dir.path().join("takes");
     let init = init_arg(&rec);
     let mut child = spawn_daemon(&rec, &takes, &["--init", &init, "--api", "127.0.0.1:0"]);
-    let port = announced(&mut child).api;
+    let ports = announced(&mut child);
+    let port = ports.api;
+    // A stream client, so that /status has a client and a latency to show.
+    let mut client = TcpStream::connect(("127.0.0.1", ports.stream)).expect("stream");
+    let reader = std::thread::spawn(move || {
+        let mut sink = Vec::new();
+        let _ = client.read_to_end(&mut sink);
+        sink.len()
+    });
 
     let status = wait_for(port, "tracking with a take", Duration::from_secs(20), |s| {
         state_of(s) == "tracking" && take_of(s).is_some()
@@ -124,15 +132,21 @@ fn status_shows_tracking_and_record_stop_and_start_split_the_take() {
     // Counters: frames captured, a measured input rate near the file's
     // 30 fps (the window fills within 2 s), drops by cause, the stream.
     let status = wait_for(port, "a measured fps", Duration::from_secs(10), |s| {
-        s["fps"].as_f64().is_some_and(|f| f > 0.0) && s["frames"].as_u64() > Some(60)
+        s["fps"].as_f64().is_some_and(|f| f > 0.0)
+            && s["frames"].as_u64() > Some(60)
+            && s["latency_ms"].is_object()
     });
     let fps = status["fps"].as_f64().expect("fps");
     assert!((10.0..=45.0).contains(&fps), "fps {fps}");
     for cause in ["queue_full", "stage_error", "shutdown", "downstream_closed"] {
         assert!(status["drops"][cause].is_u64(), "{status}");
     }
-    assert_eq!(status["stream_clients"], 0);
-    assert!(status["latency_ms"].is_object(), "{status}");
+    assert_eq!(status["stream_clients"], 1, "{status}");
+    let (p50, p99) = (
+        status["latency_ms"]["p50"].as_f64().expect("p50"),
+        status["latency_ms"]["p99"].as_f64().expect("p99"),
+    );
+    assert!(p50 > 0.0 && p99 >= p50, "{status}");
 
     let stop = post(port, "/record/stop", b"");
     assert_eq!(stop.status, 202, "{:?}", stop.json);
@@ -154,6 +168,10 @@ fn status_shows_tracking_and_record_stop_and_start_split_the_take() {
     let second = take_of(&status).expect("take");
     assert_ne!(first, second);
     finish(&mut child);
+    assert!(
+        reader.join().expect("reader") > 0,
+        "the client got the stream"
+    );
 
     let all = takes_in(&takes);
     assert_eq!(all.len(), 2, "{all:?}");
@@ -205,11 +223,20 @@ fn without_init_the_daemon_waits_and_post_init_starts_tracking() {
     });
     assert_eq!(status["session"], 1);
     let take = take_of(&status).expect("take");
-    finish(&mut child);
-    assert_eq!(takes_in(&takes), std::slice::from_ref(&take));
+    // Relearning ends the session and closes its take at once.
+    std::thread::sleep(Duration::from_millis(500));
+    let answer = post(port, "/background", b"");
+    assert_eq!(answer.status, 202, "{:?}", answer.json);
+    let status = wait_for(port, "relearning", Duration::from_secs(10), |s| {
+        state_of(s) == "learning_background" && s["take"].is_null()
+    });
+    assert_eq!(status["session"], 0);
     let frames = closed_frames(&take);
-    // From the frame after the post to the end.
-    assert!(frames > 0 && frames < 210 - init_frame(&rec), "{frames}");
+    // Half a second of tracking, give or take the polling.
+    assert!((5..=45).contains(&frames), "{frames}");
+    finish(&mut child);
+    // No init since the relearn: no second take.
+    assert_eq!(takes_in(&takes), std::slice::from_ref(&take));
 }
 
 /// The recording's init.json with `edit` applied to its JSON.
