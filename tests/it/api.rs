@@ -319,6 +319,42 @@ fn bad_requests_get_4xx_and_the_running_take_keeps_every_frame() {
 }
 
 #[test]
+fn a_later_init_restarts_tracking_in_a_new_take() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let frames = 150;
+    let rec = recording_with(dir.path(), frames, &[]);
+    let takes = dir.path().join("takes");
+    let init = init_arg(&rec);
+    let mut child = spawn_daemon(&rec, &takes, &["--init", &init, "--api", "127.0.0.1:0"]);
+    let port = announced(&mut child).api;
+    let status = wait_for(port, "tracking", Duration::from_secs(20), |s| {
+        take_of(s).is_some()
+    });
+    let first = take_of(&status).expect("take");
+    std::thread::sleep(Duration::from_millis(500));
+    let body = std::fs::read(rec.join("init.json")).expect("init.json");
+    let answer = post(port, "/init", &body);
+    assert_eq!(answer.status, 202, "{:?}", answer.json);
+    let status = wait_for(port, "session 2", Duration::from_secs(10), |s| {
+        s["session"] == 2 && take_of(s).is_some_and(|t| t != first)
+    });
+    assert_eq!(state_of(&status), "tracking");
+    let second = take_of(&status).expect("take");
+    finish(&mut child);
+    assert_eq!(takes_in(&takes).len(), 2);
+    let (a, b) = (closed_frames(&first), closed_frames(&second));
+    assert!(a > 0 && b > 0, "{a} {b}");
+    // Each frame is in one take or the other; a frame dropped on the live
+    // edge right at the switch belongs to neither (nothing after it in the
+    // old take to fill it from), hence the slack of 2.
+    let total = frames as usize - init_frame(&rec);
+    assert!(
+        (total - 2..=total).contains(&(a + b)),
+        "{a} + {b} vs {total}"
+    );
+}
+
+#[test]
 fn a_configured_token_is_required_on_every_request() {
     let dir = tempfile::tempdir().expect("tempdir");
     let rec = recording_with(dir.path(), 60, &[]);
