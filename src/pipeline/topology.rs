@@ -171,6 +171,7 @@ impl SegmentStage {
                         .board
                         .set_last_error(format!("init not applied: {error}"));
                     self.machine.session_failed();
+                    self.control.board.set_state(DaemonState::Initialising);
                     Ok(None)
                 }
             };
@@ -813,5 +814,109 @@ impl Sink for StreamSink {
             );
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The segment stage's states and commands, called frame by frame
+    //! without threads.
+    use super::*;
+    use crate::control::ControlChannels;
+    use crate::pipeline::Header;
+
+    const SIZE: (u32, u32) = (160, 120);
+    const DT_S: f64 = 1.0 / 30.0;
+
+    /// A grey wall with a little deterministic texture, and optionally a
+    /// dark blue block where a person would stand.
+    fn frame(person: bool) -> ImageBgr8 {
+        let (w, h) = SIZE;
+        let mut image = ImageBgr8::new(w, h);
+        for y in 0..h {
+            for x in 0..w {
+                let i = ((y * w + x) * 3) as usize;
+                let texture = ((x * 7 + y * 13) % 5) as u8;
+                let inside = person && (60..100).contains(&x) && (20..110).contains(&y);
+                let bgr = if inside {
+                    [150, 40, 30]
+                } else {
+                    [170 + texture, 175 + texture, 180 + texture]
+                };
+                image.data[i..i + 3].copy_from_slice(&bgr);
+            }
+        }
+        image
+    }
+
+    fn msg(index: u64, image: ImageBgr8) -> Msg<ImageBgr8> {
+        Msg {
+            header: Header {
+                seq: index,
+                source_seq: index,
+                capture_time: Instant::now(),
+                frame_time_s: index as f64 * DT_S,
+            },
+            payload: image,
+        }
+    }
+
+    #[test]
+    fn live_segment_stage_goes_through_the_states_and_relearns_on_command() {
+        let board = Arc::new(StatusBoard::new());
+        let channels = ControlChannels::new();
+        let mut stage = SegmentStage::new(
+            &SegmentConfig::default(),
+            PhaseMachine::live(0.1),
+            StageControl {
+                board: board.clone(),
+                commands: Some(channels.segment),
+            },
+        );
+        let mut index = 0;
+        let mut feed = |stage: &mut SegmentStage, person: bool| {
+            let out = stage.process(msg(index, frame(person))).expect("frame");
+            index += 1;
+            out
+        };
+        for _ in 0..3 {
+            assert!(feed(&mut stage, false).is_none());
+            assert_eq!(board.state(), DaemonState::LearningBackground);
+        }
+        assert!(feed(&mut stage, false).is_none());
+        assert_eq!(board.state(), DaemonState::WaitingForSubject);
+        assert_eq!(board.frame_size(), Some(SIZE));
+        assert!(feed(&mut stage, true).is_none());
+        assert_eq!(board.state(), DaemonState::Initialising);
+        assert!(feed(&mut stage, false).is_none());
+        assert_eq!(board.state(), DaemonState::WaitingForSubject);
+        // An API init that cannot be applied (nobody in view) is reported,
+        // not fatal, and starts no session.
+        let mut points = [glam::Vec2::new(80.0, 60.0); crate::skeleton::JOINT_COUNT];
+        points[crate::skeleton::Joint::Head.index()] = glam::Vec2::new(80.0, 20.0);
+        let subject = Subject {
+            init: crate::skeleton::InitPoints {
+                frame: 0,
+                points_in_image: points,
+            },
+            skeleton: crate::solve::eval::synthetic_skeleton().expect("skeleton"),
+            origin: InitOrigin::Api,
+        };
+        channels
+            .sender
+            .segment(SegmentCommand::Init(Box::new(subject)))
+            .expect("queued");
+        assert!(feed(&mut stage, false).is_none());
+        assert_eq!(board.state(), DaemonState::Initialising);
+        assert_eq!(board.session(), 0);
+        let error = board.last_error().expect("reported");
+        assert!(error.contains("init not applied"), "{error}");
+        channels
+            .sender
+            .segment(SegmentCommand::RelearnBackground)
+            .expect("queued");
+        assert!(feed(&mut stage, false).is_none());
+        assert_eq!(board.state(), DaemonState::LearningBackground);
+        assert_eq!(board.session(), 0);
     }
 }
