@@ -23,7 +23,7 @@ use crate::output::{Recorder, StreamFormat, StreamHeader, StreamServer, VmcSende
 use crate::pipeline::topology::{
     spawn_api, DebugVideoSink, JsonLinesKind, JsonLinesSink, MasksSink, OutputError, RecordSink,
     SegmentStage, SolveStage, StageControl, StreamSink, TakeReport, TakeSummary, TakesConfig,
-    TakesSink, TrackStage, VmcOut,
+    TakesSink, TrackStage, VmcOut, API_STOP_DEADLINE,
 };
 use crate::pipeline::{
     self, EdgeConfig, Pipeline, PipelineError, RunOptions, RunReport, ShutdownError, SignalError,
@@ -409,7 +409,6 @@ fn estimate(
         stop,
         shutdown_deadline: Duration::from_secs_f64(config.pipeline.shutdown_deadline_s),
     })?;
-    let api_done = Arc::new(AtomicBool::new(false));
     let api_thread = match api {
         Some(server) => {
             eprintln!(
@@ -423,7 +422,7 @@ fn estimate(
                 stats: handle.stats_reader(),
                 subject_height_cm: config.subject.height_cm,
             };
-            match spawn_api(server, ctx, api_done.clone()) {
+            match spawn_api(server, ctx) {
                 Ok(thread) => Some(thread),
                 Err(error) => {
                     // The pipeline runs already: stop it and report.
@@ -436,11 +435,8 @@ fn estimate(
         None => None,
     };
     let report = handle.wait();
-    api_done.store(true, std::sync::atomic::Ordering::SeqCst);
     if let Some(thread) = api_thread {
-        if thread.join().is_err() {
-            tracing::error!("control API thread panicked");
-        }
+        thread.stop(API_STOP_DEADLINE);
     }
     progress.finish_and_clear();
     let report = report?;

@@ -227,6 +227,12 @@ impl RateMeter {
 impl ApiServer {
     /// Listens on `cfg.addr` (checked with [`ApiConfig::problems`] first).
     pub fn bind(cfg: &ApiConfig) -> Result<ApiServer, ApiError> {
+        // A body over 1 KiB is read from the socket in the API thread, and
+        // tiny_http has no timeout for it: a client stalling mid-body holds
+        // the API (never the pipeline) until it disconnects. A read timeout
+        // set on the listener would also make tiny_http's accept loop give
+        // up after that time without a connection, so there is none; at
+        // exit the API thread is left behind after `API_STOP_DEADLINE`.
         let http = tiny_http::Server::http(cfg.addr).map_err(|e| ApiError::Bind {
             addr: cfg.addr,
             message: e.to_string(),

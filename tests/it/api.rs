@@ -454,3 +454,28 @@ fn busy_api_port_and_open_address_without_token_are_clear_errors() {
     assert!(!out.status.success());
     assert!(stderr_of(&out).contains("--init"), "{}", stderr_of(&out));
 }
+
+#[test]
+fn a_client_stalling_mid_body_does_not_keep_the_daemon_from_exiting() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let frames = 60;
+    let rec = recording_with(dir.path(), frames, &[]);
+    let takes = dir.path().join("takes");
+    let init = init_arg(&rec);
+    let mut child = spawn_daemon(&rec, &takes, &["--init", &init, "--api", "127.0.0.1:0"]);
+    let port = announced(&mut child).api;
+    wait_for(port, "tracking", Duration::from_secs(20), |s| {
+        take_of(s).is_some()
+    });
+    // Announces 60 000 bytes (within the limit), sends 10, then stalls.
+    let mut stalled = TcpStream::connect(("127.0.0.1", port)).expect("connect");
+    stalled
+        .write_all(b"POST /init HTTP/1.1\r\nHost: x\r\nContent-Length: 60000\r\n\r\n{\"frame\": ")
+        .expect("send");
+    let status = wait_with_deadline(&mut child, Duration::from_secs(30));
+    assert!(status.success(), "{status:?}");
+    drop(stalled);
+    let all = takes_in(&takes);
+    assert_eq!(all.len(), 1);
+    assert_eq!(closed_frames(&all[0]), frames as usize - init_frame(&rec));
+}
