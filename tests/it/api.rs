@@ -479,3 +479,92 @@ fn a_client_stalling_mid_body_does_not_keep_the_daemon_from_exiting() {
     assert_eq!(all.len(), 1);
     assert_eq!(closed_frames(&all[0]), frames as usize - init_frame(&rec));
 }
+
+/// An image folder: the recording's frames `0..n`, then `gap` empty-room
+/// frames (copies of the frames before the person appears), then the
+/// recording's frames `back` again: the subject leaves and comes back.
+fn leaving_and_returning(
+    rec: &Path,
+    out: &Path,
+    gap: usize,
+    back: std::ops::Range<usize>,
+) -> usize {
+    let all = out.with_extension("all");
+    std::fs::create_dir_all(&all).expect("mkdir");
+    std::fs::create_dir_all(out).expect("mkdir");
+    let status = std::process::Command::new("ffmpeg")
+        .args(["-v", "error", "-i"])
+        .arg(rec.join("video.mp4"))
+        .args(["-start_number", "0"])
+        .arg(all.join("%05d.png"))
+        .status()
+        .expect("ffmpeg runs");
+    assert!(status.success());
+    let frame = |i: usize| all.join(format!("{i:05}.png"));
+    let n = std::fs::read_dir(&all).expect("frames").count();
+    let empty = init_frame(rec);
+    let order: Vec<PathBuf> = (0..n)
+        .map(frame)
+        .chain((0..gap).map(|i| frame(i % empty)))
+        .chain(back.map(frame))
+        .collect();
+    for (i, source) in order.iter().enumerate() {
+        std::fs::copy(source, out.join(format!("{i:05}.png"))).expect("copy");
+    }
+    order.len()
+}
+
+#[test]
+fn the_subject_leaving_shows_lost_closes_the_take_and_a_return_opens_another() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let rec = recording_with(dir.path(), 90, &[]);
+    let frames = dir.path().join("frames");
+    // 1.5 s out of view, then back in the pose of the last second.
+    let total = leaving_and_returning(&rec, &frames, 45, 60..90);
+    let takes = dir.path().join("takes");
+    let config = dir.path().join("lost.toml");
+    std::fs::write(&config, "[record]\nclose_after_lost_s = 0.5\n").expect("config");
+    let init = init_arg(&rec);
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_mocapd"))
+        .args(["run", "--source", &format!("file:{}", frames.display())])
+        .args([
+            "--init",
+            &init,
+            "--api",
+            "127.0.0.1:0",
+            "--stream",
+            "127.0.0.1:0",
+        ])
+        .args(["--record", takes.to_str().expect("utf-8")])
+        .args([
+            "--config",
+            config.to_str().expect("utf-8"),
+            "--tracker",
+            "seed",
+        ])
+        .env("RUST_LOG", "warn")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("mocapd run starts");
+    let port = announced(&mut child).api;
+    let first = wait_for(port, "tracking", Duration::from_secs(20), |s| {
+        state_of(s) == "tracking" && take_of(s).is_some()
+    });
+    let first = take_of(&first).expect("take");
+    // Out of view for longer than close_after_lost_s: lost, no take.
+    wait_for(port, "lost without a take", Duration::from_secs(20), |s| {
+        state_of(s) == "lost" && s["take"].is_null()
+    });
+    let back = wait_for(port, "tracking again", Duration::from_secs(20), |s| {
+        state_of(s) == "tracking" && take_of(s).is_some()
+    });
+    let second = take_of(&back).expect("take");
+    assert_ne!(first, second);
+    finish(&mut child);
+    assert_eq!(takes_in(&takes).len(), 2);
+    let (a, b) = (closed_frames(&first), closed_frames(&second));
+    assert!(a > 0 && b > 0, "{a} {b}");
+    // The gap's frames past close_after_lost_s are in neither take.
+    assert!(a + b < total - init_frame(&rec), "{a} + {b} of {total}");
+}
