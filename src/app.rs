@@ -776,3 +776,31 @@ fn cache_dir() -> PathBuf {
         None => std::env::temp_dir().join("mocapd-cache"),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::skeleton::Joint;
+
+    #[test]
+    fn default_skeleton_has_the_canonical_proportions_at_the_given_stature() {
+        let canonical = crate::solve::eval::synthetic_skeleton().expect("canonical");
+        let same = default_skeleton(crate::solve::eval::SYNTHETIC_HEIGHT_CM).expect("170 cm");
+        let short = default_skeleton(150.0).expect("150 cm");
+        for joint in Joint::ALL.into_iter().filter(|j| j.parent().is_some()) {
+            let want = canonical.bone_length_cm(joint);
+            let got = same.bone_length_cm(joint);
+            assert!(
+                (got - want).abs() < 1e-2 * want.max(1.0),
+                "{joint:?}: {got} vs {want}"
+            );
+            let scaled = short.bone_length_cm(joint);
+            let ratio = 150.0 / crate::solve::eval::SYNTHETIC_HEIGHT_CM;
+            assert!(
+                (scaled - want * ratio).abs() < 1e-2 * want.max(1.0),
+                "{joint:?}: {scaled} vs {}",
+                want * ratio
+            );
+        }
+    }
+}
