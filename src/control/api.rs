@@ -280,13 +280,15 @@ impl ApiServer {
         }
         let mut response =
             tiny_http::Response::from_string(reply.body.to_string()).with_status_code(reply.status);
-        for (name, value) in [
-            ("Content-Type", "application/json"),
-            ("WWW-Authenticate", "Bearer"),
-        ] {
-            if name == "WWW-Authenticate" && reply.status != 401 {
-                continue;
-            }
+        let mut headers = vec![("Content-Type", "application/json")];
+        if reply.status == 401 {
+            headers.push(("WWW-Authenticate", "Bearer"));
+        }
+        if reply.status == 405 {
+            let post = Route::find(request.url()).is_some_and(|(_, post)| post);
+            headers.push(("Allow", if post { "POST" } else { "GET" }));
+        }
+        for (name, value) in headers {
             if let Ok(header) = tiny_http::Header::from_bytes(name.as_bytes(), value.as_bytes()) {
                 response.add_header(header);
             }

@@ -276,16 +276,34 @@ impl StatusBoard {
     /// Ignored when that session is no longer the current one (the frame
     /// was queued before a relearn or a new init).
     pub fn report_tracking(&self, id: u64, lost: bool) {
-        if self.session() != id
-            || !matches!(self.state(), s if s.in_session() || s == DaemonState::Initialising)
-        {
-            return;
-        }
-        self.set_state(if lost {
+        let new = if lost {
             DaemonState::Lost
         } else {
             DaemonState::Tracking
-        });
+        };
+        // Compare-and-swap, so that a relearn by the segment stage between
+        // the check and the store is never overwritten.
+        let mut current = self.state.load(Ordering::SeqCst);
+        loop {
+            let old = DaemonState::from_code(current);
+            let applies =
+                self.session() == id && (old.in_session() || old == DaemonState::Initialising);
+            if !applies || old == new {
+                return;
+            }
+            match self.state.compare_exchange(
+                current,
+                new.code(),
+                Ordering::SeqCst,
+                Ordering::SeqCst,
+            ) {
+                Ok(_) => {
+                    tracing::info!(from = old.name(), to = new.name(), "daemon state");
+                    return;
+                }
+                Err(actual) => current = actual,
+            }
+        }
     }
 
     /// Records the input's frame size (the API checks init points with it).
