@@ -15,10 +15,15 @@ use crate::cli::{
     SleevesArg, SynthArgs, TrackerArg,
 };
 use crate::config::{Config, ConfigError, PacingConfig};
+use crate::control::{
+    ApiConfig, ApiContext, ApiError, ApiServer, ControlChannels, InitOrigin, PhaseMachine,
+    StatusBoard, Subject,
+};
 use crate::output::{Recorder, StreamFormat, StreamHeader, StreamServer, VmcSender, VmcSink};
 use crate::pipeline::topology::{
-    DebugVideoSink, JsonLinesKind, JsonLinesSink, MasksSink, OutputError, RecordSink, SegmentStage,
-    SolveStage, StreamSink, TakeSummary, TrackStage, VmcOut,
+    spawn_api, DebugVideoSink, JsonLinesKind, JsonLinesSink, MasksSink, OutputError, RecordSink,
+    SegmentStage, SolveStage, StageControl, StreamSink, TakeReport, TakeSummary, TakesConfig,
+    TakesSink, TrackStage, VmcOut, API_STOP_DEADLINE,
 };
 use crate::pipeline::{
     self, EdgeConfig, Pipeline, PipelineError, RunOptions, RunReport, ShutdownError, SignalError,
@@ -61,6 +66,10 @@ pub enum AppError {
     Vmc(#[from] crate::output::VmcError),
     #[error(transparent)]
     Stream(#[from] crate::output::StreamError),
+    #[error(transparent)]
+    Api(#[from] ApiError),
+    #[error("default skeleton of subject.height_cm: {0}")]
+    DefaultSkeleton(SkeletonError),
     #[error("{path}: {source}")]
     Io {
         path: String,
@@ -117,7 +126,8 @@ fn convert(args: &ConvertArgs) -> Result<(), AppError> {
         "converting"
     );
     let outputs = Outputs {
-        take: args.out.clone(),
+        takes: TakesOut::File(args.out.clone()),
+        api: None,
         track_out: args.track_out.clone(),
         segments_out: args.segments_out.clone(),
         masks_out: args.masks_out.clone(),
@@ -127,7 +137,7 @@ fn convert(args: &ConvertArgs) -> Result<(), AppError> {
     };
     let edge = EdgeConfig::block(config.pipeline.queue_capacity);
     let stop = pipeline::install_signal_flag()?;
-    let result = estimate(source, subject, &config, edge, stop, &outputs)?;
+    let result = estimate(source, Some(subject), &config, edge, stop, &outputs)?;
     print_summary(&result, &outputs);
     Ok(())
 }
@@ -160,6 +170,14 @@ fn run(args: &RunArgs) -> Result<(), AppError> {
         config.vmc.enabled = true;
         config.vmc.target = target;
     }
+    if let Some(addr) = args.api {
+        config.api.enabled = true;
+        config.api.addr = addr;
+        config.validate("--api")?;
+    }
+    if args.no_api {
+        config.api.enabled = false;
+    }
     let spec = match &args.source {
         None => {
             let dir = demo_recording()?;
@@ -172,24 +190,32 @@ fn run(args: &RunArgs) -> Result<(), AppError> {
         Some(spec) => parse_source(spec)?,
     };
     let init_path = match (&args.init, &spec) {
-        (Some(path), _) => path.clone(),
-        (None, SourceSpec::Demo(dir)) => dir.join("init.json"),
-        (None, SourceSpec::File(_)) => {
-            return Err(AppError::Usage(
-                "--init FILE is required with --source (automatic initialisation is not \
-                 implemented yet)"
-                    .to_string(),
-            ))
-        }
-        (None, _) => return Err(AppError::Usage(CAMERA_NEEDS_INIT.to_string())),
+        (Some(path), _) => Some(path.clone()),
+        (None, SourceSpec::Demo(dir)) => Some(dir.join("init.json")),
+        (None, _) => None,
     };
+    if init_path.is_none() && !config.api.enabled {
+        return Err(AppError::Usage(match spec {
+            SourceSpec::File(_) => "without --init FILE the initial points come from the control \
+                 API (POST /init); drop --no-api (or set api.enabled = true) or give --init"
+                .to_string(),
+            _ => format!("{CAMERA_NEEDS_INIT}; or keep the control API on and POST /init"),
+        }));
+    }
     // Installed before a camera opens: its reconnect wait watches the flag.
     let stop = pipeline::install_signal_flag()?;
     let source = open_source(&spec, &config, stop.clone())?;
     let live_counters = source.live_counters();
-    let subject = load_init(&init_path, source.as_ref(), &config)?;
-    let take = new_take_path(&config.record.dir)?;
-    tracing::info!(source = %source.describe(), fps = source.fps(), init_frame = subject.init.frame, "running");
+    let subject = match &init_path {
+        Some(path) => Some(load_init(path, source.as_ref(), &config)?),
+        None => None,
+    };
+    tracing::info!(
+        source = %source.describe(),
+        fps = source.fps(),
+        init_frame = subject.as_ref().map(|s| s.init.frame),
+        "running"
+    );
     // A live source must not fall behind: the edge right after capture drops
     // the oldest frame (counted) when the pipeline lags (DESIGN §5).
     let edge = if source.is_live() {
@@ -198,7 +224,8 @@ fn run(args: &RunArgs) -> Result<(), AppError> {
         EdgeConfig::block(config.pipeline.queue_capacity)
     };
     let outputs = Outputs {
-        take,
+        takes: TakesOut::Dir,
+        api: config.api.enabled.then(|| config.api.clone()),
         track_out: None,
         segments_out: None,
         masks_out: None,
@@ -265,11 +292,9 @@ fn live_options(config: &Config) -> capture::live::LiveOptions {
             CameraFormatConfig::Yuyv => Some(capture::live::PixelFormat::Yuyv),
         },
     };
-    let lock_after_s = config
-        .capture
-        .lock_controls
-        .then_some(config.capture.lock_controls_after_s);
-    capture::live::LiveOptions::new(request, lock_after_s)
+    // The segment stage locks the controls when the background is learnt
+    // (`SegmentStage::with_camera_controls`), not a timer.
+    capture::live::LiveOptions::new(request, None)
 }
 
 #[cfg(target_os = "linux")]
@@ -348,35 +373,22 @@ fn tracker_kind(arg: TrackerArg) -> TrackerKind {
     }
 }
 
-/// `DIR/take-YYYYmmdd-HHMMSS.bvh` (UTC), never overwriting an existing take.
-fn new_take_path(dir: &Path) -> Result<PathBuf, AppError> {
-    std::fs::create_dir_all(dir).map_err(|source| AppError::Io {
-        path: dir.display().to_string(),
-        source,
-    })?;
-    let now = time::OffsetDateTime::now_utc();
-    let stamp = format!(
-        "{:04}{:02}{:02}-{:02}{:02}{:02}",
-        now.year(),
-        u8::from(now.month()),
-        now.day(),
-        now.hour(),
-        now.minute(),
-        now.second()
-    );
-    let mut path = dir.join(format!("take-{stamp}.bvh"));
-    let mut n = 1;
-    while path.exists() {
-        path = dir.join(format!("take-{stamp}-{n}.bvh"));
-        n += 1;
-    }
-    Ok(path)
+/// Where the takes of a run go.
+#[derive(Debug)]
+enum TakesOut {
+    /// `convert --out`: one take, the whole recording from the initial
+    /// frame on.
+    File(PathBuf),
+    /// `run`: a take per tracking session in `record.dir` (`[record]`).
+    Dir,
 }
 
 /// Where a run's outputs go.
 #[derive(Debug)]
 struct Outputs {
-    take: PathBuf,
+    takes: TakesOut,
+    /// Serve the control API with these settings.
+    api: Option<ApiConfig>,
     track_out: Option<PathBuf>,
     segments_out: Option<PathBuf>,
     masks_out: Option<PathBuf>,
@@ -391,48 +403,102 @@ struct Outputs {
 #[derive(Debug)]
 struct EstimateResult {
     report: RunReport,
-    take: TakeSummary,
+    /// The closed takes, in the order they closed.
+    takes: Vec<TakeReport>,
     fps: f64,
     /// The BVH stream's final counters, when it ran.
     stream: Option<crate::output::StreamStats>,
 }
 
 /// Runs capture → segment → track → solve → outputs until the end of the
-/// input or a stop, and closes every output.
+/// input or a stop, and closes every output. With `subject` (from `--init`)
+/// the background is learnt up to its frame and tracking starts there;
+/// without, the daemon learns `capture.background_s` of background and
+/// waits for `POST /init`.
 fn estimate(
     source: Box<dyn FrameSource>,
-    subject: Subject,
+    subject: Option<Subject>,
     config: &Config,
     capture_edge: EdgeConfig,
     stop: Arc<AtomicBool>,
     outputs: &Outputs,
 ) -> Result<EstimateResult, AppError> {
-    let fps = source.fps();
-    let Subject { init, skeleton } = subject;
-    let progress = progress_bar(source.frame_count_hint().unwrap_or(0), "frames");
-    let summary = Arc::new(Mutex::new(None));
-    let recorder = Recorder::create(&outputs.take, &skeleton, 1.0 / fps)?;
-    let vmc_skeleton = skeleton.clone();
-    let stream_summary = Arc::new(Mutex::new(None));
-    let record = RecordSink {
-        recorder,
-        progress: Some(progress.clone()),
-        summary: summary.clone(),
+    // First, so that a busy port fails before any file is created.
+    let api = match &outputs.api {
+        Some(cfg) => Some(ApiServer::bind(cfg)?),
+        None => None,
     };
+    let fps = source.fps();
+    let frame_time_s = 1.0 / fps;
+    let board = Arc::new(StatusBoard::new());
+    let channels = ControlChannels::new();
+    // The stream and VMC need a skeleton before any init exists: the one
+    // of `--init` when given, else default proportions at the configured
+    // stature. BVH rotations do not depend on the offsets, so the stream
+    // header stays fixed for the daemon's life; later inits only change
+    // the takes' headers.
+    let header_skeleton = match &subject {
+        Some(subject) => subject.skeleton.clone(),
+        None => default_skeleton(config.subject.height_cm)?,
+    };
+    let machine = match subject {
+        Some(subject) => PhaseMachine::from_file(subject, config.capture.background_s),
+        None => PhaseMachine::live(config.capture.background_s),
+    };
+    let progress = progress_bar(source.frame_count_hint().unwrap_or(0), "frames");
+    let stream_summary = Arc::new(Mutex::new(None));
     let block = EdgeConfig::block(config.pipeline.queue_capacity);
-    let mut graph = Pipeline::source("capture", source)
+    let segment = SegmentStage::new(
+        &config.segment,
+        machine,
+        StageControl {
+            board: board.clone(),
+            commands: Some(channels.segment),
+        },
+    );
+    let camera = source
+        .camera_controls()
+        .filter(|_| config.capture.lock_controls);
+    let segment = segment.with_camera_controls(camera);
+    let graph = Pipeline::source("capture", source)
+        .stage("segment", segment, capture_edge)
         .stage(
-            "segment",
-            SegmentStage::new(&config.segment, init.clone()),
-            capture_edge,
-        )
-        .stage("track", TrackStage::new(&config.track, init.clone()), block)
-        .stage(
-            "solve",
-            SolveStage::new(skeleton, &init, &config.solve),
+            "track",
+            TrackStage::new(&config.track, board.clone()),
             block,
         )
-        .sink("recorder", record, block);
+        .stage("solve", SolveStage::new(&config.solve), block);
+    let (mut graph, takes) = match &outputs.takes {
+        TakesOut::File(path) => {
+            let summary = Arc::new(Mutex::new(None));
+            let record = RecordSink {
+                recorder: Recorder::create(path, &header_skeleton, frame_time_s)?,
+                progress: Some(progress.clone()),
+                summary: summary.clone(),
+            };
+            (
+                graph.sink("recorder", record, block),
+                TakesHandle::File(path.clone(), summary),
+            )
+        }
+        TakesOut::Dir => {
+            let mut sink = TakesSink::new(
+                TakesConfig {
+                    dir: config.record.dir.clone(),
+                    frame_time_s,
+                    auto: config.record.auto,
+                    close_after_lost_s: config.record.close_after_lost_s,
+                },
+                StageControl {
+                    board: board.clone(),
+                    commands: Some(channels.record),
+                },
+            )?;
+            sink.progress = Some(progress.clone());
+            let takes = sink.takes.clone();
+            (graph.sink("recorder", sink, block), TakesHandle::Dir(takes))
+        }
+    };
     if let Some(path) = &outputs.track_out {
         let sink = JsonLinesSink::create(path, JsonLinesKind::Track)?;
         graph = graph.sink("track-out", sink, block);
@@ -448,7 +514,7 @@ fn estimate(
         graph = graph.sink("debug-video", DebugVideoSink::new(path, fps), block);
     }
     if outputs.stream {
-        let header = StreamHeader::from_bvh(&vmc_skeleton.to_bvh_hierarchy(1.0 / fps))
+        let header = StreamHeader::from_bvh(&header_skeleton.to_bvh_hierarchy(frame_time_s))
             .with_avatar_name(&config.stream.avatar_name);
         let server = StreamServer::bind(
             config.stream.addr,
@@ -461,8 +527,10 @@ fn estimate(
             config.stream.format,
             server.local_addr()
         );
+        board.set_stream(server.stats());
         let sink = StreamSink {
             server: Some(server),
+            board: Some((board.clone(), None)),
             summary: stream_summary.clone(),
         };
         graph = graph.sink("stream", sink, block);
@@ -470,23 +538,96 @@ fn estimate(
     if let Some(addr) = outputs.vmc {
         let sender = VmcSender::new(addr, &config.vmc.sender)?;
         eprintln!("mocapd: sending VMC (OSC/UDP) to {addr}");
-        graph = graph.sink("vmc", VmcOut(VmcSink::new(sender, vmc_skeleton)), block);
+        graph = graph.sink("vmc", VmcOut(VmcSink::new(sender, header_skeleton)), block);
     }
     let handle = graph.spawn(RunOptions {
         stop,
         shutdown_deadline: Duration::from_secs_f64(config.pipeline.shutdown_deadline_s),
     })?;
+    let api_thread = match api {
+        Some(server) => {
+            eprintln!(
+                "mocapd: control API on http://{} — GET /status, POST /init, /background, \
+                 /record/start, /record/stop",
+                server.local_addr()
+            );
+            let ctx = ApiContext {
+                board: board.clone(),
+                commands: channels.sender.clone(),
+                stats: handle.stats_reader(),
+                subject_height_cm: config.subject.height_cm,
+            };
+            match spawn_api(server, ctx) {
+                Ok(thread) => Some(thread),
+                Err(error) => {
+                    // The pipeline runs already: stop it and report.
+                    handle.stop();
+                    let _ = handle.wait();
+                    return Err(error.into());
+                }
+            }
+        }
+        None => None,
+    };
     let report = handle.wait();
+    if let Some(thread) = api_thread {
+        thread.stop(API_STOP_DEADLINE);
+    }
     progress.finish_and_clear();
     let report = report?;
-    let take = summary.lock().ok().and_then(|s| *s).unwrap_or_default();
     let stream = stream_summary.lock().ok().and_then(|s| *s);
     Ok(EstimateResult {
         report,
-        take,
+        takes: takes.reports(),
         fps,
         stream,
     })
+}
+
+/// Where the recorder sink leaves its closed takes.
+enum TakesHandle {
+    File(PathBuf, Arc<Mutex<Option<TakeSummary>>>),
+    Dir(Arc<Mutex<Vec<TakeReport>>>),
+}
+
+impl TakesHandle {
+    fn reports(&self) -> Vec<TakeReport> {
+        match self {
+            TakesHandle::File(path, summary) => summary
+                .lock()
+                .ok()
+                .and_then(|s| *s)
+                .map(|summary| TakeReport {
+                    path: path.clone(),
+                    summary,
+                })
+                .into_iter()
+                .collect(),
+            TakesHandle::Dir(takes) => takes.lock().map(|t| t.clone()).unwrap_or_default(),
+        }
+    }
+}
+
+/// Offsets of the image points the default skeleton is measured from, px:
+/// keeps every projected point at positive coordinates.
+const DEFAULT_SKELETON_ORIGIN_PX: f32 = 1000.0;
+
+/// A skeleton of default proportions at `height_cm`: the canonical
+/// synthetic subject's rest pose, seen from the front at 1 px per cm and
+/// measured like any initial points.
+fn default_skeleton(height_cm: f32) -> Result<Skeleton, AppError> {
+    let canonical = crate::solve::eval::synthetic_skeleton().map_err(AppError::DefaultSkeleton)?;
+    let points_in_image = canonical.rest_positions_cm().map(|p| {
+        glam::Vec2::new(
+            DEFAULT_SKELETON_ORIGIN_PX + p.x,
+            DEFAULT_SKELETON_ORIGIN_PX - p.y,
+        )
+    });
+    let init = InitPoints {
+        frame: 0,
+        points_in_image,
+    };
+    Skeleton::from_init_points(&init, height_cm).map_err(AppError::DefaultSkeleton)
 }
 
 fn print_summary(result: &EstimateResult, outputs: &Outputs) {
@@ -508,13 +649,19 @@ fn print_summary(result: &EstimateResult, outputs: &Outputs) {
         );
     }
     let dropped: u64 = report.stages.iter().map(|s| s.drops.total()).sum();
-    println!(
-        "take {}: {} frames ({} lost: pose held; {} repeated for dropped frames; {dropped} drops in the pipeline)",
-        outputs.take.display(),
-        result.take.frames,
-        result.take.lost,
-        result.take.repeated
-    );
+    println!("{dropped} drops in the pipeline");
+    if result.takes.is_empty() {
+        println!("no take recorded (tracking never started)");
+    }
+    for take in &result.takes {
+        println!(
+            "take {}: {} frames ({} lost: pose held; {} repeated for dropped frames)",
+            take.path.display(),
+            take.summary.frames,
+            take.summary.lost,
+            take.summary.repeated
+        );
+    }
     if let Some(stream) = &result.stream {
         println!(
             "stream: {} clients in all, {} lines sent, {} dropped, {} disconnected as slow; \
@@ -583,13 +730,6 @@ fn fps_override(config: &Config) -> Option<f64> {
     (config.capture.fps > 0.0).then_some(config.capture.fps)
 }
 
-/// The initial points and the subject's skeleton built from them.
-#[derive(Debug)]
-struct Subject {
-    init: InitPoints,
-    skeleton: Skeleton,
-}
-
 /// Reads init.json and checks it against the source (points inside the
 /// frame, the initial frame inside the recording), then builds the
 /// skeleton, which fails on bones too short to measure.
@@ -617,7 +757,11 @@ fn load_init(path: &Path, source: &dyn FrameSource, config: &Config) -> Result<S
                 source,
             }
         })?;
-    Ok(Subject { init, skeleton })
+    Ok(Subject {
+        init,
+        skeleton,
+        origin: InitOrigin::File,
+    })
 }
 
 /// A progress bar on stderr; indicatif draws nothing when stderr is not a
@@ -794,6 +938,29 @@ fn cache_dir() -> PathBuf {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::skeleton::Joint;
+
+    #[test]
+    fn default_skeleton_has_the_canonical_proportions_at_the_given_stature() {
+        let canonical = crate::solve::eval::synthetic_skeleton().expect("canonical");
+        let same = default_skeleton(crate::solve::eval::SYNTHETIC_HEIGHT_CM).expect("170 cm");
+        let short = default_skeleton(150.0).expect("150 cm");
+        for joint in Joint::ALL.into_iter().filter(|j| j.parent().is_some()) {
+            let want = canonical.bone_length_cm(joint);
+            let got = same.bone_length_cm(joint);
+            assert!(
+                (got - want).abs() < 1e-2 * want.max(1.0),
+                "{joint:?}: {got} vs {want}"
+            );
+            let scaled = short.bone_length_cm(joint);
+            let ratio = 150.0 / crate::solve::eval::SYNTHETIC_HEIGHT_CM;
+            assert!(
+                (scaled - want * ratio).abs() < 1e-2 * want.max(1.0),
+                "{joint:?}: {scaled} vs {}",
+                want * ratio
+            );
+        }
+    }
 
     #[test]
     fn source_specs_parse_by_scheme_and_bad_ones_name_themselves() {
@@ -822,16 +989,14 @@ mod tests {
         assert_eq!((options.request.width, options.request.height), (640, 480));
         assert_eq!(options.request.fps, capture::DEFAULT_FPS);
         assert_eq!(options.request.format, None);
-        assert_eq!(options.lock_controls_after_s, Some(1.0));
+        assert_eq!(options.lock_controls_after_s, None);
         config.capture.fps = 15.0;
         config.capture.format = crate::config::CameraFormatConfig::Mjpg;
-        config.capture.lock_controls = false;
         let options = live_options(&config);
         assert_eq!(options.request.fps, 15.0);
         assert_eq!(
             options.request.format,
             Some(capture::live::PixelFormat::Mjpeg)
         );
-        assert_eq!(options.lock_controls_after_s, None);
     }
 }

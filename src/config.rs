@@ -38,6 +38,7 @@ pub struct Config {
     pub solve: crate::solve::SolveConfig,
     pub stream: StreamSection,
     pub vmc: VmcSection,
+    pub api: crate::control::ApiConfig,
 }
 
 /// The live BVH stream server of `mocapd run` (DESIGN §4).
@@ -124,14 +125,14 @@ pub struct CaptureConfig {
     /// rate, else MJPEG), `mjpg` or `yuyv`. A camera's rate is
     /// `capture.fps`, 30 when 0.
     pub format: CameraFormatConfig,
-    /// Lock a camera's automatic exposure, white balance and gain (restored
-    /// on exit) so that the camera does not re-adjust when the person walks
-    /// into the learnt background.
+    /// Lock a camera's automatic exposure, white balance and gain once the
+    /// background is learnt (unlocked for every relearn, restored on exit),
+    /// so that the camera does not re-adjust when the person walks into
+    /// the learnt background.
     pub lock_controls: bool,
-    /// Seconds after the first camera frame at which the controls lock:
-    /// the background-learning time, during which the automatic controls
-    /// settle on the empty scene.
-    pub lock_controls_after_s: f64,
+    /// Without `--init`: seconds of frames learnt as the empty scene before
+    /// the daemon waits for the subject (`POST /background` learns again).
+    pub background_s: f64,
 }
 
 /// `capture.format`.
@@ -169,6 +170,13 @@ pub struct RecordConfig {
     /// Folder for takes recorded by `mocapd run` (relative to the working
     /// directory).
     pub dir: PathBuf,
+    /// Open a new take whenever tracking starts (a new init, or the subject
+    /// re-acquired after a take was closed); `false`: only on
+    /// `POST /record/start`.
+    pub auto: bool,
+    /// Close the take once the subject has been lost for longer than this,
+    /// seconds of media time; the next re-acquisition opens a new take.
+    pub close_after_lost_s: f64,
 }
 
 impl Default for SubjectConfig {
@@ -189,9 +197,7 @@ impl Default for CaptureConfig {
             height: 480,
             format: CameraFormatConfig::Auto,
             lock_controls: true,
-            // synth's default background time is 0.5 s; a real camera's
-            // auto exposure needs about a second to settle after opening.
-            lock_controls_after_s: 1.0,
+            background_s: DEFAULT_BACKGROUND_S,
         }
     }
 }
@@ -211,9 +217,23 @@ impl Default for RecordConfig {
     fn default() -> Self {
         RecordConfig {
             dir: PathBuf::from("takes"),
+            auto: true,
+            close_after_lost_s: DEFAULT_CLOSE_AFTER_LOST_S,
         }
     }
 }
+
+/// One second of frames (30 at a webcam's 30 fps) gives every pixel's mean
+/// and spread enough samples to settle, and is short enough that a user who
+/// starts the daemon and then steps in front of the camera is not kept
+/// waiting; the synthetic recordings show the empty room for 0.5 s by
+/// default, so tests of this path render a longer empty start.
+pub const DEFAULT_BACKGROUND_S: f64 = 1.0;
+/// A subject who steps out of view for a moment (to fetch something) stays
+/// in the same take; 3 s out of view ends the take.
+pub const DEFAULT_CLOSE_AFTER_LOST_S: f64 = 3.0;
+// A background learnt for longer than this has seen the lighting change.
+const MAX_BACKGROUND_S: f64 = 60.0;
 
 // Plausible human statures; outside this a typo is far likelier than a person.
 const MIN_HEIGHT_CM: f32 = 50.0;
@@ -271,12 +291,6 @@ impl Config {
                 "capture.width/height = {w}x{h}: each must be between 1 and {MAX_CAMERA_SIDE}"
             ));
         }
-        let lock_s = self.capture.lock_controls_after_s;
-        if !(lock_s.is_finite() && lock_s >= 0.0) {
-            problems.push(format!(
-                "capture.lock_controls_after_s = {lock_s}: must be a number >= 0"
-            ));
-        }
         let q = self.pipeline.queue_capacity;
         if !(1..=MAX_QUEUE_CAPACITY).contains(&q) {
             problems.push(format!(
@@ -287,6 +301,17 @@ impl Config {
         if !(d.is_finite() && d > 0.0) {
             problems.push(format!("pipeline.shutdown_deadline_s = {d}: must be > 0"));
         }
+        let b = self.capture.background_s;
+        if !(b.is_finite() && b > 0.0 && b <= MAX_BACKGROUND_S) {
+            problems.push(format!(
+                "capture.background_s = {b}: must be in (0, {MAX_BACKGROUND_S}]"
+            ));
+        }
+        let c = self.record.close_after_lost_s;
+        if !(c.is_finite() && c >= 0.0) {
+            problems.push(format!("record.close_after_lost_s = {c}: must be >= 0"));
+        }
+        problems.extend(self.api.problems());
         if self.record.dir.as_os_str().is_empty() {
             problems.push("record.dir: must not be empty".to_string());
         }
@@ -325,10 +350,9 @@ mod tests {
 
     #[test]
     fn camera_keys_are_validated_and_named() {
-        let text = "[capture]\nwidth = 0\nlock_controls_after_s = -1.0\nformat = \"yuyv\"\n";
+        let text = "[capture]\nwidth = 0\nformat = \"yuyv\"\n";
         let msg = Config::parse(text, "c.toml").expect_err("bad").to_string();
         assert!(msg.contains("capture.width/height = 0x480"), "{msg}");
-        assert!(msg.contains("capture.lock_controls_after_s = -1"), "{msg}");
         let err = Config::parse("[capture]\nformat = \"h264\"\n", "c.toml").expect_err("bad");
         assert!(err.to_string().contains("h264"), "{err}");
     }
@@ -373,6 +397,20 @@ mod tests {
             .expect_err("bad address")
             .to_string();
         assert!(msg.contains("target"), "{msg}");
+    }
+
+    #[test]
+    fn api_and_session_keys_are_validated() {
+        let text = "[api]\naddr = \"0.0.0.0:8080\"\nmax_body_bytes = 1\n[capture]\nbackground_s = 0.0\n[record]\nclose_after_lost_s = -1.0\n";
+        let msg = Config::parse(text, "c.toml").expect_err("bad").to_string();
+        for key in [
+            "api.token",
+            "api.max_body_bytes",
+            "capture.background_s",
+            "record.close_after_lost_s",
+        ] {
+            assert!(msg.contains(key), "{key} missing from: {msg}");
+        }
     }
 
     #[test]

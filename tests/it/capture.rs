@@ -515,11 +515,13 @@ fn a_missing_camera_is_an_error_naming_it() {
 
 #[test]
 fn a_camera_without_init_and_an_unknown_scheme_are_usage_errors() {
-    let out = crate::util::mocapd(&["run", "--source", "v4l2:/dev/video0"]);
+    // Without --init the points come from the control API; with the API
+    // off there is no way to start tracking.
+    let out = crate::util::mocapd(&["run", "--source", "v4l2:/dev/video0", "--no-api"]);
     assert!(!out.status.success());
     let err = crate::util::stderr_of(&out);
     assert!(
-        err.contains("--init FILE is required with a camera"),
+        err.contains("--init FILE is required with a camera") && err.contains("POST /init"),
         "{err}"
     );
     assert!(err.contains("\"frame\""), "{err}");

@@ -6,7 +6,7 @@
 //! (`nokhwa.rs`) back ends only implement [`VideoDevice`] and
 //! [`DeviceOpener`], so everything here is unit-tested with a fake device.
 
-mod controls;
+pub(crate) mod controls;
 mod convert;
 mod device;
 mod negotiate;
