@@ -7,13 +7,14 @@
 //! client, samples the daemon's resident memory once a second, and after
 //! `MOCAPD_SOAK_S` seconds (default 60; the soak is 600) stops it
 //! with SIGTERM. It prints the daemon's own capture → socket latency
-//! (p50/p99 over the whole run), its drops, the lines the client got, and
-//! the memory at the end of the warm-up against the end of the run.
+//! (p50/p99 over the whole run), its drops (in all, and after the warm-up,
+//! from the control API's `/status`), the lines the client got, and the
+//! memory at the end of the warm-up against the end of the run.
 //!
 //! Options (environment): `MOCAPD_SOAK_S` (seconds), `MOCAPD_TRACKER`
 //! (`seed` or `fit`, default: the config's default).
 
-use std::io::{BufRead, BufReader};
+use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpStream;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
@@ -46,7 +47,7 @@ fn main() {
     .expect("render the demo recording");
     let takes = dir.path().join("takes");
     let mut child = spawn(&rec, &takes, tracker.as_deref());
-    let port = stream_port(&mut child);
+    let (port, api_port) = announced_ports(&mut child);
     let lines = Arc::new(AtomicU64::new(0));
     let client = {
         let lines = lines.clone();
@@ -67,13 +68,18 @@ fn main() {
     let pid = child.id();
     let started = Instant::now();
     let mut rss_kib = Vec::new();
+    let mut drops_at_warm_up = None;
     while started.elapsed() < Duration::from_secs(soak_s) {
         std::thread::sleep(Duration::from_secs(1));
         match resident_kib(pid) {
             Some(kib) => rss_kib.push((started.elapsed().as_secs(), kib)),
             None => break,
         }
+        if drops_at_warm_up.is_none() && started.elapsed() >= Duration::from_secs(WARM_UP_S) {
+            drops_at_warm_up = status_drops(api_port);
+        }
     }
+    let drops_at_end = status_drops(api_port);
     let status = Command::new("kill")
         .args(["-TERM", &pid.to_string()])
         .status()
@@ -92,6 +98,12 @@ fn main() {
         "  client received {} motion lines",
         lines.load(Ordering::Relaxed)
     );
+    if let (Some(warm), Some(end)) = (drops_at_warm_up, drops_at_end) {
+        println!(
+            "  drops after the {WARM_UP_S} s warm-up: {} (at warm-up {warm}, at the end {end})",
+            end - warm
+        );
+    }
     let after_warm_up = rss_kib.iter().find(|(t, _)| *t >= WARM_UP_S);
     if let (Some((t0, first)), Some((t1, last))) = (after_warm_up, rss_kib.last()) {
         let peak = rss_kib.iter().map(|(_, k)| *k).max().unwrap_or(0);
@@ -109,12 +121,20 @@ fn main() {
 
 fn spawn(rec: &Path, takes: &Path, tracker: Option<&str>) -> Child {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_mocapd"));
-    cmd.args(["run", "--loop", "--stream", "127.0.0.1:0", "--source"])
-        .arg(format!("file:{}", rec.join("video.mp4").display()))
-        .arg("--init")
-        .arg(rec.join("init.json"))
-        .arg("--record")
-        .arg(takes);
+    cmd.args([
+        "run",
+        "--loop",
+        "--stream",
+        "127.0.0.1:0",
+        "--api",
+        "127.0.0.1:0",
+        "--source",
+    ])
+    .arg(format!("file:{}", rec.join("video.mp4").display()))
+    .arg("--init")
+    .arg(rec.join("init.json"))
+    .arg("--record")
+    .arg(takes);
     if let Some(tracker) = tracker {
         cmd.args(["--tracker", tracker]);
     }
@@ -125,19 +145,45 @@ fn spawn(rec: &Path, takes: &Path, tracker: Option<&str>) -> Child {
         .expect("mocapd run starts")
 }
 
-/// Reads stderr until the stream announces its address, then keeps
-/// draining it so the daemon never blocks on a full pipe.
-fn stream_port(child: &mut Child) -> u16 {
+/// Reads stderr until the stream and the control API announce their
+/// ports, then keeps draining it so the daemon never blocks on a full pipe.
+fn announced_ports(child: &mut Child) -> (u16, u16) {
     let stderr = child.stderr.take().expect("piped");
     let mut lines = BufReader::new(stderr).lines().map_while(Result::ok);
+    let port_after = |line: &str, marker: &str| -> Option<u16> {
+        let rest = line.split(marker).nth(1)?;
+        let port: String = rest.chars().take_while(char::is_ascii_digit).collect();
+        port.parse().ok()
+    };
+    let (mut stream, mut api) = (None, None);
     for line in lines.by_ref() {
-        if let Some(rest) = line.split("tcp://127.0.0.1:").nth(1) {
-            let port: String = rest.chars().take_while(char::is_ascii_digit).collect();
+        if line.contains("BVH stream") {
+            stream = stream.or(port_after(&line, "tcp://127.0.0.1:"));
+        }
+        if line.contains("control API") {
+            api = api.or(port_after(&line, "http://127.0.0.1:"));
+        }
+        if let (Some(stream), Some(api)) = (stream, api) {
             std::thread::spawn(move || for _ in lines {});
-            return port.parse().expect("port");
+            return (stream, api);
         }
     }
-    panic!("mocapd run never announced its stream");
+    panic!("mocapd run never announced its stream and control API");
+}
+
+/// Total pipeline drops (every cause) from `GET /status`.
+fn status_drops(api_port: u16) -> Option<u64> {
+    let mut stream = TcpStream::connect(("127.0.0.1", api_port)).ok()?;
+    stream.set_read_timeout(Some(Duration::from_secs(5))).ok()?;
+    stream
+        .write_all(b"GET /status HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n")
+        .ok()?;
+    let mut text = String::new();
+    stream.read_to_string(&mut text).ok()?;
+    let (_, body) = text.split_once("\r\n\r\n")?;
+    let status: serde_json::Value = serde_json::from_str(body).ok()?;
+    let drops = status.get("drops")?.as_object()?;
+    Some(drops.values().filter_map(serde_json::Value::as_u64).sum())
 }
 
 /// `VmRSS` of a process, from /proc (Linux).
