@@ -16,6 +16,11 @@
 //! - `truth.jsonl`: one line per video frame, see [`TruthLine`];
 //! - `masks/NNNNN.png`: the person's silhouette (255 = person) per frame,
 //!   without the shadow;
+//! - `labels/NNNNN.png`: the true part class of each pixel, 8-bit, in the
+//!   segment stage's [`crate::segment::PartClass::code`] values (see
+//!   [`LabelCodes`]): 0 background, 1 skin, 2 upper garment,
+//!   3 lower garment, 4 shoes, 5 hair; non-zero exactly where the mask is
+//!   255;
 //! - `synth.json`: the [`SynthReport`] (camera intrinsics and pose, timing).
 //!
 //! Coordinates: pixels have x right, y down, origin at the top-left pixel
@@ -181,6 +186,34 @@ pub struct CameraReport {
     pub axes: &'static str,
 }
 
+/// The values of the `labels/NNNNN.png` images, as written to
+/// `synth.json`: the segment stage's [`crate::segment::PartClass`] codes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct LabelCodes {
+    pub background: u8,
+    pub skin: u8,
+    pub upper: u8,
+    pub lower: u8,
+    pub shoes: u8,
+    /// Hair: a person pixel of no modelled class (`unknown`).
+    pub hair: u8,
+}
+
+impl LabelCodes {
+    /// The codes used by the renderer.
+    pub const fn of_segment_classes() -> LabelCodes {
+        use crate::segment::PartClass;
+        LabelCodes {
+            background: PartClass::Background.code(),
+            skin: PartClass::Skin.code(),
+            upper: PartClass::Upper.code(),
+            lower: PartClass::Lower.code(),
+            shoes: PartClass::Shoes.code(),
+            hair: PartClass::Unknown.code(),
+        }
+    }
+}
+
 /// What [`synthesize`] produced.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SynthReport {
@@ -202,6 +235,8 @@ pub struct SynthReport {
     /// Turn about the vertical applied so the subject faces the camera.
     pub facing_turn_deg: f32,
     pub camera: CameraReport,
+    /// Values of the true part-label images.
+    pub label_codes: LabelCodes,
     /// Mean time to render one frame (body, shadow, room, sensor effects),
     /// without encoding and file writing.
     pub render_ms_per_frame: f64,
@@ -339,7 +374,7 @@ pub fn synthesize_bvh(
                 message,
             })?;
         render_s += render_started.elapsed().as_secs_f64();
-        out.write_frame(frame, &rendered.bgr, &rendered.mask)?;
+        out.write_frame(frame, &rendered.bgr, &rendered.mask, &rendered.labels)?;
         let line = truth_line(
             &camera,
             frame,
@@ -380,6 +415,7 @@ pub fn synthesize_bvh(
             target_in_room_cm: [0.0, AIM_HEIGHT_H * h, 0.0],
             axes: "camera frame in cm: x right, y down, z forward (optical axis)",
         },
+        label_codes: LabelCodes::of_segment_classes(),
         render_ms_per_frame: 1e3 * render_s / frames,
         total_ms_per_frame: 1e3 * started.elapsed().as_secs_f64() / frames,
     };

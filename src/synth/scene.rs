@@ -8,6 +8,8 @@ use serde::{Deserialize, Serialize};
 
 use super::body::{Material, Part};
 use super::camera::Camera;
+use crate::segment::PartClass;
+
 use super::raycast::{cast_capsules, screen_bounds, Capsule, HitBuffer, PixelRect, NO_PART};
 
 /// The look of the wall and floor.
@@ -224,6 +226,10 @@ pub struct RenderedFrame {
     pub bgr: Vec<u8>,
     /// 255 where the person is drawn, else 0.
     pub mask: Vec<u8>,
+    /// The true part class of each pixel, as [`PartClass::code`] values:
+    /// 0 background, 1 skin, 2 upper garment, 3 lower garment, 4 shoes,
+    /// 5 hair (a person pixel of no class the segment stage models).
+    pub labels: Vec<u8>,
     /// 255 where the person's shadow falls on the room (before blurring).
     pub hard_shadow: Vec<u8>,
 }
@@ -246,22 +252,57 @@ const HAIR_TOP_COS: f32 = 0.4;
 const HAIR_BACK_COS: f32 = -0.15;
 const NAPE_COS: f32 = -0.35;
 
-impl Palette {
-    fn rgb(&self, m: Material, normal: Vec3) -> [u8; 3] {
+/// What a body surface point shows: a material's colour or the hair.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Surface {
+    Skin,
+    Hair,
+    Upper,
+    Lower,
+    Shoes,
+}
+
+impl Surface {
+    fn of(m: Material, normal: Vec3) -> Surface {
         match m {
-            Material::Skin => self.skin,
+            Material::Skin => Surface::Skin,
             Material::Head { up, forward } => {
                 let (n_up, n_forward) = (normal.dot(up), normal.dot(forward));
                 let hair = n_up > HAIR_TOP_COS || (n_forward < HAIR_BACK_COS && n_up > NAPE_COS);
                 if hair {
-                    self.hair
+                    Surface::Hair
                 } else {
-                    self.skin
+                    Surface::Skin
                 }
             }
-            Material::Upper => self.upper,
-            Material::Lower => self.lower,
-            Material::Shoes => self.shoes,
+            Material::Upper => Surface::Upper,
+            Material::Lower => Surface::Lower,
+            Material::Shoes => Surface::Shoes,
+        }
+    }
+
+    /// The segment stage's class code of this surface; hair has no class
+    /// model there, so it is `Unknown`.
+    fn class_code(self) -> u8 {
+        match self {
+            Surface::Skin => PartClass::Skin,
+            Surface::Hair => PartClass::Unknown,
+            Surface::Upper => PartClass::Upper,
+            Surface::Lower => PartClass::Lower,
+            Surface::Shoes => PartClass::Shoes,
+        }
+        .code()
+    }
+}
+
+impl Palette {
+    fn rgb(&self, s: Surface) -> [u8; 3] {
+        match s {
+            Surface::Skin => self.skin,
+            Surface::Hair => self.hair,
+            Surface::Upper => self.upper,
+            Surface::Lower => self.lower,
+            Surface::Shoes => self.shoes,
         }
     }
 }
@@ -308,6 +349,7 @@ impl FrameRenderer {
         }
         let light_in_camera = camera.camera_from_world_direction(light_direction_in_world());
         let mut bgr = vec![0u8; n * 3];
+        let mut labels = vec![PartClass::Background.code(); n];
         for i in 0..n {
             let drawn = person.and_then(|p| p.parts_in_camera.get(self.hits.part[i] as usize));
             let colour = if let Some(part) = drawn {
@@ -318,7 +360,9 @@ impl FrameRenderer {
                 let hit = camera.ray_through_pixel(x, y) * self.hits.ray_length_cm[i];
                 let normal = part.capsule.normal_at(hit);
                 let shade = AMBIENT + (1.0 - AMBIENT) * normal.dot(light_in_camera).max(0.0);
-                let rgb = palette.rgb(part.material, normal);
+                let surface = Surface::of(part.material, normal);
+                labels[i] = surface.class_code();
+                let rgb = palette.rgb(surface);
                 [
                     rgb[2] as f32 * shade,
                     rgb[1] as f32 * shade,
@@ -335,6 +379,7 @@ impl FrameRenderer {
         RenderedFrame {
             bgr,
             mask,
+            labels,
             hard_shadow,
         }
     }

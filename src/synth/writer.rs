@@ -14,6 +14,7 @@ pub const VIDEO_FILE: &str = "video.mp4";
 pub const INIT_FILE: &str = "init.json";
 pub const TRUTH_FILE: &str = "truth.jsonl";
 pub const MASK_DIR: &str = "masks";
+pub const LABEL_DIR: &str = "labels";
 pub const REPORT_FILE: &str = "synth.json";
 
 fn write_error(path: &Path, message: impl std::fmt::Display) -> SynthError {
@@ -47,8 +48,10 @@ impl Outputs {
     /// Creates the directory, the video (first codec that opens) and the
     /// truth file.
     pub fn create(dir: &Path, width: u32, height: u32, fps: f64) -> Result<Outputs, SynthError> {
-        let masks = dir.join(MASK_DIR);
-        std::fs::create_dir_all(&masks).map_err(|e| write_error(&masks, e))?;
+        for sub in [MASK_DIR, LABEL_DIR] {
+            let path = dir.join(sub);
+            std::fs::create_dir_all(&path).map_err(|e| write_error(&path, e))?;
+        }
         let video_path = dir.join(VIDEO_FILE);
         let video = VideoFileWriter::create(&video_path, width, height, fps)
             .map_err(|e| write_error(&video_path, e.message))?;
@@ -68,18 +71,30 @@ impl Outputs {
         })
     }
 
-    /// Appends a frame to the video and writes its mask PNG.
-    pub fn write_frame(&mut self, index: u64, bgr: &[u8], mask: &[u8]) -> Result<(), SynthError> {
+    /// Appends a frame to the video and writes its mask and label PNGs.
+    pub fn write_frame(
+        &mut self,
+        index: u64,
+        bgr: &[u8],
+        mask: &[u8],
+        labels: &[u8],
+    ) -> Result<(), SynthError> {
         let video_path = self.dir.join(VIDEO_FILE);
         self.video
             .write_bgr(bgr)
             .map_err(|e| write_error(&video_path, e.message))?;
-        let mask_path = self.dir.join(MASK_DIR).join(format!("{index:05}.png"));
-        copy_into(&mut self.mask, mask).map_err(|e| write_error(&mask_path, e))?;
-        let written = opencv::imgcodecs::imwrite(&mask_path, &self.mask, &Vector::new())
-            .map_err(|e| write_error(&mask_path, e))?;
+        let name = format!("{index:05}.png");
+        self.write_png(&self.dir.join(MASK_DIR).join(&name), mask)?;
+        self.write_png(&self.dir.join(LABEL_DIR).join(&name), labels)
+    }
+
+    /// Writes one 8-bit single-channel image of the frame's size.
+    fn write_png(&mut self, path: &Path, bytes: &[u8]) -> Result<(), SynthError> {
+        copy_into(&mut self.mask, bytes).map_err(|e| write_error(path, e))?;
+        let written = opencv::imgcodecs::imwrite(path, &self.mask, &Vector::new())
+            .map_err(|e| write_error(path, e))?;
         if !written {
-            return Err(write_error(&mask_path, "OpenCV could not write the PNG"));
+            return Err(write_error(path, "OpenCV could not write the PNG"));
         }
         Ok(())
     }

@@ -607,3 +607,79 @@ fn sleeves_change_the_arm_colour_but_not_the_silhouette() {
     let share = recoloured as f64 / person.len() as f64;
     assert!(share > 0.05 && share < 0.3, "{share}");
 }
+
+fn read_labels(dir: &Path, frame: u64) -> Vec<u8> {
+    let path = dir.join(format!("labels/{frame:05}.png"));
+    let m = opencv::imgcodecs::imread(
+        path.to_str().expect("utf8"),
+        opencv::imgcodecs::IMREAD_UNCHANGED,
+    )
+    .expect("imread");
+    assert_eq!(
+        m.channels(),
+        1,
+        "label image {} is 8-bit grey",
+        path.display()
+    );
+    m.data_bytes().expect("bytes").to_vec()
+}
+
+#[test]
+fn label_images_agree_with_masks_and_name_each_part() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let opts = SynthOptions {
+        sleeves: Sleeves::Short,
+        max_frames: Some(40),
+        ..small(1.0)
+    };
+    let report =
+        synthesize_bvh(&demo_motion(), "demo", dir.path(), &opts, &mut |_, _| {}).expect("renders");
+    let codes = report.label_codes;
+    assert_eq!(
+        [
+            codes.background,
+            codes.skin,
+            codes.upper,
+            codes.lower,
+            codes.shoes,
+            codes.hair
+        ],
+        [0, 1, 2, 3, 4, 5]
+    );
+    let json: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.path().join("synth.json")).expect("json"),
+    )
+    .expect("parses");
+    assert_eq!(json["label_codes"]["shoes"], 4, "{json}");
+    let truth = read_truth(dir.path());
+    for line in &truth {
+        let mask = mask_bytes(dir.path(), line.frame);
+        let labels = read_labels(dir.path(), line.frame);
+        assert_eq!(labels.len(), mask.len());
+        for (p, (&l, &m)) in labels.iter().zip(&mask).enumerate() {
+            assert!(l <= codes.hair, "frame {} pixel {p}: label {l}", line.frame);
+            assert_eq!(
+                l != 0,
+                m == 255,
+                "frame {} pixel {p}: label {l}, mask {m}",
+                line.frame
+            );
+        }
+        if !line.present {
+            continue;
+        }
+        // Every class is seen on a standing subject with bare forearms.
+        for code in 1..=codes.hair {
+            let n = labels.iter().filter(|&&l| l == code).count();
+            assert!(n > 20, "frame {}: class {code} has {n} px", line.frame);
+        }
+        // The joints sit on the parts they belong to.
+        let at = |name: &str| {
+            let [x, y] = xy(&line.points[name]);
+            labels[y as usize * 320 + x as usize]
+        };
+        assert_eq!(at("Chest"), codes.upper, "frame {}", line.frame);
+        assert_eq!(at("LeftLowerLeg"), codes.lower, "frame {}", line.frame);
+        assert_eq!(at("Head"), codes.skin, "frame {}", line.frame);
+    }
+}
