@@ -101,6 +101,12 @@ const MIN_CLASS_SIGMA: f32 = 4.0;
 /// of another part at a garment's edge do not widen its model.
 const OUTLIER_SIGMAS: f32 = 3.0;
 
+/// Brightness scales applied to the samples of a shaded surface: the
+/// synthetic renderer's diffuse shading spans 0.38 (ambient only) to 1 of
+/// the light, and the initial frame's samples from a limb's lit middle sit
+/// near the top of that, so the scales reach down to about half.
+pub const SHADING_SCALES: [f32; 5] = [0.55, 0.7, 0.85, 1.0, 1.1];
+
 impl ColourGaussian {
     /// Fits mean and covariance to BGR samples, with one outlier-trimming
     /// refit. `None` for fewer than [`MIN_CLASS_SAMPLES`] samples.
@@ -109,6 +115,25 @@ impl ColourGaussian {
         let cut = OUTLIER_SIGMAS * OUTLIER_SIGMAS;
         let kept = samples.iter().filter(|s| first.mahalanobis_sq(**s) <= cut);
         Self::fit_raw(kept).or(Some(first))
+    }
+
+    /// Like [`ColourGaussian::fit`], for a surface seen under varying
+    /// shading: every sample also enters scaled by each of
+    /// [`SHADING_SCALES`], so the model stretches along the colour's own
+    /// brightness line (a limb's sides turned from the light are darker
+    /// than the initial frame's samples across its middle) and stays narrow
+    /// across it, where the classes differ.
+    pub fn fit_shaded(samples: &[[f32; 3]]) -> Option<ColourGaussian> {
+        let first = Self::fit_raw(samples.iter())?;
+        let cut = OUTLIER_SIGMAS * OUTLIER_SIGMAS;
+        let shaded: Vec<[f32; 3]> = samples
+            .iter()
+            .filter(|s| first.mahalanobis_sq(**s) <= cut)
+            .flat_map(|s| SHADING_SCALES.map(|k| s.map(|v| (v * k).min(255.0))))
+            .collect();
+        let mut model = Self::fit_raw(shaded.iter()).unwrap_or(first);
+        model.samples = first.samples;
+        Some(model)
     }
 
     fn fit_raw<'a>(samples: impl Iterator<Item = &'a [f32; 3]> + Clone) -> Option<ColourGaussian> {
@@ -253,10 +278,22 @@ impl SubjectColours {
     /// `Unknown` when its distance to every model exceeds
     /// `max_mahalanobis`.
     pub fn classify(&self, bgr: [f32; 3], max_mahalanobis: f32) -> PartClass {
+        self.classify_among(bgr, max_mahalanobis, |_| true)
+    }
+
+    /// Like [`SubjectColours::classify`], among the classes `allowed` passes.
+    pub fn classify_among(
+        &self,
+        bgr: [f32; 3],
+        max_mahalanobis: f32,
+        allowed: impl Fn(PartClass) -> bool,
+    ) -> PartClass {
         let limit = max_mahalanobis * max_mahalanobis;
         let mut best = (f32::INFINITY, PartClass::Unknown);
         for (model, class) in self.models.iter().zip(PartClass::MODELLED) {
-            let Some(m) = model else { continue };
+            let Some(m) = model.as_ref().filter(|_| allowed(class)) else {
+                continue;
+            };
             let d_sq = m.mahalanobis_sq(bgr);
             if d_sq > limit {
                 continue;

@@ -91,7 +91,10 @@ pub struct SegmentConfig {
     /// backgrounds such as wood and clothes near skin colour.
     pub adapt_skin: bool,
     /// A pixel farther than this Mahalanobis distance from every learnt
-    /// colour class is `unknown`. 4 keeps 99.7 % of a Gaussian class in 3-D.
+    /// colour class is `unknown`. The initial frame under-samples a class
+    /// (codec blur at part edges, shading beyond the sampled bands); 8
+    /// (measured on the synthetic recordings: 4 left 5-10 % of person
+    /// pixels unknown) keeps far colours such as hair out.
     pub class_max_mahalanobis: f32,
     /// Smallest skin blob kept, as a fraction of height squared. A hand is
     /// about 0.004 H²; a tenth of it is a fingertip-sized speck.
@@ -146,7 +149,7 @@ impl Default for SegmentConfig {
             skin_cb_max: 127,
             skin_y_min: 40,
             adapt_skin: true,
-            class_max_mahalanobis: 4.0,
+            class_max_mahalanobis: 8.0,
             min_skin_blob_of_height_sq: 0.0004,
             max_skin_jump_of_height: 0.2,
             max_skin_area_ratio: 3.0,

@@ -126,6 +126,16 @@ pub struct Segmentation {
     pub body_height_px: f32,
 }
 
+/// Shoes are the lowest part of a leg: a pixel is a shoe candidate only
+/// within this distance (fraction of height) above the lowest silhouette
+/// pixel of its column. The shoe seen from the front is about 0.05 H tall
+/// (the foot's thickness); trousers as dark as shoes are otherwise
+/// indistinguishable by colour.
+const SHOE_ZONE_OF_HEIGHT: f32 = 0.055;
+/// ... and only within this distance above the silhouette's lowest row: a
+/// walking or stepping foot rises less than a shin's length (0.25 H), a
+/// hanging hand stays above it.
+const FEET_REACH_OF_HEIGHT: f32 = 0.25;
 /// Fallback body height when neither an initial frame nor a silhouette
 /// gave one: a person filling most of the frame's height.
 const DEFAULT_BODY_HEIGHT_OF_IMAGE: f32 = 0.8;
@@ -180,6 +190,8 @@ pub struct Segmenter {
     background: Option<BackgroundModel>,
     silhouetter: Option<Silhouetter>,
     lut: ClassLut,
+    /// The same without shoes, for pixels above the feet.
+    lut_above_feet: ClassLut,
     colours: Option<SubjectColours>,
     tracker: SkinTracker,
     edges: EdgeRefiner,
@@ -191,6 +203,7 @@ pub struct Segmenter {
     skin_mask: ImageGray8,
     l_raw: Vec<f32>,
     l_smooth: Vec<f32>,
+    column_bottom: Vec<u32>,
 }
 
 impl Segmenter {
@@ -209,6 +222,7 @@ impl Segmenter {
                 weak_shadow_min_brightness: cfg.weak_shadow_min_brightness,
             },
             lut: ClassLut::from_skin_range(&skin_range(cfg)),
+            lut_above_feet: ClassLut::from_skin_range(&skin_range(cfg)),
             cfg: cfg.clone(),
             background: None,
             silhouetter: None,
@@ -222,6 +236,7 @@ impl Segmenter {
             skin_mask: ImageGray8::new(0, 0),
             l_raw: Vec::new(),
             l_smooth: Vec::new(),
+            column_bottom: Vec::new(),
         }
     }
 
@@ -328,17 +343,23 @@ impl Segmenter {
         let mut colours = SubjectColours::default();
         colours.models[0] = skin_model;
         colours.models[1] =
-            ColourGaussian::fit(&samples(frame, &first.silhouette, &upper, not_skin));
+            ColourGaussian::fit_shaded(&samples(frame, &first.silhouette, &upper, not_skin));
         colours.models[2] =
-            ColourGaussian::fit(&samples(frame, &first.silhouette, &lower, not_skin));
+            ColourGaussian::fit_shaded(&samples(frame, &first.silhouette, &lower, not_skin));
         colours.models[3] =
-            ColourGaussian::fit(&samples(frame, &first.silhouette, &shoes, not_skin));
+            ColourGaussian::fit_shaded(&samples(frame, &first.silhouette, &shoes, not_skin));
         let max_d = self.cfg.class_max_mahalanobis;
         self.lut = ClassLut::build(|c| {
             if colours.models[0].is_none() && range.contains(c) {
                 return PartClass::Skin;
             }
             colours.classify(c, max_d)
+        });
+        self.lut_above_feet = ClassLut::build(|c| {
+            if colours.models[0].is_none() && range.contains(c) {
+                return PartClass::Skin;
+            }
+            colours.classify_among(c, max_d, |class| class != PartClass::Shoes)
         });
         self.colours = Some(colours);
 
@@ -473,17 +494,18 @@ impl Segmenter {
 
         // Labels and skin, over the silhouette's rows only.
         let [x0, y0, x1, y1] = contour_box(&contour);
-        let rows = (y0 as usize * w as usize)..(y1.min(h) as usize * w as usize);
+        let shoe_zone_px = [SHOE_ZONE_OF_HEIGHT, FEET_REACH_OF_HEIGHT].map(|f| f * body_h);
         self.skin_mask.data.fill(0);
-        for (((l, s), px), m) in seg.labels.data[rows.clone()]
-            .iter_mut()
-            .zip(&seg.silhouette.data[rows.clone()])
-            .zip(frame.data[rows.start * 3..rows.end * 3].chunks_exact(3))
-            .zip(self.skin_mask.data[rows].iter_mut())
-        {
-            *l = if *s != 0 { self.lut.get(px) } else { 0 };
-            *m = if *l == PartClass::Skin.code() { 255 } else { 0 };
-        }
+        label_pixels(
+            frame,
+            &seg.silhouette,
+            [x0, y0, x1.min(w), y1.min(h)],
+            shoe_zone_px,
+            [&self.lut, &self.lut_above_feet],
+            &mut self.column_bottom,
+            &mut seg.labels,
+            &mut self.skin_mask,
+        );
         let min_blob = (self.cfg.min_skin_blob_of_height_sq * body_h * body_h).max(1.0) as u32;
         // Arms hang from the shoulders: a hand is the end of its skin blob
         // farther from the shoulder line than the other end (the elbow).
@@ -761,6 +783,62 @@ fn body_height_at_init(first: &Segmentation, init: &InitPoints) -> f32 {
         from_silhouette
     } else {
         from_points.max(1.0)
+    }
+}
+
+/// Labels the silhouette pixels of `bbox` (`[x0, y0, x1, y1)`) by colour:
+/// `luts[0]` (all classes) within `shoe_zone_px[0]` of the lowest
+/// silhouette pixel of the column and `shoe_zone_px[1]` of the box's bottom,
+/// `luts[1]` (no shoes) elsewhere; marks skin in
+/// `skin_mask`. Pixels outside the box are left as they are (zero).
+#[allow(clippy::too_many_arguments)]
+fn label_pixels(
+    frame: &ImageBgr8,
+    silhouette: &ImageGray8,
+    bbox: [u32; 4],
+    shoe_zone_px: [f32; 2],
+    luts: [&ClassLut; 2],
+    column_bottom: &mut Vec<u32>,
+    labels: &mut ImageGray8,
+    skin_mask: &mut ImageGray8,
+) {
+    let w = frame.width as usize;
+    let [x0, y0, x1, y1] = bbox.map(|v| v as usize);
+    if x0 >= x1 || y0 >= y1 {
+        return;
+    }
+    column_bottom.clear();
+    column_bottom.resize(x1 - x0, 0);
+    for y in y0..y1 {
+        let row = &silhouette.data[y * w + x0..y * w + x1];
+        for (b, &s) in column_bottom.iter_mut().zip(row) {
+            if s != 0 {
+                *b = y as u32;
+            }
+        }
+    }
+    let [zone, reach] = shoe_zone_px.map(|v| v.max(0.0) as u32);
+    let skin = PartClass::Skin.code();
+    let feet_top = (y1 as u32).saturating_sub(reach);
+    for y in y0..y1 {
+        let feet_row = y as u32 >= feet_top;
+        let span = y * w + x0..y * w + x1;
+        let px = &frame.data[span.start * 3..span.end * 3];
+        for ((((l, &s), c), m), &bottom) in labels.data[span.clone()]
+            .iter_mut()
+            .zip(&silhouette.data[span.clone()])
+            .zip(px.chunks_exact(3))
+            .zip(skin_mask.data[span].iter_mut())
+            .zip(column_bottom.iter())
+        {
+            let lut = if feet_row && y as u32 + zone >= bottom {
+                luts[0]
+            } else {
+                luts[1]
+            };
+            *l = if s != 0 { lut.get(c) } else { 0 };
+            *m = if *l == skin { 255 } else { 0 };
+        }
     }
 }
 

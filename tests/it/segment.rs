@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use glam::Vec2;
 use mocapd::image::{ImageBgr8, ImageGray8};
-use mocapd::segment::{SegmentConfig, Segmenter, SkinLabel};
+use mocapd::segment::{PartClass, SegmentConfig, Segmenter, SkinLabel};
 use mocapd::skeleton::InitPoints;
 use mocapd::synth::{
     demo_motion, synthesize, synthesize_bvh, Background, Sleeves, SynthOptions, TruthLine,
@@ -37,6 +37,8 @@ fn clip(relative: &str) -> Option<PathBuf> {
 struct Recording {
     frames: Vec<ImageBgr8>,
     masks: Vec<ImageGray8>,
+    /// True part labels (`labels/NNNNN.png`, [`PartClass::code`] values).
+    labels: Vec<ImageGray8>,
     truth: Vec<TruthLine>,
     init: InitPoints,
 }
@@ -53,21 +55,25 @@ fn read_recording(dir: &Path) -> Recording {
             data: m.data_bytes().expect("bytes").to_vec(),
         });
     }
-    let masks = (0..frames.len())
-        .map(|k| {
-            let path = dir.join(format!("masks/{k:05}.png"));
-            let m = opencv::imgcodecs::imread(
-                path.to_str().expect("utf8"),
-                opencv::imgcodecs::IMREAD_GRAYSCALE,
-            )
-            .expect("imread");
-            ImageGray8 {
-                width: m.cols() as u32,
-                height: m.rows() as u32,
-                data: m.data_bytes().expect("bytes").to_vec(),
-            }
-        })
-        .collect();
+    let grey = |sub: &str| -> Vec<ImageGray8> {
+        (0..frames.len())
+            .map(|k| {
+                let path = dir.join(format!("{sub}/{k:05}.png"));
+                let m = opencv::imgcodecs::imread(
+                    path.to_str().expect("utf8"),
+                    opencv::imgcodecs::IMREAD_GRAYSCALE,
+                )
+                .expect("imread");
+                ImageGray8 {
+                    width: m.cols() as u32,
+                    height: m.rows() as u32,
+                    data: m.data_bytes().expect("bytes").to_vec(),
+                }
+            })
+            .collect()
+    };
+    let masks = grey("masks");
+    let labels = grey("labels");
     let truth = std::fs::read_to_string(dir.join("truth.jsonl"))
         .expect("truth.jsonl")
         .lines()
@@ -77,6 +83,7 @@ fn read_recording(dir: &Path) -> Recording {
     Recording {
         frames,
         masks,
+        labels,
         truth,
         init,
     }
@@ -148,6 +155,37 @@ struct Scores {
     hand_tips: (usize, usize),
     foot_tips: (usize, usize),
     merged_frames: usize,
+    /// (right, total) over true-silhouette pixels of a modelled class,
+    /// per class in [`PartClass::MODELLED`] order.
+    labels: [(u64, u64); 4],
+    /// Per modelled true class, the count of each found code (0..=5).
+    confusion: [[u64; 6]; 4],
+}
+
+impl Scores {
+    /// Share of the true-silhouette pixels of modelled classes whose label
+    /// is their true class.
+    fn label_accuracy(&self) -> f32 {
+        let (right, total) = self
+            .labels
+            .iter()
+            .fold((0, 0), |(r, t), (a, b)| (r + a, t + b));
+        right as f32 / total.max(1) as f32
+    }
+}
+
+/// Counts, per modelled class, the true pixels of that class and how many
+/// of them the stage labelled so. Hair (true code `Unknown`) is left out:
+/// no class models it.
+fn count_labels(found: &ImageGray8, truth: &ImageGray8, s: &mut Scores) {
+    for (&f, &t) in found.data.iter().zip(&truth.data) {
+        let Some(slot) = PartClass::MODELLED.iter().position(|c| c.code() == t) else {
+            continue;
+        };
+        s.labels[slot].1 += 1;
+        s.labels[slot].0 += (f == t) as u64;
+        s.confusion[slot][(f as usize).min(5)] += 1;
+    }
 }
 
 fn rate((hits, trials): (usize, usize)) -> f32 {
@@ -182,6 +220,7 @@ fn score(rec: &Recording) -> Scores {
         s.min_iou = s.min_iou.min(score);
         s.frames += 1;
         s.merged_frames += out.face_hand_merged as usize;
+        count_labels(&out.labels, &rec.labels[k], &mut s);
         let body_h = out.body_height_px;
         let tol = 0.05 * body_h;
         let p = |name: &str| point(&truth.points, name);
@@ -282,7 +321,25 @@ fn score(rec: &Recording) -> Scores {
     s
 }
 
+/// Least share of true-silhouette pixels labelled with their true class
+/// (issue 3).
+const MIN_LABEL_ACCURACY: f32 = 0.95;
+
 fn check(name: &str, s: &Scores) {
+    let per_class: Vec<String> = PartClass::MODELLED
+        .iter()
+        .zip(&s.labels)
+        .map(|(c, &(r, t))| format!("{c:?} {:.3} of {t}", r as f32 / t.max(1) as f32))
+        .collect();
+    eprintln!(
+        "{name}: labels {:.4} ({})",
+        s.label_accuracy(),
+        per_class.join(", ")
+    );
+    eprintln!(
+        "{name}: label confusion (true class: found 0..=5) {:?}",
+        s.confusion
+    );
     eprintln!(
         "{name}: {} frames, IoU mean {:.4} min {:.4}, face {:.3} left {:.3} right {:.3} ({:?}), tips {:.3} ({:?}; hands {:?}, feet {:?}), merged {}",
         s.frames,
@@ -309,6 +366,11 @@ fn check(name: &str, s: &Scores) {
         );
     }
     assert!(rate(s.tips) >= 0.90, "{name}: tip rate {:?}", s.tips);
+    assert!(
+        s.label_accuracy() >= MIN_LABEL_ACCURACY,
+        "{name}: label accuracy {} ({per_class:?})",
+        s.label_accuracy()
+    );
 }
 
 fn options(background: Background, duration_s: f64) -> SynthOptions {
