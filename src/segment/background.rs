@@ -177,6 +177,18 @@ impl BackgroundModel {
         t: &BackgroundThresholds,
         out: &mut ImageGray8,
     ) -> Result<(), SegmentError> {
+        self.classify_in(frame, t, out, [0, 0, self.width, self.height])
+    }
+
+    /// Classifies the pixels of `frame` inside `roi` (`[x0, y0, x1, y1)`,
+    /// clipped to the frame) into `out`; the rest of `out` is left as it is.
+    pub fn classify_in(
+        &mut self,
+        frame: &ImageBgr8,
+        t: &BackgroundThresholds,
+        out: &mut ImageGray8,
+        roi: [u32; 4],
+    ) -> Result<(), SegmentError> {
         check_size(frame.width, frame.height, self.width, self.height)?;
         check_size(out.width, out.height, self.width, self.height)?;
         if !self.ready {
@@ -184,21 +196,25 @@ impl BackgroundModel {
         }
         let chroma_sq = t.chroma_sigmas * t.chroma_sigmas;
         let inv = &self.inv_sigma_of_code;
-        for ((o, px), k) in out
-            .data
-            .iter_mut()
-            .zip(frame.data.chunks_exact(3))
-            .zip(&self.packed)
-        {
-            let mean = [k[0] as f32, k[1] as f32, k[2] as f32];
-            let inv_sigma = [inv[k[3] as usize], inv[k[4] as usize], inv[k[5] as usize]];
-            *o = classify_pixel(
-                [px[0] as f32, px[1] as f32, px[2] as f32],
-                mean,
-                inv_sigma,
-                t,
-                chroma_sq,
-            );
+        let w = self.width as usize;
+        let [x0, y0, x1, y1] = clip_roi(roi, self.width, self.height);
+        for y in y0..y1 {
+            let span = y * w + x0..y * w + x1;
+            for ((o, px), k) in out.data[span.clone()]
+                .iter_mut()
+                .zip(frame.data[span.start * 3..span.end * 3].chunks_exact(3))
+                .zip(&self.packed[span])
+            {
+                let mean = [k[0] as f32, k[1] as f32, k[2] as f32];
+                let inv_sigma = [inv[k[3] as usize], inv[k[4] as usize], inv[k[5] as usize]];
+                *o = classify_pixel(
+                    [px[0] as f32, px[1] as f32, px[2] as f32],
+                    mean,
+                    inv_sigma,
+                    t,
+                    chroma_sq,
+                );
+            }
         }
         Ok(())
     }
@@ -293,6 +309,16 @@ fn classify_pixel(
     } else {
         code::BACKGROUND
     }
+}
+
+/// `roi` clipped to a `width` × `height` frame, as `usize`s; empty when
+/// inverted.
+pub(crate) fn clip_roi(roi: [u32; 4], width: u32, height: u32) -> [usize; 4] {
+    let x1 = roi[2].min(width);
+    let y1 = roi[3].min(height);
+    let x0 = roi[0].min(x1);
+    let y0 = roi[1].min(y1);
+    [x0, y0, x1, y1].map(|v| v as usize)
 }
 
 fn check_size(w: u32, h: u32, want_w: u32, want_h: u32) -> Result<(), SegmentError> {

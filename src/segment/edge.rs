@@ -39,6 +39,8 @@ const PERSON_SHARE: f32 = 0.5;
 pub struct EdgeRefiner {
     inner: Mat,
     outer: Mat,
+    /// The summed-area table's storage, kept between frames.
+    sums: Vec<[u32; 4]>,
 }
 
 impl EdgeRefiner {
@@ -93,11 +95,8 @@ impl EdgeRefiner {
                     Scalar::all(0.0),
                 )
                 .map_err(cv_err("Mat::new"))?;
-            } else {
-                buffer
-                    .set_to(&Scalar::all(0.0), &opencv::core::no_array())
-                    .map_err(cv_err("setTo"))?;
             }
+            // No clearing: only the box written below is read.
         }
         {
             let view = gray_view(silhouette)?;
@@ -117,7 +116,13 @@ impl EdgeRefiner {
         let [x0, y0, x1, y1] = [rx0, ry0, rx1, ry1];
         // Window sums of the strong interior's colours from a summed-area
         // table over the box: every window mean in constant time.
-        let table = SummedArea::build(frame, inner, &strong.data, [x0, y0, x1, y1]);
+        let table = SummedArea::build(
+            frame,
+            inner,
+            &strong.data,
+            [x0, y0, x1, y1],
+            std::mem::take(&mut self.sums),
+        );
         let min_contrast_sq = p.min_contrast * p.min_contrast;
         let r = COLOUR_WINDOW_PX;
         for y in y0..y1 {
@@ -147,6 +152,7 @@ impl EdgeRefiner {
                 silhouette.data[i] = if share >= PERSON_SHARE { 255 } else { 0 };
             }
         }
+        self.sums = table.sums;
         Ok(())
     }
 }
@@ -160,24 +166,38 @@ struct SummedArea {
 }
 
 impl SummedArea {
-    fn build(frame: &ImageBgr8, inner: &[u8], strong: &[u8], bbox: [usize; 4]) -> SummedArea {
+    /// `sums` is storage reused for the table.
+    fn build(
+        frame: &ImageBgr8,
+        inner: &[u8],
+        strong: &[u8],
+        bbox: [usize; 4],
+        mut sums: Vec<[u32; 4]>,
+    ) -> SummedArea {
         let [x0, y0, x1, y1] = bbox;
         let w = frame.width as usize;
         let stride = x1 - x0 + 1;
-        let mut sums = vec![[0u32; 4]; stride * (y1 - y0 + 1)];
+        sums.clear();
+        // Row 0 and column 0 stay zero.
+        sums.resize(stride * (y1 - y0 + 1), [0; 4]);
         for y in y0..y1 {
             let mut row = [0u32; 4];
-            for x in x0..x1 {
-                let i = y * w + x;
-                if inner[i] != 0 && strong[i] != 0 {
-                    row[0] += 1;
-                    for c in 0..3 {
-                        row[c + 1] += frame.data[i * 3 + c] as u32;
-                    }
+            let span = y * w + x0..y * w + x1;
+            let (above, below) =
+                sums[(y - y0) * stride..(y - y0 + 2) * stride].split_at_mut(stride);
+            for ((((a, b), &i), &s), px) in above[1..]
+                .iter()
+                .zip(&mut below[1..])
+                .zip(&inner[span.clone()])
+                .zip(&strong[span.clone()])
+                .zip(frame.data[span.start * 3..span.end * 3].chunks_exact(3))
+            {
+                let take = (i != 0 && s != 0) as u32;
+                row[0] += take;
+                for c in 0..3 {
+                    row[c + 1] += take * px[c] as u32;
                 }
-                let above = sums[(y - y0) * stride + (x - x0 + 1)];
-                sums[(y - y0 + 1) * stride + (x - x0 + 1)] =
-                    [0, 1, 2, 3].map(|k| above[k] + row[k]);
+                *b = [0, 1, 2, 3].map(|k| a[k] + row[k]);
             }
         }
         SummedArea {

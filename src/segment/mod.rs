@@ -136,6 +136,11 @@ const SHOE_ZONE_OF_HEIGHT: f32 = 0.055;
 /// walking or stepping foot rises less than a shin's length (0.25 H), a
 /// hanging hand stays above it.
 const FEET_REACH_OF_HEIGHT: f32 = 0.25;
+/// The person is looked for within the previous frame's silhouette box grown
+/// by this fraction of height: over three times a fast limb's motion per
+/// frame at 30 fps (0.03 H, see `hysteresis_reach_of_height`); a person
+/// moving farther is found by a second, whole-frame look.
+const WORK_MARGIN_OF_HEIGHT: f32 = 0.06;
 /// Fallback body height when neither an initial frame nor a silhouette
 /// gave one: a person filling most of the frame's height.
 const DEFAULT_BODY_HEIGHT_OF_IMAGE: f32 = 0.8;
@@ -401,65 +406,24 @@ impl Segmenter {
     pub fn process(&mut self, frame: &ImageBgr8) -> Result<Segmentation, SegmentError> {
         check_frame(frame)?;
         let (w, h) = (frame.width, frame.height);
-        let model = self.background.as_mut().ok_or(SegmentError::NoBackground)?;
+        if self.background.is_none() {
+            return Err(SegmentError::NoBackground);
+        }
         if self.codes.width != w || self.codes.height != h {
             self.codes = ImageGray8::new(w, h);
             self.foreground = ImageGray8::new(w, h);
             self.skin_mask = ImageGray8::new(w, h);
         }
-        model.classify(frame, &self.thresholds, &mut self.codes)?;
-        // Strong foreground anywhere; weak foreground only near where the
-        // person was in the previous frame.
-        let reach_px = self
-            .body_height_px
-            .map_or(0.0, |hp| self.cfg.hysteresis_reach_of_height * hp);
-        let near = self.previous.reach(reach_px, self.codes.data.len())?;
-        for ((f, &c), &n) in self
-            .foreground
-            .data
-            .iter_mut()
-            .zip(&self.codes.data)
-            .zip(near)
-        {
-            let person =
-                c == background::code::FOREGROUND || (c == background::code::WEAK && n != 0);
-            *f = if person { 255 } else { 0 };
-        }
-        let silhouetter = match &mut self.silhouetter {
-            Some(s) => s,
-            None => self.silhouetter.insert(Silhouetter::new(SilhouetteParams {
-                open_radius_px: self.cfg.open_radius_px,
-                close_radius_px: self.cfg.close_radius_px,
-                max_hole_fraction: self.cfg.max_hole_fraction,
-                min_area_px: (self.cfg.min_person_area_fraction * (w * h) as f32) as f64,
-            })?),
-        };
+        let full = [0, 0, w, h];
+        let work = self.work_box(w, h);
         let mut silhouette = ImageGray8::new(w, h);
         let mut contour = Vec::new();
-        let mut found = silhouetter.extract(&self.foreground, &mut silhouette, &mut contour)?;
-        if found.is_some() && self.cfg.edge_band_px > 0 {
-            // Strong foreground codes into the (no longer needed) buffer.
-            for (f, &c) in self.foreground.data.iter_mut().zip(&self.codes.data) {
-                *f = if c == background::code::FOREGROUND {
-                    255
-                } else {
-                    0
-                };
-            }
-            let [x0, y0, x1, y1] = contour_box(&contour);
-            self.edges.refine(
-                frame,
-                model,
-                &self.foreground,
-                &mut silhouette,
-                [x0 as usize, y0 as usize, x1 as usize, y1 as usize],
-                &EdgeParams {
-                    band_px: self.cfg.edge_band_px,
-                    min_contrast: self.cfg.edge_min_contrast,
-                },
-            )?;
-            self.foreground.data.copy_from_slice(&silhouette.data);
-            found = silhouetter.outline(&self.foreground, &mut silhouette, &mut contour)?;
+        let mut found = self.find_silhouette(frame, work, &mut silhouette, &mut contour)?;
+        // The person may have moved past the box: look again everywhere.
+        if work != full
+            && (found.is_none() || !well_inside(contour_box(&contour), work, full, self.guard_px()))
+        {
+            found = self.find_silhouette(frame, full, &mut silhouette, &mut contour)?;
         }
         let mut seg = Segmentation {
             labels: ImageGray8::new(w, h),
@@ -476,7 +440,8 @@ impl Segmenter {
                 .body_height_px
                 .unwrap_or(DEFAULT_BODY_HEIGHT_OF_IMAGE * h as f32),
         };
-        let shape = match (found, moments::shape_moments(&seg.silhouette)) {
+        let sil_box = contour_box(&contour);
+        let shape = match (found, moments::shape_moments_in(&seg.silhouette, sil_box)) {
             (Some(_), Some(shape)) => shape,
             _ => {
                 self.previous.clear();
@@ -495,7 +460,6 @@ impl Segmenter {
         // Labels and skin, over the silhouette's rows only.
         let [x0, y0, x1, y1] = contour_box(&contour);
         let shoe_zone_px = [SHOE_ZONE_OF_HEIGHT, FEET_REACH_OF_HEIGHT].map(|f| f * body_h);
-        self.skin_mask.data.fill(0);
         label_pixels(
             frame,
             &seg.silhouette,
@@ -572,6 +536,117 @@ impl Segmenter {
         self.previous
             .store(&seg.silhouette, contour_box(&seg.contour_in_image));
         Ok(seg)
+    }
+
+    /// Where to look for the person: the previous silhouette's box grown by
+    /// [`WORK_MARGIN_OF_HEIGHT`], or the whole frame without one (or when
+    /// the background is updated, which needs every pixel's code).
+    fn work_box(&self, w: u32, h: u32) -> [u32; 4] {
+        let full = [0, 0, w, h];
+        let (Some(body_h), true) = (self.body_height_px, self.previous.mask.is_some()) else {
+            return full;
+        };
+        if self.cfg.background_update_rate > 0.0 {
+            return full;
+        }
+        let [x0, y0, x1, y1] = self.previous.bbox;
+        if x0 >= x1 || y0 >= y1 {
+            return full;
+        }
+        let margin = (WORK_MARGIN_OF_HEIGHT * body_h).ceil() as u32 + self.guard_px();
+        [
+            x0.saturating_sub(margin),
+            y0.saturating_sub(margin),
+            (x1 + margin).min(w),
+            (y1 + margin).min(h),
+        ]
+    }
+
+    /// How close (pixels) a silhouette found in a work box may come to the
+    /// box's inner edges: the opening, the closing and the edge band each
+    /// look that far beyond a pixel, so nearer than this the box may have
+    /// cut the person.
+    fn guard_px(&self) -> u32 {
+        self.cfg.open_radius_px + self.cfg.close_radius_px + self.cfg.edge_band_px + 2
+    }
+
+    /// Background test, hysteresis, clean-up and edge refinement within
+    /// `work` (`[x0, y0, x1, y1)`): the silhouette into `silhouette` (zero
+    /// outside it) and its outer contour.
+    fn find_silhouette(
+        &mut self,
+        frame: &ImageBgr8,
+        work: [u32; 4],
+        silhouette: &mut ImageGray8,
+        contour: &mut Vec<Vec2>,
+    ) -> Result<Option<f64>, SegmentError> {
+        let (w, h) = (frame.width, frame.height);
+        let model = self.background.as_mut().ok_or(SegmentError::NoBackground)?;
+        model.classify_in(frame, &self.thresholds, &mut self.codes, work)?;
+        // Strong foreground anywhere; weak foreground only near where the
+        // person was in the previous frame.
+        let reach_px = self
+            .body_height_px
+            .map_or(0.0, |hp| self.cfg.hysteresis_reach_of_height * hp);
+        let near = self.previous.reach(reach_px, self.codes.data.len())?;
+        let [x0, y0, x1, y1] = background::clip_roi(work, w, h);
+        let wu = w as usize;
+        for y in y0..y1 {
+            let span = y * wu + x0..y * wu + x1;
+            for ((f, &c), &n) in self.foreground.data[span.clone()]
+                .iter_mut()
+                .zip(&self.codes.data[span.clone()])
+                .zip(&near[span])
+            {
+                let person =
+                    c == background::code::FOREGROUND || (c == background::code::WEAK && n != 0);
+                *f = if person { 255 } else { 0 };
+            }
+        }
+        let silhouetter = match &mut self.silhouetter {
+            Some(s) => s,
+            None => self.silhouetter.insert(Silhouetter::new(SilhouetteParams {
+                open_radius_px: self.cfg.open_radius_px,
+                close_radius_px: self.cfg.close_radius_px,
+                max_hole_fraction: self.cfg.max_hole_fraction,
+                min_area_px: (self.cfg.min_person_area_fraction * (w * h) as f32) as f64,
+            })?),
+        };
+        let found = silhouetter.extract_in(&self.foreground, work, silhouette, contour)?;
+        if found.is_none() || self.cfg.edge_band_px == 0 {
+            return Ok(found);
+        }
+        // Strong foreground codes into the (no longer needed) buffer.
+        for y in y0..y1 {
+            let span = y * wu + x0..y * wu + x1;
+            for (f, &c) in self.foreground.data[span.clone()]
+                .iter_mut()
+                .zip(&self.codes.data[span])
+            {
+                *f = if c == background::code::FOREGROUND {
+                    255
+                } else {
+                    0
+                };
+            }
+        }
+        let [bx0, by0, bx1, by1] = contour_box(contour);
+        self.edges.refine(
+            frame,
+            model,
+            &self.foreground,
+            silhouette,
+            [bx0 as usize, by0 as usize, bx1 as usize, by1 as usize],
+            &EdgeParams {
+                band_px: self.cfg.edge_band_px,
+                min_contrast: self.cfg.edge_min_contrast,
+            },
+        )?;
+        for y in y0..y1 {
+            let span = y * wu + x0..y * wu + x1;
+            self.foreground.data[span.clone()].copy_from_slice(&silhouette.data[span]);
+        }
+        silhouetter.outline_in(&self.foreground, work, silhouette, contour)
     }
 
     /// Prominent L(s) maxima away from the head, labelled hand or foot.
@@ -750,6 +825,14 @@ fn contour_box(contour: &[Vec2]) -> [u32; 4] {
     } else {
         b
     }
+}
+
+/// Whether `inner` keeps `guard` pixels from each edge of `outer`, except
+/// where that edge is the frame's (`full`).
+fn well_inside(inner: [u32; 4], outer: [u32; 4], full: [u32; 4], guard: u32) -> bool {
+    let low_ok = |i: usize| outer[i] == full[i] || inner[i] >= outer[i] + guard;
+    let high_ok = |i: usize| outer[i] == full[i] || inner[i] + guard <= outer[i];
+    low_ok(0) && low_ok(1) && high_ok(2) && high_ok(3)
 }
 
 /// Length of the contour's projection on `dir`.

@@ -28,21 +28,30 @@ pub struct ShapeMoments {
 /// Moments of the pixels of `mask` that are non-zero, or `None` for an
 /// empty mask. Sums are exact integers; only the final division is float.
 pub fn shape_moments(mask: &ImageGray8) -> Option<ShapeMoments> {
+    shape_moments_in(mask, [0, 0, mask.width, mask.height])
+}
+
+/// Like [`shape_moments`], counting only the pixels inside `bbox`
+/// (`[x0, y0, x1, y1)`, clipped to the mask): the same result when every set
+/// pixel lies inside it.
+pub fn shape_moments_in(mask: &ImageGray8, bbox: [u32; 4]) -> Option<ShapeMoments> {
     let width = mask.width as usize;
     let (mut m00, mut m10, mut m01) = (0u64, 0u64, 0u64);
     let (mut m20, mut m11, mut m02) = (0u128, 0u128, 0u128);
     if width == 0 {
         return None;
     }
-    for (y, row) in mask.data.chunks_exact(width).enumerate() {
+    let [x0, y0, x1, y1] = super::background::clip_roi(bbox, mask.width, mask.height);
+    for y in y0..y1 {
+        let row = &mask.data[y * width + x0..y * width + x1];
         let (mut n, mut sx, mut sxx) = (0u64, 0u64, 0u64);
+        // Branch-free, so that the row loop vectorises.
         for (x, &v) in row.iter().enumerate() {
-            if v != 0 {
-                let x = x as u64;
-                n += 1;
-                sx += x;
-                sxx += x * x;
-            }
+            let set = (v != 0) as u64;
+            let x = (x + x0) as u64;
+            n += set;
+            sx += set * x;
+            sxx += set * x * x;
         }
         if n == 0 {
             continue;

@@ -3,7 +3,7 @@
 //! small holes filled, and its outer contour.
 
 use glam::Vec2;
-use opencv::core::{Mat, Point, Scalar, Size, Vec4i, Vector};
+use opencv::core::{Mat, Point, Rect, Scalar, Size, Vec4i, Vector};
 use opencv::imgproc;
 use opencv::prelude::*;
 
@@ -76,11 +76,32 @@ impl Silhouetter {
         silhouette: &mut ImageGray8,
         contour: &mut Vec<Vec2>,
     ) -> Result<Option<f64>, SegmentError> {
+        let full = [0, 0, foreground.width, foreground.height];
+        self.extract_in(foreground, full, silhouette, contour)
+    }
+
+    /// Like [`Silhouetter::extract`], looking only at the pixels of
+    /// `foreground` inside `roi` (`[x0, y0, x1, y1)`, clipped): outside it
+    /// is background, and the morphology treats the box's border as the
+    /// image's.
+    pub fn extract_in(
+        &mut self,
+        foreground: &ImageGray8,
+        roi: [u32; 4],
+        silhouette: &mut ImageGray8,
+        contour: &mut Vec<Vec2>,
+    ) -> Result<Option<f64>, SegmentError> {
         contour.clear();
         silhouette.data.fill(0);
-        let fg = gray_view(foreground)?;
+        let Some(rect) = roi_rect(roi, foreground.width, foreground.height) else {
+            return Ok(None);
+        };
+        let view = gray_view(foreground)?;
+        let fg = Mat::roi(&view, rect).map_err(cv_err("roi"))?;
         let border = imgproc::morphology_default_border_value().map_err(cv_err("border"))?;
         let anchor = Point::new(-1, -1);
+        // Isolated: pixels beyond the box are not read as the border.
+        let border_type = opencv::core::BORDER_CONSTANT | opencv::core::BORDER_ISOLATED;
         let source: &Mat = match &self.open_kernel {
             Some(k) => {
                 imgproc::morphology_ex(
@@ -90,7 +111,7 @@ impl Silhouetter {
                     k,
                     anchor,
                     1,
-                    opencv::core::BORDER_CONSTANT,
+                    border_type,
                     border,
                 )
                 .map_err(cv_err("morphologyEx open"))?;
@@ -109,13 +130,13 @@ impl Silhouetter {
                 k,
                 anchor,
                 1,
-                opencv::core::BORDER_CONSTANT,
+                border_type,
                 border,
             )
             .map_err(cv_err("morphologyEx close"))?,
             None => source.copy_to(&mut self.closed).map_err(cv_err("copy"))?,
         }
-        self.trace(silhouette, contour)
+        self.trace(silhouette, contour, Point::new(rect.x, rect.y))
     }
 
     /// Like [`Silhouetter::extract`] without the morphology: the largest
@@ -127,19 +148,37 @@ impl Silhouetter {
         silhouette: &mut ImageGray8,
         contour: &mut Vec<Vec2>,
     ) -> Result<Option<f64>, SegmentError> {
-        gray_view(mask)?
-            .copy_to(&mut self.closed)
-            .map_err(cv_err("copy"))?;
+        self.outline_in(mask, [0, 0, mask.width, mask.height], silhouette, contour)
+    }
+
+    /// Like [`Silhouetter::outline`] over the pixels inside `roi` only.
+    pub fn outline_in(
+        &mut self,
+        mask: &ImageGray8,
+        roi: [u32; 4],
+        silhouette: &mut ImageGray8,
+        contour: &mut Vec<Vec2>,
+    ) -> Result<Option<f64>, SegmentError> {
         contour.clear();
         silhouette.data.fill(0);
-        self.trace(silhouette, contour)
+        let Some(rect) = roi_rect(roi, mask.width, mask.height) else {
+            return Ok(None);
+        };
+        let view = gray_view(mask)?;
+        Mat::roi(&view, rect)
+            .map_err(cv_err("roi"))?
+            .copy_to(&mut self.closed)
+            .map_err(cv_err("copy"))?;
+        self.trace(silhouette, contour, Point::new(rect.x, rect.y))
     }
 
     /// The largest region of `self.closed` into `silhouette` and `contour`.
+    /// `offset` is the position of `self.closed`'s origin in the image.
     fn trace(
         &mut self,
         silhouette: &mut ImageGray8,
         contour: &mut Vec<Vec2>,
+        offset: Point,
     ) -> Result<Option<f64>, SegmentError> {
         imgproc::find_contours_with_hierarchy(
             &self.closed,
@@ -147,7 +186,7 @@ impl Silhouetter {
             &mut self.hierarchy,
             imgproc::RETR_CCOMP,
             imgproc::CHAIN_APPROX_NONE,
-            Point::new(0, 0),
+            offset,
         )
         .map_err(cv_err("findContours"))?;
         let Some((best, area)) = self.largest_outer()? else {
@@ -211,6 +250,13 @@ impl Silhouetter {
         }
         Ok(best)
     }
+}
+
+/// `roi` clipped to the image as an OpenCV rectangle, `None` when empty.
+fn roi_rect(roi: [u32; 4], width: u32, height: u32) -> Option<Rect> {
+    let [x0, y0, x1, y1] = super::background::clip_roi(roi, width, height);
+    (x0 < x1 && y0 < y1)
+        .then(|| Rect::new(x0 as i32, y0 as i32, (x1 - x0) as i32, (y1 - y0) as i32))
 }
 
 #[cfg(test)]
