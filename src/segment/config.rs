@@ -12,6 +12,12 @@ pub enum BackgroundMethod {
     /// tests (Horprasert et al. 1999): cast shadows stay background.
     #[default]
     ShadowAware,
+    /// OpenCV's MOG2 (per-pixel Gaussian mixture, Zivkovic 2004) with its
+    /// shadow detection, learnt on the same background frames.
+    Mog2,
+    /// OpenCV's KNN subtractor (Zivkovic and van der Heijden 2006) with its
+    /// shadow detection, learnt on the same background frames.
+    Knn,
 }
 
 /// Parameters of the segmentation stage. Lengths given as `*_of_height` are
@@ -20,7 +26,11 @@ pub enum BackgroundMethod {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SegmentConfig {
-    /// Background subtraction method.
+    /// Background subtraction method: `shadow_aware` (per-pixel mean and
+    /// spread, separate brightness and chromaticity tests), `mog2` or `knn`
+    /// (OpenCV's subtractors with their shadow tests). `shadow_aware`
+    /// measures best on the synthetic recordings (IoU 0.98 against about
+    /// 0.89 and 0.91).
     pub background: BackgroundMethod,
     /// Smallest per-channel spread of a background pixel, grey levels. With
     /// the seed's single background frame the spread is unmeasured; 3 grey

@@ -25,6 +25,12 @@ pub(crate) fn gray_view_mut(img: &mut ImageGray8) -> Result<BoxedRefMut<'_, Mat>
         .map_err(cv_err("wrap gray image"))
 }
 
+/// A read-only `CV_8UC3` view of a BGR frame.
+pub(crate) fn bgr_view(img: &ImageBgr8) -> Result<BoxedRef<'_, Mat>, SegmentError> {
+    Mat::new_rows_cols_with_bytes::<Vec3b>(img.height as i32, img.width as i32, &img.data)
+        .map_err(cv_err("wrap BGR image"))
+}
+
 /// A writable `CV_8UC3` view of a BGR frame.
 pub(crate) fn bgr_view_mut(img: &mut ImageBgr8) -> Result<BoxedRefMut<'_, Mat>, SegmentError> {
     Mat::new_rows_cols_with_bytes_mut::<Vec3b>(img.height as i32, img.width as i32, &mut img.data)

@@ -19,6 +19,7 @@ pub mod moments;
 pub mod record;
 pub mod silhouette;
 pub mod skin;
+pub mod subtractor;
 
 use glam::Vec2;
 use serde::{Deserialize, Serialize};
@@ -35,6 +36,7 @@ use classes::{ClassLut, ColourGaussian, SkinRange, SubjectColours};
 use edge::{EdgeParams, EdgeRefiner};
 use silhouette::{SilhouetteParams, Silhouetter};
 use skin::{SkinTrackParams, SkinTracker};
+use subtractor::{CvSubtractor, SubtractorKind};
 
 /// Errors of the segmentation stage.
 #[derive(Debug, thiserror::Error)]
@@ -193,6 +195,9 @@ pub struct Segmenter {
     cfg: SegmentConfig,
     thresholds: BackgroundThresholds,
     background: Option<BackgroundModel>,
+    /// The OpenCV subtractor when the method is one; the shadow-aware model
+    /// is learnt too, for the background colours the edge refinement reads.
+    subtractor: Option<CvSubtractor>,
     silhouetter: Option<Silhouetter>,
     lut: ClassLut,
     /// The same without shoes, for pixels above the feet.
@@ -230,6 +235,7 @@ impl Segmenter {
             lut_above_feet: ClassLut::from_skin_range(&skin_range(cfg)),
             cfg: cfg.clone(),
             background: None,
+            subtractor: None,
             silhouetter: None,
             colours: None,
             tracker: SkinTracker::default(),
@@ -253,6 +259,18 @@ impl Segmenter {
     /// Adds a background-only frame (the frames before the initial frame).
     pub fn learn_background(&mut self, frame: &ImageBgr8) -> Result<(), SegmentError> {
         check_frame(frame)?;
+        let kind = match self.cfg.background {
+            BackgroundMethod::ShadowAware => None,
+            BackgroundMethod::Mog2 => Some(SubtractorKind::Mog2),
+            BackgroundMethod::Knn => Some(SubtractorKind::Knn),
+        };
+        if let Some(kind) = kind {
+            let sub = match &mut self.subtractor {
+                Some(s) => s,
+                None => self.subtractor.insert(CvSubtractor::new(kind)?),
+            };
+            sub.learn(frame)?;
+        }
         let model = self.background.get_or_insert_with(|| {
             BackgroundModel::new(frame.width, frame.height, self.cfg.noise_floor)
         });
@@ -582,7 +600,11 @@ impl Segmenter {
     ) -> Result<Option<f64>, SegmentError> {
         let (w, h) = (frame.width, frame.height);
         let model = self.background.as_mut().ok_or(SegmentError::NoBackground)?;
-        model.classify_in(frame, &self.thresholds, &mut self.codes, work)?;
+        match &mut self.subtractor {
+            // The subtractor's model is the whole frame's.
+            Some(sub) => sub.classify(frame, &mut self.codes)?,
+            None => model.classify_in(frame, &self.thresholds, &mut self.codes, work)?,
+        }
         // Strong foreground anywhere; weak foreground only near where the
         // person was in the previous frame.
         let reach_px = self

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use glam::Vec2;
 use mocapd::image::{ImageBgr8, ImageGray8};
-use mocapd::segment::{PartClass, SegmentConfig, Segmenter, SkinLabel};
+use mocapd::segment::{BackgroundMethod, PartClass, SegmentConfig, Segmenter, SkinLabel};
 use mocapd::skeleton::InitPoints;
 use mocapd::synth::{
     demo_motion, synthesize, synthesize_bvh, Background, Sleeves, SynthOptions, TruthLine,
@@ -199,7 +199,12 @@ fn rate((hits, trials): (usize, usize)) -> f32 {
 /// Runs the stage over a recording: background from every frame before
 /// the initial one, the subject learnt at it, then every frame scored.
 fn score(rec: &Recording) -> Scores {
-    let mut seg = Segmenter::new(&SegmentConfig::default());
+    score_with(rec, &SegmentConfig::default())
+}
+
+/// [`score`] with another configuration.
+fn score_with(rec: &Recording, cfg: &SegmentConfig) -> Scores {
+    let mut seg = Segmenter::new(cfg);
     let init_frame = rec.init.frame as usize;
     for f in &rec.frames[..init_frame] {
         seg.learn_background(f).expect("learn");
@@ -457,4 +462,98 @@ fn clip_swing_arms_plain() {
         "accad/Male1_A3_SwingArms.bvh",
         &opts,
     );
+}
+
+const METHODS: [BackgroundMethod; 3] = [
+    BackgroundMethod::ShadowAware,
+    BackgroundMethod::Mog2,
+    BackgroundMethod::Knn,
+];
+
+fn with_method(background: BackgroundMethod) -> SegmentConfig {
+    SegmentConfig {
+        background,
+        ..SegmentConfig::default()
+    }
+}
+
+/// OpenCV's subtractors run through the whole stage and find the person,
+/// and the default shadow-aware model is the best of the three here (the
+/// reason it is the default).
+#[test]
+fn mog2_and_knn_find_the_person_and_shadow_aware_is_best() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let opts = SynthOptions {
+        max_frames: Some(75),
+        ..options(Background::Plain, 2.0)
+    };
+    synthesize_bvh(&demo_motion(), "demo", dir.path(), &opts, &mut |_, _| {}).expect("synth");
+    let rec = read_recording(dir.path());
+    let scores: Vec<Scores> = METHODS
+        .iter()
+        .map(|m| score_with(&rec, &with_method(*m)))
+        .collect();
+    for (m, s) in METHODS.iter().zip(&scores) {
+        eprintln!("{m:?}: IoU mean {:.4} min {:.4}", s.mean_iou, s.min_iou);
+        assert!(s.frames > 10);
+        // Measured: MOG2 and KNN well above a plain difference's 0.55.
+        assert!(s.mean_iou > 0.8, "{m:?}: mean IoU {}", s.mean_iou);
+    }
+    assert!(scores[0].mean_iou > scores[1].mean_iou.max(scores[2].mean_iou));
+}
+
+/// The side-by-side IoU table of the three background methods on the
+/// recordings of the tests above (slow: `--ignored --nocapture`).
+#[test]
+#[ignore = "slow table for the README: cargo test --release --test it segment::background_methods_table -- --ignored --nocapture"]
+fn background_methods_table() {
+    let mut recordings: Vec<(&str, tempfile::TempDir)> = Vec::new();
+    let demo = |name: &'static str, opts: SynthOptions| {
+        let dir = tempfile::tempdir().expect("tempdir");
+        synthesize_bvh(&demo_motion(), "demo", dir.path(), &opts, &mut |_, _| {}).expect("synth");
+        (name, dir)
+    };
+    recordings.push(demo("demo wave plain", options(Background::Plain, 5.5)));
+    recordings.push(demo(
+        "demo wave cluttered",
+        SynthOptions {
+            upper_rgb: [60, 150, 70],
+            lower_rgb: [30, 30, 35],
+            seed: 5,
+            ..options(Background::Cluttered, 5.5)
+        },
+    ));
+    for (name, relative, opts) in [
+        (
+            "cmu walk cluttered",
+            "cmu/02_01_leeds.bvh",
+            options(Background::Cluttered, 3.0),
+        ),
+        (
+            "accad swing short sleeves plain",
+            "accad/Male1_A3_SwingArms.bvh",
+            SynthOptions {
+                sleeves: Sleeves::Short,
+                ..options(Background::Plain, 4.0)
+            },
+        ),
+    ] {
+        let Some(path) = clip(relative) else { continue };
+        let dir = tempfile::tempdir().expect("tempdir");
+        synthesize(&path, dir.path(), &opts, &mut |_, _| {}).expect("synth");
+        recordings.push((name, dir));
+    }
+    println!("| recording | shadow_aware | mog2 | knn |  (IoU mean / min)");
+    println!("|---|---|---|---|");
+    for (name, dir) in &recordings {
+        let rec = read_recording(dir.path());
+        let cells: Vec<String> = METHODS
+            .iter()
+            .map(|m| {
+                let s = score_with(&rec, &with_method(*m));
+                format!("{:.3} / {:.3}", s.mean_iou, s.min_iou)
+            })
+            .collect();
+        println!("| {name} | {} |", cells.join(" | "));
+    }
 }
