@@ -200,10 +200,30 @@ impl BackgroundModel {
         let [x0, y0, x1, y1] = clip_roi(roi, self.width, self.height);
         for y in y0..y1 {
             let span = y * w + x0..y * w + x1;
-            for ((o, px), k) in out.data[span.clone()]
+            let out_row = &mut out.data[span.clone()];
+            let px_row = &frame.data[span.start * 3..span.end * 3];
+            let packed_row = &self.packed[span];
+            // Lanes of LANES pixels, channels apart (structure of arrays),
+            // so that the arithmetic vectorises; the tail pixel by pixel.
+            let mut o_chunks = out_row.chunks_exact_mut(LANES);
+            let mut p_chunks = px_row.chunks_exact(3 * LANES);
+            let mut k_chunks = packed_row.chunks_exact(LANES);
+            for ((o, px), k) in (&mut o_chunks).zip(&mut p_chunks).zip(&mut k_chunks) {
+                let mut lanes = Lanes::default();
+                for j in 0..LANES {
+                    for c in 0..3 {
+                        lanes.i[c][j] = px[3 * j + c] as f32;
+                        lanes.e[c][j] = k[j][c] as f32;
+                        lanes.inv[c][j] = inv[k[j][3 + c] as usize];
+                    }
+                }
+                classify_lanes(&lanes, t, chroma_sq, o);
+            }
+            for ((o, px), k) in o_chunks
+                .into_remainder()
                 .iter_mut()
-                .zip(frame.data[span.start * 3..span.end * 3].chunks_exact(3))
-                .zip(&self.packed[span])
+                .zip(p_chunks.remainder().chunks_exact(3))
+                .zip(k_chunks.remainder())
             {
                 let mean = [k[0] as f32, k[1] as f32, k[2] as f32];
                 let inv_sigma = [inv[k[3] as usize], inv[k[4] as usize], inv[k[5] as usize]];
@@ -249,6 +269,33 @@ impl BackgroundModel {
             }
         }
         Ok(())
+    }
+}
+
+/// Pixels per vectorised step of [`BackgroundModel::classify_in`]: eight
+/// f32 lanes fill an AVX register, two SSE ones.
+const LANES: usize = 8;
+
+/// Colours, background means and inverse spreads of [`LANES`] pixels,
+/// by channel.
+#[derive(Default)]
+struct Lanes {
+    i: [[f32; LANES]; 3],
+    e: [[f32; LANES]; 3],
+    inv: [[f32; LANES]; 3],
+}
+
+/// [`classify_pixel`] over the lanes, into `out`.
+#[inline]
+fn classify_lanes(l: &Lanes, t: &BackgroundThresholds, chroma_sq: f32, out: &mut [u8]) {
+    for (j, o) in out.iter_mut().enumerate().take(LANES) {
+        *o = classify_pixel(
+            [l.i[0][j], l.i[1][j], l.i[2][j]],
+            [l.e[0][j], l.e[1][j], l.e[2][j]],
+            [l.inv[0][j], l.inv[1][j], l.inv[2][j]],
+            t,
+            chroma_sq,
+        );
     }
 }
 
@@ -361,6 +408,42 @@ mod tests {
         m.classify(&flat(1, 1, now), &T, &mut out)
             .expect("classify");
         out.data[0]
+    }
+
+    #[test]
+    fn vectorised_rows_agree_with_the_per_pixel_test() {
+        // 19 px wide: two full lanes of 8 and a tail of 3, per row.
+        let (w, h) = (19u32, 3u32);
+        let mut bg = ImageBgr8::new(w, h);
+        let mut now = ImageBgr8::new(w, h);
+        for (k, (b, n)) in bg.data.iter_mut().zip(now.data.iter_mut()).enumerate() {
+            *b = (60 + (k / 3 * 37) % 150 + k % 3 * 10) as u8;
+            *n = match (k / 3) % 4 {
+                0 => *b,
+                1 => (*b as u32 * 6 / 10) as u8,
+                2 => b.wrapping_add(60),
+                _ => (*b as u32 * 2 / 10) as u8,
+            };
+        }
+        let mut m = BackgroundModel::new(w, h, T.noise_floor);
+        m.learn(&bg).expect("learn");
+        let mut out = ImageGray8::new(w, h);
+        m.classify(&now, &T, &mut out).expect("classify");
+        let mut seen = std::collections::BTreeSet::new();
+        for p in 0..(w * h) as usize {
+            let px = &now.data[3 * p..3 * p + 3];
+            let k = m.packed[p];
+            let want = classify_pixel(
+                [px[0] as f32, px[1] as f32, px[2] as f32],
+                [k[0] as f32, k[1] as f32, k[2] as f32],
+                [3, 4, 5].map(|c| m.inv_sigma_of_code[k[c] as usize]),
+                &T,
+                T.chroma_sigmas * T.chroma_sigmas,
+            );
+            assert_eq!(out.data[p], want, "pixel {p}");
+            seen.insert(want);
+        }
+        assert!(seen.len() >= 3, "codes seen: {seen:?}");
     }
 
     #[test]
