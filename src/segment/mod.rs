@@ -721,6 +721,8 @@ struct PreviousSilhouette {
     /// `[x0, y0, x1, y1)` of the stored silhouette.
     bbox: [u32; 4],
     near: opencv::core::Mat,
+    /// The box of `near` written last (the rest of it is zero).
+    near_written: Option<opencv::core::Rect>,
     empty: Vec<u8>,
 }
 
@@ -759,8 +761,11 @@ impl PreviousSilhouette {
                 Scalar::all(0.0),
             )
             .map_err(cv::cv_err("Mat::new"))?;
-        } else {
-            self.near
+            self.near_written = None;
+        } else if let Some(rect) = self.near_written.take() {
+            // Only the last written box can be non-zero.
+            Mat::roi_mut(&mut self.near, rect)
+                .map_err(cv::cv_err("roi"))?
                 .set_to(&Scalar::all(0.0), &opencv::core::no_array())
                 .map_err(cv::cv_err("setTo"))?;
         }
@@ -792,6 +797,7 @@ impl PreviousSilhouette {
                 opencv::imgproc::morphology_default_border_value().map_err(cv::cv_err("border"))?,
             )
             .map_err(cv::cv_err("dilate"))?;
+            self.near_written = Some(rect);
         }
         self.near.data_bytes().map_err(cv::cv_err("bytes"))
     }

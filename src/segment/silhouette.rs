@@ -83,7 +83,8 @@ impl Silhouetter {
     /// Like [`Silhouetter::extract`], looking only at the pixels of
     /// `foreground` inside `roi` (`[x0, y0, x1, y1)`, clipped): outside it
     /// is background, and the morphology treats the box's border as the
-    /// image's.
+    /// image's. Only the box of `silhouette` is cleared: pass one that is
+    /// zero outside it.
     pub fn extract_in(
         &mut self,
         foreground: &ImageGray8,
@@ -92,10 +93,10 @@ impl Silhouetter {
         contour: &mut Vec<Vec2>,
     ) -> Result<Option<f64>, SegmentError> {
         contour.clear();
-        silhouette.data.fill(0);
         let Some(rect) = roi_rect(roi, foreground.width, foreground.height) else {
             return Ok(None);
         };
+        clear_box(silhouette, rect);
         let view = gray_view(foreground)?;
         let fg = Mat::roi(&view, rect).map_err(cv_err("roi"))?;
         let border = imgproc::morphology_default_border_value().map_err(cv_err("border"))?;
@@ -151,7 +152,9 @@ impl Silhouetter {
         self.outline_in(mask, [0, 0, mask.width, mask.height], silhouette, contour)
     }
 
-    /// Like [`Silhouetter::outline`] over the pixels inside `roi` only.
+    /// Like [`Silhouetter::outline`] over the pixels inside `roi` only
+    /// (clearing only that box of `silhouette`, as
+    /// [`Silhouetter::extract_in`]).
     pub fn outline_in(
         &mut self,
         mask: &ImageGray8,
@@ -160,10 +163,10 @@ impl Silhouetter {
         contour: &mut Vec<Vec2>,
     ) -> Result<Option<f64>, SegmentError> {
         contour.clear();
-        silhouette.data.fill(0);
         let Some(rect) = roi_rect(roi, mask.width, mask.height) else {
             return Ok(None);
         };
+        clear_box(silhouette, rect);
         let view = gray_view(mask)?;
         Mat::roi(&view, rect)
             .map_err(cv_err("roi"))?
@@ -249,6 +252,15 @@ impl Silhouetter {
             }
         }
         Ok(best)
+    }
+}
+
+/// Zeroes the pixels of `img` inside `rect` (within the image).
+fn clear_box(img: &mut ImageGray8, rect: Rect) {
+    let w = img.width as usize;
+    let (x0, x1) = (rect.x as usize, (rect.x + rect.width) as usize);
+    for y in rect.y as usize..(rect.y + rect.height) as usize {
+        img.data[y * w + x0..y * w + x1].fill(0);
     }
 }
 
