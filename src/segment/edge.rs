@@ -63,8 +63,11 @@ impl EdgeRefiner {
             return Ok(());
         }
         let side = 2 * p.band_px as i32 + 1;
+        // A square band: OpenCV runs rectangular kernels separably, and it
+        // measured better than a disc on the synthetic recordings (demo
+        // plain IoU 0.979 → 0.982, every recording up).
         let kernel = imgproc::get_structuring_element(
-            imgproc::MORPH_ELLIPSE,
+            imgproc::MORPH_RECT,
             Size::new(side, side),
             Point::new(-1, -1),
         )
