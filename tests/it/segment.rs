@@ -406,10 +406,10 @@ fn demo_wave_plain_background() {
 
 /// Known gap: on warm wood the bare forearms and the face have the wall's
 /// chromaticity, and the per-pixel test loses part of them (measured mean
-/// IoU 0.908, min 0.849; hand blobs 0.74; labels 0.64, the beige trousers
-/// mostly labelled skin).
+/// IoU 0.901, min 0.835; hand blobs 0.76 / 0.61; labels 0.63, the beige
+/// trousers mostly labelled skin).
 #[test]
-#[ignore = "known gap: skin in front of skin-coloured wood, mean IoU 0.908 < 0.97"]
+#[ignore = "known gap: skin in front of skin-coloured wood, mean IoU 0.901 < 0.97"]
 fn demo_wave_wooden_background_short_sleeves() {
     let opts = SynthOptions {
         sleeves: Sleeves::Short,
@@ -443,7 +443,7 @@ fn clip_walk_cluttered() {
 }
 
 #[test]
-#[ignore = "known gap: with the final synth renderer IoU mean is 0.964 (target 0.97), the right-hand blob 0.60 and labels 0.926 on warm wood"]
+#[ignore = "known gap: with the final synth renderer IoU mean is 0.963 (target 0.97), the right-hand blob 0.59 and labels 0.924 on warm wood"]
 fn clip_raise_both_hands_wood() {
     run_clip(
         "bandai raise both wood",
