@@ -12,6 +12,12 @@ pub enum BackgroundMethod {
     /// tests (Horprasert et al. 1999): cast shadows stay background.
     #[default]
     ShadowAware,
+    /// OpenCV's MOG2 (per-pixel Gaussian mixture, Zivkovic 2004) with its
+    /// shadow detection, learnt on the same background frames.
+    Mog2,
+    /// OpenCV's KNN subtractor (Zivkovic and van der Heijden 2006) with its
+    /// shadow detection, learnt on the same background frames.
+    Knn,
 }
 
 /// Parameters of the segmentation stage. Lengths given as `*_of_height` are
@@ -20,7 +26,11 @@ pub enum BackgroundMethod {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SegmentConfig {
-    /// Background subtraction method.
+    /// Background subtraction method: `shadow_aware` (per-pixel mean and
+    /// spread, separate brightness and chromaticity tests), `mog2` or `knn`
+    /// (OpenCV's subtractors with their shadow tests). `shadow_aware`
+    /// measures best on the synthetic recordings (IoU 0.98 against about
+    /// 0.89 and 0.91).
     pub background: BackgroundMethod,
     /// Smallest per-channel spread of a background pixel, grey levels. With
     /// the seed's single background frame the spread is unmeasured; 3 grey
@@ -91,7 +101,10 @@ pub struct SegmentConfig {
     /// backgrounds such as wood and clothes near skin colour.
     pub adapt_skin: bool,
     /// A pixel farther than this Mahalanobis distance from every learnt
-    /// colour class is `unknown`. 4 keeps 99.7 % of a Gaussian class in 3-D.
+    /// colour class is `unknown`. The initial frame under-samples a class
+    /// (codec blur at part edges, shading beyond the sampled bands); 8
+    /// (measured on the synthetic recordings: 4 left 5-10 % of person
+    /// pixels unknown) keeps far colours such as hair out.
     pub class_max_mahalanobis: f32,
     /// Smallest skin blob kept, as a fraction of height squared. A hand is
     /// about 0.004 H²; a tenth of it is a fingertip-sized speck.
@@ -146,7 +159,7 @@ impl Default for SegmentConfig {
             skin_cb_max: 127,
             skin_y_min: 40,
             adapt_skin: true,
-            class_max_mahalanobis: 4.0,
+            class_max_mahalanobis: 8.0,
             min_skin_blob_of_height_sq: 0.0004,
             max_skin_jump_of_height: 0.2,
             max_skin_area_ratio: 3.0,

@@ -19,6 +19,7 @@ pub mod moments;
 pub mod record;
 pub mod silhouette;
 pub mod skin;
+pub mod subtractor;
 
 use glam::Vec2;
 use serde::{Deserialize, Serialize};
@@ -35,6 +36,7 @@ use classes::{ClassLut, ColourGaussian, SkinRange, SubjectColours};
 use edge::{EdgeParams, EdgeRefiner};
 use silhouette::{SilhouetteParams, Silhouetter};
 use skin::{SkinTrackParams, SkinTracker};
+use subtractor::{CvSubtractor, SubtractorKind};
 
 /// Errors of the segmentation stage.
 #[derive(Debug, thiserror::Error)]
@@ -126,6 +128,21 @@ pub struct Segmentation {
     pub body_height_px: f32,
 }
 
+/// Shoes are the lowest part of a leg: a pixel is a shoe candidate only
+/// within this distance (fraction of height) above the lowest silhouette
+/// pixel of its column. The shoe seen from the front is about 0.05 H tall
+/// (the foot's thickness); trousers as dark as shoes are otherwise
+/// indistinguishable by colour.
+const SHOE_ZONE_OF_HEIGHT: f32 = 0.055;
+/// ... and only within this distance above the silhouette's lowest row: a
+/// walking or stepping foot rises less than a shin's length (0.25 H), a
+/// hanging hand stays above it.
+const FEET_REACH_OF_HEIGHT: f32 = 0.25;
+/// The person is looked for within the previous frame's silhouette box grown
+/// by this fraction of height: over three times a fast limb's motion per
+/// frame at 30 fps (0.03 H, see `hysteresis_reach_of_height`); a person
+/// moving farther is found by a second, whole-frame look.
+const WORK_MARGIN_OF_HEIGHT: f32 = 0.06;
 /// Fallback body height when neither an initial frame nor a silhouette
 /// gave one: a person filling most of the frame's height.
 const DEFAULT_BODY_HEIGHT_OF_IMAGE: f32 = 0.8;
@@ -178,8 +195,13 @@ pub struct Segmenter {
     cfg: SegmentConfig,
     thresholds: BackgroundThresholds,
     background: Option<BackgroundModel>,
+    /// The OpenCV subtractor when the method is one; the shadow-aware model
+    /// is learnt too, for the background colours the edge refinement reads.
+    subtractor: Option<CvSubtractor>,
     silhouetter: Option<Silhouetter>,
     lut: ClassLut,
+    /// The same without shoes, for pixels above the feet.
+    lut_above_feet: ClassLut,
     colours: Option<SubjectColours>,
     tracker: SkinTracker,
     edges: EdgeRefiner,
@@ -191,6 +213,7 @@ pub struct Segmenter {
     skin_mask: ImageGray8,
     l_raw: Vec<f32>,
     l_smooth: Vec<f32>,
+    column_bottom: Vec<u32>,
 }
 
 impl Segmenter {
@@ -209,8 +232,10 @@ impl Segmenter {
                 weak_shadow_min_brightness: cfg.weak_shadow_min_brightness,
             },
             lut: ClassLut::from_skin_range(&skin_range(cfg)),
+            lut_above_feet: ClassLut::from_skin_range(&skin_range(cfg)),
             cfg: cfg.clone(),
             background: None,
+            subtractor: None,
             silhouetter: None,
             colours: None,
             tracker: SkinTracker::default(),
@@ -222,6 +247,7 @@ impl Segmenter {
             skin_mask: ImageGray8::new(0, 0),
             l_raw: Vec::new(),
             l_smooth: Vec::new(),
+            column_bottom: Vec::new(),
         }
     }
 
@@ -233,6 +259,18 @@ impl Segmenter {
     /// Adds a background-only frame (the frames before the initial frame).
     pub fn learn_background(&mut self, frame: &ImageBgr8) -> Result<(), SegmentError> {
         check_frame(frame)?;
+        let kind = match self.cfg.background {
+            BackgroundMethod::ShadowAware => None,
+            BackgroundMethod::Mog2 => Some(SubtractorKind::Mog2),
+            BackgroundMethod::Knn => Some(SubtractorKind::Knn),
+        };
+        if let Some(kind) = kind {
+            let sub = match &mut self.subtractor {
+                Some(s) => s,
+                None => self.subtractor.insert(CvSubtractor::new(kind)?),
+            };
+            sub.learn(frame)?;
+        }
         let model = self.background.get_or_insert_with(|| {
             BackgroundModel::new(frame.width, frame.height, self.cfg.noise_floor)
         });
@@ -328,17 +366,23 @@ impl Segmenter {
         let mut colours = SubjectColours::default();
         colours.models[0] = skin_model;
         colours.models[1] =
-            ColourGaussian::fit(&samples(frame, &first.silhouette, &upper, not_skin));
+            ColourGaussian::fit_shaded(&samples(frame, &first.silhouette, &upper, not_skin));
         colours.models[2] =
-            ColourGaussian::fit(&samples(frame, &first.silhouette, &lower, not_skin));
+            ColourGaussian::fit_shaded(&samples(frame, &first.silhouette, &lower, not_skin));
         colours.models[3] =
-            ColourGaussian::fit(&samples(frame, &first.silhouette, &shoes, not_skin));
+            ColourGaussian::fit_shaded(&samples(frame, &first.silhouette, &shoes, not_skin));
         let max_d = self.cfg.class_max_mahalanobis;
         self.lut = ClassLut::build(|c| {
             if colours.models[0].is_none() && range.contains(c) {
                 return PartClass::Skin;
             }
             colours.classify(c, max_d)
+        });
+        self.lut_above_feet = ClassLut::build(|c| {
+            if colours.models[0].is_none() && range.contains(c) {
+                return PartClass::Skin;
+            }
+            colours.classify_among(c, max_d, |class| class != PartClass::Shoes)
         });
         self.colours = Some(colours);
 
@@ -380,65 +424,24 @@ impl Segmenter {
     pub fn process(&mut self, frame: &ImageBgr8) -> Result<Segmentation, SegmentError> {
         check_frame(frame)?;
         let (w, h) = (frame.width, frame.height);
-        let model = self.background.as_mut().ok_or(SegmentError::NoBackground)?;
+        if self.background.is_none() {
+            return Err(SegmentError::NoBackground);
+        }
         if self.codes.width != w || self.codes.height != h {
             self.codes = ImageGray8::new(w, h);
             self.foreground = ImageGray8::new(w, h);
             self.skin_mask = ImageGray8::new(w, h);
         }
-        model.classify(frame, &self.thresholds, &mut self.codes)?;
-        // Strong foreground anywhere; weak foreground only near where the
-        // person was in the previous frame.
-        let reach_px = self
-            .body_height_px
-            .map_or(0.0, |hp| self.cfg.hysteresis_reach_of_height * hp);
-        let near = self.previous.reach(reach_px, self.codes.data.len())?;
-        for ((f, &c), &n) in self
-            .foreground
-            .data
-            .iter_mut()
-            .zip(&self.codes.data)
-            .zip(near)
-        {
-            let person =
-                c == background::code::FOREGROUND || (c == background::code::WEAK && n != 0);
-            *f = if person { 255 } else { 0 };
-        }
-        let silhouetter = match &mut self.silhouetter {
-            Some(s) => s,
-            None => self.silhouetter.insert(Silhouetter::new(SilhouetteParams {
-                open_radius_px: self.cfg.open_radius_px,
-                close_radius_px: self.cfg.close_radius_px,
-                max_hole_fraction: self.cfg.max_hole_fraction,
-                min_area_px: (self.cfg.min_person_area_fraction * (w * h) as f32) as f64,
-            })?),
-        };
+        let full = [0, 0, w, h];
+        let work = self.work_box(w, h);
         let mut silhouette = ImageGray8::new(w, h);
         let mut contour = Vec::new();
-        let mut found = silhouetter.extract(&self.foreground, &mut silhouette, &mut contour)?;
-        if found.is_some() && self.cfg.edge_band_px > 0 {
-            // Strong foreground codes into the (no longer needed) buffer.
-            for (f, &c) in self.foreground.data.iter_mut().zip(&self.codes.data) {
-                *f = if c == background::code::FOREGROUND {
-                    255
-                } else {
-                    0
-                };
-            }
-            let [x0, y0, x1, y1] = contour_box(&contour);
-            self.edges.refine(
-                frame,
-                model,
-                &self.foreground,
-                &mut silhouette,
-                [x0 as usize, y0 as usize, x1 as usize, y1 as usize],
-                &EdgeParams {
-                    band_px: self.cfg.edge_band_px,
-                    min_contrast: self.cfg.edge_min_contrast,
-                },
-            )?;
-            self.foreground.data.copy_from_slice(&silhouette.data);
-            found = silhouetter.outline(&self.foreground, &mut silhouette, &mut contour)?;
+        let mut found = self.find_silhouette(frame, work, &mut silhouette, &mut contour)?;
+        // The person may have moved past the box: look again everywhere.
+        if work != full
+            && (found.is_none() || !well_inside(contour_box(&contour), work, full, self.guard_px()))
+        {
+            found = self.find_silhouette(frame, full, &mut silhouette, &mut contour)?;
         }
         let mut seg = Segmentation {
             labels: ImageGray8::new(w, h),
@@ -455,7 +458,8 @@ impl Segmenter {
                 .body_height_px
                 .unwrap_or(DEFAULT_BODY_HEIGHT_OF_IMAGE * h as f32),
         };
-        let shape = match (found, moments::shape_moments(&seg.silhouette)) {
+        let sil_box = contour_box(&contour);
+        let shape = match (found, moments::shape_moments_in(&seg.silhouette, sil_box)) {
             (Some(_), Some(shape)) => shape,
             _ => {
                 self.previous.clear();
@@ -473,17 +477,17 @@ impl Segmenter {
 
         // Labels and skin, over the silhouette's rows only.
         let [x0, y0, x1, y1] = contour_box(&contour);
-        let rows = (y0 as usize * w as usize)..(y1.min(h) as usize * w as usize);
-        self.skin_mask.data.fill(0);
-        for (((l, s), px), m) in seg.labels.data[rows.clone()]
-            .iter_mut()
-            .zip(&seg.silhouette.data[rows.clone()])
-            .zip(frame.data[rows.start * 3..rows.end * 3].chunks_exact(3))
-            .zip(self.skin_mask.data[rows].iter_mut())
-        {
-            *l = if *s != 0 { self.lut.get(px) } else { 0 };
-            *m = if *l == PartClass::Skin.code() { 255 } else { 0 };
-        }
+        let shoe_zone_px = [SHOE_ZONE_OF_HEIGHT, FEET_REACH_OF_HEIGHT].map(|f| f * body_h);
+        label_pixels(
+            frame,
+            &seg.silhouette,
+            [x0, y0, x1.min(w), y1.min(h)],
+            shoe_zone_px,
+            [&self.lut, &self.lut_above_feet],
+            &mut self.column_bottom,
+            &mut seg.labels,
+            &mut self.skin_mask,
+        );
         let min_blob = (self.cfg.min_skin_blob_of_height_sq * body_h * body_h).max(1.0) as u32;
         // Arms hang from the shoulders: a hand is the end of its skin blob
         // farther from the shoulder line than the other end (the elbow).
@@ -552,6 +556,121 @@ impl Segmenter {
         Ok(seg)
     }
 
+    /// Where to look for the person: the previous silhouette's box grown by
+    /// [`WORK_MARGIN_OF_HEIGHT`], or the whole frame without one (or when
+    /// the background is updated, which needs every pixel's code).
+    fn work_box(&self, w: u32, h: u32) -> [u32; 4] {
+        let full = [0, 0, w, h];
+        let (Some(body_h), true) = (self.body_height_px, self.previous.mask.is_some()) else {
+            return full;
+        };
+        if self.cfg.background_update_rate > 0.0 {
+            return full;
+        }
+        let [x0, y0, x1, y1] = self.previous.bbox;
+        if x0 >= x1 || y0 >= y1 {
+            return full;
+        }
+        let margin = (WORK_MARGIN_OF_HEIGHT * body_h).ceil() as u32 + self.guard_px();
+        [
+            x0.saturating_sub(margin),
+            y0.saturating_sub(margin),
+            (x1 + margin).min(w),
+            (y1 + margin).min(h),
+        ]
+    }
+
+    /// How close (pixels) a silhouette found in a work box may come to the
+    /// box's inner edges: the opening, the closing and the edge band each
+    /// look that far beyond a pixel, so nearer than this the box may have
+    /// cut the person.
+    fn guard_px(&self) -> u32 {
+        self.cfg.open_radius_px + self.cfg.close_radius_px + self.cfg.edge_band_px + 2
+    }
+
+    /// Background test, hysteresis, clean-up and edge refinement within
+    /// `work` (`[x0, y0, x1, y1)`): the silhouette into `silhouette` (zero
+    /// outside it) and its outer contour.
+    fn find_silhouette(
+        &mut self,
+        frame: &ImageBgr8,
+        work: [u32; 4],
+        silhouette: &mut ImageGray8,
+        contour: &mut Vec<Vec2>,
+    ) -> Result<Option<f64>, SegmentError> {
+        let (w, h) = (frame.width, frame.height);
+        let model = self.background.as_mut().ok_or(SegmentError::NoBackground)?;
+        match &mut self.subtractor {
+            // The subtractor's model is the whole frame's.
+            Some(sub) => sub.classify(frame, &mut self.codes)?,
+            None => model.classify_in(frame, &self.thresholds, &mut self.codes, work)?,
+        }
+        // Strong foreground anywhere; weak foreground only near where the
+        // person was in the previous frame.
+        let reach_px = self
+            .body_height_px
+            .map_or(0.0, |hp| self.cfg.hysteresis_reach_of_height * hp);
+        let near = self.previous.reach(reach_px, self.codes.data.len())?;
+        let [x0, y0, x1, y1] = background::clip_roi(work, w, h);
+        let wu = w as usize;
+        for y in y0..y1 {
+            let span = y * wu + x0..y * wu + x1;
+            for ((f, &c), &n) in self.foreground.data[span.clone()]
+                .iter_mut()
+                .zip(&self.codes.data[span.clone()])
+                .zip(&near[span])
+            {
+                let person =
+                    c == background::code::FOREGROUND || (c == background::code::WEAK && n != 0);
+                *f = if person { 255 } else { 0 };
+            }
+        }
+        let silhouetter = match &mut self.silhouetter {
+            Some(s) => s,
+            None => self.silhouetter.insert(Silhouetter::new(SilhouetteParams {
+                open_radius_px: self.cfg.open_radius_px,
+                close_radius_px: self.cfg.close_radius_px,
+                max_hole_fraction: self.cfg.max_hole_fraction,
+                min_area_px: (self.cfg.min_person_area_fraction * (w * h) as f32) as f64,
+            })?),
+        };
+        let found = silhouetter.extract_in(&self.foreground, work, silhouette, contour)?;
+        if found.is_none() || self.cfg.edge_band_px == 0 {
+            return Ok(found);
+        }
+        // Strong foreground codes into the (no longer needed) buffer.
+        for y in y0..y1 {
+            let span = y * wu + x0..y * wu + x1;
+            for (f, &c) in self.foreground.data[span.clone()]
+                .iter_mut()
+                .zip(&self.codes.data[span])
+            {
+                *f = if c == background::code::FOREGROUND {
+                    255
+                } else {
+                    0
+                };
+            }
+        }
+        let [bx0, by0, bx1, by1] = contour_box(contour);
+        self.edges.refine(
+            frame,
+            model,
+            &self.foreground,
+            silhouette,
+            [bx0 as usize, by0 as usize, bx1 as usize, by1 as usize],
+            &EdgeParams {
+                band_px: self.cfg.edge_band_px,
+                min_contrast: self.cfg.edge_min_contrast,
+            },
+        )?;
+        for y in y0..y1 {
+            let span = y * wu + x0..y * wu + x1;
+            self.foreground.data[span.clone()].copy_from_slice(&silhouette.data[span]);
+        }
+        silhouetter.outline_in(&self.foreground, work, silhouette, contour)
+    }
+
     /// Prominent L(s) maxima away from the head, labelled hand or foot.
     fn extremities(
         &mut self,
@@ -602,6 +721,8 @@ struct PreviousSilhouette {
     /// `[x0, y0, x1, y1)` of the stored silhouette.
     bbox: [u32; 4],
     near: opencv::core::Mat,
+    /// The box of `near` written last (the rest of it is zero).
+    near_written: Option<opencv::core::Rect>,
     empty: Vec<u8>,
 }
 
@@ -640,8 +761,11 @@ impl PreviousSilhouette {
                 Scalar::all(0.0),
             )
             .map_err(cv::cv_err("Mat::new"))?;
-        } else {
-            self.near
+            self.near_written = None;
+        } else if let Some(rect) = self.near_written.take() {
+            // Only the last written box can be non-zero.
+            Mat::roi_mut(&mut self.near, rect)
+                .map_err(cv::cv_err("roi"))?
                 .set_to(&Scalar::all(0.0), &opencv::core::no_array())
                 .map_err(cv::cv_err("setTo"))?;
         }
@@ -673,6 +797,7 @@ impl PreviousSilhouette {
                 opencv::imgproc::morphology_default_border_value().map_err(cv::cv_err("border"))?,
             )
             .map_err(cv::cv_err("dilate"))?;
+            self.near_written = Some(rect);
         }
         self.near.data_bytes().map_err(cv::cv_err("bytes"))
     }
@@ -730,6 +855,14 @@ fn contour_box(contour: &[Vec2]) -> [u32; 4] {
     }
 }
 
+/// Whether `inner` keeps `guard` pixels from each edge of `outer`, except
+/// where that edge is the frame's (`full`).
+fn well_inside(inner: [u32; 4], outer: [u32; 4], full: [u32; 4], guard: u32) -> bool {
+    let low_ok = |i: usize| outer[i] == full[i] || inner[i] >= outer[i] + guard;
+    let high_ok = |i: usize| outer[i] == full[i] || inner[i] + guard <= outer[i];
+    low_ok(0) && low_ok(1) && high_ok(2) && high_ok(3)
+}
+
 /// Length of the contour's projection on `dir`.
 fn extent_along(contour: &[Vec2], dir: Vec2) -> f32 {
     let (lo, hi) = contour
@@ -761,6 +894,62 @@ fn body_height_at_init(first: &Segmentation, init: &InitPoints) -> f32 {
         from_silhouette
     } else {
         from_points.max(1.0)
+    }
+}
+
+/// Labels the silhouette pixels of `bbox` (`[x0, y0, x1, y1)`) by colour:
+/// `luts[0]` (all classes) within `shoe_zone_px[0]` of the lowest
+/// silhouette pixel of the column and `shoe_zone_px[1]` of the box's bottom,
+/// `luts[1]` (no shoes) elsewhere; marks skin in
+/// `skin_mask`. Pixels outside the box are left as they are (zero).
+#[allow(clippy::too_many_arguments)]
+fn label_pixels(
+    frame: &ImageBgr8,
+    silhouette: &ImageGray8,
+    bbox: [u32; 4],
+    shoe_zone_px: [f32; 2],
+    luts: [&ClassLut; 2],
+    column_bottom: &mut Vec<u32>,
+    labels: &mut ImageGray8,
+    skin_mask: &mut ImageGray8,
+) {
+    let w = frame.width as usize;
+    let [x0, y0, x1, y1] = bbox.map(|v| v as usize);
+    if x0 >= x1 || y0 >= y1 {
+        return;
+    }
+    column_bottom.clear();
+    column_bottom.resize(x1 - x0, 0);
+    for y in y0..y1 {
+        let row = &silhouette.data[y * w + x0..y * w + x1];
+        for (b, &s) in column_bottom.iter_mut().zip(row) {
+            if s != 0 {
+                *b = y as u32;
+            }
+        }
+    }
+    let [zone, reach] = shoe_zone_px.map(|v| v.max(0.0) as u32);
+    let skin = PartClass::Skin.code();
+    let feet_top = (y1 as u32).saturating_sub(reach);
+    for y in y0..y1 {
+        let feet_row = y as u32 >= feet_top;
+        let span = y * w + x0..y * w + x1;
+        let px = &frame.data[span.start * 3..span.end * 3];
+        for ((((l, &s), c), m), &bottom) in labels.data[span.clone()]
+            .iter_mut()
+            .zip(&silhouette.data[span.clone()])
+            .zip(px.chunks_exact(3))
+            .zip(skin_mask.data[span].iter_mut())
+            .zip(column_bottom.iter())
+        {
+            let lut = if feet_row && y as u32 + zone >= bottom {
+                luts[0]
+            } else {
+                luts[1]
+            };
+            *l = if s != 0 { lut.get(c) } else { 0 };
+            *m = if *l == skin { 255 } else { 0 };
+        }
     }
 }
 

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use glam::Vec2;
 use mocapd::image::{ImageBgr8, ImageGray8};
-use mocapd::segment::{SegmentConfig, Segmenter, SkinLabel};
+use mocapd::segment::{BackgroundMethod, PartClass, SegmentConfig, Segmenter, SkinLabel};
 use mocapd::skeleton::InitPoints;
 use mocapd::synth::{
     demo_motion, synthesize, synthesize_bvh, Background, Sleeves, SynthOptions, TruthLine,
@@ -37,6 +37,8 @@ fn clip(relative: &str) -> Option<PathBuf> {
 struct Recording {
     frames: Vec<ImageBgr8>,
     masks: Vec<ImageGray8>,
+    /// True part labels (`labels/NNNNN.png`, [`PartClass::code`] values).
+    labels: Vec<ImageGray8>,
     truth: Vec<TruthLine>,
     init: InitPoints,
 }
@@ -53,21 +55,25 @@ fn read_recording(dir: &Path) -> Recording {
             data: m.data_bytes().expect("bytes").to_vec(),
         });
     }
-    let masks = (0..frames.len())
-        .map(|k| {
-            let path = dir.join(format!("masks/{k:05}.png"));
-            let m = opencv::imgcodecs::imread(
-                path.to_str().expect("utf8"),
-                opencv::imgcodecs::IMREAD_GRAYSCALE,
-            )
-            .expect("imread");
-            ImageGray8 {
-                width: m.cols() as u32,
-                height: m.rows() as u32,
-                data: m.data_bytes().expect("bytes").to_vec(),
-            }
-        })
-        .collect();
+    let grey = |sub: &str| -> Vec<ImageGray8> {
+        (0..frames.len())
+            .map(|k| {
+                let path = dir.join(format!("{sub}/{k:05}.png"));
+                let m = opencv::imgcodecs::imread(
+                    path.to_str().expect("utf8"),
+                    opencv::imgcodecs::IMREAD_GRAYSCALE,
+                )
+                .expect("imread");
+                ImageGray8 {
+                    width: m.cols() as u32,
+                    height: m.rows() as u32,
+                    data: m.data_bytes().expect("bytes").to_vec(),
+                }
+            })
+            .collect()
+    };
+    let masks = grey("masks");
+    let labels = grey("labels");
     let truth = std::fs::read_to_string(dir.join("truth.jsonl"))
         .expect("truth.jsonl")
         .lines()
@@ -77,6 +83,7 @@ fn read_recording(dir: &Path) -> Recording {
     Recording {
         frames,
         masks,
+        labels,
         truth,
         init,
     }
@@ -148,6 +155,37 @@ struct Scores {
     hand_tips: (usize, usize),
     foot_tips: (usize, usize),
     merged_frames: usize,
+    /// (right, total) over true-silhouette pixels of a modelled class,
+    /// per class in [`PartClass::MODELLED`] order.
+    labels: [(u64, u64); 4],
+    /// Per modelled true class, the count of each found code (0..=5).
+    confusion: [[u64; 6]; 4],
+}
+
+impl Scores {
+    /// Share of the true-silhouette pixels of modelled classes whose label
+    /// is their true class.
+    fn label_accuracy(&self) -> f32 {
+        let (right, total) = self
+            .labels
+            .iter()
+            .fold((0, 0), |(r, t), (a, b)| (r + a, t + b));
+        right as f32 / total.max(1) as f32
+    }
+}
+
+/// Counts, per modelled class, the true pixels of that class and how many
+/// of them the stage labelled so. Hair (true code `Unknown`) is left out:
+/// no class models it.
+fn count_labels(found: &ImageGray8, truth: &ImageGray8, s: &mut Scores) {
+    for (&f, &t) in found.data.iter().zip(&truth.data) {
+        let Some(slot) = PartClass::MODELLED.iter().position(|c| c.code() == t) else {
+            continue;
+        };
+        s.labels[slot].1 += 1;
+        s.labels[slot].0 += (f == t) as u64;
+        s.confusion[slot][(f as usize).min(5)] += 1;
+    }
 }
 
 fn rate((hits, trials): (usize, usize)) -> f32 {
@@ -161,7 +199,12 @@ fn rate((hits, trials): (usize, usize)) -> f32 {
 /// Runs the stage over a recording: background from every frame before
 /// the initial one, the subject learnt at it, then every frame scored.
 fn score(rec: &Recording) -> Scores {
-    let mut seg = Segmenter::new(&SegmentConfig::default());
+    score_with(rec, &SegmentConfig::default())
+}
+
+/// [`score`] with another configuration.
+fn score_with(rec: &Recording, cfg: &SegmentConfig) -> Scores {
+    let mut seg = Segmenter::new(cfg);
     let init_frame = rec.init.frame as usize;
     for f in &rec.frames[..init_frame] {
         seg.learn_background(f).expect("learn");
@@ -182,6 +225,7 @@ fn score(rec: &Recording) -> Scores {
         s.min_iou = s.min_iou.min(score);
         s.frames += 1;
         s.merged_frames += out.face_hand_merged as usize;
+        count_labels(&out.labels, &rec.labels[k], &mut s);
         let body_h = out.body_height_px;
         let tol = 0.05 * body_h;
         let p = |name: &str| point(&truth.points, name);
@@ -282,7 +326,25 @@ fn score(rec: &Recording) -> Scores {
     s
 }
 
+/// Least share of true-silhouette pixels labelled with their true class
+/// (issue 3).
+const MIN_LABEL_ACCURACY: f32 = 0.95;
+
 fn check(name: &str, s: &Scores) {
+    let per_class: Vec<String> = PartClass::MODELLED
+        .iter()
+        .zip(&s.labels)
+        .map(|(c, &(r, t))| format!("{c:?} {:.3} of {t}", r as f32 / t.max(1) as f32))
+        .collect();
+    eprintln!(
+        "{name}: labels {:.4} ({})",
+        s.label_accuracy(),
+        per_class.join(", ")
+    );
+    eprintln!(
+        "{name}: label confusion (true class: found 0..=5) {:?}",
+        s.confusion
+    );
     eprintln!(
         "{name}: {} frames, IoU mean {:.4} min {:.4}, face {:.3} left {:.3} right {:.3} ({:?}), tips {:.3} ({:?}; hands {:?}, feet {:?}), merged {}",
         s.frames,
@@ -309,6 +371,11 @@ fn check(name: &str, s: &Scores) {
         );
     }
     assert!(rate(s.tips) >= 0.90, "{name}: tip rate {:?}", s.tips);
+    assert!(
+        s.label_accuracy() >= MIN_LABEL_ACCURACY,
+        "{name}: label accuracy {} ({per_class:?})",
+        s.label_accuracy()
+    );
 }
 
 fn options(background: Background, duration_s: f64) -> SynthOptions {
@@ -339,9 +406,10 @@ fn demo_wave_plain_background() {
 
 /// Known gap: on warm wood the bare forearms and the face have the wall's
 /// chromaticity, and the per-pixel test loses part of them (measured mean
-/// IoU 0.943, min 0.918; blobs and tips meet their targets).
+/// IoU 0.901, min 0.835; hand blobs 0.76 / 0.61; labels 0.63, the beige
+/// trousers mostly labelled skin).
 #[test]
-#[ignore = "known gap: skin in front of skin-coloured wood, mean IoU 0.943 < 0.97"]
+#[ignore = "known gap: skin in front of skin-coloured wood, mean IoU 0.901 < 0.97"]
 fn demo_wave_wooden_background_short_sleeves() {
     let opts = SynthOptions {
         sleeves: Sleeves::Short,
@@ -375,7 +443,7 @@ fn clip_walk_cluttered() {
 }
 
 #[test]
-#[ignore = "known gap: with the final synth renderer IoU mean is 0.964 (target 0.97) and the right-hand blob 0.59 on warm wood"]
+#[ignore = "known gap: with the final synth renderer IoU mean is 0.963 (target 0.97), the right-hand blob 0.59 and labels 0.924 on warm wood"]
 fn clip_raise_both_hands_wood() {
     run_clip(
         "bandai raise both wood",
@@ -395,4 +463,98 @@ fn clip_swing_arms_plain() {
         "accad/Male1_A3_SwingArms.bvh",
         &opts,
     );
+}
+
+const METHODS: [BackgroundMethod; 3] = [
+    BackgroundMethod::ShadowAware,
+    BackgroundMethod::Mog2,
+    BackgroundMethod::Knn,
+];
+
+fn with_method(background: BackgroundMethod) -> SegmentConfig {
+    SegmentConfig {
+        background,
+        ..SegmentConfig::default()
+    }
+}
+
+/// OpenCV's subtractors run through the whole stage and find the person,
+/// and the default shadow-aware model is the best of the three here (the
+/// reason it is the default).
+#[test]
+fn mog2_and_knn_find_the_person_and_shadow_aware_is_best() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let opts = SynthOptions {
+        max_frames: Some(75),
+        ..options(Background::Plain, 2.0)
+    };
+    synthesize_bvh(&demo_motion(), "demo", dir.path(), &opts, &mut |_, _| {}).expect("synth");
+    let rec = read_recording(dir.path());
+    let scores: Vec<Scores> = METHODS
+        .iter()
+        .map(|m| score_with(&rec, &with_method(*m)))
+        .collect();
+    for (m, s) in METHODS.iter().zip(&scores) {
+        eprintln!("{m:?}: IoU mean {:.4} min {:.4}", s.mean_iou, s.min_iou);
+        assert!(s.frames > 10);
+        // Measured: MOG2 and KNN well above a plain difference's 0.55.
+        assert!(s.mean_iou > 0.8, "{m:?}: mean IoU {}", s.mean_iou);
+    }
+    assert!(scores[0].mean_iou > scores[1].mean_iou.max(scores[2].mean_iou));
+}
+
+/// The side-by-side IoU table of the three background methods on the
+/// recordings of the tests above (slow: `--ignored --nocapture`).
+#[test]
+#[ignore = "slow table for the README: cargo test --release --test it segment::background_methods_table -- --ignored --nocapture"]
+fn background_methods_table() {
+    let mut recordings: Vec<(&str, tempfile::TempDir)> = Vec::new();
+    let demo = |name: &'static str, opts: SynthOptions| {
+        let dir = tempfile::tempdir().expect("tempdir");
+        synthesize_bvh(&demo_motion(), "demo", dir.path(), &opts, &mut |_, _| {}).expect("synth");
+        (name, dir)
+    };
+    recordings.push(demo("demo wave plain", options(Background::Plain, 5.5)));
+    recordings.push(demo(
+        "demo wave cluttered",
+        SynthOptions {
+            upper_rgb: [60, 150, 70],
+            lower_rgb: [30, 30, 35],
+            seed: 5,
+            ..options(Background::Cluttered, 5.5)
+        },
+    ));
+    for (name, relative, opts) in [
+        (
+            "cmu walk cluttered",
+            "cmu/02_01_leeds.bvh",
+            options(Background::Cluttered, 3.0),
+        ),
+        (
+            "accad swing short sleeves plain",
+            "accad/Male1_A3_SwingArms.bvh",
+            SynthOptions {
+                sleeves: Sleeves::Short,
+                ..options(Background::Plain, 4.0)
+            },
+        ),
+    ] {
+        let Some(path) = clip(relative) else { continue };
+        let dir = tempfile::tempdir().expect("tempdir");
+        synthesize(&path, dir.path(), &opts, &mut |_, _| {}).expect("synth");
+        recordings.push((name, dir));
+    }
+    println!("| recording | shadow_aware | mog2 | knn |  (IoU mean / min)");
+    println!("|---|---|---|---|");
+    for (name, dir) in &recordings {
+        let rec = read_recording(dir.path());
+        let cells: Vec<String> = METHODS
+            .iter()
+            .map(|m| {
+                let s = score_with(&rec, &with_method(*m));
+                format!("{:.3} / {:.3}", s.mean_iou, s.min_iou)
+            })
+            .collect();
+        println!("| {name} | {} |", cells.join(" | "));
+    }
 }
