@@ -12,52 +12,12 @@ use glam::Vec2;
 
 use super::flow::{self, FlowParams, PyramidFlow};
 use super::geometry::clamp_to_bones;
+use super::raster::{Layer, Shape, CLASS_COUNT, EVIDENCE_COUNT};
 use super::seed::{bone_lengths_px, TORSO_GROUP};
 use super::{TrackConfig, TrackError, TrackOutput};
 use crate::image::{ImageBgr8, ImageGray8};
 use crate::segment::{PartClass, Segmentation, SkinLabel};
 use crate::skeleton::{InitPoints, Joint, JOINT_COUNT};
-
-/// One model part: a capsule from `a` to `b` of radius `r` (a disc when
-/// `a == b`), drawn in `class`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Shape {
-    a: Vec2,
-    b: Vec2,
-    r: f32,
-    class: u8,
-}
-
-impl Shape {
-    fn contains(&self, q: Vec2) -> bool {
-        // Cheap rejection by the box before the segment distance.
-        if q.x < self.a.x.min(self.b.x) - self.r
-            || q.x > self.a.x.max(self.b.x) + self.r
-            || q.y < self.a.y.min(self.b.y) - self.r
-            || q.y > self.a.y.max(self.b.y) + self.r
-        {
-            return false;
-        }
-        let ab = self.b - self.a;
-        let len2 = ab.length_squared();
-        let t = if len2 > 1e-9 {
-            ((q - self.a).dot(ab) / len2).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        (self.a + ab * t).distance_squared(q) <= self.r * self.r
-    }
-
-    /// `[x0, y0, x1, y1]`, pixels.
-    fn bbox(&self) -> [f32; 4] {
-        [
-            self.a.x.min(self.b.x) - self.r,
-            self.a.y.min(self.b.y) - self.r,
-            self.a.x.max(self.b.x) + self.r,
-            self.a.y.max(self.b.y) + self.r,
-        ]
-    }
-}
 
 /// How a part is drawn from its two joints `a`, `b`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -251,13 +211,20 @@ const RADIUS_RANGE: (f32, f32) = (0.6, 1.4);
 /// background cost little: dark shoes on their own shadow are often cut
 /// from the silhouette (seen on the synthetic recordings), and a foot
 /// pulled up into the shin by that gap is worse than one held in place.
-const COST: [[f32; 6]; 5] = [
-    [0.0, 1.0, 1.0, 1.0, 1.0, 1.0],
-    [1.0, 0.0, 1.0, 1.0, 1.0, 0.5],
-    [1.0, 1.0, 0.0, 1.0, 1.0, 0.5],
-    [1.0, 1.0, 1.0, 0.0, 1.0, 0.5],
-    [0.2, 1.0, 1.0, 1.0, 0.0, 0.5],
+const COST_TENTHS: [[i32; EVIDENCE_COUNT]; CLASS_COUNT] = [
+    [0, 10, 10, 10, 10, 10],
+    [10, 0, 10, 10, 10, 5],
+    [10, 10, 0, 10, 10, 5],
+    [10, 10, 10, 0, 10, 5],
+    [2, 10, 10, 10, 0, 5],
 ];
+/// [`COST_TENTHS`] is in tenths of a mismatch.
+const COST_UNIT: f32 = 0.1;
+
+/// One entry of [`COST_TENTHS`] in mismatches.
+fn mismatch(model: usize, evidence: usize) -> f32 {
+    COST_TENTHS[model.min(CLASS_COUNT - 1)][evidence.min(EVIDENCE_COUNT - 1)] as f32 * COST_UNIT
+}
 
 /// Share of the last frame's velocity kept in the prediction: a damped
 /// constant-velocity model (half: a wrong step is not repeated in full).
@@ -294,10 +261,10 @@ const TORSO_SCALE_STEPS: [f32; 4] = [0.08, 0.04, 0.02, 0.01];
 /// width; leaning toward the camera shortens the torso less.
 const TORSO_SCALE_X_RANGE: (f32, f32) = (0.35, 1.1);
 const TORSO_SCALE_Y_RANGE: (f32, f32) = (0.6, 1.1);
-/// The samples a joint's candidates are compared on: its parts grown by
-/// this many steps (one for the joint's own move, half for the middle
-/// joint dragged by the bone clamp).
-const JOINT_DIRTY_GROWTH: f32 = 1.5;
+/// A search's static layer covers the moving parts grown by this many
+/// times the farthest its moves can take them: an end's moves drag its
+/// middle joint (and turn the hand about it) by about as much again.
+const LAYER_MARGIN: f32 = 2.0;
 /// The first search levels (largest steps) run on the coarse grid.
 const COARSE_LEVELS: usize = 2;
 /// Most moves per step size before going finer.
@@ -535,12 +502,7 @@ impl FitTracker {
         let x1 = ((bbox[2] / f).ceil() as i32).clamp(0, gw);
         let y1 = ((bbox[3] / f).ceil() as i32).clamp(0, gh);
         // Front to back, only the parts that reach into the box.
-        let mut near = [Shape {
-            a: Vec2::ZERO,
-            b: Vec2::ZERO,
-            r: 0.0,
-            class: 0,
-        }; PART_COUNT];
+        let mut near = [Shape::EMPTY; PART_COUNT];
         let mut n = 0;
         for s in shapes.iter().rev() {
             let b = s.bbox();
@@ -561,83 +523,55 @@ impl FitTracker {
                     .find(|s| s.contains(q))
                     .map_or(0, |s| s.class as usize);
                 let evidence = (row[x as usize] as usize).min(5);
-                cost += COST[model.min(4)][evidence];
+                cost += mismatch(model, evidence);
             }
         }
         cost * area_ratio
     }
 
-    /// The grid samples inside `bbox` that one of `only` covers, as (grid
-    /// index, position in pixels).
-    fn dirty_samples(
+    /// Draws the parts of `shapes` that are not `moving` on the fine or
+    /// coarse grid over the moving parts' box grown by `grow_px`.
+    fn build_layer(
         &self,
+        layer: &mut Layer,
         coarse: bool,
-        bbox: [f32; 4],
-        only: &[Shape],
-        out: &mut Vec<(usize, Vec2)>,
+        shapes: &[Shape; PART_COUNT],
+        moving: &[bool; PART_COUNT],
+        grow_px: f32,
     ) {
-        out.clear();
-        let (grid, factor) = if coarse {
-            (&self.coarse_grid, 2 * self.downscale)
-        } else {
-            (&self.grid, self.downscale)
-        };
-        let f = factor as f32;
-        let (gw, gh) = (grid.width as i32, grid.height as i32);
-        let x0 = ((bbox[0] / f).floor() as i32).clamp(0, gw);
-        let y0 = ((bbox[1] / f).floor() as i32).clamp(0, gh);
-        let x1 = ((bbox[2] / f).ceil() as i32).clamp(0, gw);
-        let y1 = ((bbox[3] / f).ceil() as i32).clamp(0, gh);
-        for y in y0..y1 {
-            let qy = (y as f32 + 0.5) * f;
-            for x in x0..x1 {
-                let q = Vec2::new((x as f32 + 0.5) * f, qy);
-                if only.iter().any(|s| s.contains(q)) {
-                    out.push(((y * gw + x) as usize, q));
-                }
-            }
-        }
+        let (grid, f) = self.grid_of(coarse);
+        let moved: Vec<Shape> = shapes
+            .iter()
+            .zip(moving)
+            .filter(|(_, m)| **m)
+            .map(|(s, _)| *s)
+            .collect();
+        let [x0, y0, x1, y1] = union_bbox(&moved);
+        let bbox = [x0 - grow_px, y0 - grow_px, x1 + grow_px, y1 + grow_px];
+        layer.build(grid, f, bbox, shapes, moving, &COST_TENTHS);
     }
 
-    /// [`Self::region_cost`] over chosen samples only.
-    fn samples_cost(
+    /// The mismatches of the moving parts of `shapes` over `layer` (in
+    /// fine-grid samples; differences between candidates are those of
+    /// [`Self::region_cost`]).
+    fn layer_cost(
         &self,
+        layer: &mut Layer,
         coarse: bool,
-        shapes: &[Shape],
-        bbox: [f32; 4],
-        samples: &[(usize, Vec2)],
+        shapes: &[Shape; PART_COUNT],
+        moving: &[bool; PART_COUNT],
     ) -> f32 {
-        let grid = if coarse {
-            &self.coarse_grid
-        } else {
-            &self.grid
-        };
         let area_ratio = if coarse { 4.0 } else { 1.0 };
-        let mut near = [Shape {
-            a: Vec2::ZERO,
-            b: Vec2::ZERO,
-            r: 0.0,
-            class: 0,
-        }; PART_COUNT];
-        let mut n = 0;
-        for s in shapes.iter().rev() {
-            let b = s.bbox();
-            if b[0] <= bbox[2] && b[2] >= bbox[0] && b[1] <= bbox[3] && b[3] >= bbox[1] {
-                near[n] = *s;
-                n += 1;
-            }
+        layer.moved_cost(shapes, moving) as f32 * COST_UNIT * area_ratio
+    }
+
+    /// The fine or coarse grid and its pixels per sample.
+    fn grid_of(&self, coarse: bool) -> (&ImageGray8, f32) {
+        if coarse {
+            (&self.coarse_grid, (2 * self.downscale) as f32)
+        } else {
+            (&self.grid, self.downscale as f32)
         }
-        let near = &near[..n];
-        let mut cost = 0.0;
-        for &(i, q) in samples {
-            let model = near
-                .iter()
-                .find(|s| s.contains(q))
-                .map_or(0, |s| s.class as usize);
-            let evidence = (grid.data[i] as usize).min(5);
-            cost += COST[model.min(4)][evidence];
-        }
-        cost * area_ratio
     }
 
     fn prior(&self, j: Joint, p: Vec2, pred: Vec2) -> f32 {
@@ -873,11 +807,35 @@ impl FitTracker {
         // Parts that move with the torso: those with a torso-group joint.
         let moves =
             |i: usize| TORSO_GROUP.contains(&PARTS[i].a) || TORSO_GROUP.contains(&PARTS[i].b);
-        let mut dirty = Vec::new();
-        let mut samples = Vec::new();
+        let moving: [bool; PART_COUNT] = std::array::from_fn(moves);
+        let mut layer = Layer::default();
         let mut best = start;
         for level in 0..TORSO_SHIFT_STEPS_OF_HEIGHT.len() {
             let coarse = level < COARSE_LEVELS;
+            if level == 0 || level == COARSE_LEVELS {
+                // The static layer over all this phase's moves can reach:
+                // per move the shift plus the turn and shrink at the
+                // farthest torso joint.
+                let pts = carry(&best, points);
+                let reach = TORSO_GROUP
+                    .iter()
+                    .map(|j| pts[j.index()].distance(best.root))
+                    .fold(0.0f32, f32::max);
+                let phase = if coarse {
+                    0..COARSE_LEVELS
+                } else {
+                    COARSE_LEVELS..TORSO_SHIFT_STEPS_OF_HEIGHT.len()
+                };
+                let grow: f32 = phase
+                    .map(|l| {
+                        TORSO_SHIFT_STEPS_OF_HEIGHT[l] * h
+                            + (TORSO_TURN_STEPS_DEG[l].to_radians() + TORSO_SCALE_STEPS[l]) * reach
+                    })
+                    .sum::<f32>()
+                    * MAX_MOVES_PER_STEP as f32
+                    * LAYER_MARGIN;
+                self.build_layer(&mut layer, coarse, &self.shapes(&pts, &best), &moving, grow);
+            }
             let s = TORSO_SHIFT_STEPS_OF_HEIGHT[level] * h;
             let a = TORSO_TURN_STEPS_DEG[level].to_radians();
             let k = TORSO_SCALE_STEPS[level];
@@ -925,47 +883,23 @@ impl FitTracker {
                         ..b
                     },
                 ];
-                // All candidates on the samples some moving part covers in
-                // some candidate (elsewhere they all render alike).
-                let configs: Vec<([Vec2; JOINT_COUNT], [Shape; PART_COUNT])> = std::iter::once(&b)
-                    .chain(candidates.iter())
-                    .map(|t| {
-                        let pts = carry(t, points);
-                        let shapes = self.shapes(&pts, t);
-                        (pts, shapes)
-                    })
-                    .collect();
-                // The moving parts of the current pose, grown by the most
-                // any candidate moves a point: the shift plus the turn and
-                // shrink at the farthest torso joint.
-                let reach = TORSO_GROUP
-                    .iter()
-                    .map(|j| configs[0].0[j.index()].distance(b.root))
-                    .fold(0.0f32, f32::max);
-                let grow = s + (a + k) * reach;
-                dirty.clear();
-                dirty.extend((0..PART_COUNT).filter(|i| moves(*i)).map(|i| Shape {
-                    r: configs[0].1[i].r + grow,
-                    ..configs[0].1[i]
-                }));
-                let bbox = union_bbox(&dirty);
-                self.dirty_samples(coarse, bbox, &dirty, &mut samples);
-                let costs: Vec<f32> = configs
-                    .iter()
-                    .map(|(pts, shapes)| {
-                        self.samples_cost(coarse, shapes, bbox, &samples) + prior(pts)
-                    })
-                    .collect();
-                let mut pick = 0;
-                for (i, c) in costs.iter().enumerate() {
-                    if *c < costs[pick] {
-                        pick = i;
+                let mut cost_of = |t: &TorsoPose| {
+                    let pts = carry(t, points);
+                    self.layer_cost(&mut layer, coarse, &self.shapes(&pts, t), &moving)
+                        + prior(&pts)
+                };
+                let here = cost_of(&b);
+                let mut pick = (usize::MAX, here);
+                for (i, t) in candidates.iter().enumerate() {
+                    let c = cost_of(t);
+                    if c < pick.1 {
+                        pick = (i, c);
                     }
                 }
-                if pick == 0 {
-                    break;
+                match candidates.get(pick.0) {
+                    Some(t) => best = *t,
+                    None => break,
                 }
-                best = candidates[pick - 1];
             }
         }
         *points = carry(&best, points);
@@ -1010,17 +944,6 @@ impl FitTracker {
             }
             out
         };
-        let moved_shapes = |pts: &[Vec2; JOINT_COUNT], out: &mut Vec<Shape>| {
-            let shapes = self.shapes(pts, torso);
-            for (i, d) in PARTS.iter().enumerate() {
-                let touches = |x: Joint| d.a == x || d.b == x;
-                if touches(j) || limb.is_some_and(|(_, o)| !is_middle && touches(o)) {
-                    out.push(shapes[i]);
-                }
-            }
-        };
-        let mut samples = Vec::new();
-        let mut dirty = Vec::new();
         let moved_parts = |pts: &[Vec2; JOINT_COUNT]| -> [f32; 4] {
             let shapes = self.shapes(pts, torso);
             let mut bbox = [
@@ -1090,29 +1013,30 @@ impl FitTracker {
                 cur = best;
             }
         }
+        let moving: [bool; PART_COUNT] = std::array::from_fn(|i| {
+            let d = &PARTS[i];
+            let touches = |x: Joint| d.a == x || d.b == x;
+            touches(j) || limb.is_some_and(|(_, o)| !is_middle && touches(o))
+        });
+        let mut layer = Layer::default();
         for (level, step) in JOINT_STEPS_OF_HEIGHT.iter().enumerate() {
             let s = step * h;
             let coarse = level < COARSE_LEVELS;
+            if level == 0 || level == COARSE_LEVELS {
+                // The static layer over all this phase's moves can reach
+                // (an end's move drags its middle joint by about as much).
+                let phase = if coarse {
+                    &JOINT_STEPS_OF_HEIGHT[..COARSE_LEVELS]
+                } else {
+                    &JOINT_STEPS_OF_HEIGHT[COARSE_LEVELS..]
+                };
+                let grow = phase.iter().sum::<f32>() * h * MAX_MOVES_PER_STEP as f32 * LAYER_MARGIN;
+                self.build_layer(&mut layer, coarse, &self.shapes(&cur, torso), &moving, grow);
+            }
             for _ in 0..MAX_MOVES_PER_STEP {
-                // All candidates on one box: the current parts' box grown
-                // by the step (an end's move drags its middle joint by at
-                // most as much).
                 let cands = DIRECTIONS.map(|d| place(cur[j.index()] + d * s, &cur));
-                let bbox = cands
-                    .iter()
-                    .fold(moved_parts(&cur), |acc, c| union(acc, moved_parts(c)));
-                // Only samples that some moved part covers in some
-                // candidate can change the cost between candidates.
-                // The current moved parts grown by the step (and half again
-                // for the middle joint the clamp drags along).
-                dirty.clear();
-                moved_shapes(&cur, &mut dirty);
-                for d in &mut dirty {
-                    d.r += JOINT_DIRTY_GROWTH * s;
-                }
-                self.dirty_samples(coarse, bbox, &dirty, &mut samples);
-                let cost_at = |pts: &[Vec2; JOINT_COUNT]| {
-                    self.samples_cost(coarse, &self.shapes(pts, torso), bbox, &samples)
+                let mut cost_at = |pts: &[Vec2; JOINT_COUNT]| {
+                    self.layer_cost(&mut layer, coarse, &self.shapes(pts, torso), &moving)
                         + prior_of(pts)
                 };
                 let here = cost_at(&cur);
@@ -1156,7 +1080,7 @@ impl FitTracker {
                         if s.contains(q) {
                             total += 1.0;
                             let e = (self.grid.get(x, y) as usize).min(5);
-                            agree += 1.0 - COST[(s.class as usize).min(4)][e];
+                            agree += 1.0 - mismatch(s.class as usize, e);
                         }
                     }
                 }

@@ -13,6 +13,7 @@ pub mod fit;
 mod fit_tests;
 pub mod flow;
 pub mod geometry;
+mod raster;
 pub mod seed;
 #[cfg(test)]
 mod seed_tests;
