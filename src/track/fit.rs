@@ -8,6 +8,8 @@
 //! evaluated only on the bounding box of the parts that moved; bone lengths
 //! are upper limits; a damped constant-velocity prediction pulls weakly.
 
+use std::cell::RefCell;
+
 use glam::Vec2;
 
 use super::flow::{self, FlowParams, PyramidFlow};
@@ -270,6 +272,8 @@ const COARSE_LEVELS: usize = 2;
 /// Most moves per step size before going finer.
 const MAX_MOVES_PER_STEP: usize = 3;
 const D: f32 = std::f32::consts::FRAC_1_SQRT_2;
+/// Per pattern direction, the index of its opposite.
+const OPPOSITE: [usize; 8] = [1, 0, 3, 2, 7, 6, 5, 4];
 /// Unit pattern directions: the 4 axes and the 4 diagonals.
 const DIRECTIONS: [Vec2; 8] = [
     Vec2::new(1.0, 0.0),
@@ -328,6 +332,8 @@ pub struct FitTracker {
     gray: ImageGray8,
     /// The same at twice the step, for the coarse search levels.
     coarse_grid: ImageGray8,
+    /// The searches' static layer (reused buffers).
+    layer: RefCell<Layer>,
     size: (u32, u32),
 }
 
@@ -452,6 +458,7 @@ impl FitTracker {
             flow_points: FLOW_JOINTS.map(|j| p[j.index()]),
             flow_ok: [false; 2],
             coarse_grid: ImageGray8::new(0, 0),
+            layer: RefCell::new(Layer::default()),
             size: (init_frame.width, init_frame.height),
             bias: [Vec2::ZERO; JOINT_COUNT],
         };
@@ -808,7 +815,12 @@ impl FitTracker {
         let moves =
             |i: usize| TORSO_GROUP.contains(&PARTS[i].a) || TORSO_GROUP.contains(&PARTS[i].b);
         let moving: [bool; PART_COUNT] = std::array::from_fn(moves);
-        let mut layer = Layer::default();
+        let mut layer = self.layer.borrow_mut();
+        let layer = &mut *layer;
+        // The current pose's cost on the current layer, once known, and
+        // the candidate that undoes the last move.
+        let mut here_cost: Option<f32> = None;
+        let mut back_move: Option<usize>;
         let mut best = start;
         for level in 0..TORSO_SHIFT_STEPS_OF_HEIGHT.len() {
             let coarse = level < COARSE_LEVELS;
@@ -834,12 +846,16 @@ impl FitTracker {
                     .sum::<f32>()
                     * MAX_MOVES_PER_STEP as f32
                     * LAYER_MARGIN;
-                self.build_layer(&mut layer, coarse, &self.shapes(&pts, &best), &moving, grow);
+                self.build_layer(layer, coarse, &self.shapes(&pts, &best), &moving, grow);
+                here_cost = None;
             }
+            // The opposite of the last move only leads back.
+            back_move = None;
             let s = TORSO_SHIFT_STEPS_OF_HEIGHT[level] * h;
             let a = TORSO_TURN_STEPS_DEG[level].to_radians();
             let k = TORSO_SCALE_STEPS[level];
             for _ in 0..MAX_MOVES_PER_STEP {
+                let (here, back) = (here_cost, back_move);
                 let b = best;
                 let candidates = [
                     TorsoPose {
@@ -885,19 +901,25 @@ impl FitTracker {
                 ];
                 let mut cost_of = |t: &TorsoPose| {
                     let pts = carry(t, points);
-                    self.layer_cost(&mut layer, coarse, &self.shapes(&pts, t), &moving)
-                        + prior(&pts)
+                    self.layer_cost(layer, coarse, &self.shapes(&pts, t), &moving) + prior(&pts)
                 };
-                let here = cost_of(&b);
+                let here = here.unwrap_or_else(|| cost_of(&b));
                 let mut pick = (usize::MAX, here);
                 for (i, t) in candidates.iter().enumerate() {
+                    if Some(i) == back {
+                        continue;
+                    }
                     let c = cost_of(t);
                     if c < pick.1 {
                         pick = (i, c);
                     }
                 }
                 match candidates.get(pick.0) {
-                    Some(t) => best = *t,
+                    Some(t) => {
+                        best = *t;
+                        here_cost = Some(pick.1);
+                        back_move = Some(pick.0 ^ 1);
+                    }
                     None => break,
                 }
             }
@@ -1018,7 +1040,12 @@ impl FitTracker {
             let touches = |x: Joint| d.a == x || d.b == x;
             touches(j) || limb.is_some_and(|(_, o)| !is_middle && touches(o))
         });
-        let mut layer = Layer::default();
+        let mut layer = self.layer.borrow_mut();
+        let layer = &mut *layer;
+        // The current pose's cost on the current layer, once known, and
+        // the direction that undoes the last move.
+        let mut here_cost: Option<f32> = None;
+        let mut back_move: Option<usize>;
         for (level, step) in JOINT_STEPS_OF_HEIGHT.iter().enumerate() {
             let s = step * h;
             let coarse = level < COARSE_LEVELS;
@@ -1031,24 +1058,34 @@ impl FitTracker {
                     &JOINT_STEPS_OF_HEIGHT[COARSE_LEVELS..]
                 };
                 let grow = phase.iter().sum::<f32>() * h * MAX_MOVES_PER_STEP as f32 * LAYER_MARGIN;
-                self.build_layer(&mut layer, coarse, &self.shapes(&cur, torso), &moving, grow);
+                self.build_layer(layer, coarse, &self.shapes(&cur, torso), &moving, grow);
+                here_cost = None;
             }
+            // The opposite of the last move only leads back.
+            back_move = None;
             for _ in 0..MAX_MOVES_PER_STEP {
                 let cands = DIRECTIONS.map(|d| place(cur[j.index()] + d * s, &cur));
                 let mut cost_at = |pts: &[Vec2; JOINT_COUNT]| {
-                    self.layer_cost(&mut layer, coarse, &self.shapes(pts, torso), &moving)
+                    self.layer_cost(layer, coarse, &self.shapes(pts, torso), &moving)
                         + prior_of(pts)
                 };
-                let here = cost_at(&cur);
+                let here = here_cost.unwrap_or_else(|| cost_at(&cur));
                 let mut best = (usize::MAX, here);
                 for (i, c) in cands.iter().enumerate() {
+                    if Some(i) == back_move {
+                        continue;
+                    }
                     let cost = cost_at(c);
                     if cost < best.1 {
                         best = (i, cost);
                     }
                 }
                 match cands.get(best.0) {
-                    Some(c) => cur = *c,
+                    Some(c) => {
+                        cur = *c;
+                        here_cost = Some(best.1);
+                        back_move = Some(OPPOSITE[best.0]);
+                    }
                     None => break,
                 }
             }

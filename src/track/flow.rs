@@ -42,10 +42,31 @@ pub fn to_gray(frame: &ImageBgr8, out: &mut ImageGray8) {
     if out.width != frame.width || out.height != frame.height {
         *out = ImageGray8::new(frame.width, frame.height);
     }
-    for (g, px) in out.data.iter_mut().zip(frame.data.chunks_exact(3)) {
-        let sum = LUMA_B * px[0] as u32 + LUMA_G * px[1] as u32 + LUMA_R * px[2] as u32;
-        *g = ((sum + 128) >> 8).min(255) as u8;
+    // Blocks of a fixed pixel count let the compiler vectorise the loop;
+    // the weights sum to 256, so the rounded sum fits a u16 and the result
+    // a u8 (255 · 256 + 128 < 65536).
+    const BLOCK: usize = 16;
+    let mut dst = out.data.chunks_exact_mut(BLOCK);
+    let mut src = frame.data.chunks_exact(3 * BLOCK);
+    for (d, s) in (&mut dst).zip(&mut src) {
+        for (i, g) in d.iter_mut().enumerate() {
+            *g = luma(s[3 * i], s[3 * i + 1], s[3 * i + 2]);
+        }
     }
+    for (g, px) in dst
+        .into_remainder()
+        .iter_mut()
+        .zip(src.remainder().chunks_exact(3))
+    {
+        *g = luma(px[0], px[1], px[2]);
+    }
+}
+
+/// BT.601 luma of one BGR pixel, rounded.
+#[inline(always)]
+fn luma(b: u8, g: u8, r: u8) -> u8 {
+    let sum = LUMA_B as u16 * b as u16 + LUMA_G as u16 * g as u16 + LUMA_R as u16 * r as u16;
+    ((sum + 128) >> 8) as u8
 }
 
 fn cv_err(op: &'static str) -> impl FnOnce(opencv::Error) -> TrackError {
@@ -291,6 +312,26 @@ mod tests {
             track_points(&a, &a.clone(), &[Vec2::new(40.0, 40.0)], &PARAMS).expect("test value");
         assert!(!out[0].ok);
         assert_eq!(out[0].point_in_image, Vec2::new(40.0, 40.0));
+    }
+
+    #[test]
+    fn gray_of_every_pixel_matches_the_rounded_weighted_sum() {
+        // 37 pixels: two blocks of 16 and a remainder.
+        let mut f = ImageBgr8::new(37, 1);
+        for x in 0..37u32 {
+            f.set(
+                x,
+                0,
+                [(x * 7) as u8, 255 - (x * 5) as u8, (x * 61 % 256) as u8],
+            );
+        }
+        let mut g = ImageGray8::new(0, 0);
+        to_gray(&f, &mut g);
+        for x in 0..37u32 {
+            let [b, gr, r] = f.get(x, 0);
+            let sum = LUMA_B * b as u32 + LUMA_G * gr as u32 + LUMA_R * r as u32;
+            assert_eq!(g.get(x, 0) as u32, ((sum + 128) >> 8).min(255), "pixel {x}");
+        }
     }
 
     #[test]

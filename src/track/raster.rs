@@ -68,73 +68,136 @@ impl Shape {
             self.a.y.max(self.b.y) + self.r,
         ]
     }
+}
 
-    /// The x interval (pixels) where the row at height `y` crosses the
-    /// shape. A capsule is convex, so the union of its two end discs' and
-    /// its middle strip's intervals is one interval.
-    pub fn row_span(&self, y: f32) -> Option<(f32, f32)> {
-        if self.r < 0.0 {
-            return None;
+/// The grid columns `[lo, hi)` (clipped to `[0, width)`) whose sample
+/// centres `(x + 0.5) f` lie inside `[xl, xr]` pixels.
+fn sample_range(xl: f32, xr: f32, f: f32, width: i32) -> (i32, i32) {
+    let lo = ceil_clamped(xl / f - 0.5, width);
+    let hi = floor_clamped(xr / f - 0.5, width) + 1;
+    let hi = hi.min(width);
+    if lo >= hi {
+        (0, 0)
+    } else {
+        (lo, hi)
+    }
+}
+
+/// `ceil(v)` clamped to `[0, max]` (without a libm call: the default
+/// x86-64 target has no rounding instruction, and this runs per span).
+fn ceil_clamped(v: f32, max: i32) -> i32 {
+    if !(v > 0.0) {
+        return 0;
+    }
+    if v >= max as f32 {
+        return max;
+    }
+    let i = v as i32;
+    if (i as f32) < v {
+        i + 1
+    } else {
+        i
+    }
+}
+
+/// `floor(v)` clamped to `[-1, max]`.
+fn floor_clamped(v: f32, max: i32) -> i32 {
+    if !(v >= 0.0) {
+        return -1;
+    }
+    if v >= max as f32 {
+        return max;
+    }
+    v as i32
+}
+
+/// Most moving parts a layer handles (the model has 22 parts).
+const MAX_MOVING: usize = 32;
+
+/// A shape prepared for row after row of spans: its discs and the bounds
+/// of its middle strip as lines `x = x0 + slope (y - a.y)`.
+#[derive(Debug, Clone, Copy)]
+struct RowShape {
+    a: Vec2,
+    b: Vec2,
+    r2: f32,
+    /// Rows (pixels) where the strip exists.
+    strip_y: (f32, f32),
+    /// (x at `a.y`, slope) of the strip's two lower and two upper bounds.
+    lo: [(f32, f32); 2],
+    hi: [(f32, f32); 2],
+}
+
+impl RowShape {
+    fn new(s: &Shape) -> RowShape {
+        let d = s.b - s.a;
+        let len2 = d.length_squared();
+        let mut out = RowShape {
+            a: s.a,
+            b: s.b,
+            r2: if s.r < 0.0 { -1.0 } else { s.r * s.r },
+            strip_y: (f32::INFINITY, f32::NEG_INFINITY),
+            lo: [(f32::NEG_INFINITY, 0.0); 2],
+            hi: [(f32::INFINITY, 0.0); 2],
+        };
+        if len2 <= 1e-9 || s.r < 0.0 {
+            return out;
         }
+        let rl = s.r * len2.sqrt();
+        let mut y_range = (f32::NEG_INFINITY, f32::INFINITY);
+        // min <= k x' + m dy <= max, x' = x - a.x, dy = y - a.y.
+        let mut bound = |i: usize, k: f32, m: f32, min: f32, max: f32| {
+            if k.abs() <= 1e-9 {
+                // No x in it: a condition on the row alone (m != 0 here,
+                // or the other bound is the one in x).
+                if m.abs() <= 1e-9 {
+                    if !(min <= 0.0 && 0.0 <= max) {
+                        y_range = (f32::INFINITY, f32::NEG_INFINITY);
+                    }
+                    return;
+                }
+                let (u, v) = (min / m, max / m);
+                y_range.0 = y_range.0.max(u.min(v) + s.a.y);
+                y_range.1 = y_range.1.min(u.max(v) + s.a.y);
+                return;
+            }
+            let slope = -m / k;
+            let (u, v) = (min / k + s.a.x, max / k + s.a.x);
+            out.lo[i] = (u.min(v), slope);
+            out.hi[i] = (u.max(v), slope);
+        };
+        // Projection on the segment within it: 0 <= x' d.x + dy d.y <= len².
+        bound(0, d.x, d.y, 0.0, len2);
+        // Distance from the line: |x' d.y - dy d.x| <= r len.
+        bound(1, d.y, -d.x, -rl, rl);
+        out.strip_y = y_range;
+        out
+    }
+
+    /// The x interval (pixels) of the row at height `y`.
+    fn span(&self, y: f32) -> Option<(f32, f32)> {
         let mut lo = f32::INFINITY;
         let mut hi = f32::NEG_INFINITY;
-        let r2 = self.r * self.r;
         for c in [self.a, self.b] {
             let dy = y - c.y;
-            let w2 = r2 - dy * dy;
+            let w2 = self.r2 - dy * dy;
             if w2 >= 0.0 {
                 let w = w2.sqrt();
                 lo = lo.min(c.x - w);
                 hi = hi.max(c.x + w);
             }
         }
-        if let Some((l, h)) = strip_span(self.a, self.b, self.r, y) {
-            lo = lo.min(l);
-            hi = hi.max(h);
+        if y >= self.strip_y.0 && y <= self.strip_y.1 {
+            let dy = y - self.a.y;
+            let at = |(x0, slope): (f32, f32)| if slope == 0.0 { x0 } else { x0 + slope * dy };
+            let l = at(self.lo[0]).max(at(self.lo[1]));
+            let h = at(self.hi[0]).min(at(self.hi[1]));
+            if l <= h {
+                lo = lo.min(l);
+                hi = hi.max(h);
+            }
         }
         (lo <= hi).then_some((lo, hi))
-    }
-}
-
-/// The x interval of the row `y` inside the rectangle of points whose
-/// projection on segment a–b falls inside it and whose distance from its
-/// line is at most `r`.
-fn strip_span(a: Vec2, b: Vec2, r: f32, y: f32) -> Option<(f32, f32)> {
-    let d = b - a;
-    let len2 = d.length_squared();
-    if len2 <= 1e-9 {
-        return None;
-    }
-    let len = len2.sqrt();
-    let dy = y - a.y;
-    let mut lo = f32::NEG_INFINITY;
-    let mut hi = f32::INFINITY;
-    // 0 <= ((x - a.x) d.x + dy d.y) <= len², linear in x.
-    let mut within = |k: f32, c: f32, min: f32, max: f32| -> bool {
-        // min <= k x' + c <= max with x' = x - a.x.
-        if k.abs() <= 1e-9 {
-            return c >= min && c <= max;
-        }
-        let (u, v) = ((min - c) / k, (max - c) / k);
-        lo = lo.max(u.min(v) + a.x);
-        hi = hi.min(u.max(v) + a.x);
-        true
-    };
-    // Perpendicular: |x' d.y - dy d.x| <= r len.
-    let along = within(d.x, dy * d.y, 0.0, len2);
-    let across = within(d.y, -dy * d.x, -r * len, r * len);
-    (along && across && lo <= hi).then_some((lo, hi))
-}
-
-/// The grid columns `[lo, hi)` (clipped to `[0, width)`) whose sample
-/// centres `(x + 0.5) f` lie inside `[xl, xr]` pixels.
-fn sample_range(xl: f32, xr: f32, f: f32, width: i32) -> (i32, i32) {
-    let lo = (xl / f - 0.5).ceil().max(0.0);
-    let hi = ((xr / f - 0.5).floor() + 1.0).min(width as f32);
-    if lo >= hi {
-        (0, 0)
-    } else {
-        (lo as i32, hi as i32)
     }
 }
 
@@ -149,15 +212,19 @@ pub(super) struct Layer {
     h: i32,
     /// Pixels per grid sample.
     f: f32,
-    /// Per sample: the frontmost static part's index + 1 (0: none).
+    /// Per moving part (by model index): its group, or `u8::MAX`.
+    group_of: Vec<u8>,
+    /// Per group and sample: the mismatch change (cost-table units) where
+    /// a part of the group is the frontmost moving part. Parts of one
+    /// class with the same static parts in front of them share a group.
+    change: Vec<i16>,
+    /// Per sample: the frontmost static part's index + 1, 0 for none
+    /// (scratch of [`Self::build`]).
     front: Vec<u8>,
-    /// Per sample: `evidence * CLASS_COUNT + the static class there`.
-    code: Vec<u8>,
-    /// Per drawn class and code: the mismatch change (in the cost table's
-    /// units) of drawing the class over the static class.
-    delta: [[i32; CLASS_COUNT * EVIDENCE_COUNT]; CLASS_COUNT],
-    /// One row of moving-part indices + 1 (scratch).
-    row: Vec<u8>,
+    /// The moving parts' spans of one row (scratch).
+    spans: Vec<(usize, usize, u8)>,
+    /// The samples of one row already claimed by a part in front (scratch).
+    covered: Vec<(usize, usize)>,
 }
 
 impl Layer {
@@ -183,78 +250,99 @@ impl Layer {
         self.h = y1 - y0;
         self.f = f;
         let n = (self.w * self.h) as usize;
-        self.front.clear();
-        self.front.resize(n, 0);
-        self.code.clear();
-        self.code.resize(n, 0);
-        self.row.clear();
-        self.row.resize(self.w as usize, 0);
-        for (m, row) in self.delta.iter_mut().enumerate() {
-            for (k, d) in row.iter_mut().enumerate() {
-                let (e, s) = (k / CLASS_COUNT, k % CLASS_COUNT);
-                *d = cost[m][e] - cost[s][e];
-            }
-        }
-        if n == 0 {
-            return;
-        }
-        for (i, s) in shapes.iter().enumerate() {
-            if moving.get(i).copied().unwrap_or(false) {
-                continue;
-            }
-            self.for_each_span(s, |layer, gy, lo, hi| {
-                let base = ((gy - layer.y0) * layer.w) as usize;
-                layer.front[base + lo..base + hi].fill(i as u8 + 1);
+        let is_moving = |i: usize| moving.get(i).copied().unwrap_or(false);
+        // Groups: (class, the first static part in front) per moving part.
+        let class_of = |i: usize| (shapes[i].class as usize).min(CLASS_COUNT - 1);
+        let mut groups: Vec<(usize, usize)> = Vec::new();
+        self.group_of.clear();
+        self.group_of.resize(shapes.len(), u8::MAX);
+        for i in (0..shapes.len()).filter(|i| is_moving(*i)).take(MAX_MOVING) {
+            let next_static = (i..shapes.len())
+                .find(|k| !is_moving(*k))
+                .unwrap_or(shapes.len());
+            let key = (class_of(i), next_static);
+            let g = groups.iter().position(|k| *k == key).unwrap_or_else(|| {
+                groups.push(key);
+                groups.len() - 1
             });
+            self.group_of[i] = g as u8;
         }
-        for gy in 0..self.h {
-            let src = ((gy + y0) * gw + x0) as usize;
-            let dst = (gy * self.w) as usize;
-            let evidence = &grid.data[src..src + self.w as usize];
-            for (x, e) in evidence.iter().enumerate() {
-                let front = self.front[dst + x] as usize;
-                let class = if front == 0 {
-                    0
-                } else {
-                    (shapes[front - 1].class as usize).min(CLASS_COUNT - 1)
+        // The frontmost static part per sample, index + 1 (0: none).
+        let front = &mut self.front;
+        front.clear();
+        front.resize(n, 0);
+        for (i, s) in shapes.iter().enumerate() {
+            if is_moving(i) {
+                continue;
+            }
+            let rows = RowShape::new(s);
+            let [_, by0, _, by1] = s.bbox();
+            let (r0, r1) = sample_range(by0, by1, f, y1);
+            for gy in r0.max(y0)..r1 {
+                let Some((xl, xr)) = rows.span((gy as f32 + 0.5) * f) else {
+                    continue;
                 };
-                let e = (*e as usize).min(EVIDENCE_COUNT - 1);
-                self.code[dst + x] = (e * CLASS_COUNT + class) as u8;
+                let (c0, c1) = sample_range(xl, xr, f, x1);
+                let c0 = c0.max(x0);
+                if c0 < c1 {
+                    let base = ((gy - y0) * self.w - x0) as usize;
+                    front[base + c0 as usize..base + c1 as usize].fill(i as u8 + 1);
+                }
             }
         }
-    }
-
-    /// Calls `paint(self, row, lo, hi)` for each grid row of the layer
-    /// that `s` crosses, with the crossed columns `[lo, hi)` relative to
-    /// the layer's box.
-    fn for_each_span(&mut self, s: &Shape, mut paint: impl FnMut(&mut Self, i32, usize, usize)) {
-        let f = self.f;
-        let [_, by0, _, by1] = s.bbox();
-        let (r0, r1) = sample_range(by0, by1, f, self.y0 + self.h);
-        for gy in r0.max(self.y0)..r1 {
-            let Some((xl, xr)) = s.row_span((gy as f32 + 0.5) * f) else {
-                continue;
-            };
-            let (c0, c1) = sample_range(xl, xr, f, self.x0 + self.w);
-            let (c0, c1) = (c0.max(self.x0), c1);
-            if c0 < c1 {
-                paint(self, gy, (c0 - self.x0) as usize, (c1 - self.x0) as usize);
+        self.change.clear();
+        self.change.resize(n * groups.len(), 0);
+        let front = &self.front;
+        for (g, &(class, next_static)) in groups.iter().enumerate() {
+            // Visible where the frontmost static part is behind the group.
+            let behind = next_static as u8;
+            let out = &mut self.change[g * n..(g + 1) * n];
+            for gy in 0..self.h {
+                let src = ((gy + y0) * gw + x0) as usize;
+                let row = (gy * self.w) as usize;
+                let evidence = &grid.data[src..src + self.w as usize];
+                for (x, e) in evidence.iter().enumerate() {
+                    let k = row + x;
+                    let fr = front[k];
+                    if fr <= behind {
+                        let e = (*e as usize).min(EVIDENCE_COUNT - 1);
+                        let s = if fr == 0 {
+                            0
+                        } else {
+                            class_of(fr as usize - 1)
+                        };
+                        out[k] = (cost[class][e] - cost[s][e]) as i16;
+                    }
+                }
             }
         }
     }
 
     /// The mismatch change (cost-table units) of drawing the parts with
     /// `moving[i] == true` of `shapes` over the static layer, on the
-    /// layer's samples.
+    /// layer's samples (`moving` as given to [`Self::build`]).
     pub fn moved_cost(&mut self, shapes: &[Shape], moving: &[bool]) -> i32 {
         let f = self.f;
+        let n = (self.w * self.h) as usize;
+        let mut rows = [RowShape::new(&Shape::EMPTY); MAX_MOVING];
+        let mut index = [0u8; MAX_MOVING];
+        let mut count = 0;
         let mut bbox = [
             f32::INFINITY,
             f32::INFINITY,
             f32::NEG_INFINITY,
             f32::NEG_INFINITY,
         ];
-        for (s, _) in shapes.iter().zip(moving).filter(|(_, m)| **m) {
+        // Front to back.
+        for (i, s) in shapes.iter().enumerate().rev() {
+            if !moving.get(i).copied().unwrap_or(false)
+                || self.group_of.get(i).is_none_or(|g| *g == u8::MAX)
+            {
+                continue;
+            }
+            rows[count] = RowShape::new(s);
+            index[count] = i as u8;
+            count += 1;
             let b = s.bbox();
             bbox = [
                 bbox[0].min(b[0]),
@@ -264,61 +352,80 @@ impl Layer {
             ];
         }
         let (r0, r1) = sample_range(bbox[1], bbox[3], f, self.y0 + self.h);
-        let mut spans = [(0usize, 0usize, 0u8); 32];
-        let mut total = 0;
+        let x_end = self.x0 + self.w;
+        let mut total = 0i32;
         for gy in r0.max(self.y0)..r1 {
             let yc = (gy as f32 + 0.5) * f;
-            let mut n = 0;
-            let (mut lo, mut hi) = (usize::MAX, 0);
-            for (i, s) in shapes.iter().enumerate() {
-                if !moving.get(i).copied().unwrap_or(false) || n == spans.len() {
-                    continue;
-                }
-                let Some((xl, xr)) = s.row_span(yc) else {
+            self.spans.clear();
+            for (r, &i) in rows[..count].iter().zip(&index[..count]) {
+                let Some((xl, xr)) = r.span(yc) else {
                     continue;
                 };
-                let (c0, c1) = sample_range(xl, xr, f, self.x0 + self.w);
+                let (c0, c1) = sample_range(xl, xr, f, x_end);
                 let c0 = c0.max(self.x0);
                 if c0 < c1 {
-                    let (c0, c1) = ((c0 - self.x0) as usize, (c1 - self.x0) as usize);
-                    spans[n] = (c0, c1, i as u8 + 1);
-                    n += 1;
-                    lo = lo.min(c0);
-                    hi = hi.max(c1);
+                    self.spans
+                        .push(((c0 - self.x0) as usize, (c1 - self.x0) as usize, i));
                 }
-            }
-            if n == 0 {
-                continue;
             }
             let base = ((gy - self.y0) * self.w) as usize;
-            let front = &self.front[base..base + self.w as usize];
-            let code = &self.code[base..base + self.w as usize];
-            if n == 1 {
-                // One part on this row: no painting needed.
-                let (c0, c1, o) = spans[0];
-                let delta = &self.delta[(shapes[o as usize - 1].class as usize).min(4)];
-                for x in c0..c1 {
-                    if o > front[x] {
-                        total += delta[code[x] as usize];
+            let sum = |g: u8, c0: usize, c1: usize| -> i32 {
+                let off = g as usize * n + base;
+                self.change[off + c0..off + c1]
+                    .iter()
+                    .map(|&v| v as i32)
+                    .sum()
+            };
+            // Each part claims the samples of its span that no part in
+            // front of it claimed.
+            self.covered.clear();
+            for &(c0, c1, i) in &self.spans {
+                let g = self.group_of[i as usize];
+                let mut start = c0;
+                for &(u0, u1) in &self.covered {
+                    if u1 <= start {
+                        continue;
+                    }
+                    if u0 >= c1 {
+                        break;
+                    }
+                    if u0 > start {
+                        total += sum(g, start, u0);
+                    }
+                    start = start.max(u1);
+                    if start >= c1 {
+                        break;
                     }
                 }
-                continue;
-            }
-            let row = &mut self.row[lo..hi];
-            row.fill(0);
-            // Back to front: the frontmost moving part stays.
-            for &(c0, c1, o) in &spans[..n] {
-                row[c0 - lo..c1 - lo].fill(o);
-            }
-            for (x, &o) in row.iter().enumerate() {
-                let x = x + lo;
-                if o > front[x] {
-                    let class = (shapes[o as usize - 1].class as usize).min(CLASS_COUNT - 1);
-                    total += self.delta[class][code[x] as usize];
+                if start < c1 {
+                    total += sum(g, start, c1);
                 }
+                insert_interval(&mut self.covered, (c0, c1));
             }
         }
         total
+    }
+}
+
+/// Adds `[c0, c1)` to a sorted list of disjoint intervals, merging.
+fn insert_interval(list: &mut Vec<(usize, usize)>, (c0, c1): (usize, usize)) {
+    let mut lo = c0;
+    let mut hi = c1;
+    let mut k = 0;
+    while k < list.len() && list[k].1 < lo {
+        k += 1;
+    }
+    let first = k;
+    while k < list.len() && list[k].0 <= hi {
+        lo = lo.min(list[k].0);
+        hi = hi.max(list[k].1);
+        k += 1;
+    }
+    if first == k {
+        list.insert(first, (lo, hi));
+    } else {
+        list[first] = (lo, hi);
+        list.drain(first + 1..k);
     }
 }
 
@@ -385,8 +492,8 @@ mod tests {
                 let inside: Vec<u32> = (0..80)
                     .filter(|x| s.contains(Vec2::new(*x as f32 + 0.5, yc)))
                     .collect();
-                let (lo, hi) = s
-                    .row_span(yc)
+                let (lo, hi) = RowShape::new(s)
+                    .span(yc)
                     .map_or((0, 0), |(l, h)| sample_range(l, h, 1.0, 80));
                 let by_span: Vec<u32> = (lo as u32..hi as u32).collect();
                 assert_eq!(inside, by_span, "{s:?} row {y}");
