@@ -121,6 +121,8 @@ struct RowShape {
     a: Vec2,
     b: Vec2,
     r2: f32,
+    /// Rows (pixels) the shape spans.
+    y_range: (f32, f32),
     /// Rows (pixels) where the strip exists.
     strip_y: (f32, f32),
     /// (x at `a.y`, slope) of the strip's two lower and two upper bounds.
@@ -136,6 +138,12 @@ impl RowShape {
             a: s.a,
             b: s.b,
             r2: if s.r < 0.0 { -1.0 } else { s.r * s.r },
+            y_range: if s.r < 0.0 {
+                (f32::INFINITY, f32::NEG_INFINITY)
+            } else {
+                let [_, y0, _, y1] = s.bbox();
+                (y0, y1)
+            },
             strip_y: (f32::INFINITY, f32::NEG_INFINITY),
             lo: [(f32::NEG_INFINITY, 0.0); 2],
             hi: [(f32::INFINITY, 0.0); 2],
@@ -176,6 +184,11 @@ impl RowShape {
 
     /// The x interval (pixels) of the row at height `y`.
     fn span(&self, y: f32) -> Option<(f32, f32)> {
+        if !(y >= self.y_range.0 && y <= self.y_range.1) {
+            return None;
+        }
+        // Plain comparisons: no NaN can reach here, and `f32::min` pays
+        // for handling it on every row.
         let mut lo = f32::INFINITY;
         let mut hi = f32::NEG_INFINITY;
         for c in [self.a, self.b] {
@@ -183,21 +196,37 @@ impl RowShape {
             let w2 = self.r2 - dy * dy;
             if w2 >= 0.0 {
                 let w = w2.sqrt();
-                lo = lo.min(c.x - w);
-                hi = hi.max(c.x + w);
+                lo = min(lo, c.x - w);
+                hi = max(hi, c.x + w);
             }
         }
         if y >= self.strip_y.0 && y <= self.strip_y.1 {
             let dy = y - self.a.y;
             let at = |(x0, slope): (f32, f32)| if slope == 0.0 { x0 } else { x0 + slope * dy };
-            let l = at(self.lo[0]).max(at(self.lo[1]));
-            let h = at(self.hi[0]).min(at(self.hi[1]));
+            let l = max(at(self.lo[0]), at(self.lo[1]));
+            let h = min(at(self.hi[0]), at(self.hi[1]));
             if l <= h {
-                lo = lo.min(l);
-                hi = hi.max(h);
+                lo = min(lo, l);
+                hi = max(hi, h);
             }
         }
         (lo <= hi).then_some((lo, hi))
+    }
+}
+
+fn min(a: f32, b: f32) -> f32 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
+fn max(a: f32, b: f32) -> f32 {
+    if a > b {
+        a
+    } else {
+        b
     }
 }
 
@@ -214,12 +243,23 @@ pub(super) struct Layer {
     f: f32,
     /// Per moving part (by model index): its group, or `u8::MAX`.
     group_of: Vec<u8>,
+    /// Per group: (its class, the index of the first static part in front
+    /// of it). Parts of one class with the same static parts in front of
+    /// them share a group.
+    groups: Vec<(usize, usize)>,
+    /// The static parts: index, class, shape.
+    statics: Vec<(u8, usize, RowShape)>,
+    /// The grid's evidence codes over the box.
+    evidence: Vec<u8>,
+    /// Whether a row of `change` is filled (rows are filled when a
+    /// candidate first reaches them: most searches stay near their start).
+    row_ready: Vec<bool>,
     /// Per group and sample: the mismatch change (cost-table units) where
-    /// a part of the group is the frontmost moving part. Parts of one
-    /// class with the same static parts in front of them share a group.
+    /// a part of the group is the frontmost moving part.
     change: Vec<i16>,
-    /// Per sample: the frontmost static part's index + 1, 0 for none
-    /// (scratch of [`Self::build`]).
+    /// Per drawn class and (evidence, static class): the mismatch change.
+    delta: [[i16; CLASS_COUNT]; EVIDENCE_COUNT * CLASS_COUNT],
+    /// One row: the frontmost static part's index + 1, 0 for none (scratch).
     front: Vec<u8>,
     /// The moving parts' spans of one row (scratch).
     spans: Vec<(usize, usize, u8)>,
@@ -228,10 +268,10 @@ pub(super) struct Layer {
 }
 
 impl Layer {
-    /// Draws the parts with `moving[i] == false` over the samples of
-    /// `grid` (one per `f`² pixels) inside `bbox` (pixels). `shapes` are in
-    /// drawing order (back to front); `cost[model][evidence]` is the
-    /// mismatch table.
+    /// Prepares drawing the parts with `moving[i] == false` over the
+    /// samples of `grid` (one per `f`² pixels) inside `bbox` (pixels).
+    /// `shapes` are in drawing order (back to front); `cost[model][evidence]`
+    /// is the mismatch table.
     pub fn build(
         &mut self,
         grid: &ImageGray8,
@@ -251,9 +291,8 @@ impl Layer {
         self.f = f;
         let n = (self.w * self.h) as usize;
         let is_moving = |i: usize| moving.get(i).copied().unwrap_or(false);
-        // Groups: (class, the first static part in front) per moving part.
         let class_of = |i: usize| (shapes[i].class as usize).min(CLASS_COUNT - 1);
-        let mut groups: Vec<(usize, usize)> = Vec::new();
+        self.groups.clear();
         self.group_of.clear();
         self.group_of.resize(shapes.len(), u8::MAX);
         for i in (0..shapes.len()).filter(|i| is_moving(*i)).take(MAX_MOVING) {
@@ -261,61 +300,75 @@ impl Layer {
                 .find(|k| !is_moving(*k))
                 .unwrap_or(shapes.len());
             let key = (class_of(i), next_static);
+            let groups = &mut self.groups;
             let g = groups.iter().position(|k| *k == key).unwrap_or_else(|| {
                 groups.push(key);
                 groups.len() - 1
             });
             self.group_of[i] = g as u8;
         }
-        // The frontmost static part per sample, index + 1 (0: none).
-        let front = &mut self.front;
-        front.clear();
-        front.resize(n, 0);
-        for (i, s) in shapes.iter().enumerate() {
-            if is_moving(i) {
+        self.statics.clear();
+        for (i, s) in shapes.iter().enumerate().take(u8::MAX as usize) {
+            if !is_moving(i) {
+                self.statics.push((i as u8, class_of(i), RowShape::new(s)));
+            }
+        }
+        for (k, row) in self.delta.iter_mut().enumerate() {
+            let (e, s) = (k / CLASS_COUNT, k % CLASS_COUNT);
+            for (m, d) in row.iter_mut().enumerate() {
+                *d = (cost[m][e] - cost[s][e]) as i16;
+            }
+        }
+        self.evidence.clear();
+        for gy in y0..y1 {
+            let src = (gy * gw + x0) as usize;
+            self.evidence.extend(
+                grid.data[src..src + self.w as usize]
+                    .iter()
+                    .map(|e| (*e).min(EVIDENCE_COUNT as u8 - 1)),
+            );
+        }
+        self.row_ready.clear();
+        self.row_ready.resize(self.h.max(0) as usize, false);
+        self.change.resize(n * self.groups.len(), 0);
+        self.front.resize(self.w.max(0) as usize, 0);
+    }
+
+    /// Fills row `gy` (grid coordinates, inside the box) of `change`.
+    fn prepare_row(&mut self, gy: i32) {
+        let f = self.f;
+        let yc = (gy as f32 + 0.5) * f;
+        let x_end = self.x0 + self.w;
+        self.front.fill(0);
+        let mut front_class = [0usize; 256];
+        for (i, class, rows) in &self.statics {
+            let Some((xl, xr)) = rows.span(yc) else {
                 continue;
-            }
-            let rows = RowShape::new(s);
-            let [_, by0, _, by1] = s.bbox();
-            let (r0, r1) = sample_range(by0, by1, f, y1);
-            for gy in r0.max(y0)..r1 {
-                let Some((xl, xr)) = rows.span((gy as f32 + 0.5) * f) else {
-                    continue;
-                };
-                let (c0, c1) = sample_range(xl, xr, f, x1);
-                let c0 = c0.max(x0);
-                if c0 < c1 {
-                    let base = ((gy - y0) * self.w - x0) as usize;
-                    front[base + c0 as usize..base + c1 as usize].fill(i as u8 + 1);
-                }
+            };
+            let (c0, c1) = sample_range(xl, xr, f, x_end);
+            let c0 = c0.max(self.x0);
+            if c0 < c1 {
+                self.front[(c0 - self.x0) as usize..(c1 - self.x0) as usize].fill(i + 1);
+                front_class[*i as usize + 1] = *class;
             }
         }
-        self.change.clear();
-        self.change.resize(n * groups.len(), 0);
-        let front = &self.front;
-        for (g, &(class, next_static)) in groups.iter().enumerate() {
+        let n = (self.w * self.h) as usize;
+        let row = ((gy - self.y0) * self.w) as usize;
+        let w = self.w as usize;
+        let evidence = &self.evidence[row..row + w];
+        for (g, &(class, next_static)) in self.groups.iter().enumerate() {
             // Visible where the frontmost static part is behind the group.
-            let behind = next_static as u8;
-            let out = &mut self.change[g * n..(g + 1) * n];
-            for gy in 0..self.h {
-                let src = ((gy + y0) * gw + x0) as usize;
-                let row = (gy * self.w) as usize;
-                let evidence = &grid.data[src..src + self.w as usize];
-                for (x, e) in evidence.iter().enumerate() {
-                    let k = row + x;
-                    let fr = front[k];
-                    if fr <= behind {
-                        let e = (*e as usize).min(EVIDENCE_COUNT - 1);
-                        let s = if fr == 0 {
-                            0
-                        } else {
-                            class_of(fr as usize - 1)
-                        };
-                        out[k] = (cost[class][e] - cost[s][e]) as i16;
-                    }
-                }
+            let behind = next_static.min(u8::MAX as usize) as u8;
+            let out = &mut self.change[g * n + row..g * n + row + w];
+            for ((o, &fr), &e) in out.iter_mut().zip(&self.front).zip(evidence) {
+                *o = if fr <= behind {
+                    self.delta[e as usize * CLASS_COUNT + front_class[fr as usize]][class]
+                } else {
+                    0
+                };
             }
         }
+        self.row_ready[(gy - self.y0) as usize] = true;
     }
 
     /// The mismatch change (cost-table units) of drawing the parts with
@@ -367,6 +420,12 @@ impl Layer {
                     self.spans
                         .push(((c0 - self.x0) as usize, (c1 - self.x0) as usize, i));
                 }
+            }
+            if self.spans.is_empty() {
+                continue;
+            }
+            if !self.row_ready[(gy - self.y0) as usize] {
+                self.prepare_row(gy);
             }
             let base = ((gy - self.y0) * self.w) as usize;
             let sum = |g: u8, c0: usize, c1: usize| -> i32 {
