@@ -111,6 +111,8 @@ fn floor_clamped(v: f32, max: i32) -> i32 {
     v as i32
 }
 
+/// Columns a row's filled range grows by beyond what a candidate needs.
+const ROW_SLACK: usize = 8;
 /// Most moving parts a layer handles (the model has 22 parts).
 const MAX_MOVING: usize = 32;
 
@@ -251,9 +253,10 @@ pub(super) struct Layer {
     statics: Vec<(u8, usize, RowShape)>,
     /// The grid's evidence codes over the box.
     evidence: Vec<u8>,
-    /// Whether a row of `change` is filled (rows are filled when a
-    /// candidate first reaches them: most searches stay near their start).
-    row_ready: Vec<bool>,
+    /// Per row, the columns `[lo, hi)` of `change` filled so far (filled
+    /// when a candidate first reaches them: most searches stay near their
+    /// start, far from the box's worst-case edges).
+    row_ready: Vec<(usize, usize)>,
     /// Per group and sample: the mismatch change (cost-table units) where
     /// a part of the group is the frontmost moving part.
     change: Vec<i16>,
@@ -329,24 +332,25 @@ impl Layer {
             );
         }
         self.row_ready.clear();
-        self.row_ready.resize(self.h.max(0) as usize, false);
+        self.row_ready.resize(self.h.max(0) as usize, (0, 0));
         self.change.resize(n * self.groups.len(), 0);
         self.front.resize(self.w.max(0) as usize, 0);
     }
 
-    /// Fills row `gy` (grid coordinates, inside the box) of `change`.
-    fn prepare_row(&mut self, gy: i32) {
+    /// Fills columns `[lo, hi)` (relative to the box) of row `gy` (grid
+    /// coordinates, inside the box) of `change`.
+    fn prepare_row(&mut self, gy: i32, lo: usize, hi: usize) {
         let f = self.f;
         let yc = (gy as f32 + 0.5) * f;
-        let x_end = self.x0 + self.w;
-        self.front.fill(0);
+        let (xa, xb) = (self.x0 + lo as i32, self.x0 + hi as i32);
+        self.front[lo..hi].fill(0);
         let mut front_class = [0usize; 256];
         for (i, class, rows) in &self.statics {
             let Some((xl, xr)) = rows.span(yc) else {
                 continue;
             };
-            let (c0, c1) = sample_range(xl, xr, f, x_end);
-            let c0 = c0.max(self.x0);
+            let (c0, c1) = sample_range(xl, xr, f, xb);
+            let c0 = c0.max(xa);
             if c0 < c1 {
                 self.front[(c0 - self.x0) as usize..(c1 - self.x0) as usize].fill(i + 1);
                 front_class[*i as usize + 1] = *class;
@@ -354,13 +358,12 @@ impl Layer {
         }
         let n = (self.w * self.h) as usize;
         let row = ((gy - self.y0) * self.w) as usize;
-        let w = self.w as usize;
-        let evidence = &self.evidence[row..row + w];
+        let evidence = &self.evidence[row + lo..row + hi];
         for (g, &(class, next_static)) in self.groups.iter().enumerate() {
             // Visible where the frontmost static part is behind the group.
             let behind = next_static.min(u8::MAX as usize) as u8;
-            let out = &mut self.change[g * n + row..g * n + row + w];
-            for ((o, &fr), &e) in out.iter_mut().zip(&self.front).zip(evidence) {
+            let out = &mut self.change[g * n + row + lo..g * n + row + hi];
+            for ((o, &fr), &e) in out.iter_mut().zip(&self.front[lo..hi]).zip(evidence) {
                 *o = if fr <= behind {
                     self.delta[e as usize * CLASS_COUNT + front_class[fr as usize]][class]
                 } else {
@@ -368,7 +371,6 @@ impl Layer {
                 };
             }
         }
-        self.row_ready[(gy - self.y0) as usize] = true;
     }
 
     /// The mismatch change (cost-table units) of drawing the parts with
@@ -421,11 +423,27 @@ impl Layer {
                         .push(((c0 - self.x0) as usize, (c1 - self.x0) as usize, i));
                 }
             }
-            if self.spans.is_empty() {
+            let (lo, hi) = self
+                .spans
+                .iter()
+                .fold((usize::MAX, 0), |(l, h), s| (l.min(s.0), h.max(s.1)));
+            if lo >= hi {
                 continue;
             }
-            if !self.row_ready[(gy - self.y0) as usize] {
-                self.prepare_row(gy);
+            let ready = &mut self.row_ready[(gy - self.y0) as usize];
+            if lo < ready.0 || hi > ready.1 {
+                // Grown with some slack: the next candidates move a step.
+                let w = self.w as usize;
+                let (l, h) = if ready.0 >= ready.1 {
+                    (lo.saturating_sub(ROW_SLACK), (hi + ROW_SLACK).min(w))
+                } else {
+                    (
+                        lo.min(ready.0).saturating_sub(ROW_SLACK),
+                        (hi.max(ready.1) + ROW_SLACK).min(w),
+                    )
+                };
+                *ready = (l, h);
+                self.prepare_row(gy, l, h);
             }
             let base = ((gy - self.y0) * self.w) as usize;
             let sum = |g: u8, c0: usize, c1: usize| -> i32 {
