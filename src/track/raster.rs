@@ -73,8 +73,13 @@ impl Shape {
 /// The grid columns `[lo, hi)` (clipped to `[0, width)`) whose sample
 /// centres `(x + 0.5) f` lie inside `[xl, xr]` pixels.
 fn sample_range(xl: f32, xr: f32, f: f32, width: i32) -> (i32, i32) {
-    let lo = ceil_clamped(xl / f - 0.5, width);
-    let hi = floor_clamped(xr / f - 0.5, width) + 1;
+    grid_range(xl / f, xr / f, width)
+}
+
+/// The same for `[xl, xr]` in grid units (sample centres at `x + 0.5`).
+fn grid_range(xl: f32, xr: f32, width: i32) -> (i32, i32) {
+    let lo = ceil_clamped(xl - 0.5, width);
+    let hi = floor_clamped(xr - 0.5, width) + 1;
     let hi = hi.min(width);
     if lo >= hi {
         (0, 0)
@@ -133,7 +138,14 @@ struct RowShape {
 }
 
 impl RowShape {
-    fn new(s: &Shape) -> RowShape {
+    /// `s` in units of `1 / scale` pixels (grid samples).
+    fn new(s: &Shape, scale: f32) -> RowShape {
+        let s = &Shape {
+            a: s.a * scale,
+            b: s.b * scale,
+            r: s.r * scale,
+            class: s.class,
+        };
         let d = s.b - s.a;
         let len2 = d.length_squared();
         let mut out = RowShape {
@@ -313,7 +325,8 @@ impl Layer {
         self.statics.clear();
         for (i, s) in shapes.iter().enumerate().take(u8::MAX as usize) {
             if !is_moving(i) {
-                self.statics.push((i as u8, class_of(i), RowShape::new(s)));
+                self.statics
+                    .push((i as u8, class_of(i), RowShape::new(s, 1.0 / f)));
             }
         }
         for (k, row) in self.delta.iter_mut().enumerate() {
@@ -340,8 +353,7 @@ impl Layer {
     /// Fills columns `[lo, hi)` (relative to the box) of row `gy` (grid
     /// coordinates, inside the box) of `change`.
     fn prepare_row(&mut self, gy: i32, lo: usize, hi: usize) {
-        let f = self.f;
-        let yc = (gy as f32 + 0.5) * f;
+        let yc = gy as f32 + 0.5;
         let (xa, xb) = (self.x0 + lo as i32, self.x0 + hi as i32);
         self.front[lo..hi].fill(0);
         let mut front_class = [0usize; 256];
@@ -349,7 +361,7 @@ impl Layer {
             let Some((xl, xr)) = rows.span(yc) else {
                 continue;
             };
-            let (c0, c1) = sample_range(xl, xr, f, xb);
+            let (c0, c1) = grid_range(xl, xr, xb);
             let c0 = c0.max(xa);
             if c0 < c1 {
                 self.front[(c0 - self.x0) as usize..(c1 - self.x0) as usize].fill(i + 1);
@@ -379,7 +391,8 @@ impl Layer {
     pub fn moved_cost(&mut self, shapes: &[Shape], moving: &[bool]) -> i32 {
         let f = self.f;
         let n = (self.w * self.h) as usize;
-        let mut rows = [RowShape::new(&Shape::EMPTY); MAX_MOVING];
+        let mut rows = [RowShape::new(&Shape::EMPTY, 1.0); MAX_MOVING];
+        let scale = 1.0 / f;
         let mut index = [0u8; MAX_MOVING];
         let mut count = 0;
         let mut bbox = [
@@ -395,7 +408,7 @@ impl Layer {
             {
                 continue;
             }
-            rows[count] = RowShape::new(s);
+            rows[count] = RowShape::new(s, scale);
             index[count] = i as u8;
             count += 1;
             let b = s.bbox();
@@ -410,13 +423,13 @@ impl Layer {
         let x_end = self.x0 + self.w;
         let mut total = 0i32;
         for gy in r0.max(self.y0)..r1 {
-            let yc = (gy as f32 + 0.5) * f;
+            let yc = gy as f32 + 0.5;
             self.spans.clear();
             for (r, &i) in rows[..count].iter().zip(&index[..count]) {
                 let Some((xl, xr)) = r.span(yc) else {
                     continue;
                 };
-                let (c0, c1) = sample_range(xl, xr, f, x_end);
+                let (c0, c1) = grid_range(xl, xr, x_end);
                 let c0 = c0.max(self.x0);
                 if c0 < c1 {
                     self.spans
@@ -569,7 +582,7 @@ mod tests {
                 let inside: Vec<u32> = (0..80)
                     .filter(|x| s.contains(Vec2::new(*x as f32 + 0.5, yc)))
                     .collect();
-                let (lo, hi) = RowShape::new(s)
+                let (lo, hi) = RowShape::new(s, 1.0)
                     .span(yc)
                     .map_or((0, 0), |(l, h)| sample_range(l, h, 1.0, 80));
                 let by_span: Vec<u32> = (lo as u32..hi as u32).collect();
