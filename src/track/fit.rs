@@ -492,50 +492,6 @@ impl FitTracker {
         )
     }
 
-    /// Mismatches of the model against the evidence inside `bbox`
-    /// (pixels), on the fine grid or the coarse one (then scaled by the
-    /// area ratio, so that both count in fine-grid samples).
-    fn region_cost(&self, coarse: bool, shapes: &[Shape], bbox: [f32; 4]) -> f32 {
-        let (grid, factor) = if coarse {
-            (&self.coarse_grid, 2 * self.downscale)
-        } else {
-            (&self.grid, self.downscale)
-        };
-        let area_ratio = if coarse { 4.0 } else { 1.0 };
-        let f = factor as f32;
-        let (gw, gh) = (grid.width as i32, grid.height as i32);
-        let x0 = ((bbox[0] / f).floor() as i32).clamp(0, gw);
-        let y0 = ((bbox[1] / f).floor() as i32).clamp(0, gh);
-        let x1 = ((bbox[2] / f).ceil() as i32).clamp(0, gw);
-        let y1 = ((bbox[3] / f).ceil() as i32).clamp(0, gh);
-        // Front to back, only the parts that reach into the box.
-        let mut near = [Shape::EMPTY; PART_COUNT];
-        let mut n = 0;
-        for s in shapes.iter().rev() {
-            let b = s.bbox();
-            if b[0] <= bbox[2] && b[2] >= bbox[0] && b[1] <= bbox[3] && b[3] >= bbox[1] {
-                near[n] = *s;
-                n += 1;
-            }
-        }
-        let near = &near[..n];
-        let mut cost = 0.0;
-        for y in y0..y1 {
-            let row = &grid.data[(y * gw) as usize..((y + 1) * gw) as usize];
-            let qy = (y as f32 + 0.5) * f;
-            for x in x0..x1 {
-                let q = Vec2::new((x as f32 + 0.5) * f, qy);
-                let model = near
-                    .iter()
-                    .find(|s| s.contains(q))
-                    .map_or(0, |s| s.class as usize);
-                let evidence = (row[x as usize] as usize).min(5);
-                cost += mismatch(model, evidence);
-            }
-        }
-        cost * area_ratio
-    }
-
     /// Draws the parts of `shapes` that are not `moving` on the fine or
     /// coarse grid over the moving parts' box grown by `grow_px`.
     fn build_layer(
@@ -558,9 +514,10 @@ impl FitTracker {
         layer.build(grid, f, bbox, shapes, moving, &COST_TENTHS);
     }
 
-    /// The mismatches of the moving parts of `shapes` over `layer` (in
-    /// fine-grid samples; differences between candidates are those of
-    /// [`Self::region_cost`]).
+    /// The mismatches of the moving parts of `shapes` over `layer`, in
+    /// fine-grid samples (the coarse grid's count times the area ratio),
+    /// relative to the static layer alone: differences between candidates
+    /// are differences of the whole model's mismatches.
     fn layer_cost(
         &self,
         layer: &mut Layer,
@@ -992,13 +949,24 @@ impl FitTracker {
             }
             pr
         };
-        let cost_on = |pts: &[Vec2; JOINT_COUNT], bbox: [f32; 4], coarse: bool| {
-            self.region_cost(coarse, &self.shapes(pts, torso), bbox) + prior_of(pts)
-        };
-        // Compares candidate against current on the union of their boxes.
+        let moving: [bool; PART_COUNT] = std::array::from_fn(|i| {
+            let d = &PARTS[i];
+            let touches = |x: Joint| d.a == x || d.b == x;
+            touches(j) || limb.is_some_and(|(_, o)| !is_middle && touches(o))
+        });
+        // Compares candidate against current on the fine grid, over the
+        // union of their moving parts' boxes.
         let better = |cand: &[Vec2; JOINT_COUNT], cur: &[Vec2; JOINT_COUNT]| -> bool {
             let bbox = union(moved_parts(cand), moved_parts(cur));
-            cost_on(cand, bbox, false) < cost_on(cur, bbox, false)
+            let mut layer = self.layer.borrow_mut();
+            let (grid, f) = self.grid_of(false);
+            let shapes = self.shapes(cur, torso);
+            layer.build(grid, f, bbox, &shapes, &moving, &COST_TENTHS);
+            let mut cost_of = |pts: &[Vec2; JOINT_COUNT]| {
+                self.layer_cost(&mut layer, false, &self.shapes(pts, torso), &moving)
+                    + prior_of(pts)
+            };
+            cost_of(cand) < cost_of(cur)
         };
         // The two elbow (knee) positions with both bones at full length
         // for the pose's root and end: a jump out of a wrong bend.
@@ -1035,11 +1003,6 @@ impl FitTracker {
                 cur = best;
             }
         }
-        let moving: [bool; PART_COUNT] = std::array::from_fn(|i| {
-            let d = &PARTS[i];
-            let touches = |x: Joint| d.a == x || d.b == x;
-            touches(j) || limb.is_some_and(|(_, o)| !is_middle && touches(o))
-        });
         let mut layer = self.layer.borrow_mut();
         let layer = &mut *layer;
         // The current pose's cost on the current layer, once known, and
