@@ -243,6 +243,10 @@ const LOST_MEAN_CONFIDENCE: f32 = 0.1;
 /// this far apart (fraction of body height): a tenth of the height is a
 /// lost track, not a drift.
 const FLOW_RESTART_OF_HEIGHT: f32 = 0.05;
+/// The most a foot's flow track moves between frames, as a fraction of
+/// body height, for the grey rows the flow can read (a fast foot moves
+/// about 0.06 H per frame at 30 fps; four times that is kept).
+const FLOW_MOTION_OF_HEIGHT: f32 = 0.25;
 /// A foot's pull toward its optical-flow position (when the flow passed
 /// its check) is this many times the others' pull: the feet's label
 /// evidence is the weakest (dark shoes on their shadow drop out of the
@@ -577,7 +581,28 @@ impl FitTracker {
             }
         };
         self.fill_grid(&seg.labels);
-        flow::to_gray(frame, &mut self.gray);
+        if self.lost {
+            // Re-acquisition restarts the flow tracks anywhere.
+            flow::to_gray(frame, &mut self.gray);
+        } else {
+            // Only the feet are tracked by flow: the rows their tracks
+            // (this frame's and the next's) can read.
+            let feet_y = FLOW_JOINTS
+                .iter()
+                .map(|j| self.points[j.index()].y - self.bias[j.index()].y)
+                .chain(self.flow_points.iter().map(|p| p.y));
+            let (y_min, y_max) = feet_y.fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), y| {
+                (lo.min(y), hi.max(y))
+            });
+            let rows = flow::support_rows(
+                self.flow.params(),
+                y_min,
+                y_max,
+                FLOW_MOTION_OF_HEIGHT * self.body_height_px,
+                frame.height,
+            );
+            flow::to_gray_rows(frame, &mut self.gray, rows);
+        }
         self.flow.push_frame(&self.gray)?;
         let mut pred = self.points;
         let mut torso = self.torso;

@@ -39,15 +39,32 @@ const LUMA_R: u32 = 77;
 
 /// Grey levels of a BGR frame into `out` (resized to the frame).
 pub fn to_gray(frame: &ImageBgr8, out: &mut ImageGray8) {
+    to_gray_rows(frame, out, 0..frame.height);
+}
+
+/// Grey levels of the rows `rows` of a BGR frame into the same rows of
+/// `out` (resized, and then all zero, when its size differs); the other
+/// rows of `out` keep their values.
+pub fn to_gray_rows(frame: &ImageBgr8, out: &mut ImageGray8, rows: std::ops::Range<u32>) {
     if out.width != frame.width || out.height != frame.height {
         *out = ImageGray8::new(frame.width, frame.height);
     }
-    // Blocks of a fixed pixel count let the compiler vectorise the loop;
-    // the weights sum to 256, so the rounded sum fits a u16 and the result
-    // a u8 (255 · 256 + 128 < 65536).
+    let w = frame.width as usize;
+    let (y0, y1) = (
+        rows.start.min(frame.height) as usize,
+        rows.end.min(frame.height) as usize,
+    );
+    if y0 >= y1 {
+        return;
+    }
+    let src = &frame.data[y0 * w * 3..y1 * w * 3];
+    let dst = &mut out.data[y0 * w..y1 * w];
+    // Blocks of a fixed pixel count let the compiler unroll the loop; the
+    // weights sum to 256, so the rounded sum fits a u16 and the result a
+    // u8 (255 · 256 + 128 < 65536).
     const BLOCK: usize = 16;
-    let mut dst = out.data.chunks_exact_mut(BLOCK);
-    let mut src = frame.data.chunks_exact(3 * BLOCK);
+    let mut dst = dst.chunks_exact_mut(BLOCK);
+    let mut src = src.chunks_exact(3 * BLOCK);
     for (d, s) in (&mut dst).zip(&mut src) {
         for (i, g) in d.iter_mut().enumerate() {
             *g = luma(s[3 * i], s[3 * i + 1], s[3 * i + 2]);
@@ -60,6 +77,24 @@ pub fn to_gray(frame: &ImageBgr8, out: &mut ImageGray8) {
     {
         *g = luma(px[0], px[1], px[2]);
     }
+}
+
+/// The image rows that pyramidal Lucas–Kanade of points between
+/// `y_min` and `y_max` can read, with motions up to `motion_px`: the
+/// top level's window and Scharr derivative, the pyramid's 5×5 smoothing
+/// at every level, and the motion.
+pub fn support_rows(
+    p: &FlowParams,
+    y_min: f32,
+    y_max: f32,
+    motion_px: f32,
+    height: u32,
+) -> std::ops::Range<u32> {
+    let scale = (1u32 << p.pyramid_levels.min(16)) as f32;
+    let reach = (p.window_px / 2 + 2) as f32 * scale + 2.0 * (scale - 1.0) + motion_px;
+    let lo = (y_min - reach).floor().max(0.0) as u32;
+    let hi = ((y_max + reach).ceil().max(0.0) as u32).min(height);
+    lo..hi
 }
 
 /// BT.601 luma of one BGR pixel, rounded.
@@ -206,6 +241,11 @@ impl PyramidFlow {
         }
     }
 
+    /// The parameters the flow runs with.
+    pub fn params(&self) -> &FlowParams {
+        &self.params
+    }
+
     /// Makes `gray` the current frame (the old current one becomes the
     /// previous one).
     pub fn push_frame(&mut self, gray: &ImageGray8) -> Result<(), TrackError> {
@@ -332,6 +372,22 @@ mod tests {
             let sum = LUMA_B * b as u32 + LUMA_G * gr as u32 + LUMA_R * r as u32;
             assert_eq!(g.get(x, 0) as u32, ((sum + 128) >> 8).min(255), "pixel {x}");
         }
+    }
+
+    #[test]
+    fn gray_rows_convert_only_those_rows() {
+        let mut f = ImageBgr8::new(4, 6);
+        for y in 0..6 {
+            for x in 0..4 {
+                f.set(x, y, [200, 200, 200]);
+            }
+        }
+        let mut g = ImageGray8::new(4, 6);
+        to_gray_rows(&f, &mut g, 2..4);
+        let rows: Vec<u8> = (0..6).map(|y| g.get(1, y)).collect();
+        assert_eq!(rows, vec![0, 0, 200, 200, 0, 0]);
+        assert_eq!(support_rows(&PARAMS, 100.0, 120.0, 10.0, 480), 0..240);
+        assert_eq!(support_rows(&PARAMS, 400.0, 420.0, 10.0, 480), 280..480);
     }
 
     #[test]
