@@ -59,23 +59,9 @@ pub fn to_gray_rows(frame: &ImageBgr8, out: &mut ImageGray8, rows: std::ops::Ran
     }
     let src = &frame.data[y0 * w * 3..y1 * w * 3];
     let dst = &mut out.data[y0 * w..y1 * w];
-    // Blocks of a fixed pixel count let the compiler unroll the loop; the
-    // weights sum to 256, so the rounded sum fits a u16 and the result a
-    // u8 (255 · 256 + 128 < 65536).
-    const BLOCK: usize = 16;
-    let mut dst = dst.chunks_exact_mut(BLOCK);
-    let mut src = src.chunks_exact(3 * BLOCK);
-    for (d, s) in (&mut dst).zip(&mut src) {
-        for (i, g) in d.iter_mut().enumerate() {
-            *g = luma(s[3 * i], s[3 * i + 1], s[3 * i + 2]);
-        }
-    }
-    for (g, px) in dst
-        .into_remainder()
-        .iter_mut()
-        .zip(src.remainder().chunks_exact(3))
-    {
-        *g = luma(px[0], px[1], px[2]);
+    for (g, px) in dst.iter_mut().zip(src.chunks_exact(3)) {
+        let sum = LUMA_B * px[0] as u32 + LUMA_G * px[1] as u32 + LUMA_R * px[2] as u32;
+        *g = ((sum + 128) >> 8).min(255) as u8;
     }
 }
 
@@ -95,13 +81,6 @@ pub fn support_rows(
     let lo = (y_min - reach).floor().max(0.0) as u32;
     let hi = ((y_max + reach).ceil().max(0.0) as u32).min(height);
     lo..hi
-}
-
-/// BT.601 luma of one BGR pixel, rounded.
-#[inline(always)]
-fn luma(b: u8, g: u8, r: u8) -> u8 {
-    let sum = LUMA_B as u16 * b as u16 + LUMA_G as u16 * g as u16 + LUMA_R as u16 * r as u16;
-    ((sum + 128) >> 8) as u8
 }
 
 fn cv_err(op: &'static str) -> impl FnOnce(opencv::Error) -> TrackError {
