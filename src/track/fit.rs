@@ -4,9 +4,11 @@
 //! discs at the head, hands and feet, with thicknesses and classes measured
 //! at the initial frame. Each frame the torso is fitted as one piece
 //! (shift, rotation, shrink in width and height), then the head, arms and
-//! legs joint by joint, by pattern search on a downscaled grid with costs
-//! evaluated only on the bounding box of the parts that moved; bone lengths
-//! are upper limits; a damped constant-velocity prediction pulls weakly.
+//! legs joint by joint, by pattern search on a downscaled grid (coarse
+//! levels on one of twice the step); bone lengths are upper limits; a
+//! damped constant-velocity prediction pulls weakly. Each search draws the
+//! parts it does not move once (a [`super::raster::Layer`]), so that a
+//! candidate costs only its moving parts' row spans.
 
 use std::cell::RefCell;
 

@@ -91,7 +91,7 @@ fn grid_range(xl: f32, xr: f32, width: i32) -> (i32, i32) {
 /// `ceil(v)` clamped to `[0, max]` (without a libm call: the default
 /// x86-64 target has no rounding instruction, and this runs per span).
 fn ceil_clamped(v: f32, max: i32) -> i32 {
-    if !(v > 0.0) {
+    if v.is_nan() || v <= 0.0 {
         return 0;
     }
     if v >= max as f32 {
@@ -107,7 +107,7 @@ fn ceil_clamped(v: f32, max: i32) -> i32 {
 
 /// `floor(v)` clamped to `[-1, max]`.
 fn floor_clamped(v: f32, max: i32) -> i32 {
-    if !(v >= 0.0) {
+    if v.is_nan() || v < 0.0 {
         return -1;
     }
     if v >= max as f32 {
