@@ -7,7 +7,7 @@
 //! legs joint by joint, by pattern search on a downscaled grid (coarse
 //! levels on one of twice the step); bone lengths are upper limits; a
 //! damped constant-velocity prediction pulls weakly. Each search draws the
-//! parts it does not move once (a [`super::raster::Layer`]), so that a
+//! parts it does not move once (a `raster::Layer`), so that a
 //! candidate costs only its moving parts' row spans.
 
 use std::cell::RefCell;
