@@ -278,8 +278,6 @@ const COARSE_LEVELS: usize = 2;
 /// Most moves per step size before going finer.
 const MAX_MOVES_PER_STEP: usize = 3;
 const D: f32 = std::f32::consts::FRAC_1_SQRT_2;
-/// Per pattern direction, the index of its opposite.
-const OPPOSITE: [usize; 8] = [1, 0, 3, 2, 7, 6, 5, 4];
 /// Unit pattern directions: the 4 axes and the 4 diagonals.
 const DIRECTIONS: [Vec2; 8] = [
     Vec2::new(1.0, 0.0),
@@ -801,10 +799,8 @@ impl FitTracker {
         let moving: [bool; PART_COUNT] = std::array::from_fn(moves);
         let mut layer = self.layer.borrow_mut();
         let layer = &mut *layer;
-        // The current pose's cost on the current layer, once known, and
-        // the candidate that undoes the last move.
+        // The current pose's cost on the current layer, once known.
         let mut here_cost: Option<f32> = None;
-        let mut back_move: Option<usize>;
         let mut best = start;
         for level in 0..TORSO_SHIFT_STEPS_OF_HEIGHT.len() {
             let coarse = level < COARSE_LEVELS;
@@ -833,13 +829,11 @@ impl FitTracker {
                 self.build_layer(layer, coarse, &self.shapes(&pts, &best), &moving, grow);
                 here_cost = None;
             }
-            // The opposite of the last move only leads back.
-            back_move = None;
             let s = TORSO_SHIFT_STEPS_OF_HEIGHT[level] * h;
             let a = TORSO_TURN_STEPS_DEG[level].to_radians();
             let k = TORSO_SCALE_STEPS[level];
             for _ in 0..MAX_MOVES_PER_STEP {
-                let (here, back) = (here_cost, back_move);
+                let here = here_cost;
                 let b = best;
                 let candidates = [
                     TorsoPose {
@@ -890,9 +884,6 @@ impl FitTracker {
                 let here = here.unwrap_or_else(|| cost_of(&b));
                 let mut pick = (usize::MAX, here);
                 for (i, t) in candidates.iter().enumerate() {
-                    if Some(i) == back {
-                        continue;
-                    }
                     let c = cost_of(t);
                     if c < pick.1 {
                         pick = (i, c);
@@ -902,7 +893,6 @@ impl FitTracker {
                     Some(t) => {
                         best = *t;
                         here_cost = Some(pick.1);
-                        back_move = Some(pick.0 ^ 1);
                     }
                     None => break,
                 }
@@ -1032,10 +1022,8 @@ impl FitTracker {
         }
         let mut layer = self.layer.borrow_mut();
         let layer = &mut *layer;
-        // The current pose's cost on the current layer, once known, and
-        // the direction that undoes the last move.
+        // The current pose's cost on the current layer, once known.
         let mut here_cost: Option<f32> = None;
-        let mut back_move: Option<usize>;
         for (level, step) in JOINT_STEPS_OF_HEIGHT.iter().enumerate() {
             let s = step * h;
             let coarse = level < COARSE_LEVELS;
@@ -1051,8 +1039,6 @@ impl FitTracker {
                 self.build_layer(layer, coarse, &self.shapes(&cur, torso), &moving, grow);
                 here_cost = None;
             }
-            // The opposite of the last move only leads back.
-            back_move = None;
             for _ in 0..MAX_MOVES_PER_STEP {
                 let cands = DIRECTIONS.map(|d| place(cur[j.index()] + d * s, &cur));
                 let mut cost_at = |pts: &[Vec2; JOINT_COUNT]| {
@@ -1062,9 +1048,6 @@ impl FitTracker {
                 let here = here_cost.unwrap_or_else(|| cost_at(&cur));
                 let mut best = (usize::MAX, here);
                 for (i, c) in cands.iter().enumerate() {
-                    if Some(i) == back_move {
-                        continue;
-                    }
                     let cost = cost_at(c);
                     if cost < best.1 {
                         best = (i, cost);
@@ -1074,7 +1057,6 @@ impl FitTracker {
                     Some(c) => {
                         cur = *c;
                         here_cost = Some(best.1);
-                        back_move = Some(OPPOSITE[best.0]);
                     }
                     None => break,
                 }
