@@ -4,60 +4,24 @@
 //! discs at the head, hands and feet, with thicknesses and classes measured
 //! at the initial frame. Each frame the torso is fitted as one piece
 //! (shift, rotation, shrink in width and height), then the head, arms and
-//! legs joint by joint, by pattern search on a downscaled grid with costs
-//! evaluated only on the bounding box of the parts that moved; bone lengths
-//! are upper limits; a damped constant-velocity prediction pulls weakly.
+//! legs joint by joint, by pattern search on a downscaled grid (coarse
+//! levels on one of twice the step); bone lengths are upper limits; a
+//! damped constant-velocity prediction pulls weakly. Each search draws the
+//! parts it does not move once (a `raster::Layer`), so that a
+//! candidate costs only its moving parts' row spans.
+
+use std::cell::RefCell;
 
 use glam::Vec2;
 
 use super::flow::{self, FlowParams, PyramidFlow};
 use super::geometry::clamp_to_bones;
+use super::raster::{Layer, Shape, CLASS_COUNT, EVIDENCE_COUNT};
 use super::seed::{bone_lengths_px, TORSO_GROUP};
 use super::{TrackConfig, TrackError, TrackOutput};
 use crate::image::{ImageBgr8, ImageGray8};
 use crate::segment::{ExtremityLabel, PartClass, Segmentation, SkinLabel};
 use crate::skeleton::{InitPoints, Joint, JOINT_COUNT};
-
-/// One model part: a capsule from `a` to `b` of radius `r` (a disc when
-/// `a == b`), drawn in `class`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Shape {
-    a: Vec2,
-    b: Vec2,
-    r: f32,
-    class: u8,
-}
-
-impl Shape {
-    fn contains(&self, q: Vec2) -> bool {
-        // Cheap rejection by the box before the segment distance.
-        if q.x < self.a.x.min(self.b.x) - self.r
-            || q.x > self.a.x.max(self.b.x) + self.r
-            || q.y < self.a.y.min(self.b.y) - self.r
-            || q.y > self.a.y.max(self.b.y) + self.r
-        {
-            return false;
-        }
-        let ab = self.b - self.a;
-        let len2 = ab.length_squared();
-        let t = if len2 > 1e-9 {
-            ((q - self.a).dot(ab) / len2).clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
-        (self.a + ab * t).distance_squared(q) <= self.r * self.r
-    }
-
-    /// `[x0, y0, x1, y1]`, pixels.
-    fn bbox(&self) -> [f32; 4] {
-        [
-            self.a.x.min(self.b.x) - self.r,
-            self.a.y.min(self.b.y) - self.r,
-            self.a.x.max(self.b.x) + self.r,
-            self.a.y.max(self.b.y) + self.r,
-        ]
-    }
-}
 
 /// How a part is drawn from its two joints `a`, `b`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -251,13 +215,20 @@ const RADIUS_RANGE: (f32, f32) = (0.6, 1.4);
 /// background cost little: dark shoes on their own shadow are often cut
 /// from the silhouette (seen on the synthetic recordings), and a foot
 /// pulled up into the shin by that gap is worse than one held in place.
-const COST: [[f32; 6]; 5] = [
-    [0.0, 1.0, 1.0, 1.0, 1.0, 1.0],
-    [1.0, 0.0, 1.0, 1.0, 1.0, 0.5],
-    [1.0, 1.0, 0.0, 1.0, 1.0, 0.5],
-    [1.0, 1.0, 1.0, 0.0, 1.0, 0.5],
-    [0.2, 1.0, 1.0, 1.0, 0.0, 0.5],
+const COST_TENTHS: [[i32; EVIDENCE_COUNT]; CLASS_COUNT] = [
+    [0, 10, 10, 10, 10, 10],
+    [10, 0, 10, 10, 10, 5],
+    [10, 10, 0, 10, 10, 5],
+    [10, 10, 10, 0, 10, 5],
+    [2, 10, 10, 10, 0, 5],
 ];
+/// [`COST_TENTHS`] is in tenths of a mismatch.
+const COST_UNIT: f32 = 0.1;
+
+/// One entry of [`COST_TENTHS`] in mismatches.
+fn mismatch(model: usize, evidence: usize) -> f32 {
+    COST_TENTHS[model.min(CLASS_COUNT - 1)][evidence.min(EVIDENCE_COUNT - 1)] as f32 * COST_UNIT
+}
 
 /// Share of the last frame's velocity kept in the prediction: a damped
 /// constant-velocity model (half: a wrong step is not repeated in full).
@@ -274,6 +245,10 @@ const LOST_MEAN_CONFIDENCE: f32 = 0.1;
 /// this far apart (fraction of body height): a tenth of the height is a
 /// lost track, not a drift.
 const FLOW_RESTART_OF_HEIGHT: f32 = 0.05;
+/// The most a foot's flow track moves between frames, as a fraction of
+/// body height, for the grey rows the flow can read (a fast foot moves
+/// about 0.06 H per frame at 30 fps; four times that is kept).
+const FLOW_MOTION_OF_HEIGHT: f32 = 0.25;
 /// A foot's pull toward its optical-flow position (when the flow passed
 /// its check) is this many times the others' pull: the feet's label
 /// evidence is the weakest (dark shoes on their shadow drop out of the
@@ -306,10 +281,10 @@ const TORSO_SCALE_STEPS: [f32; 4] = [0.08, 0.04, 0.02, 0.01];
 /// width; leaning toward the camera shortens the torso less.
 const TORSO_SCALE_X_RANGE: (f32, f32) = (0.35, 1.1);
 const TORSO_SCALE_Y_RANGE: (f32, f32) = (0.6, 1.1);
-/// The samples a joint's candidates are compared on: its parts grown by
-/// this many steps (one for the joint's own move, half for the middle
-/// joint dragged by the bone clamp).
-const JOINT_DIRTY_GROWTH: f32 = 1.5;
+/// A search's static layer covers the moving parts grown by this many
+/// times the farthest its moves can take them: an end's moves drag its
+/// middle joint (and turn the hand about it) by about as much again.
+const LAYER_MARGIN: f32 = 2.0;
 /// The first search levels (largest steps) run on the coarse grid.
 const COARSE_LEVELS: usize = 2;
 /// Most moves per step size before going finer.
@@ -376,6 +351,8 @@ pub struct FitTracker {
     gray: ImageGray8,
     /// The same at twice the step, for the coarse search levels.
     coarse_grid: ImageGray8,
+    /// The searches' static layer (reused buffers).
+    layer: RefCell<Layer>,
     size: (u32, u32),
 }
 
@@ -500,6 +477,7 @@ impl FitTracker {
             flow_points: FLOW_JOINTS.map(|j| p[j.index()]),
             flow_ok: [false; 2],
             coarse_grid: ImageGray8::new(0, 0),
+            layer: RefCell::new(Layer::default()),
             size: (init_frame.width, init_frame.height),
             bias: [Vec2::ZERO; JOINT_COUNT],
             foot_cue_offset: FLOW_JOINTS.map(|j| foot_cue_offset(init_seg, p[j.index()], h)),
@@ -535,126 +513,50 @@ impl FitTracker {
         )
     }
 
-    /// Mismatches of the model against the evidence inside `bbox`
-    /// (pixels), on the fine grid or the coarse one (then scaled by the
-    /// area ratio, so that both count in fine-grid samples).
-    fn region_cost(&self, coarse: bool, shapes: &[Shape], bbox: [f32; 4]) -> f32 {
-        let (grid, factor) = if coarse {
-            (&self.coarse_grid, 2 * self.downscale)
-        } else {
-            (&self.grid, self.downscale)
-        };
-        let area_ratio = if coarse { 4.0 } else { 1.0 };
-        let f = factor as f32;
-        let (gw, gh) = (grid.width as i32, grid.height as i32);
-        let x0 = ((bbox[0] / f).floor() as i32).clamp(0, gw);
-        let y0 = ((bbox[1] / f).floor() as i32).clamp(0, gh);
-        let x1 = ((bbox[2] / f).ceil() as i32).clamp(0, gw);
-        let y1 = ((bbox[3] / f).ceil() as i32).clamp(0, gh);
-        // Front to back, only the parts that reach into the box.
-        let mut near = [Shape {
-            a: Vec2::ZERO,
-            b: Vec2::ZERO,
-            r: 0.0,
-            class: 0,
-        }; PART_COUNT];
-        let mut n = 0;
-        for s in shapes.iter().rev() {
-            let b = s.bbox();
-            if b[0] <= bbox[2] && b[2] >= bbox[0] && b[1] <= bbox[3] && b[3] >= bbox[1] {
-                near[n] = *s;
-                n += 1;
-            }
-        }
-        let near = &near[..n];
-        let mut cost = 0.0;
-        for y in y0..y1 {
-            let row = &grid.data[(y * gw) as usize..((y + 1) * gw) as usize];
-            let qy = (y as f32 + 0.5) * f;
-            for x in x0..x1 {
-                let q = Vec2::new((x as f32 + 0.5) * f, qy);
-                let model = near
-                    .iter()
-                    .find(|s| s.contains(q))
-                    .map_or(0, |s| s.class as usize);
-                let evidence = (row[x as usize] as usize).min(5);
-                cost += COST[model.min(4)][evidence];
-            }
-        }
-        cost * area_ratio
-    }
-
-    /// The grid samples inside `bbox` that one of `only` covers, as (grid
-    /// index, position in pixels).
-    fn dirty_samples(
+    /// Draws the parts of `shapes` that are not `moving` on the fine or
+    /// coarse grid over the moving parts' box grown by `grow_px`.
+    fn build_layer(
         &self,
+        layer: &mut Layer,
         coarse: bool,
-        bbox: [f32; 4],
-        only: &[Shape],
-        out: &mut Vec<(usize, Vec2)>,
+        shapes: &[Shape; PART_COUNT],
+        moving: &[bool; PART_COUNT],
+        grow_px: f32,
     ) {
-        out.clear();
-        let (grid, factor) = if coarse {
-            (&self.coarse_grid, 2 * self.downscale)
-        } else {
-            (&self.grid, self.downscale)
-        };
-        let f = factor as f32;
-        let (gw, gh) = (grid.width as i32, grid.height as i32);
-        let x0 = ((bbox[0] / f).floor() as i32).clamp(0, gw);
-        let y0 = ((bbox[1] / f).floor() as i32).clamp(0, gh);
-        let x1 = ((bbox[2] / f).ceil() as i32).clamp(0, gw);
-        let y1 = ((bbox[3] / f).ceil() as i32).clamp(0, gh);
-        for y in y0..y1 {
-            let qy = (y as f32 + 0.5) * f;
-            for x in x0..x1 {
-                let q = Vec2::new((x as f32 + 0.5) * f, qy);
-                if only.iter().any(|s| s.contains(q)) {
-                    out.push(((y * gw + x) as usize, q));
-                }
-            }
-        }
+        let (grid, f) = self.grid_of(coarse);
+        let moved: Vec<Shape> = shapes
+            .iter()
+            .zip(moving)
+            .filter(|(_, m)| **m)
+            .map(|(s, _)| *s)
+            .collect();
+        let [x0, y0, x1, y1] = union_bbox(&moved);
+        let bbox = [x0 - grow_px, y0 - grow_px, x1 + grow_px, y1 + grow_px];
+        layer.build(grid, f, bbox, shapes, moving, &COST_TENTHS);
     }
 
-    /// [`Self::region_cost`] over chosen samples only.
-    fn samples_cost(
+    /// The mismatches of the moving parts of `shapes` over `layer`, in
+    /// fine-grid samples (the coarse grid's count times the area ratio),
+    /// relative to the static layer alone: differences between candidates
+    /// are differences of the whole model's mismatches.
+    fn layer_cost(
         &self,
+        layer: &mut Layer,
         coarse: bool,
-        shapes: &[Shape],
-        bbox: [f32; 4],
-        samples: &[(usize, Vec2)],
+        shapes: &[Shape; PART_COUNT],
+        moving: &[bool; PART_COUNT],
     ) -> f32 {
-        let grid = if coarse {
-            &self.coarse_grid
-        } else {
-            &self.grid
-        };
         let area_ratio = if coarse { 4.0 } else { 1.0 };
-        let mut near = [Shape {
-            a: Vec2::ZERO,
-            b: Vec2::ZERO,
-            r: 0.0,
-            class: 0,
-        }; PART_COUNT];
-        let mut n = 0;
-        for s in shapes.iter().rev() {
-            let b = s.bbox();
-            if b[0] <= bbox[2] && b[2] >= bbox[0] && b[1] <= bbox[3] && b[3] >= bbox[1] {
-                near[n] = *s;
-                n += 1;
-            }
+        layer.moved_cost(shapes, moving) as f32 * COST_UNIT * area_ratio
+    }
+
+    /// The fine or coarse grid and its pixels per sample.
+    fn grid_of(&self, coarse: bool) -> (&ImageGray8, f32) {
+        if coarse {
+            (&self.coarse_grid, (2 * self.downscale) as f32)
+        } else {
+            (&self.grid, self.downscale as f32)
         }
-        let near = &near[..n];
-        let mut cost = 0.0;
-        for &(i, q) in samples {
-            let model = near
-                .iter()
-                .find(|s| s.contains(q))
-                .map_or(0, |s| s.class as usize);
-            let evidence = (grid.data[i] as usize).min(5);
-            cost += COST[model.min(4)][evidence];
-        }
-        cost * area_ratio
     }
 
     fn prior(&self, j: Joint, p: Vec2, pred: Vec2) -> f32 {
@@ -696,7 +598,28 @@ impl FitTracker {
             }
         };
         self.fill_grid(&seg.labels);
-        flow::to_gray(frame, &mut self.gray);
+        if self.lost {
+            // Re-acquisition restarts the flow tracks anywhere.
+            flow::to_gray(frame, &mut self.gray);
+        } else {
+            // Only the feet are tracked by flow: the rows their tracks
+            // (this frame's and the next's) can read.
+            let feet_y = FLOW_JOINTS
+                .iter()
+                .map(|j| self.points[j.index()].y - self.bias[j.index()].y)
+                .chain(self.flow_points.iter().map(|p| p.y));
+            let (y_min, y_max) = feet_y.fold((f32::INFINITY, f32::NEG_INFINITY), |(lo, hi), y| {
+                (lo.min(y), hi.max(y))
+            });
+            let rows = flow::support_rows(
+                self.flow.params(),
+                y_min,
+                y_max,
+                FLOW_MOTION_OF_HEIGHT * self.body_height_px,
+                frame.height,
+            );
+            flow::to_gray_rows(frame, &mut self.gray, rows);
+        }
         self.flow.push_frame(&self.gray)?;
         let mut pred = self.points;
         let mut torso = self.torso;
@@ -900,15 +823,44 @@ impl FitTracker {
         // Parts that move with the torso: those with a torso-group joint.
         let moves =
             |i: usize| TORSO_GROUP.contains(&PARTS[i].a) || TORSO_GROUP.contains(&PARTS[i].b);
-        let mut dirty = Vec::new();
-        let mut samples = Vec::new();
+        let moving: [bool; PART_COUNT] = std::array::from_fn(moves);
+        let mut layer = self.layer.borrow_mut();
+        let layer = &mut *layer;
+        // The current pose's cost on the current layer, once known.
+        let mut here_cost: Option<f32> = None;
         let mut best = start;
         for level in 0..TORSO_SHIFT_STEPS_OF_HEIGHT.len() {
             let coarse = level < COARSE_LEVELS;
+            if level == 0 || level == COARSE_LEVELS {
+                // The static layer over all this phase's moves can reach:
+                // per move the shift plus the turn and shrink at the
+                // farthest torso joint.
+                let pts = carry(&best, points);
+                let reach = TORSO_GROUP
+                    .iter()
+                    .map(|j| pts[j.index()].distance(best.root))
+                    .fold(0.0f32, f32::max);
+                let phase = if coarse {
+                    0..COARSE_LEVELS
+                } else {
+                    COARSE_LEVELS..TORSO_SHIFT_STEPS_OF_HEIGHT.len()
+                };
+                let grow: f32 = phase
+                    .map(|l| {
+                        TORSO_SHIFT_STEPS_OF_HEIGHT[l] * h
+                            + (TORSO_TURN_STEPS_DEG[l].to_radians() + TORSO_SCALE_STEPS[l]) * reach
+                    })
+                    .sum::<f32>()
+                    * MAX_MOVES_PER_STEP as f32
+                    * LAYER_MARGIN;
+                self.build_layer(layer, coarse, &self.shapes(&pts, &best), &moving, grow);
+                here_cost = None;
+            }
             let s = TORSO_SHIFT_STEPS_OF_HEIGHT[level] * h;
             let a = TORSO_TURN_STEPS_DEG[level].to_radians();
             let k = TORSO_SCALE_STEPS[level];
             for _ in 0..MAX_MOVES_PER_STEP {
+                let here = here_cost;
                 let b = best;
                 let candidates = [
                     TorsoPose {
@@ -952,47 +904,25 @@ impl FitTracker {
                         ..b
                     },
                 ];
-                // All candidates on the samples some moving part covers in
-                // some candidate (elsewhere they all render alike).
-                let configs: Vec<([Vec2; JOINT_COUNT], [Shape; PART_COUNT])> = std::iter::once(&b)
-                    .chain(candidates.iter())
-                    .map(|t| {
-                        let pts = carry(t, points);
-                        let shapes = self.shapes(&pts, t);
-                        (pts, shapes)
-                    })
-                    .collect();
-                // The moving parts of the current pose, grown by the most
-                // any candidate moves a point: the shift plus the turn and
-                // shrink at the farthest torso joint.
-                let reach = TORSO_GROUP
-                    .iter()
-                    .map(|j| configs[0].0[j.index()].distance(b.root))
-                    .fold(0.0f32, f32::max);
-                let grow = s + (a + k) * reach;
-                dirty.clear();
-                dirty.extend((0..PART_COUNT).filter(|i| moves(*i)).map(|i| Shape {
-                    r: configs[0].1[i].r + grow,
-                    ..configs[0].1[i]
-                }));
-                let bbox = union_bbox(&dirty);
-                self.dirty_samples(coarse, bbox, &dirty, &mut samples);
-                let costs: Vec<f32> = configs
-                    .iter()
-                    .map(|(pts, shapes)| {
-                        self.samples_cost(coarse, shapes, bbox, &samples) + prior(pts)
-                    })
-                    .collect();
-                let mut pick = 0;
-                for (i, c) in costs.iter().enumerate() {
-                    if *c < costs[pick] {
-                        pick = i;
+                let mut cost_of = |t: &TorsoPose| {
+                    let pts = carry(t, points);
+                    self.layer_cost(layer, coarse, &self.shapes(&pts, t), &moving) + prior(&pts)
+                };
+                let here = here.unwrap_or_else(|| cost_of(&b));
+                let mut pick = (usize::MAX, here);
+                for (i, t) in candidates.iter().enumerate() {
+                    let c = cost_of(t);
+                    if c < pick.1 {
+                        pick = (i, c);
                     }
                 }
-                if pick == 0 {
-                    break;
+                match candidates.get(pick.0) {
+                    Some(t) => {
+                        best = *t;
+                        here_cost = Some(pick.1);
+                    }
+                    None => break,
                 }
-                best = candidates[pick - 1];
             }
         }
         *points = carry(&best, points);
@@ -1037,17 +967,6 @@ impl FitTracker {
             }
             out
         };
-        let moved_shapes = |pts: &[Vec2; JOINT_COUNT], out: &mut Vec<Shape>| {
-            let shapes = self.shapes(pts, torso);
-            for (i, d) in PARTS.iter().enumerate() {
-                let touches = |x: Joint| d.a == x || d.b == x;
-                if touches(j) || limb.is_some_and(|(_, o)| !is_middle && touches(o)) {
-                    out.push(shapes[i]);
-                }
-            }
-        };
-        let mut samples = Vec::new();
-        let mut dirty = Vec::new();
         let moved_parts = |pts: &[Vec2; JOINT_COUNT]| -> [f32; 4] {
             let shapes = self.shapes(pts, torso);
             let mut bbox = [
@@ -1074,13 +993,24 @@ impl FitTracker {
             }
             pr
         };
-        let cost_on = |pts: &[Vec2; JOINT_COUNT], bbox: [f32; 4], coarse: bool| {
-            self.region_cost(coarse, &self.shapes(pts, torso), bbox) + prior_of(pts)
-        };
-        // Compares candidate against current on the union of their boxes.
+        let moving: [bool; PART_COUNT] = std::array::from_fn(|i| {
+            let d = &PARTS[i];
+            let touches = |x: Joint| d.a == x || d.b == x;
+            touches(j) || limb.is_some_and(|(_, o)| !is_middle && touches(o))
+        });
+        // Compares candidate against current on the fine grid, over the
+        // union of their moving parts' boxes.
         let better = |cand: &[Vec2; JOINT_COUNT], cur: &[Vec2; JOINT_COUNT]| -> bool {
             let bbox = union(moved_parts(cand), moved_parts(cur));
-            cost_on(cand, bbox, false) < cost_on(cur, bbox, false)
+            let mut layer = self.layer.borrow_mut();
+            let (grid, f) = self.grid_of(false);
+            let shapes = self.shapes(cur, torso);
+            layer.build(grid, f, bbox, &shapes, &moving, &COST_TENTHS);
+            let mut cost_of = |pts: &[Vec2; JOINT_COUNT]| {
+                self.layer_cost(&mut layer, false, &self.shapes(pts, torso), &moving)
+                    + prior_of(pts)
+            };
+            cost_of(cand) < cost_of(cur)
         };
         // The two elbow (knee) positions with both bones at full length
         // for the pose's root and end: a jump out of a wrong bend.
@@ -1117,32 +1047,32 @@ impl FitTracker {
                 cur = best;
             }
         }
+        let mut layer = self.layer.borrow_mut();
+        let layer = &mut *layer;
+        // The current pose's cost on the current layer, once known.
+        let mut here_cost: Option<f32> = None;
         for (level, step) in JOINT_STEPS_OF_HEIGHT.iter().enumerate() {
             let s = step * h;
             let coarse = level < COARSE_LEVELS;
+            if level == 0 || level == COARSE_LEVELS {
+                // The static layer over all this phase's moves can reach
+                // (an end's move drags its middle joint by about as much).
+                let phase = if coarse {
+                    &JOINT_STEPS_OF_HEIGHT[..COARSE_LEVELS]
+                } else {
+                    &JOINT_STEPS_OF_HEIGHT[COARSE_LEVELS..]
+                };
+                let grow = phase.iter().sum::<f32>() * h * MAX_MOVES_PER_STEP as f32 * LAYER_MARGIN;
+                self.build_layer(layer, coarse, &self.shapes(&cur, torso), &moving, grow);
+                here_cost = None;
+            }
             for _ in 0..MAX_MOVES_PER_STEP {
-                // All candidates on one box: the current parts' box grown
-                // by the step (an end's move drags its middle joint by at
-                // most as much).
                 let cands = DIRECTIONS.map(|d| place(cur[j.index()] + d * s, &cur));
-                let bbox = cands
-                    .iter()
-                    .fold(moved_parts(&cur), |acc, c| union(acc, moved_parts(c)));
-                // Only samples that some moved part covers in some
-                // candidate can change the cost between candidates.
-                // The current moved parts grown by the step (and half again
-                // for the middle joint the clamp drags along).
-                dirty.clear();
-                moved_shapes(&cur, &mut dirty);
-                for d in &mut dirty {
-                    d.r += JOINT_DIRTY_GROWTH * s;
-                }
-                self.dirty_samples(coarse, bbox, &dirty, &mut samples);
-                let cost_at = |pts: &[Vec2; JOINT_COUNT]| {
-                    self.samples_cost(coarse, &self.shapes(pts, torso), bbox, &samples)
+                let mut cost_at = |pts: &[Vec2; JOINT_COUNT]| {
+                    self.layer_cost(layer, coarse, &self.shapes(pts, torso), &moving)
                         + prior_of(pts)
                 };
-                let here = cost_at(&cur);
+                let here = here_cost.unwrap_or_else(|| cost_at(&cur));
                 let mut best = (usize::MAX, here);
                 for (i, c) in cands.iter().enumerate() {
                     let cost = cost_at(c);
@@ -1151,7 +1081,10 @@ impl FitTracker {
                     }
                 }
                 match cands.get(best.0) {
-                    Some(c) => cur = *c,
+                    Some(c) => {
+                        cur = *c;
+                        here_cost = Some(best.1);
+                    }
                     None => break,
                 }
             }
@@ -1183,7 +1116,7 @@ impl FitTracker {
                         if s.contains(q) {
                             total += 1.0;
                             let e = (self.grid.get(x, y) as usize).min(5);
-                            agree += 1.0 - COST[(s.class as usize).min(4)][e];
+                            agree += 1.0 - mismatch(s.class as usize, e);
                         }
                     }
                 }

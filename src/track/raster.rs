@@ -1,0 +1,634 @@
+//! Span rasterisation of the fit tracker's capsule model on a grid of
+//! label samples, and the search layer that makes one model evaluation
+//! cost only the moving parts' own samples.
+//!
+//! A pattern search moves a few parts (one limb, or the torso) while the
+//! rest of the model stays put. [`Layer::build`] draws the parts that stay
+//! put once, over the box the search can reach: per sample, the frontmost
+//! of them and the mismatch change that drawing each class there would
+//! make. [`Layer::moved_cost`] then draws only the moving parts, row span
+//! by row span, and sums those changes where a moving part is in front of
+//! the static one. Between two candidates of one search it differs by
+//! exactly the difference of their full mismatch counts (on the samples
+//! inside the layer's box).
+
+use glam::Vec2;
+
+use crate::image::ImageGray8;
+
+/// Model classes (background, skin, upper, lower, shoes).
+pub(super) const CLASS_COUNT: usize = 5;
+/// Evidence codes (the model classes and "person, unknown colour").
+pub(super) const EVIDENCE_COUNT: usize = 6;
+
+/// One model part: a capsule from `a` to `b` of radius `r` (a disc when
+/// `a == b`), drawn in `class`. Pixels.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Shape {
+    pub a: Vec2,
+    pub b: Vec2,
+    pub r: f32,
+    pub class: u8,
+}
+
+impl Shape {
+    /// A shape that covers nothing (array filler).
+    pub const EMPTY: Shape = Shape {
+        a: Vec2::ZERO,
+        b: Vec2::ZERO,
+        r: -1.0,
+        class: 0,
+    };
+
+    pub fn contains(&self, q: Vec2) -> bool {
+        // Cheap rejection by the box before the segment distance.
+        if q.x < self.a.x.min(self.b.x) - self.r
+            || q.x > self.a.x.max(self.b.x) + self.r
+            || q.y < self.a.y.min(self.b.y) - self.r
+            || q.y > self.a.y.max(self.b.y) + self.r
+        {
+            return false;
+        }
+        let ab = self.b - self.a;
+        let len2 = ab.length_squared();
+        let t = if len2 > 1e-9 {
+            ((q - self.a).dot(ab) / len2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        (self.a + ab * t).distance_squared(q) <= self.r * self.r
+    }
+
+    /// `[x0, y0, x1, y1]`, pixels.
+    pub fn bbox(&self) -> [f32; 4] {
+        [
+            self.a.x.min(self.b.x) - self.r,
+            self.a.y.min(self.b.y) - self.r,
+            self.a.x.max(self.b.x) + self.r,
+            self.a.y.max(self.b.y) + self.r,
+        ]
+    }
+}
+
+/// The grid columns `[lo, hi)` (clipped to `[0, width)`) whose sample
+/// centres `(x + 0.5) f` lie inside `[xl, xr]` pixels.
+fn sample_range(xl: f32, xr: f32, f: f32, width: i32) -> (i32, i32) {
+    grid_range(xl / f, xr / f, width)
+}
+
+/// The same for `[xl, xr]` in grid units (sample centres at `x + 0.5`).
+fn grid_range(xl: f32, xr: f32, width: i32) -> (i32, i32) {
+    let lo = ceil_clamped(xl - 0.5, width);
+    let hi = floor_clamped(xr - 0.5, width) + 1;
+    let hi = hi.min(width);
+    if lo >= hi {
+        (0, 0)
+    } else {
+        (lo, hi)
+    }
+}
+
+/// `ceil(v)` clamped to `[0, max]` (without a libm call: the default
+/// x86-64 target has no rounding instruction, and this runs per span).
+fn ceil_clamped(v: f32, max: i32) -> i32 {
+    if v.is_nan() || v <= 0.0 {
+        return 0;
+    }
+    if v >= max as f32 {
+        return max;
+    }
+    let i = v as i32;
+    if (i as f32) < v {
+        i + 1
+    } else {
+        i
+    }
+}
+
+/// `floor(v)` clamped to `[-1, max]`.
+fn floor_clamped(v: f32, max: i32) -> i32 {
+    if v.is_nan() || v < 0.0 {
+        return -1;
+    }
+    if v >= max as f32 {
+        return max;
+    }
+    v as i32
+}
+
+/// Columns a row's filled range grows by beyond what a candidate needs.
+const ROW_SLACK: usize = 8;
+/// Most moving parts a layer handles (the model has 22 parts).
+const MAX_MOVING: usize = 32;
+
+/// A shape prepared for row after row of spans: its discs and the bounds
+/// of its middle strip as lines `x = x0 + slope (y - a.y)`.
+#[derive(Debug, Clone, Copy)]
+struct RowShape {
+    a: Vec2,
+    b: Vec2,
+    r2: f32,
+    /// Rows (pixels) the shape spans.
+    y_range: (f32, f32),
+    /// Rows (pixels) where the strip exists.
+    strip_y: (f32, f32),
+    /// (x at `a.y`, slope) of the strip's two lower and two upper bounds.
+    lo: [(f32, f32); 2],
+    hi: [(f32, f32); 2],
+}
+
+impl RowShape {
+    /// `s` in units of `1 / scale` pixels (grid samples).
+    fn new(s: &Shape, scale: f32) -> RowShape {
+        let s = &Shape {
+            a: s.a * scale,
+            b: s.b * scale,
+            r: s.r * scale,
+            class: s.class,
+        };
+        let d = s.b - s.a;
+        let len2 = d.length_squared();
+        let mut out = RowShape {
+            a: s.a,
+            b: s.b,
+            r2: if s.r < 0.0 { -1.0 } else { s.r * s.r },
+            y_range: if s.r < 0.0 {
+                (f32::INFINITY, f32::NEG_INFINITY)
+            } else {
+                let [_, y0, _, y1] = s.bbox();
+                (y0, y1)
+            },
+            strip_y: (f32::INFINITY, f32::NEG_INFINITY),
+            lo: [(f32::NEG_INFINITY, 0.0); 2],
+            hi: [(f32::INFINITY, 0.0); 2],
+        };
+        if len2 <= 1e-9 || s.r < 0.0 {
+            return out;
+        }
+        let rl = s.r * len2.sqrt();
+        let mut y_range = (f32::NEG_INFINITY, f32::INFINITY);
+        // min <= k x' + m dy <= max, x' = x - a.x, dy = y - a.y.
+        let mut bound = |i: usize, k: f32, m: f32, min: f32, max: f32| {
+            if k.abs() <= 1e-9 {
+                // No x in it: a condition on the row alone (m != 0 here,
+                // or the other bound is the one in x).
+                if m.abs() <= 1e-9 {
+                    if !(min <= 0.0 && 0.0 <= max) {
+                        y_range = (f32::INFINITY, f32::NEG_INFINITY);
+                    }
+                    return;
+                }
+                let (u, v) = (min / m, max / m);
+                y_range.0 = y_range.0.max(u.min(v) + s.a.y);
+                y_range.1 = y_range.1.min(u.max(v) + s.a.y);
+                return;
+            }
+            let slope = -m / k;
+            let (u, v) = (min / k + s.a.x, max / k + s.a.x);
+            out.lo[i] = (u.min(v), slope);
+            out.hi[i] = (u.max(v), slope);
+        };
+        // Projection on the segment within it: 0 <= x' d.x + dy d.y <= len².
+        bound(0, d.x, d.y, 0.0, len2);
+        // Distance from the line: |x' d.y - dy d.x| <= r len.
+        bound(1, d.y, -d.x, -rl, rl);
+        out.strip_y = y_range;
+        out
+    }
+
+    /// The x interval (pixels) of the row at height `y`.
+    fn span(&self, y: f32) -> Option<(f32, f32)> {
+        if !(y >= self.y_range.0 && y <= self.y_range.1) {
+            return None;
+        }
+        // Plain comparisons: no NaN can reach here, and `f32::min` pays
+        // for handling it on every row.
+        let mut lo = f32::INFINITY;
+        let mut hi = f32::NEG_INFINITY;
+        for c in [self.a, self.b] {
+            let dy = y - c.y;
+            let w2 = self.r2 - dy * dy;
+            if w2 >= 0.0 {
+                let w = w2.sqrt();
+                lo = min(lo, c.x - w);
+                hi = max(hi, c.x + w);
+            }
+        }
+        if y >= self.strip_y.0 && y <= self.strip_y.1 {
+            let dy = y - self.a.y;
+            let at = |(x0, slope): (f32, f32)| if slope == 0.0 { x0 } else { x0 + slope * dy };
+            let l = max(at(self.lo[0]), at(self.lo[1]));
+            let h = min(at(self.hi[0]), at(self.hi[1]));
+            if l <= h {
+                lo = min(lo, l);
+                hi = max(hi, h);
+            }
+        }
+        (lo <= hi).then_some((lo, hi))
+    }
+}
+
+fn min(a: f32, b: f32) -> f32 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
+fn max(a: f32, b: f32) -> f32 {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+
+/// The static part of the model over a box of grid samples (see the
+/// module's doc).
+#[derive(Debug, Default)]
+pub(super) struct Layer {
+    /// The box, grid samples: `[x0, x0 + w) × [y0, y0 + h)`.
+    x0: i32,
+    y0: i32,
+    w: i32,
+    h: i32,
+    /// Pixels per grid sample.
+    f: f32,
+    /// Per moving part (by model index): its group, or `u8::MAX`.
+    group_of: Vec<u8>,
+    /// Per group: (its class, the index of the first static part in front
+    /// of it). Parts of one class with the same static parts in front of
+    /// them share a group.
+    groups: Vec<(usize, usize)>,
+    /// The static parts: index, class, shape.
+    statics: Vec<(u8, usize, RowShape)>,
+    /// The grid's evidence codes over the box.
+    evidence: Vec<u8>,
+    /// Per row, the columns `[lo, hi)` of `change` filled so far (filled
+    /// when a candidate first reaches them: most searches stay near their
+    /// start, far from the box's worst-case edges).
+    row_ready: Vec<(usize, usize)>,
+    /// Per group and sample: the mismatch change (cost-table units) where
+    /// a part of the group is the frontmost moving part.
+    change: Vec<i16>,
+    /// Per drawn class and (evidence, static class): the mismatch change.
+    delta: [[i16; CLASS_COUNT]; EVIDENCE_COUNT * CLASS_COUNT],
+    /// One row: the frontmost static part's index + 1, 0 for none (scratch).
+    front: Vec<u8>,
+    /// The moving parts' spans of one row (scratch).
+    spans: Vec<(usize, usize, u8)>,
+    /// The samples of one row already claimed by a part in front (scratch).
+    covered: Vec<(usize, usize)>,
+}
+
+impl Layer {
+    /// Prepares drawing the parts with `moving[i] == false` over the
+    /// samples of `grid` (one per `f`² pixels) inside `bbox` (pixels).
+    /// `shapes` are in drawing order (back to front); `cost[model][evidence]`
+    /// is the mismatch table.
+    pub fn build(
+        &mut self,
+        grid: &ImageGray8,
+        f: f32,
+        bbox: [f32; 4],
+        shapes: &[Shape],
+        moving: &[bool],
+        cost: &[[i32; EVIDENCE_COUNT]; CLASS_COUNT],
+    ) {
+        let (gw, gh) = (grid.width as i32, grid.height as i32);
+        let (x0, x1) = sample_range(bbox[0], bbox[2], f, gw);
+        let (y0, y1) = sample_range(bbox[1], bbox[3], f, gh);
+        self.x0 = x0;
+        self.y0 = y0;
+        self.w = x1 - x0;
+        self.h = y1 - y0;
+        self.f = f;
+        let n = (self.w * self.h) as usize;
+        let is_moving = |i: usize| moving.get(i).copied().unwrap_or(false);
+        let class_of = |i: usize| (shapes[i].class as usize).min(CLASS_COUNT - 1);
+        self.groups.clear();
+        self.group_of.clear();
+        self.group_of.resize(shapes.len(), u8::MAX);
+        for i in (0..shapes.len()).filter(|i| is_moving(*i)).take(MAX_MOVING) {
+            let next_static = (i..shapes.len())
+                .find(|k| !is_moving(*k))
+                .unwrap_or(shapes.len());
+            let key = (class_of(i), next_static);
+            let groups = &mut self.groups;
+            let g = groups.iter().position(|k| *k == key).unwrap_or_else(|| {
+                groups.push(key);
+                groups.len() - 1
+            });
+            self.group_of[i] = g as u8;
+        }
+        self.statics.clear();
+        for (i, s) in shapes.iter().enumerate().take(u8::MAX as usize) {
+            if !is_moving(i) {
+                self.statics
+                    .push((i as u8, class_of(i), RowShape::new(s, 1.0 / f)));
+            }
+        }
+        for (k, row) in self.delta.iter_mut().enumerate() {
+            let (e, s) = (k / CLASS_COUNT, k % CLASS_COUNT);
+            for (m, d) in row.iter_mut().enumerate() {
+                *d = (cost[m][e] - cost[s][e]) as i16;
+            }
+        }
+        self.evidence.clear();
+        for gy in y0..y1 {
+            let src = (gy * gw + x0) as usize;
+            self.evidence.extend(
+                grid.data[src..src + self.w as usize]
+                    .iter()
+                    .map(|e| (*e).min(EVIDENCE_COUNT as u8 - 1)),
+            );
+        }
+        self.row_ready.clear();
+        self.row_ready.resize(self.h.max(0) as usize, (0, 0));
+        self.change.resize(n * self.groups.len(), 0);
+        self.front.resize(self.w.max(0) as usize, 0);
+    }
+
+    /// Fills columns `[lo, hi)` (relative to the box) of row `gy` (grid
+    /// coordinates, inside the box) of `change`.
+    fn prepare_row(&mut self, gy: i32, lo: usize, hi: usize) {
+        let yc = gy as f32 + 0.5;
+        let (xa, xb) = (self.x0 + lo as i32, self.x0 + hi as i32);
+        self.front[lo..hi].fill(0);
+        let mut front_class = [0usize; 256];
+        for (i, class, rows) in &self.statics {
+            let Some((xl, xr)) = rows.span(yc) else {
+                continue;
+            };
+            let (c0, c1) = grid_range(xl, xr, xb);
+            let c0 = c0.max(xa);
+            if c0 < c1 {
+                self.front[(c0 - self.x0) as usize..(c1 - self.x0) as usize].fill(i + 1);
+                front_class[*i as usize + 1] = *class;
+            }
+        }
+        let n = (self.w * self.h) as usize;
+        let row = ((gy - self.y0) * self.w) as usize;
+        let evidence = &self.evidence[row + lo..row + hi];
+        for (g, &(class, next_static)) in self.groups.iter().enumerate() {
+            // Visible where the frontmost static part is behind the group.
+            let behind = next_static.min(u8::MAX as usize) as u8;
+            let out = &mut self.change[g * n + row + lo..g * n + row + hi];
+            for ((o, &fr), &e) in out.iter_mut().zip(&self.front[lo..hi]).zip(evidence) {
+                *o = if fr <= behind {
+                    self.delta[e as usize * CLASS_COUNT + front_class[fr as usize]][class]
+                } else {
+                    0
+                };
+            }
+        }
+    }
+
+    /// The mismatch change (cost-table units) of drawing the parts with
+    /// `moving[i] == true` of `shapes` over the static layer, on the
+    /// layer's samples (`moving` as given to [`Self::build`]).
+    pub fn moved_cost(&mut self, shapes: &[Shape], moving: &[bool]) -> i32 {
+        let f = self.f;
+        let n = (self.w * self.h) as usize;
+        let mut rows = [RowShape::new(&Shape::EMPTY, 1.0); MAX_MOVING];
+        let scale = 1.0 / f;
+        let mut index = [0u8; MAX_MOVING];
+        let mut count = 0;
+        let mut bbox = [
+            f32::INFINITY,
+            f32::INFINITY,
+            f32::NEG_INFINITY,
+            f32::NEG_INFINITY,
+        ];
+        // Front to back.
+        for (i, s) in shapes.iter().enumerate().rev() {
+            if !moving.get(i).copied().unwrap_or(false)
+                || self.group_of.get(i).is_none_or(|g| *g == u8::MAX)
+            {
+                continue;
+            }
+            rows[count] = RowShape::new(s, scale);
+            index[count] = i as u8;
+            count += 1;
+            let b = s.bbox();
+            bbox = [
+                bbox[0].min(b[0]),
+                bbox[1].min(b[1]),
+                bbox[2].max(b[2]),
+                bbox[3].max(b[3]),
+            ];
+        }
+        let (r0, r1) = sample_range(bbox[1], bbox[3], f, self.y0 + self.h);
+        let x_end = self.x0 + self.w;
+        let mut total = 0i32;
+        for gy in r0.max(self.y0)..r1 {
+            let yc = gy as f32 + 0.5;
+            self.spans.clear();
+            for (r, &i) in rows[..count].iter().zip(&index[..count]) {
+                let Some((xl, xr)) = r.span(yc) else {
+                    continue;
+                };
+                let (c0, c1) = grid_range(xl, xr, x_end);
+                let c0 = c0.max(self.x0);
+                if c0 < c1 {
+                    self.spans
+                        .push(((c0 - self.x0) as usize, (c1 - self.x0) as usize, i));
+                }
+            }
+            let (lo, hi) = self
+                .spans
+                .iter()
+                .fold((usize::MAX, 0), |(l, h), s| (l.min(s.0), h.max(s.1)));
+            if lo >= hi {
+                continue;
+            }
+            let ready = &mut self.row_ready[(gy - self.y0) as usize];
+            if lo < ready.0 || hi > ready.1 {
+                // Grown with some slack: the next candidates move a step.
+                let w = self.w as usize;
+                let (l, h) = if ready.0 >= ready.1 {
+                    (lo.saturating_sub(ROW_SLACK), (hi + ROW_SLACK).min(w))
+                } else {
+                    (
+                        lo.min(ready.0).saturating_sub(ROW_SLACK),
+                        (hi.max(ready.1) + ROW_SLACK).min(w),
+                    )
+                };
+                *ready = (l, h);
+                self.prepare_row(gy, l, h);
+            }
+            let base = ((gy - self.y0) * self.w) as usize;
+            let sum = |g: u8, c0: usize, c1: usize| -> i32 {
+                let off = g as usize * n + base;
+                self.change[off + c0..off + c1]
+                    .iter()
+                    .map(|&v| v as i32)
+                    .sum()
+            };
+            // Each part claims the samples of its span that no part in
+            // front of it claimed.
+            self.covered.clear();
+            for &(c0, c1, i) in &self.spans {
+                let g = self.group_of[i as usize];
+                let mut start = c0;
+                for &(u0, u1) in &self.covered {
+                    if u1 <= start {
+                        continue;
+                    }
+                    if u0 >= c1 {
+                        break;
+                    }
+                    if u0 > start {
+                        total += sum(g, start, u0);
+                    }
+                    start = start.max(u1);
+                    if start >= c1 {
+                        break;
+                    }
+                }
+                if start < c1 {
+                    total += sum(g, start, c1);
+                }
+                insert_interval(&mut self.covered, (c0, c1));
+            }
+        }
+        total
+    }
+}
+
+/// Adds `[c0, c1)` to a sorted list of disjoint intervals, merging.
+fn insert_interval(list: &mut Vec<(usize, usize)>, (c0, c1): (usize, usize)) {
+    let mut lo = c0;
+    let mut hi = c1;
+    let mut k = 0;
+    while k < list.len() && list[k].1 < lo {
+        k += 1;
+    }
+    let first = k;
+    while k < list.len() && list[k].0 <= hi {
+        lo = lo.min(list[k].0);
+        hi = hi.max(list[k].1);
+        k += 1;
+    }
+    if first == k {
+        list.insert(first, (lo, hi));
+    } else {
+        list[first] = (lo, hi);
+        list.drain(first + 1..k);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A deterministic label image with all evidence codes in patches.
+    fn grid(w: u32, h: u32) -> ImageGray8 {
+        let mut g = ImageGray8::new(w, h);
+        for y in 0..h {
+            for x in 0..w {
+                g.set(x, y, (((x / 7) * 3 + (y / 5) * 5) % 6) as u8);
+            }
+        }
+        g
+    }
+
+    const COST: [[i32; 6]; 5] = [
+        [0, 10, 10, 10, 10, 10],
+        [10, 0, 10, 10, 10, 5],
+        [10, 10, 0, 10, 10, 5],
+        [10, 10, 10, 0, 10, 5],
+        [2, 10, 10, 10, 0, 5],
+    ];
+
+    /// The full mismatch of `shapes` on every sample, by point tests.
+    fn full_cost(g: &ImageGray8, f: f32, shapes: &[Shape]) -> i32 {
+        let mut total = 0;
+        for y in 0..g.height {
+            for x in 0..g.width {
+                let q = Vec2::new((x as f32 + 0.5) * f, (y as f32 + 0.5) * f);
+                let model = shapes
+                    .iter()
+                    .rev()
+                    .find(|s| s.contains(q))
+                    .map_or(0, |s| s.class as usize);
+                total += COST[model][(g.get(x, y) as usize).min(5)];
+            }
+        }
+        total
+    }
+
+    fn capsule(a: (f32, f32), b: (f32, f32), r: f32, class: u8) -> Shape {
+        Shape {
+            a: Vec2::new(a.0, a.1),
+            b: Vec2::new(b.0, b.1),
+            r,
+            class,
+        }
+    }
+
+    #[test]
+    fn row_spans_agree_with_point_tests() {
+        let shapes = [
+            capsule((10.0, 10.0), (50.0, 30.0), 6.0, 1),
+            capsule((30.0, 40.0), (30.0, 40.0), 9.5, 2),
+            capsule((20.0, 60.0), (20.0, 20.0), 4.0, 3),
+            capsule((5.0, 5.0), (45.0, 5.0), 3.0, 4),
+        ];
+        for s in &shapes {
+            for y in 0..80 {
+                let yc = y as f32 + 0.5;
+                let inside: Vec<u32> = (0..80)
+                    .filter(|x| s.contains(Vec2::new(*x as f32 + 0.5, yc)))
+                    .collect();
+                let (lo, hi) = RowShape::new(s, 1.0)
+                    .span(yc)
+                    .map_or((0, 0), |(l, h)| sample_range(l, h, 1.0, 80));
+                let by_span: Vec<u32> = (lo as u32..hi as u32).collect();
+                assert_eq!(inside, by_span, "{s:?} row {y}");
+            }
+        }
+    }
+
+    #[test]
+    fn moved_cost_differences_equal_full_cost_differences() {
+        let f = 2.0;
+        let g = grid(60, 50);
+        let mut shapes = vec![
+            capsule((40.0, 20.0), (40.0, 70.0), 12.0, 2),
+            capsule((40.0, 20.0), (70.0, 40.0), 5.0, 2),
+            capsule((70.0, 40.0), (90.0, 30.0), 4.0, 1),
+            capsule((40.0, 12.0), (40.0, 12.0), 8.0, 1),
+            capsule((30.0, 70.0), (25.0, 95.0), 6.0, 3),
+        ];
+        // The arm (parts 1 and 2) moves; the torso, head and leg stay.
+        let moving = [false, true, true, false, false];
+        let mut layer = Layer::default();
+        layer.build(&g, f, [0.0, 0.0, 120.0, 100.0], &shapes, &moving, &COST);
+        let reference = (
+            full_cost(&g, f, &shapes),
+            layer.moved_cost(&shapes, &moving),
+        );
+        for (dx, dy) in [(5.0, -3.0), (-12.0, 8.0), (-30.0, 25.0), (3.5, 0.5)] {
+            let mut moved = shapes.clone();
+            moved[1].b += Vec2::new(dx, dy);
+            moved[2].a += Vec2::new(dx, dy);
+            moved[2].b += Vec2::new(dx, dy);
+            let full = full_cost(&g, f, &moved) - reference.0;
+            let by_layer = layer.moved_cost(&moved, &moving) - reference.1;
+            assert_eq!(full, by_layer, "move ({dx}, {dy})");
+        }
+        // The torso (behind the arm, in front of nothing) moves.
+        let moving = [true, false, false, false, false];
+        layer.build(&g, f, [0.0, 0.0, 120.0, 100.0], &shapes, &moving, &COST);
+        let reference = (
+            full_cost(&g, f, &shapes),
+            layer.moved_cost(&shapes, &moving),
+        );
+        shapes[0].a.x += 7.0;
+        shapes[0].r = 9.0;
+        let full = full_cost(&g, f, &shapes) - reference.0;
+        assert_eq!(full, layer.moved_cost(&shapes, &moving) - reference.1);
+    }
+}
