@@ -96,60 +96,38 @@ fn hierarchy() -> Vec<BvhJoint> {
 /// The demo clip: a real BVH (hierarchy and motion) in cm, Y up, facing +Z.
 /// Proportions follow Drillis & Contini for a 170 cm subject.
 pub fn demo_motion() -> Bvh {
-    let joints = hierarchy();
-    let frames = (DEMO_DURATION_S * DEMO_FPS).round() as usize;
-    let channel_count: usize = joints.iter().map(|j| j.channels.len()).sum();
-    let motion = (0..frames)
-        .map(|k| {
-            let t = (k as f64 / DEMO_FPS) as f32;
-            let mut line = vec![0.0f32; channel_count];
-            // Channel start of joint i: 6 for the root, 3 for the rest.
-            let rot = |line: &mut Vec<f32>, i: usize, z: f32, x: f32, y: f32| {
-                let start = if i == 0 { 3 } else { 6 + 3 * (i - 1) };
-                line[start] = z;
-                line[start + 1] = x;
-                line[start + 2] = y;
-            };
-            let sway = (std::f32::consts::TAU * 0.4 * t).sin();
-            line[0] = 2.0 * sway;
-            line[1] = 95.0 - 0.8 * (1.0 - (std::f32::consts::TAU * 0.8 * t).cos());
-            line[2] = 0.0;
-            rot(&mut line, 0, -1.5 * sway, 0.0, 3.0 * sway);
-            rot(&mut line, 1, 1.0 * sway, 0.0, 0.0);
-            rot(
-                &mut line,
-                4,
-                0.0,
-                4.0 * (std::f32::consts::TAU * 0.3 * t).sin(),
-                0.0,
-            );
-            // Left arm hangs and swings a little.
-            rot(&mut line, 5, -ARM_DOWN_DEG, 6.0 * sway, 0.0);
-            rot(&mut line, 6, 0.0, 0.0, -8.0);
-            // Right arm: down, raise (1.0-2.2 s), wave (to 4.3 s), lower (to 5.2 s).
-            let up = ramp(t, 1.0, 2.2) * (1.0 - ramp(t, 4.3, 5.2));
-            let right_upper_z = ARM_DOWN_DEG - up * (ARM_DOWN_DEG + ARM_UP_DEG);
-            let wave = ramp(t, 2.0, 2.4)
-                * (1.0 - ramp(t, 4.1, 4.4))
-                * WAVE_AMPLITUDE_DEG
-                * (std::f32::consts::TAU * WAVE_HZ * (t - 2.0)).sin();
-            rot(&mut line, 8, right_upper_z, 0.0, 0.0);
-            rot(&mut line, 9, -up * 40.0 + wave, 0.0, 0.0);
-            rot(&mut line, 10, wave * 0.3, 0.0, 0.0);
-            // Knees flex slightly with the bob.
-            let bend = 4.0 * (1.0 - (std::f32::consts::TAU * 0.8 * t).cos());
-            for (hip, knee) in [(11, 12), (14, 15)] {
-                rot(&mut line, hip, 0.0, -bend, 0.0);
-                rot(&mut line, knee, 0.0, 2.0 * bend, 0.0);
-            }
-            line
-        })
-        .collect();
-    Bvh {
-        joints,
-        frame_time_s: 1.0 / DEMO_FPS,
-        motion,
-    }
+    scripted(DEMO_DURATION_S, |t, line| {
+        let sway = (std::f32::consts::TAU * 0.4 * t).sin();
+        line[0] = 2.0 * sway;
+        line[1] = 95.0 - 0.8 * (1.0 - (std::f32::consts::TAU * 0.8 * t).cos());
+        line[2] = 0.0;
+        set_rotation(line, 0, [-1.5 * sway, 0.0, 3.0 * sway]);
+        set_rotation(line, 1, [1.0 * sway, 0.0, 0.0]);
+        set_rotation(
+            line,
+            4,
+            [0.0, 4.0 * (std::f32::consts::TAU * 0.3 * t).sin(), 0.0],
+        );
+        // Left arm hangs and swings a little.
+        set_rotation(line, 5, [-ARM_DOWN_DEG, 6.0 * sway, 0.0]);
+        set_rotation(line, 6, [0.0, 0.0, -8.0]);
+        // Right arm: down, raise (1.0-2.2 s), wave (to 4.3 s), lower (to 5.2 s).
+        let up = ramp(t, 1.0, 2.2) * (1.0 - ramp(t, 4.3, 5.2));
+        let right_upper_z = ARM_DOWN_DEG - up * (ARM_DOWN_DEG + ARM_UP_DEG);
+        let wave = ramp(t, 2.0, 2.4)
+            * (1.0 - ramp(t, 4.1, 4.4))
+            * WAVE_AMPLITUDE_DEG
+            * (std::f32::consts::TAU * WAVE_HZ * (t - 2.0)).sin();
+        set_rotation(line, 8, [right_upper_z, 0.0, 0.0]);
+        set_rotation(line, 9, [-up * 40.0 + wave, 0.0, 0.0]);
+        set_rotation(line, 10, [wave * 0.3, 0.0, 0.0]);
+        // Knees flex slightly with the bob.
+        let bend = 4.0 * (1.0 - (std::f32::consts::TAU * 0.8 * t).cos());
+        for (hip, knee) in [(11, 12), (14, 15)] {
+            set_rotation(line, hip, [0.0, -bend, 0.0]);
+            set_rotation(line, knee, [0.0, 2.0 * bend, 0.0]);
+        }
+    })
 }
 
 /// Sets joint `i`'s rotation channels (Z, X, Y, degrees) in a motion line

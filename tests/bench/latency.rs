@@ -111,6 +111,13 @@ fn main() {
             "  resident memory: {first} KiB at {t0} s, {last} KiB at {t1} s ({:+.1} KiB/min), peak {peak} KiB",
             (*last as f64 - *first as f64) / ((t1 - t0).max(1) as f64 / 60.0)
         );
+        // A leak grows steadily; allocator warm-up levels off.
+        let by_minute: Vec<String> = rss_kib
+            .iter()
+            .filter(|(t, _)| *t % 60 == 0)
+            .map(|(t, k)| format!("{}:{k}", t / 60))
+            .collect();
+        println!("  resident KiB by minute: {}", by_minute.join(" "));
     }
     assert!(
         output.status.success(),
