@@ -269,9 +269,11 @@ pub(super) struct Layer {
     /// when a candidate first reaches them: most searches stay near their
     /// start, far from the box's worst-case edges).
     row_ready: Vec<(usize, usize)>,
-    /// Per group and sample: the mismatch change (cost-table units) where
-    /// a part of the group is the frontmost moving part.
-    change: Vec<i16>,
+    /// Per group and row: prefix sums (cost-table units, `w + 1` entries a
+    /// row, valid over the row's filled range `[lo, hi]`) of the mismatch
+    /// change where a part of the group is the frontmost moving part: a
+    /// span's sum is then two reads, however wide the span.
+    change: Vec<i32>,
     /// Per drawn class and (evidence, static class): the mismatch change.
     delta: [[i16; CLASS_COUNT]; EVIDENCE_COUNT * CLASS_COUNT],
     /// One row: the frontmost static part's index + 1, 0 for none (scratch).
@@ -304,7 +306,6 @@ impl Layer {
         self.w = x1 - x0;
         self.h = y1 - y0;
         self.f = f;
-        let n = (self.w * self.h) as usize;
         let is_moving = |i: usize| moving.get(i).copied().unwrap_or(false);
         let class_of = |i: usize| (shapes[i].class as usize).min(CLASS_COUNT - 1);
         self.groups.clear();
@@ -346,12 +347,20 @@ impl Layer {
         }
         self.row_ready.clear();
         self.row_ready.resize(self.h.max(0) as usize, (0, 0));
-        self.change.resize(n * self.groups.len(), 0);
+        self.change.resize(
+            self.h.max(0) as usize * self.stride() * self.groups.len(),
+            0,
+        );
         self.front.resize(self.w.max(0) as usize, 0);
     }
 
+    /// Entries per row of `change`.
+    fn stride(&self) -> usize {
+        self.w.max(0) as usize + 1
+    }
+
     /// Fills columns `[lo, hi)` (relative to the box) of row `gy` (grid
-    /// coordinates, inside the box) of `change`.
+    /// coordinates, inside the box) of `change`: prefix entries `lo..=hi`.
     fn prepare_row(&mut self, gy: i32, lo: usize, hi: usize) {
         let yc = gy as f32 + 0.5;
         let (xa, xb) = (self.x0 + lo as i32, self.x0 + hi as i32);
@@ -368,19 +377,24 @@ impl Layer {
                 front_class[*i as usize + 1] = *class;
             }
         }
-        let n = (self.w * self.h) as usize;
+        let stride = self.stride();
+        let n = self.h.max(0) as usize * stride;
         let row = ((gy - self.y0) * self.w) as usize;
         let evidence = &self.evidence[row + lo..row + hi];
+        let prefix_row = (gy - self.y0) as usize * stride;
         for (g, &(class, next_static)) in self.groups.iter().enumerate() {
             // Visible where the frontmost static part is behind the group.
             let behind = next_static.min(u8::MAX as usize) as u8;
-            let out = &mut self.change[g * n + row + lo..g * n + row + hi];
-            for ((o, &fr), &e) in out.iter_mut().zip(&self.front[lo..hi]).zip(evidence) {
-                *o = if fr <= behind {
-                    self.delta[e as usize * CLASS_COUNT + front_class[fr as usize]][class]
-                } else {
-                    0
-                };
+            let start = g * n + prefix_row;
+            let out = &mut self.change[start + lo..=start + hi];
+            out[0] = 0;
+            let mut acc = 0i32;
+            for ((o, &fr), &e) in out[1..].iter_mut().zip(&self.front[lo..hi]).zip(evidence) {
+                if fr <= behind {
+                    acc += self.delta[e as usize * CLASS_COUNT + front_class[fr as usize]][class]
+                        as i32;
+                }
+                *o = acc;
             }
         }
     }
@@ -390,7 +404,8 @@ impl Layer {
     /// layer's samples (`moving` as given to [`Self::build`]).
     pub fn moved_cost(&mut self, shapes: &[Shape], moving: &[bool]) -> i32 {
         let f = self.f;
-        let n = (self.w * self.h) as usize;
+        let stride = self.stride();
+        let n = self.h.max(0) as usize * stride;
         let mut rows = [RowShape::new(&Shape::EMPTY, 1.0); MAX_MOVING];
         let scale = 1.0 / f;
         let mut index = [0u8; MAX_MOVING];
@@ -458,13 +473,10 @@ impl Layer {
                 *ready = (l, h);
                 self.prepare_row(gy, l, h);
             }
-            let base = ((gy - self.y0) * self.w) as usize;
+            let base = (gy - self.y0) as usize * stride;
             let sum = |g: u8, c0: usize, c1: usize| -> i32 {
                 let off = g as usize * n + base;
-                self.change[off + c0..off + c1]
-                    .iter()
-                    .map(|&v| v as i32)
-                    .sum()
+                self.change[off + c1] - self.change[off + c0]
             };
             // Each part claims the samples of its span that no part in
             // front of it claimed.
