@@ -32,14 +32,6 @@ pub(super) struct Shape {
 }
 
 impl Shape {
-    /// A shape that covers nothing (array filler).
-    pub const EMPTY: Shape = Shape {
-        a: Vec2::ZERO,
-        b: Vec2::ZERO,
-        r: -1.0,
-        class: 0,
-    };
-
     pub fn contains(&self, q: Vec2) -> bool {
         // Cheap rejection by the box before the segment distance.
         if q.x < self.a.x.min(self.b.x) - self.r
@@ -282,6 +274,9 @@ pub(super) struct Layer {
     spans: Vec<(usize, usize, u8)>,
     /// The samples of one row already claimed by a part in front (scratch).
     covered: Vec<(usize, usize)>,
+    /// The moving parts' row shapes, front to back, and their model
+    /// indices (scratch).
+    moving_rows: Vec<(RowShape, u8)>,
 }
 
 impl Layer {
@@ -365,7 +360,9 @@ impl Layer {
         let yc = gy as f32 + 0.5;
         let (xa, xb) = (self.x0 + lo as i32, self.x0 + hi as i32);
         self.front[lo..hi].fill(0);
-        let mut front_class = [0usize; 256];
+        // Classes are below CLASS_COUNT: a byte each keeps the table small
+        // to clear (it is cleared per row).
+        let mut front_class = [0u8; 256];
         for (i, class, rows) in &self.statics {
             let Some((xl, xr)) = rows.span(yc) else {
                 continue;
@@ -374,7 +371,7 @@ impl Layer {
             let c0 = c0.max(xa);
             if c0 < c1 {
                 self.front[(c0 - self.x0) as usize..(c1 - self.x0) as usize].fill(i + 1);
-                front_class[*i as usize + 1] = *class;
+                front_class[*i as usize + 1] = *class as u8;
             }
         }
         let stride = self.stride();
@@ -391,8 +388,8 @@ impl Layer {
             let mut acc = 0i32;
             for ((o, &fr), &e) in out[1..].iter_mut().zip(&self.front[lo..hi]).zip(evidence) {
                 if fr <= behind {
-                    acc += self.delta[e as usize * CLASS_COUNT + front_class[fr as usize]][class]
-                        as i32;
+                    acc += self.delta[e as usize * CLASS_COUNT + front_class[fr as usize] as usize]
+                        [class] as i32;
                 }
                 *o = acc;
             }
@@ -406,10 +403,8 @@ impl Layer {
         let f = self.f;
         let stride = self.stride();
         let n = self.h.max(0) as usize * stride;
-        let mut rows = [RowShape::new(&Shape::EMPTY, 1.0); MAX_MOVING];
         let scale = 1.0 / f;
-        let mut index = [0u8; MAX_MOVING];
-        let mut count = 0;
+        self.moving_rows.clear();
         let mut bbox = [
             f32::INFINITY,
             f32::INFINITY,
@@ -423,9 +418,10 @@ impl Layer {
             {
                 continue;
             }
-            rows[count] = RowShape::new(s, scale);
-            index[count] = i as u8;
-            count += 1;
+            if self.moving_rows.len() == MAX_MOVING {
+                continue;
+            }
+            self.moving_rows.push((RowShape::new(s, scale), i as u8));
             let b = s.bbox();
             bbox = [
                 bbox[0].min(b[0]),
@@ -440,7 +436,7 @@ impl Layer {
         for gy in r0.max(self.y0)..r1 {
             let yc = gy as f32 + 0.5;
             self.spans.clear();
-            for (r, &i) in rows[..count].iter().zip(&index[..count]) {
+            for &(ref r, i) in &self.moving_rows {
                 let Some((xl, xr)) = r.span(yc) else {
                     continue;
                 };
