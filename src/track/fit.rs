@@ -1136,11 +1136,19 @@ fn sample_grid(labels: &ImageGray8, f: u32, grid: &mut ImageGray8) {
     if grid.width != gw || grid.height != gh {
         *grid = ImageGray8::new(gw, gh);
     }
-    for y in 0..gh {
-        let src = (y * f + f / 2) as usize * labels.width as usize;
-        let dst = (y * gw) as usize;
-        for x in 0..gw {
-            grid.data[dst + x as usize] = labels.data[src + (x * f + f / 2) as usize];
+    let (lw, step) = (labels.width as usize, f as usize);
+    if gw == 0 {
+        return;
+    }
+    // Row slices and iterators: no per-sample index arithmetic or bounds
+    // check (this runs twice per frame over the whole image).
+    for (y, out) in grid.data.chunks_exact_mut(gw as usize).enumerate() {
+        let src = (y * step + step / 2) * lw;
+        let Some(row) = labels.data.get(src..src + lw) else {
+            return;
+        };
+        for (o, v) in out.iter_mut().zip(row.iter().skip(step / 2).step_by(step)) {
+            *o = *v;
         }
     }
 }
