@@ -32,14 +32,6 @@ pub(super) struct Shape {
 }
 
 impl Shape {
-    /// A shape that covers nothing (array filler).
-    pub const EMPTY: Shape = Shape {
-        a: Vec2::ZERO,
-        b: Vec2::ZERO,
-        r: -1.0,
-        class: 0,
-    };
-
     pub fn contains(&self, q: Vec2) -> bool {
         // Cheap rejection by the box before the segment distance.
         if q.x < self.a.x.min(self.b.x) - self.r
@@ -269,9 +261,11 @@ pub(super) struct Layer {
     /// when a candidate first reaches them: most searches stay near their
     /// start, far from the box's worst-case edges).
     row_ready: Vec<(usize, usize)>,
-    /// Per group and sample: the mismatch change (cost-table units) where
-    /// a part of the group is the frontmost moving part.
-    change: Vec<i16>,
+    /// Per group and row: prefix sums (cost-table units, `w + 1` entries a
+    /// row, valid over the row's filled range `[lo, hi]`) of the mismatch
+    /// change where a part of the group is the frontmost moving part: a
+    /// span's sum is then two reads, however wide the span.
+    change: Vec<i32>,
     /// Per drawn class and (evidence, static class): the mismatch change.
     delta: [[i16; CLASS_COUNT]; EVIDENCE_COUNT * CLASS_COUNT],
     /// One row: the frontmost static part's index + 1, 0 for none (scratch).
@@ -280,6 +274,9 @@ pub(super) struct Layer {
     spans: Vec<(usize, usize, u8)>,
     /// The samples of one row already claimed by a part in front (scratch).
     covered: Vec<(usize, usize)>,
+    /// The moving parts' row shapes, front to back, and their model
+    /// indices (scratch).
+    moving_rows: Vec<(RowShape, u8)>,
 }
 
 impl Layer {
@@ -304,7 +301,6 @@ impl Layer {
         self.w = x1 - x0;
         self.h = y1 - y0;
         self.f = f;
-        let n = (self.w * self.h) as usize;
         let is_moving = |i: usize| moving.get(i).copied().unwrap_or(false);
         let class_of = |i: usize| (shapes[i].class as usize).min(CLASS_COUNT - 1);
         self.groups.clear();
@@ -346,17 +342,27 @@ impl Layer {
         }
         self.row_ready.clear();
         self.row_ready.resize(self.h.max(0) as usize, (0, 0));
-        self.change.resize(n * self.groups.len(), 0);
+        self.change.resize(
+            self.h.max(0) as usize * self.stride() * self.groups.len(),
+            0,
+        );
         self.front.resize(self.w.max(0) as usize, 0);
     }
 
+    /// Entries per row of `change`.
+    fn stride(&self) -> usize {
+        self.w.max(0) as usize + 1
+    }
+
     /// Fills columns `[lo, hi)` (relative to the box) of row `gy` (grid
-    /// coordinates, inside the box) of `change`.
+    /// coordinates, inside the box) of `change`: prefix entries `lo..=hi`.
     fn prepare_row(&mut self, gy: i32, lo: usize, hi: usize) {
         let yc = gy as f32 + 0.5;
         let (xa, xb) = (self.x0 + lo as i32, self.x0 + hi as i32);
         self.front[lo..hi].fill(0);
-        let mut front_class = [0usize; 256];
+        // Classes are below CLASS_COUNT: a byte each keeps the table small
+        // to clear (it is cleared per row).
+        let mut front_class = [0u8; 256];
         for (i, class, rows) in &self.statics {
             let Some((xl, xr)) = rows.span(yc) else {
                 continue;
@@ -365,22 +371,27 @@ impl Layer {
             let c0 = c0.max(xa);
             if c0 < c1 {
                 self.front[(c0 - self.x0) as usize..(c1 - self.x0) as usize].fill(i + 1);
-                front_class[*i as usize + 1] = *class;
+                front_class[*i as usize + 1] = *class as u8;
             }
         }
-        let n = (self.w * self.h) as usize;
+        let stride = self.stride();
+        let n = self.h.max(0) as usize * stride;
         let row = ((gy - self.y0) * self.w) as usize;
         let evidence = &self.evidence[row + lo..row + hi];
+        let prefix_row = (gy - self.y0) as usize * stride;
         for (g, &(class, next_static)) in self.groups.iter().enumerate() {
             // Visible where the frontmost static part is behind the group.
             let behind = next_static.min(u8::MAX as usize) as u8;
-            let out = &mut self.change[g * n + row + lo..g * n + row + hi];
-            for ((o, &fr), &e) in out.iter_mut().zip(&self.front[lo..hi]).zip(evidence) {
-                *o = if fr <= behind {
-                    self.delta[e as usize * CLASS_COUNT + front_class[fr as usize]][class]
-                } else {
-                    0
-                };
+            let start = g * n + prefix_row;
+            let out = &mut self.change[start + lo..=start + hi];
+            out[0] = 0;
+            let mut acc = 0i32;
+            for ((o, &fr), &e) in out[1..].iter_mut().zip(&self.front[lo..hi]).zip(evidence) {
+                if fr <= behind {
+                    acc += self.delta[e as usize * CLASS_COUNT + front_class[fr as usize] as usize]
+                        [class] as i32;
+                }
+                *o = acc;
             }
         }
     }
@@ -390,11 +401,10 @@ impl Layer {
     /// layer's samples (`moving` as given to [`Self::build`]).
     pub fn moved_cost(&mut self, shapes: &[Shape], moving: &[bool]) -> i32 {
         let f = self.f;
-        let n = (self.w * self.h) as usize;
-        let mut rows = [RowShape::new(&Shape::EMPTY, 1.0); MAX_MOVING];
+        let stride = self.stride();
+        let n = self.h.max(0) as usize * stride;
         let scale = 1.0 / f;
-        let mut index = [0u8; MAX_MOVING];
-        let mut count = 0;
+        self.moving_rows.clear();
         let mut bbox = [
             f32::INFINITY,
             f32::INFINITY,
@@ -408,9 +418,10 @@ impl Layer {
             {
                 continue;
             }
-            rows[count] = RowShape::new(s, scale);
-            index[count] = i as u8;
-            count += 1;
+            if self.moving_rows.len() == MAX_MOVING {
+                continue;
+            }
+            self.moving_rows.push((RowShape::new(s, scale), i as u8));
             let b = s.bbox();
             bbox = [
                 bbox[0].min(b[0]),
@@ -425,7 +436,7 @@ impl Layer {
         for gy in r0.max(self.y0)..r1 {
             let yc = gy as f32 + 0.5;
             self.spans.clear();
-            for (r, &i) in rows[..count].iter().zip(&index[..count]) {
+            for &(ref r, i) in &self.moving_rows {
                 let Some((xl, xr)) = r.span(yc) else {
                     continue;
                 };
@@ -458,13 +469,10 @@ impl Layer {
                 *ready = (l, h);
                 self.prepare_row(gy, l, h);
             }
-            let base = ((gy - self.y0) * self.w) as usize;
+            let base = (gy - self.y0) as usize * stride;
             let sum = |g: u8, c0: usize, c1: usize| -> i32 {
                 let off = g as usize * n + base;
-                self.change[off + c0..off + c1]
-                    .iter()
-                    .map(|&v| v as i32)
-                    .sum()
+                self.change[off + c1] - self.change[off + c0]
             };
             // Each part claims the samples of its span that no part in
             // front of it claimed.
