@@ -32,9 +32,6 @@ use crate::skeleton::{InitError, InitPoints, Skeleton, SkeletonError};
 use crate::synth::{self, Background, Sleeves, SynthError, SynthOptions, SynthReport};
 use crate::track::TrackerKind;
 
-/// Exit status for "this needs a stage that is not built yet".
-pub const EXIT_NOT_IMPLEMENTED: u8 = 2;
-
 /// Errors of the commands. Each names the file, key or field at fault.
 #[derive(Debug, thiserror::Error)]
 pub enum AppError {
@@ -75,19 +72,13 @@ pub enum AppError {
         path: String,
         source: std::io::Error,
     },
-    /// A stage the command needs is not built yet: said plainly, non-zero
-    /// exit, nothing made up.
-    #[error("{0}")]
-    NotImplemented(String),
 }
 
 impl AppError {
-    /// The process exit status for this error.
+    /// The process exit status for this error: 1 for every error (the
+    /// message says which file, key or field).
     pub fn exit_code(&self) -> u8 {
-        match self {
-            AppError::NotImplemented(_) => EXIT_NOT_IMPLEMENTED,
-            _ => 1,
-        }
+        1
     }
 }
 
