@@ -12,7 +12,10 @@
 //! memory at the end of the warm-up against the end of the run.
 //!
 //! Options (environment): `MOCAPD_SOAK_S` (seconds), `MOCAPD_TRACKER`
-//! (`seed` or `fit`, default: the config's default).
+//! (`seed` or `fit`, default: the config's default), `MOCAPD_SOAK_CLIP`
+//! (a BVH clip to render instead of the demo: the demo is 7 s, so a long
+//! soak loses and re-acquires the subject at every loop, about 90 times in
+//! 10 minutes; a long clip measures steady tracking).
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpStream;
@@ -37,14 +40,28 @@ fn main() {
     let tracker = std::env::var("MOCAPD_TRACKER").ok();
     let dir = tempfile::tempdir().expect("tempdir");
     let rec = dir.path().join("rec");
-    synthesize_bvh(
-        &demo_motion(),
-        "demo",
-        &rec,
-        &SynthOptions::default(),
-        &mut |_, _| {},
-    )
-    .expect("render the demo recording");
+    let clip = std::env::var("MOCAPD_SOAK_CLIP").ok();
+    match &clip {
+        Some(path) => {
+            mocapd::synth::synthesize(
+                std::path::Path::new(path),
+                &rec,
+                &SynthOptions::default(),
+                &mut |_, _| {},
+            )
+            .expect("render the clip");
+        }
+        None => {
+            synthesize_bvh(
+                &demo_motion(),
+                "demo",
+                &rec,
+                &SynthOptions::default(),
+                &mut |_, _| {},
+            )
+            .expect("render the demo recording");
+        }
+    }
     let takes = dir.path().join("takes");
     let mut child = spawn(&rec, &takes, tracker.as_deref());
     let (port, api_port) = announced_ports(&mut child);
@@ -88,7 +105,8 @@ fn main() {
     let output = child.wait_with_output().expect("mocapd run exits");
     client.join().expect("client thread");
     let stdout = String::from_utf8_lossy(&output.stdout);
-    println!("mocapd run, demo 640×480 30 fps looped, {soak_s} s, one stream client:");
+    let what = clip.as_deref().unwrap_or("the demo");
+    println!("mocapd run, {what} at 640×480 30 fps looped, {soak_s} s, one stream client:");
     for line in stdout.lines() {
         if line.starts_with("stream:") || line.starts_with("take ") || line.contains(" fps") {
             println!("  {line}");
