@@ -446,17 +446,23 @@ impl Sink for RecordSink {
     }
 
     fn finish(&mut self) -> Result<(), StageError> {
-        let (repeated, lost) = (self.recorder.repeated_frames(), self.recorder.lost_frames());
-        let frames = self.recorder.close().map_err(StageError::fatal)?;
+        let summary = close_take(&mut self.recorder)?;
         if let Ok(mut slot) = self.summary.lock() {
-            *slot = Some(TakeSummary {
-                frames,
-                repeated,
-                lost,
-            });
+            *slot = Some(summary);
         }
         Ok(())
     }
+}
+
+/// Closes a take (exact `Frames:`) and says what it holds.
+fn close_take(recorder: &mut Recorder) -> Result<TakeSummary, StageError> {
+    let (repeated, lost) = (recorder.repeated_frames(), recorder.lost_frames());
+    let frames = recorder.close().map_err(StageError::fatal)?;
+    Ok(TakeSummary {
+        frames,
+        repeated,
+        lost,
+    })
 }
 
 /// A closed take and what it holds.
@@ -528,17 +534,9 @@ impl TakesSink {
             return Ok(());
         };
         self.control.board.set_take(None);
-        let (repeated, lost) = (recorder.repeated_frames(), recorder.lost_frames());
-        let frames = recorder.close().map_err(StageError::fatal)?;
+        let summary = close_take(&mut recorder)?;
         if let Ok(mut takes) = self.takes.lock() {
-            takes.push(TakeReport {
-                path,
-                summary: TakeSummary {
-                    frames,
-                    repeated,
-                    lost,
-                },
-            });
+            takes.push(TakeReport { path, summary });
         }
         Ok(())
     }

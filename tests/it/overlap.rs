@@ -25,9 +25,9 @@ const RECOVERY_S: f64 = 1.0;
 const RECOVERED_OF_HEIGHT: f32 = 0.05;
 
 /// Per frame after the initial one: (frame, tracked, true) for a pair of
-/// joints, and the body height in pixels.
+/// joints and the true head, and the body height in pixels.
 struct PairTrack {
-    frames: Vec<(usize, [Vec2; 2], [Vec2; 2])>,
+    frames: Vec<(usize, [Vec2; 2], [Vec2; 2], Vec2)>,
     body_height_px: f32,
     fps: f64,
 }
@@ -79,7 +79,12 @@ fn track_pair(builtin: &str, tracker: &str, pair: [Joint; 2], out: &Path) -> Pai
                 e[1].as_f64().expect("y") as f32,
             )
         });
-        frames.push((frame, tracked, pair.map(|j| true_points[j.index()])));
+        frames.push((
+            frame,
+            tracked,
+            pair.map(|j| true_points[j.index()]),
+            true_points[Joint::Head.index()],
+        ));
     }
     let fps = 1.0 / (truth[1].time_s - truth[0].time_s);
     PairTrack {
@@ -89,25 +94,20 @@ fn track_pair(builtin: &str, tracker: &str, pair: [Joint; 2], out: &Path) -> Pai
     }
 }
 
-/// What happened after the overlap: (last overlapping frame, frames
-/// checked, frames with both points recovered and not swapped).
-fn recovery(
-    track: &PairTrack,
-    overlap_of_height: f32,
-    overlap_with: Option<&dyn Fn(usize) -> Vec2>,
-) -> (usize, usize, usize) {
+/// What happened after the overlap (the points with each other, and with
+/// the face when `face`): (last overlapping frame, frames checked, frames
+/// with both points recovered and not swapped).
+fn recovery(track: &PairTrack, overlap_of_height: f32, face: bool) -> (usize, usize, usize) {
+    let limit = overlap_of_height * track.body_height_px;
     let h = track.body_height_px;
-    let overlapping = |f: usize, truth: &[Vec2; 2]| {
-        truth[0].distance(truth[1]) < overlap_of_height * h
-            || overlap_with.is_some_and(|other| {
-                let o = other(f);
-                truth.iter().any(|t| t.distance(o) < overlap_of_height * h)
-            })
+    let overlapping = |truth: &[Vec2; 2], head: Vec2| {
+        truth[0].distance(truth[1]) < limit
+            || (face && truth.iter().any(|t| t.distance(head) < limit))
     };
     let last_overlap = track
         .frames
         .iter()
-        .filter(|(f, _, truth)| overlapping(*f, truth))
+        .filter(|(_, _, truth, head)| overlapping(truth, *head))
         .map(|(f, ..)| *f)
         .max()
         .expect("the motion has an overlap");
@@ -115,7 +115,7 @@ fn recovery(
     let checked: Vec<_> = track.frames.iter().filter(|(f, ..)| *f >= from).collect();
     let good = checked
         .iter()
-        .filter(|(_, est, truth)| {
+        .filter(|(_, est, truth, _)| {
             (0..2).all(|i| {
                 let own = est[i].distance(truth[i]);
                 own < RECOVERED_OF_HEIGHT * h && own < est[i].distance(truth[1 - i])
@@ -128,21 +128,7 @@ fn recovery(
 fn check(case: &str, builtin: &str, pair: [Joint; 2], overlap_of_height: f32, face: bool) {
     let dir = tempfile::tempdir().expect("tempdir");
     let track = track_pair(builtin, "fit", pair, dir.path());
-    let head = if face {
-        // The face's true position, from the same truth file.
-        let truth = eval::read_truth(&dir.path().join("rec/truth.jsonl")).expect("truth");
-        let heads: Vec<Vec2> = truth
-            .iter()
-            .map(|l| eval::truth_points(l).expect("points")[Joint::Head.index()])
-            .collect();
-        Some(move |f: usize| heads[f])
-    } else {
-        None
-    };
-    let (last, checked, good) = match &head {
-        Some(h) => recovery(&track, overlap_of_height, Some(h)),
-        None => recovery(&track, overlap_of_height, None),
-    };
+    let (last, checked, good) = recovery(&track, overlap_of_height, face);
     println!(
         "{case}: overlap ends at frame {last}; from {RECOVERY_S} s later, {good} of {checked} frames have both {:?} within 5 % of height and not swapped",
         pair.map(|j| j.name())
