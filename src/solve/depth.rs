@@ -28,6 +28,24 @@ pub enum DepthSignRule {
     Plausible,
 }
 
+/// How [`DepthSignRule::Plausible`] finds the depths it chooses signs for.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DepthModel {
+    /// The seed's rule as written: each bone's depth difference from its
+    /// own image length, sqrt(l² − d²), and only the signs chosen.
+    PerBone,
+    /// The whole limb at once: the end joint's depth from the root–end
+    /// image distance against the sum of both bone lengths, and the middle
+    /// joint on the circle those lengths allow, as near its tracked image
+    /// as [`SignCosts::middle_fit`] weighs against the other costs. A
+    /// tracked knee or elbow that slides along a straight limb (the
+    /// segmentation shows no joint inside a trouser leg or a sleeve) then
+    /// no longer reads as depth: per bone, a thigh 7 % short and a shin
+    /// 4 % long are 37 % of the thigh's length out of the image plane.
+    Limb,
+}
+
 /// Weights of the [`DepthSignRule::Plausible`] cost; each term is
 /// dimensionless (lengths divided by the limb length).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -54,6 +72,9 @@ pub struct SignCosts {
     pub front_prior_legs: f32,
     /// Weight of the supplied evidence (−sign × evidence).
     pub evidence: f32,
+    /// [`DepthModel::Limb`]: squared image distance of the middle joint
+    /// from its tracked point, divided by the squared limb length.
+    pub middle_fit: f32,
 }
 
 impl Default for SignCosts {
@@ -69,6 +90,7 @@ impl Default for SignCosts {
             front_prior_arms: 0.2,
             front_prior_legs: 0.02,
             evidence: 0.5,
+            middle_fit: 20.0,
         }
     }
 }
@@ -136,6 +158,8 @@ pub struct LimbImage<'a> {
     pub is_arm: bool,
     /// [`super::SolveConfig::limb_deadband`].
     pub deadband: f32,
+    /// [`super::SolveConfig::depth_model`].
+    pub model: DepthModel,
     /// World rotation of the limb root's parent (Chest, Hips).
     pub parent_world: Quat,
     /// Root, middle and end points, cm.
@@ -145,14 +169,23 @@ pub struct LimbImage<'a> {
     pub evidence: [Option<f32>; 2],
 }
 
-/// Signed bone depth differences `[middle − root, end − middle]`, cm, for
-/// one limb under `rule`; updates `state`.
+/// The depths chosen for one limb.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LimbDepths {
+    /// Signed bone depth differences `[middle − root, end − middle]`, cm.
+    pub depths_cm: [f32; 2],
+    /// The middle joint in the frontal plane (X right, Y up, cm): the
+    /// tracked point, or where [`DepthModel::Limb`] put it.
+    pub middle_cm: Vec2,
+}
+
+/// The depths of one limb under `rule`; updates `state`.
 pub fn limb_depths(
     rule: DepthSignRule,
     costs: &SignCosts,
     limb: &LimbImage<'_>,
     state: &mut LimbDepthState,
-) -> [f32; 2] {
+) -> LimbDepths {
     let (upper_cm, lower_cm) = limb.rest.lengths_cm();
     let [root, middle, end] = limb.points_cm;
     let magnitudes = [
@@ -160,14 +193,28 @@ pub fn limb_depths(
         depth_magnitude_cm(limb.deadband * lower_cm, end.distance(middle)),
     ];
     let toward = |i: usize| limb.evidence[i].map_or(1.0, |e| if e < 0.0 { -1.0 } else { 1.0 });
+    let mut middle_cm = middle;
     let depths = match rule {
         DepthSignRule::Zero => [0.0; 2],
         DepthSignRule::TowardCamera => magnitudes,
         DepthSignRule::Evidence => [magnitudes[0] * toward(0), magnitudes[1] * toward(1)],
-        DepthSignRule::Plausible => most_plausible(costs, limb, magnitudes, state),
+        DepthSignRule::Plausible => match limb.model {
+            DepthModel::PerBone => most_plausible(costs, limb, magnitudes, state),
+            DepthModel::Limb => match most_plausible_limb(costs, limb, state) {
+                Some((middle_from_root, end_z_cm)) => {
+                    middle_cm = root + middle_from_root.truncate();
+                    [middle_from_root.z, end_z_cm - middle_from_root.z]
+                }
+                // The end on the root: no axis to build the circle on.
+                None => most_plausible(costs, limb, magnitudes, state),
+            },
+        },
     };
     state.push(depths, [upper_cm, lower_cm]);
-    depths
+    LimbDepths {
+        depths_cm: depths,
+        middle_cm,
+    }
 }
 
 /// The four sign pairs of a limb.
@@ -191,18 +238,33 @@ fn most_plausible(
     best.1
 }
 
-/// Cost of one candidate pair of bone depths (lower is more plausible).
+/// Cost of one candidate pair of bone depths (lower is more plausible),
+/// with the tracked middle point.
 fn sign_pair_cost(
     costs: &SignCosts,
     limb: &LimbImage<'_>,
     depths_cm: [f32; 2],
     predicted_cm: [f32; 2],
 ) -> f32 {
+    let [root, middle, end] = limb.points_cm;
+    let middle_from_root = (middle - root).extend(depths_cm[0]);
+    let end_from_root = (end - root).extend(depths_cm[0] + depths_cm[1]);
+    candidate_cost(costs, limb, middle_from_root, end_from_root, predicted_cm)
+}
+
+/// Cost of one candidate limb: middle and end joints relative to the root
+/// (X right, Y up, Z toward the camera, cm). The middle joint's image
+/// distance from its tracked point is not part of it.
+fn candidate_cost(
+    costs: &SignCosts,
+    limb: &LimbImage<'_>,
+    middle_from_root: Vec3,
+    end_from_root: Vec3,
+    predicted_cm: [f32; 2],
+) -> f32 {
     let (upper_cm, lower_cm) = limb.rest.lengths_cm();
     let limb_cm = upper_cm + lower_cm;
-    let [root, middle, end] = limb.points_cm;
-    let middle_from_root = Vec3::new(middle.x - root.x, middle.y - root.y, depths_cm[0]);
-    let end_from_root = Vec3::new(end.x - root.x, end.y - root.y, depths_cm[0] + depths_cm[1]);
+    let depths_cm = [middle_from_root.z, end_from_root.z - middle_from_root.z];
 
     let continuity = ((depths_cm[0] - predicted_cm[0]).powi(2)
         + (depths_cm[1] - predicted_cm[1]).powi(2))
@@ -228,7 +290,7 @@ fn sign_pair_cost(
         }
     };
 
-    let front = -(depths_cm[0] + depths_cm[1]) / limb_cm;
+    let front = -end_from_root.z / limb_cm;
 
     let evidence: f32 = (0..2)
         .filter_map(|i| limb.evidence[i].map(|e| -depths_cm[i].signum() * e.clamp(-1.0, 1.0)))
@@ -243,4 +305,113 @@ fn sign_pair_cost(
         + bend_weight * bend_limit
         + front_weight * front
         + costs.evidence * evidence
+}
+
+/// Samples of the end joint's depth over its possible range (odd: depth 0
+/// is one) and of the middle joint's angle on its circle in the first,
+/// coarse search of [`DepthModel::Limb`]: 17 × 24 candidates place the
+/// end within 1/16 of its depth range and the middle within 15°, which the
+/// refinement then narrows 2⁻⁶ further; coarser grids miss the narrow
+/// minimum of a bent limb seen from the side.
+const LIMB_END_DEPTH_SAMPLES: usize = 17;
+const LIMB_SWIVEL_SAMPLES: usize = 24;
+/// Halvings of the steps in the refinement after the coarse search.
+const LIMB_REFINE_HALVINGS: usize = 6;
+/// Below this root–end distance (cm) the limb has no axis (a hand on its
+/// shoulder seen end-on); the per-bone rule takes over.
+const LIMB_MIN_AXIS_CM: f32 = 1e-3;
+
+/// [`DepthModel::Limb`]: the middle joint (relative to the root) and the
+/// end joint's depth, cm, of the least-cost limb; `None` without an axis.
+fn most_plausible_limb(
+    costs: &SignCosts,
+    limb: &LimbImage<'_>,
+    state: &LimbDepthState,
+) -> Option<(Vec3, f32)> {
+    let (upper_cm, lower_cm) = limb.rest.lengths_cm();
+    let limb_cm = upper_cm + lower_cm;
+    let [root, middle, end] = limb.points_cm;
+    let end_in_plane = end - root;
+    let middle_in_plane = middle - root;
+    let max_end_z_cm = depth_magnitude_cm(limb.deadband * limb_cm, end_in_plane.length());
+    let predicted = state.predict(costs.velocity_carry);
+    let cost = |end_z_cm: f32, swivel_rad: f32| -> Option<(f32, Vec3)> {
+        let end_from_root = end_in_plane.extend(end_z_cm);
+        let middle_from_root = middle_on_circle(upper_cm, lower_cm, end_from_root, swivel_rad)?;
+        let miss = middle_from_root
+            .truncate()
+            .distance_squared(middle_in_plane)
+            / (limb_cm * limb_cm);
+        let total = costs.middle_fit * miss
+            + candidate_cost(costs, limb, middle_from_root, end_from_root, predicted);
+        Some((total, middle_from_root))
+    };
+    let z_step = 2.0 * max_end_z_cm / (LIMB_END_DEPTH_SAMPLES - 1) as f32;
+    let swivel_step = std::f32::consts::TAU / LIMB_SWIVEL_SAMPLES as f32;
+    let mut best: Option<(f32, f32, f32)> = None;
+    for i in 0..LIMB_END_DEPTH_SAMPLES {
+        let z = -max_end_z_cm + i as f32 * z_step;
+        for j in 0..LIMB_SWIVEL_SAMPLES {
+            let swivel = j as f32 * swivel_step;
+            if let Some((c, _)) = cost(z, swivel) {
+                if best.is_none_or(|b| c < b.0) {
+                    best = Some((c, z, swivel));
+                }
+            }
+        }
+        if max_end_z_cm == 0.0 {
+            break;
+        }
+    }
+    let (mut best_cost, mut z, mut swivel) = best?;
+    let (mut dz, mut ds) = (z_step / 2.0, swivel_step / 2.0);
+    for _ in 0..LIMB_REFINE_HALVINGS {
+        for (tz, ts) in [
+            (z + dz, swivel),
+            (z - dz, swivel),
+            (z, swivel + ds),
+            (z, swivel - ds),
+        ] {
+            if tz.abs() > max_end_z_cm {
+                continue;
+            }
+            if let Some((c, _)) = cost(tz, ts) {
+                if c < best_cost {
+                    (best_cost, z, swivel) = (c, tz, ts);
+                }
+            }
+        }
+        dz /= 2.0;
+        ds /= 2.0;
+    }
+    cost(z, swivel).map(|(_, middle_from_root)| (middle_from_root, z))
+}
+
+/// The middle joint of a limb with bones `upper_cm` and `lower_cm` whose
+/// end is at `end_from_root`, at angle `swivel_rad` on its circle about the
+/// root–end axis (0: the side toward the camera, then toward
+/// axis × that side); the circle shrinks to a point on the axis when the
+/// end is out of reach. `None` when the end is on the root.
+fn middle_on_circle(
+    upper_cm: f32,
+    lower_cm: f32,
+    end_from_root: Vec3,
+    swivel_rad: f32,
+) -> Option<Vec3> {
+    let reach_cm = end_from_root.length();
+    if reach_cm < LIMB_MIN_AXIS_CM {
+        return None;
+    }
+    let axis = end_from_root / reach_cm;
+    let along_cm = ((upper_cm * upper_cm - lower_cm * lower_cm + reach_cm * reach_cm)
+        / (2.0 * reach_cm))
+        .clamp(-upper_cm, upper_cm);
+    let radius_cm = (upper_cm * upper_cm - along_cm * along_cm).max(0.0).sqrt();
+    let toward_camera = Vec3::Z - Vec3::Z.dot(axis) * axis;
+    let u = toward_camera
+        .try_normalize()
+        .unwrap_or_else(|| (Vec3::X - Vec3::X.dot(axis) * axis).normalize_or(Vec3::Y));
+    let v = axis.cross(u);
+    let (sin, cos) = swivel_rad.sin_cos();
+    Some(along_cm * axis + radius_cm * (cos * u + sin * v))
 }

@@ -51,7 +51,7 @@ mod tests;
 use glam::{Quat, Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 
-pub use depth::{DepthSignRule, SignCosts};
+pub use depth::{DepthModel, DepthSignRule, SignCosts};
 pub use filter::{FilterConfig, OneEuro, OneEuroConfig};
 pub use ik::{Limb, LimbRest, LimbSolution};
 
@@ -113,6 +113,8 @@ pub enum RootRotation {
 pub struct SolveConfig {
     /// Sign rule of the limb depths.
     pub depth_sign: DepthSignRule,
+    /// How [`DepthSignRule::Plausible`] finds the depths it signs.
+    pub depth_model: DepthModel,
     /// Weights of [`DepthSignRule::Plausible`].
     pub sign_costs: SignCosts,
     /// Temporal filter of the 2D points.
@@ -168,6 +170,7 @@ impl Default for SolveConfig {
     fn default() -> SolveConfig {
         SolveConfig {
             depth_sign: DepthSignRule::Plausible,
+            depth_model: DepthModel::Limb,
             sign_costs: SignCosts::default(),
             filter: FilterConfig::OneEuro(DEFAULT_ONE_EURO),
             depth_filter: FilterConfig::OneEuro(DEFAULT_ONE_EURO),
@@ -202,6 +205,7 @@ impl SolveConfig {
             ("sign_costs.front_prior_arms", c.front_prior_arms),
             ("sign_costs.front_prior_legs", c.front_prior_legs),
             ("sign_costs.evidence", c.evidence),
+            ("sign_costs.middle_fit", c.middle_fit),
         ] {
             check(key, value, value >= 0.0, "a finite weight ≥ 0")?;
         }
@@ -479,6 +483,7 @@ impl Solver {
                 rest: &self.limbs[k],
                 is_arm: limb.is_arm(),
                 deadband: self.cfg.limb_deadband,
+                model: self.cfg.depth_model,
                 parent_world,
                 points_cm: [at(root), at(middle), at(end)],
                 evidence: [
@@ -487,7 +492,7 @@ impl Solver {
                 ],
             };
             let mut state = self.depth_states[k];
-            let depths = depth::limb_depths(
+            let chosen = depth::limb_depths(
                 self.cfg.depth_sign,
                 &self.cfg.sign_costs,
                 &image,
@@ -496,6 +501,10 @@ impl Solver {
             if update_depth {
                 self.depth_states[k] = state;
             }
+            let depths = chosen.depths_cm;
+            let middle_xy = rest_hips.truncate() + chosen.middle_cm;
+            points_cm[middle.index()].x = middle_xy.x;
+            points_cm[middle.index()].y = middle_xy.y;
             points_cm[middle.index()].z = depths[0];
             points_cm[end.index()].z = depths[0] + depths[1];
             if let (true, Some(filters)) = (update_depth, self.depth_filters.as_mut()) {

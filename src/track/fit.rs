@@ -267,6 +267,11 @@ const FOOT_CUE_MATCH_OF_HEIGHT: f32 = 0.08;
 /// extremity (fraction of height; the synthetic and real ankles are about
 /// 0.04 H above the ground).
 const ANKLE_ABOVE_SOLE_OF_HEIGHT: f32 = 0.04;
+/// Most fits of the initial frame while the model settles, and the largest
+/// joint move (pixels) of a fit that counts as settled: 8 fits bring the
+/// side step's hips to rest (they settled 4–5 px below the first fit).
+const INIT_SETTLE_FITS: usize = 8;
+const INIT_SETTLED_PX: f32 = 0.5;
 /// Bone lengths may exceed the initial ones by this share (the initial
 /// clicks and the pixel grid are not exact).
 const BONE_SLACK: f32 = 0.05;
@@ -486,7 +491,22 @@ impl FitTracker {
         flow::to_gray(init_frame, &mut tracker.gray);
         tracker.flow.push_frame(&tracker.gray)?;
         let no_cues = [Vec::new(), Vec::new(), Vec::new(), Vec::new()];
-        let (fitted, fitted_torso) = tracker.fit_pose(&p, torso, &no_cues);
+        // The model settles on the initial frame over a few fits (each one
+        // pulled toward the last); the bias is where it comes to rest, or
+        // the next frames would carry the rest of the settling as motion.
+        let (mut fitted, mut fitted_torso) = tracker.fit_pose(&p, torso, &no_cues);
+        for _ in 1..INIT_SETTLE_FITS {
+            let (next, next_torso) = tracker.fit_pose(&fitted, fitted_torso, &no_cues);
+            let moved_px = next
+                .iter()
+                .zip(&fitted)
+                .map(|(a, b)| a.distance(*b))
+                .fold(0.0, f32::max);
+            (fitted, fitted_torso) = (next, next_torso);
+            if moved_px < INIT_SETTLED_PX {
+                break;
+            }
+        }
         tracker.bias = std::array::from_fn(|i| fitted[i] - p[i]);
         tracker.points = fitted;
         tracker.prev_points = fitted;

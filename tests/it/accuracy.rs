@@ -315,26 +315,46 @@ fn solve_points(
         .collect()
 }
 
-/// `solve.limb_deadband` on the `fit` tracker's points and on the true 2D
-/// points of the same frames (MPJPE, cm), beside depth 0 on the tracked
-/// points: how much of the end-to-end error is tracking, and what the
-/// deadband buys back. The default comes from this table:
-/// `cargo test --release --test it accuracy::deadband -- --ignored --nocapture`.
-#[test]
-#[ignore = "long measurement; prints the deadband sweep"]
-fn deadband_sweep() {
+/// One sweep clip rendered and tracked by `fit`: the tracked points, the
+/// true 2D points and the true 3D joints (Y up, Z toward the camera) of the
+/// same frames.
+struct SweepClip {
+    name: String,
+    init: mocapd::skeleton::InitPoints,
+    tracked: Vec<[Vec2; JOINT_COUNT]>,
+    true_2d: Vec<[Vec2; JOINT_COUNT]>,
+    true_3d: Vec<[Vec3; JOINT_COUNT]>,
+    fps: f64,
+}
+
+impl SweepClip {
+    /// MPJPE (cm) of `points` solved with `cfg` against the true joints.
+    fn score(&self, points: &[[Vec2; JOINT_COUNT]], cfg: &mocapd::solve::SolveConfig) -> f32 {
+        mpjpe(
+            &self.true_3d,
+            &solve_points(&self.init, points, cfg, self.fps),
+        )
+        .expect("same length")
+        .mean_cm
+    }
+}
+
+/// Renders and tracks the sweep clips under `root`; a directory that
+/// already holds a clip's track (`MOCAPD_SWEEP_DIR`, kept between runs) is
+/// reused.
+fn sweep_clips(root: &Path) -> Vec<SweepClip> {
     use mocapd::skeleton::InitPoints;
-    use mocapd::solve::{DepthSignRule, SolveConfig};
-    const DEADBANDS: [f32; 5] = [1.0, 0.98, 0.96, 0.94, 0.92];
-    let root = tempfile::tempdir().expect("tempdir");
-    let mut rows = Vec::new();
+    let mut clips = Vec::new();
     for (i, (rel, background)) in SWEEP_CLIPS.iter().enumerate() {
         let Some(clip) = shared_clip(rel) else {
             continue;
         };
-        let dir = root.path().join(format!("clip{i}"));
-        render(&clip, &dir, 8.0, background);
-        let (_, track) = convert(&dir, "plausible", "fit");
+        let dir = root.join(format!("clip{i}"));
+        let track = dir.join("track-plausible-fit.jsonl");
+        if !track.exists() {
+            render(&clip, &dir, 8.0, background);
+            convert(&dir, "plausible", "fit");
+        }
         let truth = read_truth(&dir);
         let init = InitPoints::read_file(&dir.join("init.json")).expect("init");
         let (mut tracked, mut true_2d, mut true_3d) = (Vec::new(), Vec::new(), Vec::new());
@@ -356,35 +376,39 @@ fn deadband_sweep() {
             true_2d.push(eval::truth_points(&truth[frame]).expect("true points"));
             true_3d.push(joints);
         }
-        let fps = 1.0 / (truth[1].time_s - truth[0].time_s);
-        let score = |points: &[[Vec2; JOINT_COUNT]], cfg: &SolveConfig| {
-            mpjpe(&true_3d, &solve_points(&init, points, cfg, fps))
-                .expect("same length")
-                .mean_cm
-        };
-        let mut row = Vec::new();
-        for deadband in DEADBANDS {
-            let cfg = SolveConfig {
-                limb_deadband: deadband,
-                ..SolveConfig::default()
-            };
-            row.push(score(&tracked, &cfg));
-            row.push(score(&true_2d, &cfg));
-        }
-        let zero = SolveConfig {
-            depth_sign: DepthSignRule::Zero,
-            ..SolveConfig::default()
-        };
-        row.push(score(&tracked, &zero));
-        rows.push((rel.to_string(), row));
+        clips.push(SweepClip {
+            name: rel.to_string(),
+            init,
+            tracked,
+            true_2d,
+            true_3d,
+            fps: 1.0 / (truth[1].time_s - truth[0].time_s),
+        });
     }
+    clips
+}
+
+/// Where the sweeps render: `MOCAPD_SWEEP_DIR` (kept) or a temporary one.
+fn sweep_root() -> (Option<tempfile::TempDir>, PathBuf) {
+    match std::env::var_os("MOCAPD_SWEEP_DIR") {
+        Some(dir) => (None, PathBuf::from(dir)),
+        None => {
+            let tmp = tempfile::tempdir().expect("tempdir");
+            let path = tmp.path().to_path_buf();
+            (Some(tmp), path)
+        }
+    }
+}
+
+/// Prints one row per clip and the mean row.
+fn print_sweep(header: &str, rows: &[(String, Vec<f32>)]) {
     if rows.is_empty() {
         return;
     }
-    println!("MPJPE cm per limb_deadband {DEADBANDS:?}: (fit points, true points) each, then depth 0 on fit points");
+    println!("{header}");
     let columns = rows[0].1.len();
     let mut mean = vec![0.0; columns];
-    for (name, row) in &rows {
+    for (name, row) in rows {
         let cells: Vec<String> = row.iter().map(|v| format!("{v:6.2}")).collect();
         println!("{name:<55} {}", cells.join(" "));
         for (m, v) in mean.iter_mut().zip(row) {
@@ -393,4 +417,87 @@ fn deadband_sweep() {
     }
     let cells: Vec<String> = mean.iter().map(|v| format!("{v:6.2}")).collect();
     println!("{:<55} {}", "mean", cells.join(" "));
+}
+
+/// `solve.limb_deadband` on the `fit` tracker's points and on the true 2D
+/// points of the same frames (MPJPE, cm), beside depth 0 on the tracked
+/// points: how much of the end-to-end error is tracking, and what the
+/// deadband buys back. The default comes from this table:
+/// `cargo test --release --test it accuracy::deadband -- --ignored --nocapture`.
+#[test]
+#[ignore = "long measurement; prints the deadband sweep"]
+fn deadband_sweep() {
+    use mocapd::solve::{DepthModel, DepthSignRule, SolveConfig};
+    const DEADBANDS: [f32; 5] = [1.0, 0.98, 0.96, 0.94, 0.92];
+    let (_keep, root) = sweep_root();
+    let mut rows = Vec::new();
+    for clip in sweep_clips(&root) {
+        let mut row = Vec::new();
+        for deadband in DEADBANDS {
+            let cfg = SolveConfig {
+                limb_deadband: deadband,
+                depth_model: DepthModel::PerBone,
+                ..SolveConfig::default()
+            };
+            row.push(clip.score(&clip.tracked, &cfg));
+            row.push(clip.score(&clip.true_2d, &cfg));
+        }
+        let zero = SolveConfig {
+            depth_sign: DepthSignRule::Zero,
+            ..SolveConfig::default()
+        };
+        row.push(clip.score(&clip.tracked, &zero));
+        rows.push((clip.name.clone(), row));
+    }
+    print_sweep(
+        &format!("MPJPE cm per limb_deadband {DEADBANDS:?} (per_bone): (fit points, true points) each, then depth 0 on fit points"),
+        &rows,
+    );
+}
+
+/// `solve.depth_model` and `sign_costs.middle_fit` on the `fit` tracker's
+/// points and on the true 2D points (MPJPE, cm), beside depth 0 and
+/// "toward the camera" on the tracked points. The defaults come from this
+/// table: `cargo test --release --test it accuracy::depth_model -- --ignored --nocapture`
+/// (`MOCAPD_SWEEP_DIR=DIR` keeps the renders for the next run).
+#[test]
+#[ignore = "long measurement; prints the depth-model sweep"]
+fn depth_model_sweep() {
+    use mocapd::solve::{DepthModel, DepthSignRule, SignCosts, SolveConfig};
+    const MIDDLE_FITS: [f32; 4] = [160.0, 320.0, 1000.0, 3000.0];
+    let (_keep, root) = sweep_root();
+    let mut rows = Vec::new();
+    for clip in sweep_clips(&root) {
+        let mut row = Vec::new();
+        let per_bone = SolveConfig {
+            depth_model: DepthModel::PerBone,
+            ..SolveConfig::default()
+        };
+        row.push(clip.score(&clip.tracked, &per_bone));
+        row.push(clip.score(&clip.true_2d, &per_bone));
+        for middle_fit in MIDDLE_FITS {
+            let cfg = SolveConfig {
+                depth_model: DepthModel::Limb,
+                sign_costs: SignCosts {
+                    middle_fit,
+                    ..SignCosts::default()
+                },
+                ..SolveConfig::default()
+            };
+            row.push(clip.score(&clip.tracked, &cfg));
+            row.push(clip.score(&clip.true_2d, &cfg));
+        }
+        for rule in [DepthSignRule::Zero, DepthSignRule::TowardCamera] {
+            let cfg = SolveConfig {
+                depth_sign: rule,
+                ..SolveConfig::default()
+            };
+            row.push(clip.score(&clip.tracked, &cfg));
+        }
+        rows.push((clip.name.clone(), row));
+    }
+    print_sweep(
+        &format!("MPJPE cm: per_bone, then limb with middle_fit {MIDDLE_FITS:?}: (fit points, true points) each; then depth 0 and toward camera on fit points"),
+        &rows,
+    );
 }
