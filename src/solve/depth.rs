@@ -90,7 +90,7 @@ impl Default for SignCosts {
             front_prior_arms: 0.2,
             front_prior_legs: 0.02,
             evidence: 0.5,
-            middle_fit: 20.0,
+            middle_fit: 1000.0,
         }
     }
 }
@@ -158,7 +158,8 @@ pub struct LimbImage<'a> {
     pub is_arm: bool,
     /// [`super::SolveConfig::limb_deadband`].
     pub deadband: f32,
-    /// [`super::SolveConfig::depth_model`].
+    /// [`super::SolveConfig::depth_model_arms`] or
+    /// [`super::SolveConfig::depth_model_legs`].
     pub model: DepthModel,
     /// World rotation of the limb root's parent (Chest, Hips).
     pub parent_world: Quat,
@@ -414,4 +415,97 @@ fn middle_on_circle(
     let v = axis.cross(u);
     let (sin, cos) = swivel_rad.sin_cos();
     Some(along_cm * axis + radius_cm * (cos * u + sin * v))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::eval;
+    use super::super::ik::Limb;
+    use super::*;
+
+    fn leg_image(rest: &LimbRest, points_cm: [Vec2; 3], model: DepthModel) -> LimbImage<'_> {
+        LimbImage {
+            rest,
+            is_arm: false,
+            deadband: 1.0,
+            model,
+            parent_world: Quat::IDENTITY,
+            points_cm,
+            evidence: [None; 2],
+        }
+    }
+
+    #[test]
+    fn the_middle_on_its_circle_keeps_both_bone_lengths() {
+        let end = Vec3::new(10.0, -60.0, 20.0);
+        for k in 0..12 {
+            let swivel = k as f32 * 0.5;
+            let middle = middle_on_circle(45.0, 42.0, end, swivel).expect("an axis");
+            assert!((middle.length() - 45.0).abs() < 1e-3, "{middle}");
+            assert!((middle.distance(end) - 42.0).abs() < 1e-3, "{middle}");
+        }
+        // Out of reach: the middle on the axis, at the upper length.
+        let far = Vec3::new(0.0, -100.0, 0.0);
+        let middle = middle_on_circle(45.0, 42.0, far, 1.0).expect("an axis");
+        assert!(
+            middle.distance(Vec3::new(0.0, -45.0, 0.0)) < 1e-3,
+            "{middle}"
+        );
+        assert!(middle_on_circle(45.0, 42.0, Vec3::ZERO, 0.0).is_none());
+    }
+
+    /// A straight leg in the image plane whose knee was tracked 7 % of the
+    /// thigh too high: per bone the thigh reads as 37 % of its length out of
+    /// the plane; the whole-limb model keeps the leg in the plane.
+    #[test]
+    fn a_knee_sliding_along_a_straight_leg_is_not_depth() {
+        let skeleton = eval::synthetic_skeleton().expect("skeleton");
+        let rest = Limb::LeftLeg.rest(&skeleton);
+        let (thigh_cm, shin_cm) = rest.lengths_cm();
+        let hip = Vec2::new(10.0, 90.0);
+        let knee = hip - Vec2::new(0.0, 0.93 * thigh_cm);
+        let foot = hip - Vec2::new(0.0, thigh_cm + shin_cm);
+        let costs = SignCosts::default();
+        let depths = |model| {
+            let mut state = LimbDepthState::default();
+            let image = leg_image(&rest, [hip, knee, foot], model);
+            limb_depths(DepthSignRule::Plausible, &costs, &image, &mut state)
+        };
+        let per_bone = depths(DepthModel::PerBone);
+        assert!(per_bone.depths_cm[0].abs() > 0.3 * thigh_cm, "{per_bone:?}");
+        let limb = depths(DepthModel::Limb);
+        assert!(limb.depths_cm[0].abs() < 0.02 * thigh_cm, "{limb:?}");
+        assert!(limb.depths_cm[1].abs() < 0.02 * shin_cm, "{limb:?}");
+        // Its knee is back on the leg, at the thigh's length from the hip.
+        assert!(
+            (limb.middle_cm.distance(hip) - thigh_cm).abs() < 0.02 * thigh_cm,
+            "{limb:?}"
+        );
+    }
+
+    /// A thigh raised toward the camera (image exactly consistent with the
+    /// bone lengths): the whole-limb model finds the same knee and foot
+    /// depths as the per-bone rule, with the knee where it was tracked.
+    #[test]
+    fn a_consistent_bent_leg_keeps_its_depths() {
+        let skeleton = eval::synthetic_skeleton().expect("skeleton");
+        let rest = Limb::LeftLeg.rest(&skeleton);
+        let (thigh_cm, shin_cm) = rest.lengths_cm();
+        let hip = Vec2::new(10.0, 90.0);
+        // Thigh 40° toward the camera, shin hanging straight down.
+        let tilt = 40f32.to_radians();
+        let knee = hip - Vec2::new(0.0, thigh_cm * tilt.cos());
+        let foot = knee - Vec2::new(0.0, shin_cm);
+        let costs = SignCosts::default();
+        let mut state = LimbDepthState::default();
+        let image = leg_image(&rest, [hip, knee, foot], DepthModel::Limb);
+        let limb = limb_depths(DepthSignRule::Plausible, &costs, &image, &mut state);
+        let want = thigh_cm * tilt.sin();
+        assert!(
+            (limb.depths_cm[0].abs() - want).abs() < 0.03 * thigh_cm,
+            "{limb:?}, want ±{want}"
+        );
+        assert!(limb.depths_cm[1].abs() < 0.05 * shin_cm, "{limb:?}");
+        assert!(limb.middle_cm.distance(knee) < 0.02 * thigh_cm, "{limb:?}");
+    }
 }

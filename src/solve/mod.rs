@@ -113,8 +113,16 @@ pub enum RootRotation {
 pub struct SolveConfig {
     /// Sign rule of the limb depths.
     pub depth_sign: DepthSignRule,
-    /// How [`DepthSignRule::Plausible`] finds the depths it signs.
-    pub depth_model: DepthModel,
+    /// How [`DepthSignRule::Plausible`] finds the depths it signs for the
+    /// arms. Per bone measures best: `accuracy::depth_model_sweep` on 9
+    /// real clips, `fit` points (mean MPJPE 5.42 cm with the legs' `limb`,
+    /// against 5.55 with `limb` for all four limbs).
+    pub depth_model_arms: DepthModel,
+    /// The same for the legs: `limb` (mean 5.42 cm against 5.61 with
+    /// `per_bone` everywhere, the seed's rule): the segmentation shows no
+    /// knee inside a trouser leg, so the tracked knee slides along a
+    /// straight leg, which per bone reads as depth.
+    pub depth_model_legs: DepthModel,
     /// Weights of [`DepthSignRule::Plausible`].
     pub sign_costs: SignCosts,
     /// Temporal filter of the 2D points.
@@ -170,7 +178,8 @@ impl Default for SolveConfig {
     fn default() -> SolveConfig {
         SolveConfig {
             depth_sign: DepthSignRule::Plausible,
-            depth_model: DepthModel::Limb,
+            depth_model_arms: DepthModel::PerBone,
+            depth_model_legs: DepthModel::Limb,
             sign_costs: SignCosts::default(),
             filter: FilterConfig::OneEuro(DEFAULT_ONE_EURO),
             depth_filter: FilterConfig::OneEuro(DEFAULT_ONE_EURO),
@@ -483,7 +492,11 @@ impl Solver {
                 rest: &self.limbs[k],
                 is_arm: limb.is_arm(),
                 deadband: self.cfg.limb_deadband,
-                model: self.cfg.depth_model,
+                model: if limb.is_arm() {
+                    self.cfg.depth_model_arms
+                } else {
+                    self.cfg.depth_model_legs
+                },
                 parent_world,
                 points_cm: [at(root), at(middle), at(end)],
                 evidence: [

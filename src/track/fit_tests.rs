@@ -132,9 +132,11 @@ fn a_shifting_figure_is_followed_and_a_vanished_one_held() {
             let err = out.points_in_image[j.index()].distance(truth[j.index()]);
             // The drawn hands (a disc at the arm's end) are shorter than
             // the model's (a capsule along the forearm): along the arm
-            // they are free by a few pixels.
+            // they are free by a few pixels, so the trailing hand of a
+            // sideways shift lags up to two 3 px steps before the disc's
+            // end pulls it (measured: 3, 6, 1.3, 0.4, 1.5 px).
             let tolerance = if matches!(j, Joint::LeftHand | Joint::RightHand) {
-                6.0
+                7.0
             } else {
                 3.0
             };

@@ -436,7 +436,8 @@ fn deadband_sweep() {
         for deadband in DEADBANDS {
             let cfg = SolveConfig {
                 limb_deadband: deadband,
-                depth_model: DepthModel::PerBone,
+                depth_model_arms: DepthModel::PerBone,
+                depth_model_legs: DepthModel::PerBone,
                 ..SolveConfig::default()
             };
             row.push(clip.score(&clip.tracked, &cfg));
@@ -455,7 +456,8 @@ fn deadband_sweep() {
     );
 }
 
-/// `solve.depth_model` and `sign_costs.middle_fit` on the `fit` tracker's
+/// `solve.depth_model_legs` (`per_bone` for all limbs, then `limb` for the
+/// legs with the arms per bone) and `sign_costs.middle_fit` on the `fit` tracker's
 /// points and on the true 2D points (MPJPE, cm), beside depth 0 and
 /// "toward the camera" on the tracked points. The defaults come from this
 /// table: `cargo test --release --test it accuracy::depth_model -- --ignored --nocapture`
@@ -470,14 +472,15 @@ fn depth_model_sweep() {
     for clip in sweep_clips(&root) {
         let mut row = Vec::new();
         let per_bone = SolveConfig {
-            depth_model: DepthModel::PerBone,
+            depth_model_arms: DepthModel::PerBone,
+            depth_model_legs: DepthModel::PerBone,
             ..SolveConfig::default()
         };
         row.push(clip.score(&clip.tracked, &per_bone));
         row.push(clip.score(&clip.true_2d, &per_bone));
         for middle_fit in MIDDLE_FITS {
             let cfg = SolveConfig {
-                depth_model: DepthModel::Limb,
+                depth_model_legs: DepthModel::Limb,
                 sign_costs: SignCosts {
                     middle_fit,
                     ..SignCosts::default()
@@ -497,7 +500,7 @@ fn depth_model_sweep() {
         rows.push((clip.name.clone(), row));
     }
     print_sweep(
-        &format!("MPJPE cm: per_bone, then limb with middle_fit {MIDDLE_FITS:?}: (fit points, true points) each; then depth 0 and toward camera on fit points"),
+        &format!("MPJPE cm: per_bone, then legs limb with middle_fit {MIDDLE_FITS:?}: (fit points, true points) each; then depth 0 and toward camera on fit points"),
         &rows,
     );
 }
