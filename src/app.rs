@@ -421,6 +421,7 @@ fn estimate(
     };
     let fps = source.fps();
     let frame_time_s = 1.0 / fps;
+    let camera_counters = source.live_counters();
     let board = Arc::new(StatusBoard::new());
     let channels = ControlChannels::new();
     // The stream and VMC need a skeleton before any init exists: the one
@@ -547,6 +548,7 @@ fn estimate(
                 commands: channels.sender.clone(),
                 stats: handle.stats_reader(),
                 subject_height_cm: config.subject.height_cm,
+                camera: camera_counters,
             };
             match spawn_api(server, ctx) {
                 Ok(thread) => Some(thread),

@@ -26,6 +26,7 @@ use serde_json::{json, Value};
 use super::{
     CommandSender, InitOrigin, RecordCommand, SegmentCommand, SendError, StatusBoard, Subject,
 };
+use crate::capture::LiveCounters;
 use crate::pipeline::{DropCounts, NodeKind, StatsReader};
 use crate::skeleton::{InitPoints, Skeleton};
 
@@ -129,6 +130,9 @@ pub struct ApiContext {
     pub stats: StatsReader,
     /// Stature the skeleton of a posted init is measured with.
     pub subject_height_cm: f32,
+    /// A camera source's own counts (driver drops, timeouts, reconnects);
+    /// `None` for a replayed file.
+    pub camera: Option<LiveCounters>,
 }
 
 /// A bound control API server.
@@ -494,6 +498,7 @@ pub fn status_json(ctx: &ApiContext, fps: Option<f64>) -> Value {
         sum
     });
     let stream = ctx.board.stream();
+    let camera = ctx.camera.as_ref().map(LiveCounters::snapshot);
     json!({
         "state": ctx.board.state().name(),
         "fps": fps,
@@ -508,7 +513,15 @@ pub fn status_json(ctx: &ApiContext, fps: Option<f64>) -> Value {
             "shutdown": drops.shutdown,
             "downstream_closed": drops.downstream_closed,
             "stream_lines": stream.map_or(0, |s| s.lines_dropped),
+            // Frames lost before mocapd saw them (gaps in the driver's
+            // sequence numbers); 0 for a file.
+            "driver": camera.map_or(0, |c| c.driver_drops),
         },
+        "camera": camera.map(|c| json!({
+            "timeouts": c.timeouts,
+            "reconnects": c.reconnects,
+            "corrupt_frames": c.corrupt_frames,
+        })),
         "frames": frames,
         "stream_clients": stream.map_or(0, |s| s.clients),
         "session": ctx.board.session(),

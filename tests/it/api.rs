@@ -141,6 +141,9 @@ fn status_shows_tracking_and_record_stop_and_start_split_the_take() {
     for cause in ["queue_full", "stage_error", "shutdown", "downstream_closed"] {
         assert!(status["drops"][cause].is_u64(), "{status}");
     }
+    // A file has no driver: nothing dropped there, no camera counts.
+    assert_eq!(status["drops"]["driver"], 0, "{status}");
+    assert!(status["camera"].is_null(), "{status}");
     assert_eq!(status["stream_clients"], 1, "{status}");
     let (p50, p99) = (
         status["latency_ms"]["p50"].as_f64().expect("p50"),
