@@ -621,35 +621,7 @@ mod tests {
     }
 
     fn test_skeleton() -> Skeleton {
-        use crate::skeleton::{InitPoints, JOINT_COUNT};
-        let xy = [
-            (320.0, 250.0),
-            (320.0, 222.0),
-            (320.0, 194.0),
-            (320.0, 166.0),
-            (320.0, 140.0),
-            (345.0, 170.0),
-            (350.0, 215.0),
-            (352.0, 255.0),
-            (295.0, 170.0),
-            (290.0, 215.0),
-            (288.0, 255.0),
-            (332.0, 252.0),
-            (333.0, 310.0),
-            (334.0, 365.0),
-            (308.0, 252.0),
-            (307.0, 310.0),
-            (306.0, 365.0),
-        ];
-        let mut points_in_image = [glam::Vec2::ZERO; JOINT_COUNT];
-        for (p, (x, y)) in points_in_image.iter_mut().zip(xy) {
-            *p = glam::Vec2::new(x, y);
-        }
-        let init = InitPoints {
-            frame: 0,
-            points_in_image,
-        };
-        Skeleton::from_init_points(&init, 170.0).expect("plausible skeleton")
+        crate::solve::eval::synthetic_skeleton().expect("synthetic skeleton")
     }
 
     fn msg(pose: Pose, frame_time_s: f64) -> Msg<MotionFrame> {

@@ -9,10 +9,9 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use glam::Vec2;
 use mocapd::bvh::Bvh;
 use mocapd::output::{StreamConfig, StreamError, StreamFormat, StreamHeader, StreamServer};
-use mocapd::skeleton::{InitPoints, Pose, Skeleton, BVH_VALUE_COUNT, JOINT_COUNT};
+use mocapd::skeleton::{Pose, Skeleton, BVH_VALUE_COUNT};
 
 const FRAME_TIME_S: f64 = 1.0 / 30.0;
 /// Longest a test socket read waits: far above any healthy delivery, and it
@@ -24,35 +23,9 @@ const WAIT_DEADLINE: Duration = Duration::from_secs(10);
 /// easily while the tests stay short.
 const FRAME_PAUSE: Duration = Duration::from_millis(1);
 
+/// The canonical synthetic T-pose subject (170 cm).
 fn skeleton() -> Skeleton {
-    let xy = [
-        (320.0, 250.0),
-        (320.0, 222.0),
-        (320.0, 194.0),
-        (320.0, 166.0),
-        (320.0, 140.0),
-        (345.0, 170.0),
-        (350.0, 215.0),
-        (352.0, 255.0),
-        (295.0, 170.0),
-        (290.0, 215.0),
-        (288.0, 255.0),
-        (332.0, 252.0),
-        (333.0, 310.0),
-        (334.0, 365.0),
-        (308.0, 252.0),
-        (307.0, 310.0),
-        (306.0, 365.0),
-    ];
-    let mut points_in_image = [Vec2::ZERO; JOINT_COUNT];
-    for (p, (x, y)) in points_in_image.iter_mut().zip(xy) {
-        *p = Vec2::new(x, y);
-    }
-    let init = InitPoints {
-        frame: 0,
-        points_in_image,
-    };
-    Skeleton::from_init_points(&init, 170.0).expect("plausible skeleton")
+    mocapd::solve::eval::synthetic_skeleton().expect("synthetic skeleton")
 }
 
 fn header() -> (Bvh, StreamHeader) {

@@ -5,12 +5,12 @@
 use std::net::{SocketAddr, UdpSocket};
 use std::time::{Duration, Instant};
 
-use glam::{Quat, Vec2, Vec3};
+use glam::{Quat, Vec3};
 use mocapd::output::vmc::{
     BONE_ADDRESS, DEFAULT_MAX_DATAGRAM_BYTES, OK_ADDRESS, ROOT_ADDRESS, ROOT_NAME, TIME_ADDRESS,
 };
 use mocapd::output::{VmcConfig, VmcError, VmcSender};
-use mocapd::skeleton::{InitPoints, Joint, Pose, Skeleton, JOINT_COUNT};
+use mocapd::skeleton::{Joint, Pose, Skeleton, JOINT_COUNT};
 use rosc::{OscMessage, OscPacket, OscType};
 
 /// Longest wait for a frame's datagrams on loopback.
@@ -19,38 +19,9 @@ const RECEIVE_DEADLINE: Duration = Duration::from_secs(5);
 const QUIET_PERIOD: Duration = Duration::from_millis(300);
 const EPS: f32 = 1e-5;
 
+/// The canonical synthetic T-pose subject (170 cm).
 fn skeleton() -> Skeleton {
-    let xy = [
-        (320.0, 250.0),
-        (320.0, 222.0),
-        (320.0, 194.0),
-        (320.0, 166.0),
-        (320.0, 140.0),
-        (345.0, 170.0),
-        (350.0, 215.0),
-        (352.0, 255.0),
-        (295.0, 170.0),
-        (290.0, 215.0),
-        (288.0, 255.0),
-        (332.0, 252.0),
-        (333.0, 310.0),
-        (334.0, 365.0),
-        (308.0, 252.0),
-        (307.0, 310.0),
-        (306.0, 365.0),
-    ];
-    let mut points_in_image = [Vec2::ZERO; JOINT_COUNT];
-    for (p, (x, y)) in points_in_image.iter_mut().zip(xy) {
-        *p = Vec2::new(x, y);
-    }
-    Skeleton::from_init_points(
-        &InitPoints {
-            frame: 0,
-            points_in_image,
-        },
-        170.0,
-    )
-    .expect("plausible skeleton")
+    mocapd::solve::eval::synthetic_skeleton().expect("synthetic skeleton")
 }
 
 fn receiver() -> (UdpSocket, SocketAddr) {
