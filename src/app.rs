@@ -820,6 +820,11 @@ fn synth_command(args: &SynthArgs) -> Result<(), AppError> {
                     "built-in hands crossing the face",
                 ),
                 BuiltinMotion::LegsCross => (synth::legs_cross_motion(), "built-in legs crossing"),
+                BuiltinMotion::JumpingJacks => {
+                    (synth::jumping_jacks_motion(), "built-in jumping jacks")
+                }
+                BuiltinMotion::SideTwist => (synth::side_twist_motion(), "built-in side twists"),
+                BuiltinMotion::Reaching => (synth::reaching_motion(), "built-in reaching"),
             };
             synth::synthesize_bvh(&motion, name, &args.out, &options, &mut progress)?
         }

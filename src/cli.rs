@@ -141,6 +141,9 @@ pub enum BuiltinMotion {
     Demo,
     HandsCrossFace,
     LegsCross,
+    JumpingJacks,
+    SideTwist,
+    Reaching,
 }
 
 /// `mocapd synth` options.
@@ -152,7 +155,8 @@ pub struct SynthArgs {
     pub motion: Option<PathBuf>,
     /// Built-in motion to render instead of a clip: `demo` (raise the right
     /// arm and wave), `hands-cross-face` and `legs-cross` (the seed paper's
-    /// failure cases D and E).
+    /// failure cases D and E), `jumping-jacks`, `side-twist` and `reaching`
+    /// (scripted whole-body motions).
     #[arg(long, value_enum)]
     pub builtin: Option<BuiltinMotion>,
     /// Output folder (created).

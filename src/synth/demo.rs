@@ -1,6 +1,8 @@
-//! A built-in motion: a simple 17-joint skeleton (DESIGN §2 names, T-pose
-//! rest) that stands with the arms down, raises the right arm, waves, and
-//! lowers it again, with a little sway. Five and a half seconds at 30 fps.
+//! Built-in motions on a simple 17-joint skeleton (DESIGN §2 names, T-pose
+//! rest): the demo (stands with the arms down, raises the right arm, waves,
+//! and lowers it again, with a little sway; 5.5 s at 30 fps), the seed
+//! paper's failure cases D and E, and three scripted whole-body motions
+//! that the shared clips lack (jumping jacks, side twists, reaching).
 
 use glam::Vec3;
 
@@ -211,4 +213,159 @@ pub fn legs_cross_motion() -> Bvh {
         set_rotation(line, 11, [-24.0 * s, -18.0 * s, 0.0]);
         set_rotation(line, 12, [0.0, 10.0 * s, 0.0]);
     })
+}
+
+/// Jumping jacks, the whole-body motion: standing until 0.8 s, then
+/// five jacks of 1.1 s (arms from hanging to 70° above horizontal on
+/// either side, feet jumping apart 15° per leg, the hips hopping 5 cm),
+/// standing again until 7 s.
+pub fn jumping_jacks_motion() -> Bvh {
+    const START_S: f32 = 0.8;
+    const PERIOD_S: f32 = 1.1;
+    const JACKS: f32 = 5.0;
+    scripted(7.0, |t, line| {
+        let phase = ((t - START_S) / PERIOD_S).clamp(0.0, JACKS);
+        // 0 → 1 → 0 each period: arms up and feet apart at the middle.
+        let s = 0.5 * (1.0 - (std::f32::consts::TAU * phase).cos());
+        // Two hops per jack (out and back in), highest between the poses.
+        let hop = (std::f32::consts::TAU * phase).sin().abs();
+        line[1] = STANDING_HIPS_CM + 5.0 * hop - 1.5 * s;
+        let arm_z = ARM_DOWN_DEG - s * (ARM_DOWN_DEG + 70.0);
+        set_rotation(line, 5, [-arm_z, 0.0, 0.0]);
+        set_rotation(line, 6, [0.0, 0.0, -8.0 * (1.0 - s)]);
+        set_rotation(line, 8, [arm_z, 0.0, 0.0]);
+        set_rotation(line, 9, [0.0, 0.0, 8.0 * (1.0 - s)]);
+        set_rotation(line, 11, [15.0 * s, 0.0, 0.0]);
+        set_rotation(line, 14, [-15.0 * s, 0.0, 0.0]);
+        // The knees give a little on landing.
+        let give = 8.0 * (1.0 - hop);
+        for (hip, knee) in [(11, 12), (14, 15)] {
+            line[6 + 3 * (hip - 1) + 1] -= give;
+            set_rotation(line, knee, [0.0, 2.0 * give, 0.0]);
+        }
+    })
+}
+
+/// Side twists: the arms rise to the sides (0.8–1.6 s), then the trunk
+/// twists 45° to each side three times (hips 10°, spine 15°, chest 20° about
+/// the vertical, 2 s a cycle), and the arms come down by 8 s.
+pub fn side_twist_motion() -> Bvh {
+    scripted(8.0, |t, line| {
+        let arms = ramp(t, 0.8, 1.6) * (1.0 - ramp(t, 7.2, 8.0));
+        let twist = ramp(t, 1.4, 1.8)
+            * (1.0 - ramp(t, 6.8, 7.2))
+            * (std::f32::consts::TAU * 0.5 * (t - 1.6)).sin();
+        set_rotation(line, 0, [0.0, 0.0, 10.0 * twist]);
+        set_rotation(line, 1, [0.0, 0.0, 15.0 * twist]);
+        set_rotation(line, 2, [0.0, 0.0, 20.0 * twist]);
+        // The head keeps facing forward, turning back against the chest.
+        set_rotation(line, 4, [0.0, 0.0, -25.0 * twist]);
+        let arm_z = ARM_DOWN_DEG * (1.0 - arms) + 5.0 * arms;
+        set_rotation(line, 5, [-arm_z, 0.0, 0.0]);
+        set_rotation(line, 8, [arm_z, 0.0, 0.0]);
+        // The hips turn; the legs turn back so the feet stay planted.
+        set_rotation(line, 11, [0.0, 0.0, -10.0 * twist]);
+        set_rotation(line, 14, [0.0, 0.0, -10.0 * twist]);
+    })
+}
+
+/// Reaching: the right hand reaches up and over to the left with the trunk
+/// leaning left (0.8–2.0 s, held to 2.6 s, back by 3.6 s), then the left
+/// hand reaches forward and down with the trunk bending forward and the
+/// knees bending (4.0–5.2 s, held to 5.8 s, back by 6.8 s); 7.5 s.
+pub fn reaching_motion() -> Bvh {
+    scripted(7.5, |t, line| {
+        let up = ramp(t, 0.8, 2.0) * (1.0 - ramp(t, 2.6, 3.6));
+        let down = ramp(t, 4.0, 5.2) * (1.0 - ramp(t, 5.8, 6.8));
+        line[1] = STANDING_HIPS_CM - 6.0 * down;
+        set_rotation(line, 1, [-12.0 * up, 20.0 * down, 0.0]);
+        set_rotation(line, 2, [-10.0 * up, 15.0 * down, 0.0]);
+        set_rotation(line, 4, [8.0 * up, -15.0 * down, 0.0]);
+        // Right arm: hanging → 110° up and over (past the vertical).
+        set_rotation(
+            line,
+            8,
+            mix3([ARM_DOWN_DEG, 0.0, 0.0], [-110.0, 0.0, 0.0], up),
+        );
+        set_rotation(line, 9, [0.0, 0.0, 8.0 * (1.0 - up)]);
+        // Left arm: hanging → forward and 20° below horizontal.
+        set_rotation(
+            line,
+            5,
+            mix3([-ARM_DOWN_DEG, 0.0, 0.0], [0.0, 20.0, -85.0], down),
+        );
+        set_rotation(line, 6, [0.0, 0.0, -8.0 * (1.0 - down)]);
+        for (hip, knee) in [(11, 12), (14, 15)] {
+            set_rotation(line, hip, [0.0, -25.0 * down, 0.0]);
+            set_rotation(line, knee, [0.0, 45.0 * down, 0.0]);
+        }
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// World joint positions (cm) of `motion` at `t_s`.
+    fn at(motion: &Bvh, t_s: f64) -> Vec<Vec3> {
+        motion.world_positions((t_s * DEMO_FPS).round() as usize)
+    }
+
+    const HEAD: usize = 4;
+    const LEFT_HAND: usize = 7;
+    const RIGHT_HAND: usize = 10;
+    const LEFT_FOOT: usize = 13;
+    const RIGHT_FOOT: usize = 16;
+    const CHEST: usize = 2;
+    const LEFT_UPPER_ARM: usize = 5;
+    const RIGHT_UPPER_ARM: usize = 8;
+
+    #[test]
+    fn jumping_jacks_raise_the_hands_over_the_head_and_spread_the_feet() {
+        let m = jumping_jacks_motion();
+        let stand = at(&m, 0.5);
+        let jack = at(&m, 0.8 + 0.55);
+        for hand in [LEFT_HAND, RIGHT_HAND] {
+            assert!(stand[hand].y < stand[HEAD].y - 40.0, "{:?}", stand[hand]);
+            assert!(jack[hand].y > jack[HEAD].y, "{:?}", jack[hand]);
+        }
+        let spread = |p: &[Vec3]| p[LEFT_FOOT].x - p[RIGHT_FOOT].x;
+        assert!(spread(&jack) > spread(&stand) + 30.0);
+    }
+
+    #[test]
+    fn side_twists_turn_the_shoulders_45_degrees_each_way() {
+        let m = side_twist_motion();
+        // The twist peaks half a second after it starts (0.5 Hz).
+        let yaw_deg = |t: f64| {
+            let p = at(&m, t);
+            let across = p[LEFT_UPPER_ARM] - p[RIGHT_UPPER_ARM];
+            across.z.atan2(across.x).to_degrees().abs()
+        };
+        assert!(yaw_deg(0.5) < 1.0);
+        assert!((yaw_deg(2.1) - 45.0).abs() < 3.0, "{}", yaw_deg(2.1));
+        assert!((yaw_deg(3.1) - 45.0).abs() < 3.0, "{}", yaw_deg(3.1));
+        // The feet stay planted.
+        let (a, b) = (at(&m, 0.5), at(&m, 2.1));
+        assert!(a[LEFT_FOOT].distance(b[LEFT_FOOT]) < 5.0);
+    }
+
+    #[test]
+    fn reaching_goes_up_and_over_then_forward_and_down() {
+        let m = reaching_motion();
+        let over = at(&m, 2.3);
+        assert!(
+            over[RIGHT_HAND].y > over[HEAD].y + 10.0,
+            "{:?}",
+            over[RIGHT_HAND]
+        );
+        assert!(
+            over[RIGHT_HAND].x > over[RIGHT_UPPER_ARM].x,
+            "{:?}",
+            over[RIGHT_HAND]
+        );
+        let down = at(&m, 5.5);
+        assert!(down[LEFT_HAND].z > 40.0, "{:?}", down[LEFT_HAND]);
+        assert!(down[LEFT_HAND].y < down[CHEST].y, "{:?}", down[LEFT_HAND]);
+    }
 }

@@ -45,7 +45,10 @@ use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
 pub use body::Sleeves;
-pub use demo::{demo_motion, hands_cross_face_motion, legs_cross_motion};
+pub use demo::{
+    demo_motion, hands_cross_face_motion, jumping_jacks_motion, legs_cross_motion, reaching_motion,
+    side_twist_motion,
+};
 pub use scene::Background;
 
 use crate::bvh::{Bvh, BvhError};

@@ -52,6 +52,23 @@ fn render(clip: &Path, out: &Path, seconds: f64, background: &str) {
     );
 }
 
+/// Renders a built-in motion of `mocapd synth` (all of it).
+fn render_builtin(name: &str, out: &Path, background: &str) {
+    let run = mocapd(&[
+        "synth",
+        "--builtin",
+        name,
+        "--out",
+        out.to_str().expect("utf-8"),
+        "--background",
+        background,
+    ]);
+    assert!(run.status.success(), "synth {name}: {}", stderr_of(&run));
+}
+
+/// The prefix of a table entry that names a built-in motion, not a clip.
+const BUILTIN: &str = "builtin:";
+
 fn convert(dir: &Path, rule: &str, tracker: &str) -> (PathBuf, PathBuf) {
     let config = dir.join(format!("{rule}.toml"));
     std::fs::write(&config, format!("[solve]\ndepth_sign = \"{rule}\"\n")).expect("config");
@@ -253,16 +270,36 @@ fn table() {
             "Bandai dance",
             "plain",
         ),
+        // The whole-body motions that no shared clip has: scripted.
+        ("builtin:jumping-jacks", "jumping jacks (scripted)", "plain"),
+        ("builtin:side-twist", "side twists (scripted)", "cluttered"),
+        ("builtin:reaching", "reaching (scripted)", "wood"),
+        (
+            "builtin:hands-cross-face",
+            "hands over the face (scripted)",
+            "plain",
+        ),
     ];
     let trackers = std::env::var("MOCAPD_TRACKERS").unwrap_or_else(|_| "seed,fit".into());
     let root = tempfile::tempdir().expect("tempdir");
     let mut rendered = Vec::new();
+    let only = std::env::var("MOCAPD_CLIPS").ok();
     for (i, (rel, name, background)) in clips.iter().enumerate() {
-        let Some(clip) = shared_clip(rel) else {
+        if only
+            .as_ref()
+            .is_some_and(|o| !o.split(',').any(|c| rel.contains(c)))
+        {
             continue;
-        };
+        }
         let dir = root.path().join(format!("clip{i}"));
-        render(&clip, &dir, 8.0, background);
+        if let Some(builtin) = rel.strip_prefix(BUILTIN) {
+            render_builtin(builtin, &dir, background);
+        } else {
+            let Some(clip) = shared_clip(rel) else {
+                continue;
+            };
+            render(&clip, &dir, 8.0, background);
+        }
         rendered.push((name.to_string(), dir));
     }
     for tracker in trackers.split(',') {
