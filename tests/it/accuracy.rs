@@ -29,6 +29,8 @@ struct ClipScore {
     hold_pct: f32,
     mpjpe_cm: [f32; 3],
     per_joint_cm: [f32; JOINT_COUNT],
+    /// Mean 2D error per joint, % of body height.
+    per_joint_pct: [f32; JOINT_COUNT],
 }
 
 const SIGN_RULES: [&str; 3] = ["plausible", "zero", "toward_camera"];
@@ -124,6 +126,7 @@ fn score(name: &str, dir: &Path, tracker: &str) -> ClipScore {
 
     let mut mpjpe_cm = [0.0; 3];
     let mut per_joint_cm = [0.0; JOINT_COUNT];
+    let mut per_joint_pct = [0.0; JOINT_COUNT];
     let (mut track_pct, mut within_5pct, mut hold_pct, mut frames) = (0.0, 0.0, 0.0, 0);
     for (k, rule) in SIGN_RULES.iter().enumerate() {
         let (take, track) = convert(dir, rule, tracker);
@@ -167,6 +170,7 @@ fn score(name: &str, dir: &Path, tracker: &str) -> ClipScore {
                         e[1].as_f64().expect("y") as f32,
                     );
                     let err = e.distance(t) / body_height_px;
+                    per_joint_pct[j.index()] += err;
                     sum += f64::from(err);
                     within += usize::from(err <= 0.05);
                     hold += f64::from(init_2d[j.index()].distance(t) / body_height_px);
@@ -177,6 +181,9 @@ fn score(name: &str, dir: &Path, tracker: &str) -> ClipScore {
             within_5pct = 100.0 * within as f32 / n as f32;
             hold_pct = (100.0 * hold / n as f64) as f32;
             frames = n / JOINT_COUNT;
+            for v in &mut per_joint_pct {
+                *v *= 100.0 / frames.max(1) as f32;
+            }
         }
     }
     ClipScore {
@@ -187,6 +194,7 @@ fn score(name: &str, dir: &Path, tracker: &str) -> ClipScore {
         hold_pct,
         mpjpe_cm,
         per_joint_cm,
+        per_joint_pct,
     }
 }
 
@@ -209,19 +217,24 @@ fn print_table(tracker: &str, scores: &[ClipScore]) {
             s.mpjpe_cm[2]
         );
     }
-    println!("\nMPJPE per joint, cm:");
-    print!("| clip |");
-    for j in Joint::ALL {
-        print!(" {} |", j.name());
-    }
-    println!();
-    for s in scores {
-        print!("| {} |", s.name);
-        for v in s.per_joint_cm {
-            print!(" {v:.1} |");
+    let per_joint = |title: &str, value: &dyn Fn(&ClipScore) -> [f32; JOINT_COUNT]| {
+        println!("\n{title}:");
+        print!("| clip |");
+        for j in Joint::ALL {
+            print!(" {} |", j.name());
         }
         println!();
-    }
+        println!("|---|{}", "---|".repeat(JOINT_COUNT));
+        for s in scores {
+            print!("| {} |", s.name);
+            for v in value(s) {
+                print!(" {v:.1} |");
+            }
+            println!();
+        }
+    };
+    per_joint("2D error per joint, % of body height", &|s| s.per_joint_pct);
+    per_joint("MPJPE per joint, cm", &|s| s.per_joint_cm);
 }
 
 /// A quick end-to-end check on one arm clip: the pipeline's output is near
