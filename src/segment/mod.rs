@@ -478,7 +478,7 @@ impl Segmenter {
         // Labels and skin, over the silhouette's rows only.
         let [x0, y0, x1, y1] = contour_box(&contour);
         let shoe_zone_px = [SHOE_ZONE_OF_HEIGHT, FEET_REACH_OF_HEIGHT].map(|f| f * body_h);
-        label_pixels(
+        let [sx0, sy0, sx1, sy1] = label_pixels(
             frame,
             &seg.silhouette,
             [x0, y0, x1.min(w), y1.min(h)],
@@ -495,9 +495,11 @@ impl Segmenter {
             Some(face) => face.lerp(shape.centroid_in_image, SHOULDERS_FROM_FACE_TO_CENTROID),
             None => shape.centroid_in_image,
         };
+        // Only the skin pixels' box: the face and hands are a small part of
+        // the silhouette's box, and the labelling's cost grows with area.
         let mut blobs = self.tracker.find_blobs(
             &self.skin_mask,
-            [x0, y0, x1.saturating_sub(x0), y1.saturating_sub(y0)],
+            [sx0, sy0, sx1.saturating_sub(sx0), sy1.saturating_sub(sy0)],
             min_blob,
             arm_root,
             HAND_LENGTH_OF_HEIGHT * body_h,
@@ -561,7 +563,7 @@ impl Segmenter {
     /// the background is updated, which needs every pixel's code).
     fn work_box(&self, w: u32, h: u32) -> [u32; 4] {
         let full = [0, 0, w, h];
-        let (Some(body_h), true) = (self.body_height_px, self.previous.mask.is_some()) else {
+        let (Some(body_h), true) = (self.body_height_px, self.previous.stored) else {
             return full;
         };
         if self.cfg.background_update_rate > 0.0 {
@@ -664,11 +666,7 @@ impl Segmenter {
                 min_contrast: self.cfg.edge_min_contrast,
             },
         )?;
-        for y in y0..y1 {
-            let span = y * wu + x0..y * wu + x1;
-            self.foreground.data[span.clone()].copy_from_slice(&silhouette.data[span]);
-        }
-        silhouetter.outline_in(&self.foreground, work, silhouette, contour)
+        silhouetter.reoutline_in(work, silhouette, contour)
     }
 
     /// Prominent L(s) maxima away from the head, labelled hand or foot.
@@ -717,7 +715,11 @@ impl Segmenter {
 /// The previous frame's silhouette and its dilation, for hysteresis.
 #[derive(Debug, Default)]
 struct PreviousSilhouette {
-    mask: Option<opencv::core::Mat>,
+    /// A copy of the silhouette (the message owns its own), zero outside
+    /// `bbox`; kept between frames so that only the boxes are rewritten.
+    mask: opencv::core::Mat,
+    /// Whether `mask` holds the previous frame's silhouette.
+    stored: bool,
     /// `[x0, y0, x1, y1)` of the stored silhouette.
     bbox: [u32; 4],
     near: opencv::core::Mat,
@@ -728,26 +730,55 @@ struct PreviousSilhouette {
 
 impl PreviousSilhouette {
     fn store(&mut self, silhouette: &ImageGray8, bbox: [u32; 4]) {
+        self.stored = self.copy_box(silhouette, bbox).is_ok();
+    }
+
+    /// Copies `silhouette`'s pixels in `bbox` into `mask`, after zeroing the
+    /// box stored before; the pixels outside `bbox` are zero in a
+    /// silhouette.
+    fn copy_box(&mut self, silhouette: &ImageGray8, bbox: [u32; 4]) -> Result<(), SegmentError> {
+        use opencv::core::Scalar;
         use opencv::prelude::*;
-        // A copy: the message owns its silhouette.
-        self.mask = cv::gray_view(silhouette)
-            .and_then(|v| v.try_clone().map_err(cv::cv_err("clone")))
-            .ok();
+        let (w, h) = (silhouette.width, silhouette.height);
+        let same_size = self.mask.cols() == w as i32 && self.mask.rows() == h as i32;
+        if !same_size {
+            self.mask = Mat::new_rows_cols_with_default(
+                h as i32,
+                w as i32,
+                opencv::core::CV_8UC1,
+                Scalar::all(0.0),
+            )
+            .map_err(cv::cv_err("Mat::new"))?;
+            self.bbox = [0, 0, 0, 0];
+        }
+        let wu = w as usize;
+        let data = self.mask.data_bytes_mut().map_err(cv::cv_err("bytes"))?;
+        let [x0, y0, x1, y1] = background::clip_roi(self.bbox, w, h);
+        for y in y0..y1 {
+            data[y * wu + x0..y * wu + x1].fill(0);
+        }
         self.bbox = bbox;
+        let [x0, y0, x1, y1] = background::clip_roi(bbox, w, h);
+        for y in y0..y1 {
+            let span = y * wu + x0..y * wu + x1;
+            data[span.clone()].copy_from_slice(&silhouette.data[span]);
+        }
+        Ok(())
     }
 
     fn clear(&mut self) {
-        self.mask = None;
+        self.stored = false;
     }
 
     /// The previous silhouette grown by `reach_px`; `len` zeros without one.
     fn reach(&mut self, reach_px: f32, len: usize) -> Result<&[u8], SegmentError> {
         use opencv::core::{Point, Rect, Scalar, Size};
         use opencv::prelude::*;
-        let Some(mask) = self.mask.as_ref().filter(|m| m.total() == len) else {
+        let mask = &self.mask;
+        if !self.stored || mask.total() != len {
             self.empty.resize(len, 0);
             return Ok(&self.empty);
-        };
+        }
         let reach = reach_px.round().max(0.0) as u32;
         let (w, h) = (mask.cols().max(0) as u32, mask.rows().max(0) as u32);
         let [x0, y0, x1, y1] = self.bbox;
@@ -902,6 +933,7 @@ fn body_height_at_init(first: &Segmentation, init: &InitPoints) -> f32 {
 /// silhouette pixel of the column and `shoe_zone_px[1]` of the box's bottom,
 /// `luts[1]` (no shoes) elsewhere; marks skin in
 /// `skin_mask`. Pixels outside the box are left as they are (zero).
+/// Returns the box `[x0, y0, x1, y1)` of the skin pixels (empty without).
 #[allow(clippy::too_many_arguments)]
 fn label_pixels(
     frame: &ImageBgr8,
@@ -912,11 +944,12 @@ fn label_pixels(
     column_bottom: &mut Vec<u32>,
     labels: &mut ImageGray8,
     skin_mask: &mut ImageGray8,
-) {
+) -> [u32; 4] {
     let w = frame.width as usize;
     let [x0, y0, x1, y1] = bbox.map(|v| v as usize);
+    let mut skin_box = [u32::MAX, u32::MAX, 0, 0];
     if x0 >= x1 || y0 >= y1 {
-        return;
+        return [0, 0, 0, 0];
     }
     column_bottom.clear();
     column_bottom.resize(x1 - x0, 0);
@@ -950,6 +983,23 @@ fn label_pixels(
             *l = if s != 0 { lut.get(c) } else { 0 };
             *m = if *l == skin { 255 } else { 0 };
         }
+        let row = &skin_mask.data[y * w + x0..y * w + x1];
+        if let (Some(first), Some(last)) = (
+            row.iter().position(|&m| m != 0),
+            row.iter().rposition(|&m| m != 0),
+        ) {
+            skin_box = [
+                skin_box[0].min((x0 + first) as u32),
+                skin_box[1].min(y as u32),
+                skin_box[2].max((x0 + last + 1) as u32),
+                y as u32 + 1,
+            ];
+        }
+    }
+    if skin_box[0] > skin_box[2] {
+        [0, 0, 0, 0]
+    } else {
+        skin_box
     }
 }
 

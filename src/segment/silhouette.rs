@@ -175,6 +175,29 @@ impl Silhouetter {
         self.trace(silhouette, contour, Point::new(rect.x, rect.y))
     }
 
+    /// Like [`Silhouetter::outline_in`] with `silhouette` as its own mask:
+    /// re-outlines a silhouette in place (saving a copy of the box).
+    pub fn reoutline_in(
+        &mut self,
+        roi: [u32; 4],
+        silhouette: &mut ImageGray8,
+        contour: &mut Vec<Vec2>,
+    ) -> Result<Option<f64>, SegmentError> {
+        contour.clear();
+        let Some(rect) = roi_rect(roi, silhouette.width, silhouette.height) else {
+            return Ok(None);
+        };
+        {
+            let view = gray_view(silhouette)?;
+            Mat::roi(&view, rect)
+                .map_err(cv_err("roi"))?
+                .copy_to(&mut self.closed)
+                .map_err(cv_err("copy"))?;
+        }
+        clear_box(silhouette, rect);
+        self.trace(silhouette, contour, Point::new(rect.x, rect.y))
+    }
+
     /// The largest region of `self.closed` into `silhouette` and `contour`.
     /// `offset` is the position of `self.closed`'s origin in the image.
     fn trace(
