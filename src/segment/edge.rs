@@ -180,14 +180,17 @@ impl SummedArea {
         let [x0, y0, x1, y1] = bbox;
         let w = frame.width as usize;
         let stride = x1 - x0 + 1;
-        sums.clear();
-        // Row 0 and column 0 stay zero.
+        // Row 0 and column 0 are zero; every other entry is written below,
+        // so the reused storage is not cleared (that cost a fifth of the
+        // build).
         sums.resize(stride * (y1 - y0 + 1), [0; 4]);
+        sums[..stride].fill([0; 4]);
         for y in y0..y1 {
             let mut row = [0u32; 4];
             let span = y * w + x0..y * w + x1;
             let (above, below) =
                 sums[(y - y0) * stride..(y - y0 + 2) * stride].split_at_mut(stride);
+            below[0] = [0; 4];
             for ((((a, b), &i), &s), px) in above[1..]
                 .iter()
                 .zip(&mut below[1..])
@@ -195,12 +198,16 @@ impl SummedArea {
                 .zip(&strong[span.clone()])
                 .zip(frame.data[span.start * 3..span.end * 3].chunks_exact(3))
             {
-                let take = (i != 0 && s != 0) as u32;
-                row[0] += take;
-                for c in 0..3 {
-                    row[c + 1] += take * px[c] as u32;
-                }
-                *b = [0, 1, 2, 3].map(|k| a[k] + row[k]);
+                // A mask rather than a product: baseline x86-64 has no
+                // packed 32-bit multiply, and this loop is a hot one.
+                let take = 0u32.wrapping_sub((i != 0 && s != 0) as u32);
+                row = [
+                    row[0] + (take & 1),
+                    row[1] + (take & px[0] as u32),
+                    row[2] + (take & px[1] as u32),
+                    row[3] + (take & px[2] as u32),
+                ];
+                *b = [a[0] + row[0], a[1] + row[1], a[2] + row[2], a[3] + row[3]];
             }
         }
         SummedArea {

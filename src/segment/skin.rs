@@ -3,12 +3,8 @@
 //! detected and reported instead of mis-assigned.
 
 use glam::Vec2;
-use opencv::core::Mat;
-use opencv::imgproc;
-use opencv::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use super::cv::{cv_err, gray_view};
 use super::SegmentError;
 use crate::image::ImageGray8;
 
@@ -93,9 +89,7 @@ impl Track {
 pub struct SkinTracker {
     /// Face, left hand, right hand.
     tracks: [Option<Track>; 3],
-    labels_mat: Mat,
-    stats: Mat,
-    centroids: Mat,
+    components: Components,
 }
 
 const TARGET_LABELS: [SkinLabel; 3] = [SkinLabel::Face, SkinLabel::LeftHand, SkinLabel::RightHand];
@@ -130,7 +124,6 @@ impl SkinTracker {
         body_centre: Vec2,
         hand_length_px: f32,
     ) -> Result<Vec<SkinBlob>, SegmentError> {
-        let full = gray_view(skin_mask)?;
         let rx = roi[0].min(skin_mask.width);
         let ry = roi[1].min(skin_mask.height);
         let rw = roi[2].min(skin_mask.width - rx);
@@ -138,92 +131,33 @@ impl SkinTracker {
         if rw == 0 || rh == 0 {
             return Ok(Vec::new());
         }
-        let mask = Mat::roi(
-            &full,
-            opencv::core::Rect::new(rx as i32, ry as i32, rw as i32, rh as i32),
-        )
-        .map_err(cv_err("roi"))?;
         let offset = Vec2::new(rx as f32, ry as f32);
-        let n = imgproc::connected_components_with_stats(
-            &mask,
-            &mut self.labels_mat,
-            &mut self.stats,
-            &mut self.centroids,
-            8,
-            opencv::core::CV_32S,
-        )
-        .map_err(cv_err("connectedComponentsWithStats"))?;
+        let from = body_centre - offset;
+        self.components.label(skin_mask, [rx, ry, rx + rw, ry + rh]);
         let mut blobs = Vec::new();
-        // Label 0 is the background.
-        for i in 1..n {
-            let stat = |k: i32| -> Result<i32, SegmentError> {
-                self.stats
-                    .at_2d::<i32>(i, k)
-                    .copied()
-                    .map_err(cv_err("stats"))
-            };
-            let area = stat(imgproc::CC_STAT_AREA)?;
-            if area < min_area_px as i32 {
+        for id in 0..self.components.count() {
+            let stats = self.components.stats(id);
+            if stats.area < min_area_px as u64 {
                 continue;
             }
-            let c = self
-                .centroids
-                .at_row::<f64>(i)
-                .map_err(cv_err("centroids"))?;
-            let center = Vec2::new(c[0] as f32 + 0.5, c[1] as f32 + 0.5) + offset;
-            let bbox_in_roi = [
-                stat(imgproc::CC_STAT_LEFT)? as u32,
-                stat(imgproc::CC_STAT_TOP)? as u32,
-                stat(imgproc::CC_STAT_WIDTH)? as u32,
-                stat(imgproc::CC_STAT_HEIGHT)? as u32,
-            ];
+            let n = stats.area as f64;
+            let (cx, cy) = (stats.sum_x as f64 / n, stats.sum_y as f64 / n);
+            let center = Vec2::new(cx as f32 + 0.5, cy as f32 + 0.5) + offset;
             let distal = self
-                .distal_point(i, bbox_in_roi, body_centre - offset, hand_length_px)?
+                .components
+                .distal_point(id, from, hand_length_px)
                 .map_or(center, |q| q + offset);
-            let [bx, by, bw, bh] = bbox_in_roi;
+            let [bx0, by0, bx1, by1] = stats.bbox;
             blobs.push(SkinBlob {
                 label: SkinLabel::Other,
                 center_in_image: center,
                 distal_in_image: distal,
-                area_px: area as u32,
-                bbox: [bx + rx, by + ry, bw, bh],
+                area_px: stats.area as u32,
+                bbox: [bx0 + rx, by0 + ry, bx1 - bx0, by1 - by0],
             });
         }
         blobs.sort_by_key(|b| std::cmp::Reverse(b.area_px));
         Ok(blobs)
-    }
-
-    /// Mean of component `id`'s pixels within `reach_px` of its pixel
-    /// farthest from `from` (coordinates of the searched box).
-    fn distal_point(
-        &self,
-        id: i32,
-        bbox: [u32; 4],
-        from: Vec2,
-        reach_px: f32,
-    ) -> Result<Option<Vec2>, SegmentError> {
-        let [x0, y0, w, h] = bbox;
-        let labels = self
-            .labels_mat
-            .data_typed::<i32>()
-            .map_err(cv_err("labels"))?;
-        let stride = self.labels_mat.cols().max(0) as usize;
-        let pixels = || {
-            (y0..y0 + h).flat_map(move |y| {
-                (x0..x0 + w).filter_map(move |x| {
-                    let here = labels.get(y as usize * stride + x as usize) == Some(&id);
-                    here.then(|| Vec2::new(x as f32 + 0.5, y as f32 + 0.5))
-                })
-            })
-        };
-        let Some(far) = pixels().max_by(|a, b| a.distance(from).total_cmp(&b.distance(from)))
-        else {
-            return Ok(None);
-        };
-        let (sum, n) = pixels()
-            .filter(|q| q.distance(far) <= reach_px)
-            .fold((Vec2::ZERO, 0u32), |(s, n), q| (s + q, n + 1));
-        Ok((n > 0).then(|| sum / n as f32))
     }
 
     /// Labels `blobs` as face / left hand / right hand by the cheapest
@@ -353,6 +287,165 @@ fn best_assignment(
         }
     }
     best.1
+}
+
+/// A run of set pixels in one row of the labelled box: `[x0, x1)` at `y`
+/// (box coordinates), and its provisional component.
+#[derive(Debug, Clone, Copy)]
+struct Run {
+    y: u32,
+    x0: u32,
+    x1: u32,
+    parent: u32,
+}
+
+/// Pixel count, coordinate sums and box `[x0, y0, x1, y1)` of a component,
+/// box coordinates.
+#[derive(Debug, Clone, Copy)]
+struct ComponentStats {
+    area: u64,
+    sum_x: u64,
+    sum_y: u64,
+    bbox: [u32; 4],
+}
+
+/// 8-connected components of a mask from its runs of set pixels (union-find
+/// over runs): a skin mask is a few thousand pixels in a few hundred runs,
+/// where a per-pixel labelling (OpenCV's) costs in proportion to the box.
+/// Components are numbered in raster order of their first pixel.
+#[derive(Debug, Clone, Default)]
+struct Components {
+    runs: Vec<Run>,
+    /// Component number of each run.
+    component_of_run: Vec<u32>,
+    stats: Vec<ComponentStats>,
+}
+
+impl Components {
+    /// Labels the set pixels of `mask` inside `bbox` (`[x0, y0, x1, y1)`,
+    /// within the mask).
+    fn label(&mut self, mask: &ImageGray8, bbox: [u32; 4]) {
+        self.runs.clear();
+        self.stats.clear();
+        self.component_of_run.clear();
+        let w = mask.width as usize;
+        let [bx0, by0, bx1, by1] = bbox.map(|v| v as usize);
+        // Runs of the previous row: `self.runs[prev_start..row_start]`.
+        let mut prev_start = 0;
+        for y in by0..by1 {
+            let row = &mask.data[y * w + bx0..y * w + bx1];
+            let row_start = self.runs.len();
+            let mut x = 0;
+            while let Some(start) = row[x..].iter().position(|&v| v != 0) {
+                let x0 = x + start;
+                let len = row[x0..]
+                    .iter()
+                    .position(|&v| v == 0)
+                    .unwrap_or(row.len() - x0);
+                x = x0 + len;
+                let me = self.runs.len() as u32;
+                self.runs.push(Run {
+                    y: (y - by0) as u32,
+                    x0: x0 as u32,
+                    x1: x as u32,
+                    parent: me,
+                });
+                // 8-connected: runs of the row above that overlap
+                // [x0 - 1, x1 + 1).
+                for k in prev_start..row_start {
+                    let above = self.runs[k];
+                    if above.x1 + 1 > x0 as u32 && above.x0 < x as u32 + 1 {
+                        self.union(k as u32, me);
+                    }
+                }
+                if x >= row.len() {
+                    break;
+                }
+            }
+            prev_start = row_start;
+        }
+        // Roots are the earliest run of their component: number the
+        // components in that order, then sum their runs.
+        for k in 0..self.runs.len() {
+            let root = self.find(k as u32) as usize;
+            let id = if root == k {
+                self.stats.push(ComponentStats {
+                    area: 0,
+                    sum_x: 0,
+                    sum_y: 0,
+                    bbox: [u32::MAX, u32::MAX, 0, 0],
+                });
+                (self.stats.len() - 1) as u32
+            } else {
+                self.component_of_run[root]
+            };
+            self.component_of_run.push(id);
+            let r = self.runs[k];
+            let st = &mut self.stats[id as usize];
+            let len = (r.x1 - r.x0) as u64;
+            st.area += len;
+            // Sum of x0..x1.
+            st.sum_x += (r.x0 as u64 + r.x1 as u64 - 1) * len / 2;
+            st.sum_y += r.y as u64 * len;
+            st.bbox = [
+                st.bbox[0].min(r.x0),
+                st.bbox[1].min(r.y),
+                st.bbox[2].max(r.x1),
+                st.bbox[3].max(r.y + 1),
+            ];
+        }
+    }
+
+    fn find(&mut self, mut k: u32) -> u32 {
+        while self.runs[k as usize].parent != k {
+            let parent = self.runs[k as usize].parent;
+            // Path halving.
+            self.runs[k as usize].parent = self.runs[parent as usize].parent;
+            k = parent;
+        }
+        k
+    }
+
+    /// Joins two runs' components under the earlier root.
+    fn union(&mut self, a: u32, b: u32) {
+        let (ra, rb) = (self.find(a), self.find(b));
+        if ra != rb {
+            let (lo, hi) = (ra.min(rb), ra.max(rb));
+            self.runs[hi as usize].parent = lo;
+        }
+    }
+
+    fn count(&self) -> usize {
+        self.stats.len()
+    }
+
+    fn stats(&self, id: usize) -> ComponentStats {
+        self.stats[id]
+    }
+
+    /// Pixel centres of component `id` in raster order.
+    fn pixels(&self, id: usize) -> impl Iterator<Item = Vec2> + '_ {
+        self.runs
+            .iter()
+            .zip(&self.component_of_run)
+            .filter(move |(_, &c)| c as usize == id)
+            .flat_map(|(r, _)| {
+                (r.x0..r.x1).map(move |x| Vec2::new(x as f32 + 0.5, r.y as f32 + 0.5))
+            })
+    }
+
+    /// Mean of component `id`'s pixels within `reach_px` of its pixel
+    /// farthest from `from` (box coordinates).
+    fn distal_point(&self, id: usize, from: Vec2, reach_px: f32) -> Option<Vec2> {
+        let far = self
+            .pixels(id)
+            .max_by(|a, b| a.distance(from).total_cmp(&b.distance(from)))?;
+        let (sum, n) = self
+            .pixels(id)
+            .filter(|q| q.distance(far) <= reach_px)
+            .fold((Vec2::ZERO, 0u32), |(s, n), q| (s + q, n + 1));
+        (n > 0).then(|| sum / n as f32)
+    }
 }
 
 #[cfg(test)]
