@@ -61,6 +61,11 @@ pub struct BackgroundModel {
     /// within cache-friendly memory traffic (1.8 MB at 640x480 against
     /// 12 MB for float coefficients), which is what bounds its speed.
     packed: Vec<[u8; 6]>,
+    /// The same bytes by plane (means B, G, R, then spread codes B, G, R):
+    /// a row's values load as vectors, where gathering them from the
+    /// packed pixels (and looking the inverse spreads up) cost more than
+    /// the test's arithmetic.
+    planes: [Vec<u8>; 6],
     /// `1 / sigma` for each spread code.
     inv_sigma_of_code: [f32; 256],
     noise_floor: f32,
@@ -102,6 +107,7 @@ impl BackgroundModel {
             sum_sq: vec![[0.0; 3]; n],
             mean: vec![[0.0; 3]; n],
             packed: vec![[0; 6]; n],
+            planes: std::array::from_fn(|_| vec![0; n]),
             inv_sigma_of_code,
             noise_floor,
             ready: false,
@@ -166,6 +172,11 @@ impl BackgroundModel {
             }
             *k = pack(*m, sigma);
         }
+        for (index, k) in self.packed.iter().enumerate() {
+            for (plane, &v) in self.planes.iter_mut().zip(k) {
+                plane[index] = v;
+            }
+        }
         self.ready = true;
         Ok(())
     }
@@ -202,28 +213,37 @@ impl BackgroundModel {
             let span = y * w + x0..y * w + x1;
             let out_row = &mut out.data[span.clone()];
             let px_row = &frame.data[span.start * 3..span.end * 3];
-            let packed_row = &self.packed[span];
+            let packed_row = &self.packed[span.clone()];
+            let planes: [&[u8]; 6] = std::array::from_fn(|p| &self.planes[p][span.clone()]);
             // Lanes of LANES pixels, channels apart (structure of arrays),
             // so that the arithmetic vectorises; the tail pixel by pixel.
             let mut o_chunks = out_row.chunks_exact_mut(LANES);
             let mut p_chunks = px_row.chunks_exact(3 * LANES);
-            let mut k_chunks = packed_row.chunks_exact(LANES);
-            for ((o, px), k) in (&mut o_chunks).zip(&mut p_chunks).zip(&mut k_chunks) {
-                let mut lanes = Lanes::default();
-                for j in 0..LANES {
-                    for c in 0..3 {
-                        lanes.i[c][j] = px[3 * j + c] as f32;
-                        lanes.e[c][j] = k[j][c] as f32;
-                        lanes.inv[c][j] = inv[k[j][3 + c] as usize];
-                    }
-                }
+            let tail = packed_row.len() / LANES * LANES;
+            for (start, (o, px)) in (0..).step_by(LANES).zip((&mut o_chunks).zip(&mut p_chunks)) {
+                let (Some(o), Some(px), Some(k)) = (
+                    o.first_chunk_mut::<LANES>(),
+                    px.first_chunk::<{ 3 * LANES }>(),
+                    lanes_of(&planes, start),
+                ) else {
+                    break;
+                };
+                let lanes = Lanes {
+                    i: std::array::from_fn(|c| std::array::from_fn(|j| px[3 * j + c] as f32)),
+                    e: std::array::from_fn(|c| k[c].map(|v| v as f32)),
+                    // The table's values, computed: a division is exact,
+                    // so the same as `inv_sigma_of_code`.
+                    inv: std::array::from_fn(|c| {
+                        k[3 + c].map(|q| SIGMA_CODE_STEPS / (q.max(1) as f32))
+                    }),
+                };
                 classify_lanes(&lanes, t, chroma_sq, o);
             }
             for ((o, px), k) in o_chunks
                 .into_remainder()
                 .iter_mut()
                 .zip(p_chunks.remainder().chunks_exact(3))
-                .zip(k_chunks.remainder())
+                .zip(&packed_row[tail..])
             {
                 let mean = [k[0] as f32, k[1] as f32, k[2] as f32];
                 let inv_sigma = [inv[k[3] as usize], inv[k[4] as usize], inv[k[5] as usize]];
@@ -253,12 +273,13 @@ impl BackgroundModel {
         if !self.ready {
             self.finish()?;
         }
-        for (((m, k), px), &skip) in self
+        for (index, (((m, k), px), &skip)) in self
             .mean
             .iter_mut()
             .zip(self.packed.iter_mut())
             .zip(frame.data.chunks_exact(3))
             .zip(&keep_out.data)
+            .enumerate()
         {
             if skip != 0 {
                 continue;
@@ -266,6 +287,7 @@ impl BackgroundModel {
             for c in 0..3 {
                 m[c] += rate * (px[c] as f32 - m[c]);
                 k[c] = m[c].round().clamp(0.0, 255.0) as u8;
+                self.planes[c][index] = k[c];
             }
         }
         Ok(())
@@ -275,6 +297,24 @@ impl BackgroundModel {
 /// Pixels per vectorised step of [`BackgroundModel::classify_in`]: eight
 /// f32 lanes fill an AVX register, two SSE ones.
 const LANES: usize = 8;
+
+/// The six planes' bytes of the pixels `start..start + LANES` of a row.
+#[inline]
+fn lanes_of(planes: &[&[u8]; 6], start: usize) -> Option<[[u8; LANES]; 6]> {
+    let lane = |p: &[u8]| {
+        p.get(start..)
+            .and_then(|q| q.first_chunk::<LANES>())
+            .copied()
+    };
+    Some([
+        lane(planes[0])?,
+        lane(planes[1])?,
+        lane(planes[2])?,
+        lane(planes[3])?,
+        lane(planes[4])?,
+        lane(planes[5])?,
+    ])
+}
 
 /// Colours, background means and inverse spreads of [`LANES`] pixels,
 /// by channel.
@@ -287,8 +327,8 @@ struct Lanes {
 
 /// [`classify_pixel`] over the lanes, into `out`.
 #[inline]
-fn classify_lanes(l: &Lanes, t: &BackgroundThresholds, chroma_sq: f32, out: &mut [u8]) {
-    for (j, o) in out.iter_mut().enumerate().take(LANES) {
+fn classify_lanes(l: &Lanes, t: &BackgroundThresholds, chroma_sq: f32, out: &mut [u8; LANES]) {
+    for (j, o) in out.iter_mut().enumerate() {
         *o = classify_pixel(
             [l.i[0][j], l.i[1][j], l.i[2][j]],
             [l.e[0][j], l.e[1][j], l.e[2][j]],
