@@ -11,7 +11,7 @@ use opencv::core::{Mat, Point, Rect, Scalar, Size};
 use opencv::imgproc;
 use opencv::prelude::*;
 
-use super::background::BackgroundModel;
+use super::background::{code, BackgroundModel};
 use super::cv::{cv_err, gray_view};
 use super::SegmentError;
 use crate::image::{ImageBgr8, ImageGray8};
@@ -46,9 +46,10 @@ pub struct EdgeRefiner {
 impl EdgeRefiner {
     /// Re-decides in place the pixels of `silhouette` (255 = person) within
     /// `band_px` of its edge, and those inside it that the per-pixel test
-    /// did not call strong foreground (`strong` is zero there: gaps that the
-    /// closing or the hysteresis filled), from the colour of the strong
-    /// person pixels nearby. `silhouette_box` = `[x0, y0, x1, y1)` bounds
+    /// did not call strong foreground (`strong` is the background test's
+    /// [`code`] image, or any mask that is 255 exactly where the foreground
+    /// is strong: elsewhere are gaps that the closing or the hysteresis
+    /// filled), from the colour of the strong person pixels nearby. `silhouette_box` = `[x0, y0, x1, y1)` bounds
     /// the silhouette's pixels (from its contour).
     pub fn refine(
         &mut self,
@@ -129,12 +130,16 @@ impl EdgeRefiner {
         let min_contrast_sq = p.min_contrast * p.min_contrast;
         let r = COLOUR_WINDOW_PX;
         for y in y0..y1 {
-            for x in x0..x1 {
-                let i = y * w + x;
-                let settled = inner[i] != 0 && strong.data[i] != 0;
-                if outer[i] == 0 || settled {
+            let span = y * w + x0..y * w + x1;
+            let rows = outer[span.clone()]
+                .iter()
+                .zip(&inner[span.clone()])
+                .zip(&strong.data[span]);
+            for (x, ((&o, &n), &s)) in (x0..x1).zip(rows) {
+                if o == 0 || (n != 0 && s == code::FOREGROUND) {
                     continue;
                 }
+                let i = y * w + x;
                 let window = [
                     x.saturating_sub(r).max(x0),
                     y.saturating_sub(r).max(y0),
@@ -200,7 +205,7 @@ impl SummedArea {
             {
                 // A mask rather than a product: baseline x86-64 has no
                 // packed 32-bit multiply, and this loop is a hot one.
-                let take = 0u32.wrapping_sub((i != 0 && s != 0) as u32);
+                let take = 0u32.wrapping_sub((i != 0 && s == code::FOREGROUND) as u32);
                 row = [
                     row[0] + (take & 1),
                     row[1] + (take & px[0] as u32),

@@ -640,33 +640,28 @@ impl Segmenter {
         if found.is_none() || self.cfg.edge_band_px == 0 {
             return Ok(found);
         }
-        // Strong foreground codes into the (no longer needed) buffer.
-        for y in y0..y1 {
-            let span = y * wu + x0..y * wu + x1;
-            for (f, &c) in self.foreground.data[span.clone()]
-                .iter_mut()
-                .zip(&self.codes.data[span])
-            {
-                *f = if c == background::code::FOREGROUND {
-                    255
-                } else {
-                    0
-                };
-            }
-        }
         let [bx0, by0, bx1, by1] = contour_box(contour);
+        let band = self.cfg.edge_band_px;
         self.edges.refine(
             frame,
             model,
-            &self.foreground,
+            &self.codes,
             silhouette,
             [bx0 as usize, by0 as usize, bx1 as usize, by1 as usize],
             &EdgeParams {
-                band_px: self.cfg.edge_band_px,
+                band_px: band,
                 min_contrast: self.cfg.edge_min_contrast,
             },
         )?;
-        silhouetter.reoutline_in(work, silhouette, contour)
+        // The refinement changes pixels within the band about the
+        // silhouette's box only: outline that box, not the work box.
+        let grown = [
+            bx0.saturating_sub(band + 1).max(work[0]),
+            by0.saturating_sub(band + 1).max(work[1]),
+            (bx1 + band + 1).min(work[2]),
+            (by1 + band + 1).min(work[3]),
+        ];
+        silhouetter.reoutline_in(grown, silhouette, contour)
     }
 
     /// Prominent L(s) maxima away from the head, labelled hand or foot.
