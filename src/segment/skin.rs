@@ -504,6 +504,81 @@ mod tests {
         assert_eq!(blobs[1].bbox, [65, 45, 11, 11]);
     }
 
+    /// The run labelling agrees with OpenCV's 8-connected labelling (areas,
+    /// centroids, boxes) on random speckle masks, where components touch
+    /// only diagonally, merge late (U shapes) and meet the box's edges.
+    #[test]
+    fn run_labelling_matches_opencv() {
+        use opencv::core::{Mat, Rect};
+        use opencv::imgproc;
+        use opencv::prelude::*;
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for density in [0.2f64, 0.4, 0.55] {
+            let (w, h) = (57u32, 41u32);
+            let mut m = ImageGray8::new(w, h);
+            for v in m.data.iter_mut() {
+                *v = if rng.random_bool(density) { 255 } else { 0 };
+            }
+            let roi = [3u32, 2, 50, 37];
+            let mut c = Components::default();
+            c.label(&m, [roi[0], roi[1], roi[0] + roi[2], roi[1] + roi[3]]);
+            let full = crate::segment::cv::gray_view(&m).expect("view");
+            let rect = Rect::new(roi[0] as i32, roi[1] as i32, roi[2] as i32, roi[3] as i32);
+            let view = Mat::roi(&full, rect).expect("roi");
+            let (mut labels, mut stats, mut centroids) =
+                (Mat::default(), Mat::default(), Mat::default());
+            let n = imgproc::connected_components_with_stats(
+                &view,
+                &mut labels,
+                &mut stats,
+                &mut centroids,
+                8,
+                opencv::core::CV_32S,
+            )
+            .expect("labelling");
+            let mut want: Vec<(i32, [i32; 4], [i64; 2])> = (1..n)
+                .map(|i| {
+                    let st = |k: i32| *stats.at_2d::<i32>(i, k).expect("stat");
+                    let c = centroids.at_row::<f64>(i).expect("centroid");
+                    (
+                        st(imgproc::CC_STAT_AREA),
+                        [
+                            st(imgproc::CC_STAT_LEFT),
+                            st(imgproc::CC_STAT_TOP),
+                            st(imgproc::CC_STAT_WIDTH),
+                            st(imgproc::CC_STAT_HEIGHT),
+                        ],
+                        [(c[0] * 1e6).round() as i64, (c[1] * 1e6).round() as i64],
+                    )
+                })
+                .collect();
+            let mut got: Vec<(i32, [i32; 4], [i64; 2])> = (0..c.count())
+                .map(|id| {
+                    let st = c.stats(id);
+                    let [x0, y0, x1, y1] = st.bbox.map(|v| v as i32);
+                    let n = st.area as f64;
+                    (
+                        st.area as i32,
+                        [x0, y0, x1 - x0, y1 - y0],
+                        [
+                            (st.sum_x as f64 / n * 1e6).round() as i64,
+                            (st.sum_y as f64 / n * 1e6).round() as i64,
+                        ],
+                    )
+                })
+                .collect();
+            want.sort_unstable();
+            got.sort_unstable();
+            assert!(
+                want.len() > 5,
+                "density {density}: {} components",
+                want.len()
+            );
+            assert_eq!(got, want, "density {density}");
+        }
+    }
+
     #[test]
     fn distal_point_of_forearm_and_hand_is_the_hand() {
         // A bare forearm from (20, 40) to (80, 40) ending in a hand disc.
