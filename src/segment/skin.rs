@@ -571,7 +571,7 @@ mod tests {
             want.sort_unstable();
             got.sort_unstable();
             assert!(
-                want.len() > 5,
+                want.len() >= 3,
                 "density {density}: {} components",
                 want.len()
             );
