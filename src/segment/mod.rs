@@ -459,7 +459,8 @@ impl Segmenter {
                 .unwrap_or(DEFAULT_BODY_HEIGHT_OF_IMAGE * h as f32),
         };
         let sil_box = contour_box(&contour);
-        let shape = match (found, moments::shape_moments_in(&seg.silhouette, sil_box)) {
+        let sums = silhouette_rows(&seg.silhouette, sil_box, &mut self.column_bottom);
+        let shape = match (found, sums) {
             (Some(_), Some(shape)) => shape,
             _ => {
                 self.previous.clear();
@@ -484,7 +485,7 @@ impl Segmenter {
             [x0, y0, x1.min(w), y1.min(h)],
             shoe_zone_px,
             [&self.lut, &self.lut_above_feet],
-            &mut self.column_bottom,
+            &self.column_bottom,
             &mut seg.labels,
             &mut self.skin_mask,
         );
@@ -923,9 +924,36 @@ fn body_height_at_init(first: &Segmentation, init: &InitPoints) -> f32 {
     }
 }
 
+/// One pass over the silhouette's rows in `bbox` (`[x0, y0, x1, y1)`, within
+/// the frame): its moments, and into `column_bottom` the lowest silhouette
+/// row of each column of the box (for [`label_pixels`]).
+fn silhouette_rows(
+    silhouette: &ImageGray8,
+    bbox: [u32; 4],
+    column_bottom: &mut Vec<u32>,
+) -> Option<moments::ShapeMoments> {
+    let w = silhouette.width as usize;
+    let [x0, y0, x1, y1] = background::clip_roi(bbox, silhouette.width, silhouette.height);
+    column_bottom.clear();
+    column_bottom.resize(x1 - x0, 0);
+    let mut sums = moments::MomentSums::default();
+    for y in y0..y1 {
+        let row = &silhouette.data[y * w + x0..y * w + x1];
+        sums.add_row(row, x0, y);
+        for (b, &s) in column_bottom.iter_mut().zip(row) {
+            if s != 0 {
+                *b = y as u32;
+            }
+        }
+    }
+    sums.shape()
+}
+
 /// Labels the silhouette pixels of `bbox` (`[x0, y0, x1, y1)`) by colour:
 /// `luts[0]` (all classes) within `shoe_zone_px[0]` of the lowest
-/// silhouette pixel of the column and `shoe_zone_px[1]` of the box's bottom,
+/// silhouette pixel of the column (`column_bottom`, from
+/// [`silhouette_rows`] over the same box) and `shoe_zone_px[1]` of the
+/// box's bottom,
 /// `luts[1]` (no shoes) elsewhere; marks skin in
 /// `skin_mask`. Pixels outside the box are left as they are (zero).
 /// Returns the box `[x0, y0, x1, y1)` of the skin pixels (empty without).
@@ -936,7 +964,7 @@ fn label_pixels(
     bbox: [u32; 4],
     shoe_zone_px: [f32; 2],
     luts: [&ClassLut; 2],
-    column_bottom: &mut Vec<u32>,
+    column_bottom: &[u32],
     labels: &mut ImageGray8,
     skin_mask: &mut ImageGray8,
 ) -> [u32; 4] {
@@ -945,16 +973,6 @@ fn label_pixels(
     let mut skin_box = [u32::MAX, u32::MAX, 0, 0];
     if x0 >= x1 || y0 >= y1 {
         return [0, 0, 0, 0];
-    }
-    column_bottom.clear();
-    column_bottom.resize(x1 - x0, 0);
-    for y in y0..y1 {
-        let row = &silhouette.data[y * w + x0..y * w + x1];
-        for (b, &s) in column_bottom.iter_mut().zip(row) {
-            if s != 0 {
-                *b = y as u32;
-            }
-        }
     }
     let [zone, reach] = shoe_zone_px.map(|v| v.max(0.0) as u32);
     let skin = PartClass::Skin.code();

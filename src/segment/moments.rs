@@ -36,14 +36,33 @@ pub fn shape_moments(mask: &ImageGray8) -> Option<ShapeMoments> {
 /// pixel lies inside it.
 pub fn shape_moments_in(mask: &ImageGray8, bbox: [u32; 4]) -> Option<ShapeMoments> {
     let width = mask.width as usize;
-    let (mut m00, mut m10, mut m01) = (0u64, 0u64, 0u64);
-    let (mut m20, mut m11, mut m02) = (0u128, 0u128, 0u128);
     if width == 0 {
         return None;
     }
     let [x0, y0, x1, y1] = super::background::clip_roi(bbox, mask.width, mask.height);
+    let mut sums = MomentSums::default();
     for y in y0..y1 {
-        let row = &mask.data[y * width + x0..y * width + x1];
+        sums.add_row(&mask.data[y * width + x0..y * width + x1], x0, y);
+    }
+    sums.shape()
+}
+
+/// Exact raw moment sums of set pixels, accumulated row by row (so that a
+/// pass over a mask's rows doing other work can gather them too).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct MomentSums {
+    m00: u64,
+    m10: u64,
+    m01: u64,
+    m20: u128,
+    m11: u128,
+    m02: u128,
+}
+
+impl MomentSums {
+    /// Adds the set pixels of `row`, the pixels `x0..` of image row `y`.
+    #[inline]
+    pub fn add_row(&mut self, row: &[u8], x0: usize, y: usize) {
         let (mut n, mut sx, mut sxx) = (0u64, 0u64, 0u64);
         // Branch-free, so that the row loop vectorises.
         for (x, &v) in row.iter().enumerate() {
@@ -54,37 +73,49 @@ pub fn shape_moments_in(mask: &ImageGray8, bbox: [u32; 4]) -> Option<ShapeMoment
             sxx += set * x * x;
         }
         if n == 0 {
-            continue;
+            return;
         }
         let y = y as u64;
-        m00 += n;
-        m10 += sx;
-        m01 += n * y;
-        m20 += sxx as u128;
-        m11 += (sx * y) as u128;
-        m02 += (n * y * y) as u128;
+        self.m00 += n;
+        self.m10 += sx;
+        self.m01 += n * y;
+        self.m20 += sxx as u128;
+        self.m11 += (sx * y) as u128;
+        self.m02 += (n * y * y) as u128;
     }
-    if m00 == 0 {
-        return None;
+
+    /// Area, centroid and axes of the pixels added, or `None` for none.
+    pub fn shape(&self) -> Option<ShapeMoments> {
+        let MomentSums {
+            m00,
+            m10,
+            m01,
+            m20,
+            m11,
+            m02,
+        } = *self;
+        if m00 == 0 {
+            return None;
+        }
+        let n = m00 as f64;
+        let cx = m10 as f64 / n;
+        let cy = m01 as f64 / n;
+        // Central second moments; the +0.5 pixel-centre shift cancels in them.
+        let mu20 = m20 as f64 / n - cx * cx;
+        let mu02 = m02 as f64 / n - cy * cy;
+        let mu11 = m11 as f64 / n - cx * cy;
+        let (axis_deg, axis_up) = axis_from_central_moments(mu20, mu11, mu02);
+        let half_trace = 0.5 * (mu20 + mu02);
+        let root = (0.25 * (mu20 - mu02).powi(2) + mu11 * mu11).sqrt();
+        Some(ShapeMoments {
+            area_px: m00,
+            centroid_in_image: Vec2::new((cx + 0.5) as f32, (cy + 0.5) as f32),
+            axis_deg,
+            axis_up_in_image: axis_up,
+            major_sigma_px: (half_trace + root).max(0.0).sqrt() as f32,
+            minor_sigma_px: (half_trace - root).max(0.0).sqrt() as f32,
+        })
     }
-    let n = m00 as f64;
-    let cx = m10 as f64 / n;
-    let cy = m01 as f64 / n;
-    // Central second moments; the +0.5 pixel-centre shift cancels in them.
-    let mu20 = m20 as f64 / n - cx * cx;
-    let mu02 = m02 as f64 / n - cy * cy;
-    let mu11 = m11 as f64 / n - cx * cy;
-    let (axis_deg, axis_up) = axis_from_central_moments(mu20, mu11, mu02);
-    let half_trace = 0.5 * (mu20 + mu02);
-    let root = (0.25 * (mu20 - mu02).powi(2) + mu11 * mu11).sqrt();
-    Some(ShapeMoments {
-        area_px: m00,
-        centroid_in_image: Vec2::new((cx + 0.5) as f32, (cy + 0.5) as f32),
-        axis_deg,
-        axis_up_in_image: axis_up,
-        major_sigma_px: (half_trace + root).max(0.0).sqrt() as f32,
-        minor_sigma_px: (half_trace - root).max(0.0).sqrt() as f32,
-    })
 }
 
 /// Major-axis angle from the normalised central moments (image y down):
