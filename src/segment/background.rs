@@ -57,14 +57,14 @@ pub struct BackgroundModel {
     /// Exact per-pixel mean (kept for slow updates).
     mean: Vec<[f32; 3]>,
     /// Per pixel: mean rounded to grey levels, then spread codes (see
-    /// [`SIGMA_CODE_STEPS`]). Six bytes a pixel keep the per-frame pass
-    /// within cache-friendly memory traffic (1.8 MB at 640x480 against
-    /// 12 MB for float coefficients), which is what bounds its speed.
+    /// [`SIGMA_CODE_STEPS`]); the source of `planes` and `inv_planes`,
+    /// and what a row's tail reads.
     packed: Vec<[u8; 6]>,
     /// The packed means by channel plane (B, G, R) and the inverse spreads
     /// likewise: a row's values load as vectors, where gathering them from
     /// the packed pixels and looking the inverse spreads up cost more than
-    /// the test's arithmetic (0.48 → 0.38 ms a frame's box).
+    /// the test's arithmetic (0.48 → 0.38 ms for a 196x400 box, one core;
+    /// 15 bytes a pixel instead of 6, and the pass stays compute-bound).
     planes: [Vec<u8>; 3],
     inv_planes: [Vec<f32>; 3],
     /// `1 / sigma` for each spread code.
