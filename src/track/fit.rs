@@ -483,7 +483,7 @@ impl FitTracker {
             foot_cue_offset: FLOW_JOINTS.map(|j| foot_cue_offset(init_seg, p[j.index()], h)),
         };
         tracker.fill_grid(&init_seg.labels);
-        flow::to_gray(init_frame, &mut tracker.gray);
+        flow::to_gray(init_frame, &mut tracker.gray)?;
         tracker.flow.push_frame(&tracker.gray)?;
         let no_cues = [Vec::new(), Vec::new(), Vec::new(), Vec::new()];
         let (fitted, fitted_torso) = tracker.fit_pose(&p, torso, &no_cues);
@@ -600,7 +600,7 @@ impl FitTracker {
         self.fill_grid(&seg.labels);
         if self.lost {
             // Re-acquisition restarts the flow tracks anywhere.
-            flow::to_gray(frame, &mut self.gray);
+            flow::to_gray(frame, &mut self.gray)?;
         } else {
             // Only the feet are tracked by flow: the rows their tracks
             // (this frame's and the next's) can read.
@@ -618,7 +618,7 @@ impl FitTracker {
                 FLOW_MOTION_OF_HEIGHT * self.body_height_px,
                 frame.height,
             );
-            flow::to_gray_rows(frame, &mut self.gray, rows);
+            flow::to_gray_rows(frame, &mut self.gray, rows)?;
         }
         self.flow.push_frame(&self.gray)?;
         let mut pred = self.points;
@@ -828,6 +828,8 @@ impl FitTracker {
         let layer = &mut *layer;
         // The current pose's cost on the current layer, once known.
         let mut here_cost: Option<f32> = None;
+        // Poses already costed on the current layer (see fit_joint).
+        let mut seen = CostMemo::default();
         let mut best = start;
         for level in 0..TORSO_SHIFT_STEPS_OF_HEIGHT.len() {
             let coarse = level < COARSE_LEVELS;
@@ -855,6 +857,7 @@ impl FitTracker {
                     * LAYER_MARGIN;
                 self.build_layer(layer, coarse, &self.shapes(&pts, &best), &moving, grow);
                 here_cost = None;
+                seen.clear();
             }
             let s = TORSO_SHIFT_STEPS_OF_HEIGHT[level] * h;
             let a = TORSO_TURN_STEPS_DEG[level].to_radians();
@@ -905,8 +908,15 @@ impl FitTracker {
                     },
                 ];
                 let mut cost_of = |t: &TorsoPose| {
-                    let pts = carry(t, points);
-                    self.layer_cost(layer, coarse, &self.shapes(&pts, t), &moving) + prior(&pts)
+                    let key = [
+                        t.root,
+                        Vec2::new(t.turn_rad, 0.0),
+                        Vec2::new(t.scale_x, t.scale_y),
+                    ];
+                    seen.get_or_insert(key, || {
+                        let pts = carry(t, points);
+                        self.layer_cost(layer, coarse, &self.shapes(&pts, t), &moving) + prior(&pts)
+                    })
                 };
                 let here = here.unwrap_or_else(|| cost_of(&b));
                 let mut pick = (usize::MAX, here);
@@ -1051,6 +1061,15 @@ impl FitTracker {
         let layer = &mut *layer;
         // The current pose's cost on the current layer, once known.
         let mut here_cost: Option<f32> = None;
+        // The moved joints' positions already costed on the current layer:
+        // after a move the pattern's opposite point is the old pose, and
+        // candidates clamped to a bone's reach often coincide.
+        let key_joint = match limb {
+            Some((_, o)) if !is_middle => o,
+            _ => j,
+        };
+        let key = |pts: &[Vec2; JOINT_COUNT]| [pts[j.index()], pts[key_joint.index()]];
+        let mut seen = CostMemo::default();
         for (level, step) in JOINT_STEPS_OF_HEIGHT.iter().enumerate() {
             let s = step * h;
             let coarse = level < COARSE_LEVELS;
@@ -1065,12 +1084,15 @@ impl FitTracker {
                 let grow = phase.iter().sum::<f32>() * h * MAX_MOVES_PER_STEP as f32 * LAYER_MARGIN;
                 self.build_layer(layer, coarse, &self.shapes(&cur, torso), &moving, grow);
                 here_cost = None;
+                seen.clear();
             }
             for _ in 0..MAX_MOVES_PER_STEP {
                 let cands = DIRECTIONS.map(|d| place(cur[j.index()] + d * s, &cur));
                 let mut cost_at = |pts: &[Vec2; JOINT_COUNT]| {
-                    self.layer_cost(layer, coarse, &self.shapes(pts, torso), &moving)
-                        + prior_of(pts)
+                    seen.get_or_insert(key(pts), || {
+                        self.layer_cost(layer, coarse, &self.shapes(pts, torso), &moving)
+                            + prior_of(pts)
+                    })
                 };
                 let here = here_cost.unwrap_or_else(|| cost_at(&cur));
                 let mut best = (usize::MAX, here);
@@ -1127,6 +1149,31 @@ impl FitTracker {
                 0.0
             }
         })
+    }
+}
+
+/// Costs of the candidates already evaluated on one search layer, keyed
+/// by the exact bits of what the candidates vary (a pattern search
+/// revisits its previous point after every move). A linear list: a layer
+/// sees a few dozen candidates.
+#[derive(Default)]
+struct CostMemo<const N: usize> {
+    entries: Vec<([u64; N], f32)>,
+}
+
+impl<const N: usize> CostMemo<N> {
+    fn clear(&mut self) {
+        self.entries.clear();
+    }
+
+    fn get_or_insert(&mut self, key: [Vec2; N], cost: impl FnOnce() -> f32) -> f32 {
+        let bits = key.map(|v| (u64::from(v.x.to_bits()) << 32) | u64::from(v.y.to_bits()));
+        if let Some((_, c)) = self.entries.iter().find(|(k, _)| *k == bits) {
+            return *c;
+        }
+        let c = cost();
+        self.entries.push((bits, c));
+        c
     }
 }
 

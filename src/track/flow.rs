@@ -3,8 +3,10 @@
 
 use glam::Vec2;
 use opencv::boxed_ref::BoxedRef;
-use opencv::core::{Mat, Point2f, Size, TermCriteria, TermCriteria_Type, ToInputArray, Vector};
-use opencv::video;
+use opencv::core::{
+    Mat, Point2f, Size, TermCriteria, TermCriteria_Type, ToInputArray, Vec3b, Vector,
+};
+use opencv::{imgproc, video};
 
 use super::TrackError;
 use crate::image::{ImageBgr8, ImageGray8};
@@ -31,21 +33,25 @@ pub struct FlowPoint {
     pub forward_backward_px: f32,
 }
 
-/// BT.601 luma weights in 1/256 (OpenCV's `COLOR_BGR2GRAY` uses the same
-/// 0.114 / 0.587 / 0.299).
-const LUMA_B: u32 = 29;
-const LUMA_G: u32 = 150;
-const LUMA_R: u32 = 77;
+/// BT.601 luma weights (OpenCV's `COLOR_BGR2GRAY`): blue, green, red.
+#[cfg(test)]
+const LUMA_BGR: [f32; 3] = [0.114, 0.587, 0.299];
 
 /// Grey levels of a BGR frame into `out` (resized to the frame).
-pub fn to_gray(frame: &ImageBgr8, out: &mut ImageGray8) {
-    to_gray_rows(frame, out, 0..frame.height);
+pub fn to_gray(frame: &ImageBgr8, out: &mut ImageGray8) -> Result<(), TrackError> {
+    to_gray_rows(frame, out, 0..frame.height)
 }
 
 /// Grey levels of the rows `rows` of a BGR frame into the same rows of
 /// `out` (resized, and then all zero, when its size differs); the other
-/// rows of `out` keep their values.
-pub fn to_gray_rows(frame: &ImageBgr8, out: &mut ImageGray8, rows: std::ops::Range<u32>) {
+/// rows of `out` keep their values. OpenCV's `cvtColor` (vectorised; its
+/// fixed-point rounding may differ from the exact weighted sum by one
+/// level) on views of just those rows.
+pub fn to_gray_rows(
+    frame: &ImageBgr8,
+    out: &mut ImageGray8,
+    rows: std::ops::Range<u32>,
+) -> Result<(), TrackError> {
     if out.width != frame.width || out.height != frame.height {
         *out = ImageGray8::new(frame.width, frame.height);
     }
@@ -54,15 +60,20 @@ pub fn to_gray_rows(frame: &ImageBgr8, out: &mut ImageGray8, rows: std::ops::Ran
         rows.start.min(frame.height) as usize,
         rows.end.min(frame.height) as usize,
     );
-    if y0 >= y1 {
-        return;
+    if y0 >= y1 || w == 0 {
+        return Ok(());
     }
-    let src = &frame.data[y0 * w * 3..y1 * w * 3];
-    let dst = &mut out.data[y0 * w..y1 * w];
-    for (g, px) in dst.iter_mut().zip(src.chunks_exact(3)) {
-        let sum = LUMA_B * px[0] as u32 + LUMA_G * px[1] as u32 + LUMA_R * px[2] as u32;
-        *g = ((sum + 128) >> 8).min(255) as u8;
-    }
+    let n = (y1 - y0) as i32;
+    let src =
+        Mat::new_rows_cols_with_bytes::<Vec3b>(n, w as i32, &frame.data[y0 * w * 3..y1 * w * 3])
+            .map_err(cv_err("wrap BGR rows"))?;
+    let mut dst =
+        Mat::new_rows_cols_with_data_mut::<u8>(n, w as i32, &mut out.data[y0 * w..y1 * w])
+            .map_err(cv_err("wrap gray rows"))?;
+    // `dst` has the output's size and type, so cvtColor writes into the
+    // borrowed rows instead of allocating.
+    imgproc::cvt_color(&src, &mut dst, imgproc::COLOR_BGR2GRAY, 0)
+        .map_err(cv_err("cvtColor BGR2GRAY"))
 }
 
 /// The image rows that pyramidal Lucas–Kanade of points between
@@ -345,11 +356,17 @@ mod tests {
             );
         }
         let mut g = ImageGray8::new(0, 0);
-        to_gray(&f, &mut g);
+        to_gray(&f, &mut g).expect("test value");
         for x in 0..37u32 {
-            let [b, gr, r] = f.get(x, 0);
-            let sum = LUMA_B * b as u32 + LUMA_G * gr as u32 + LUMA_R * r as u32;
-            assert_eq!(g.get(x, 0) as u32, ((sum + 128) >> 8).min(255), "pixel {x}");
+            let exact: f32 = f
+                .get(x, 0)
+                .iter()
+                .zip(LUMA_BGR)
+                .map(|(c, k)| *c as f32 * k)
+                .sum();
+            // OpenCV rounds its fixed-point sum: within one level.
+            let got = g.get(x, 0) as f32;
+            assert!((got - exact).abs() <= 1.0, "pixel {x}: {got} vs {exact}");
         }
     }
 
@@ -362,7 +379,7 @@ mod tests {
             }
         }
         let mut g = ImageGray8::new(4, 6);
-        to_gray_rows(&f, &mut g, 2..4);
+        to_gray_rows(&f, &mut g, 2..4).expect("test value");
         let rows: Vec<u8> = (0..6).map(|y| g.get(1, y)).collect();
         assert_eq!(rows, vec![0, 0, 200, 200, 0, 0]);
         assert_eq!(support_rows(&PARAMS, 100.0, 120.0, 10.0, 480), 0..240);
@@ -375,8 +392,9 @@ mod tests {
         f.set(0, 0, [255, 255, 255]);
         f.set(1, 0, [0, 0, 255]);
         let mut g = ImageGray8::new(0, 0);
-        to_gray(&f, &mut g);
+        to_gray(&f, &mut g).expect("test value");
         assert_eq!(g.get(0, 0), 255);
-        assert_eq!(g.get(1, 0), 77);
+        // 0.299 × 255 = 76.2.
+        assert_eq!(g.get(1, 0), 76);
     }
 }

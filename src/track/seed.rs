@@ -194,7 +194,7 @@ impl SeedTracker {
             _ => return Err(TrackError::NoPersonAtInit { frame: init.frame }),
         };
         let mut gray = ImageGray8::new(0, 0);
-        flow::to_gray(init_frame, &mut gray);
+        flow::to_gray(init_frame, &mut gray)?;
         let mut flow = PyramidFlow::new(FlowParams {
             window_px: cfg.flow_window_px,
             pyramid_levels: cfg.flow_pyramid_levels,
@@ -244,7 +244,7 @@ impl SeedTracker {
                 got: (frame.width, frame.height),
             });
         }
-        flow::to_gray(frame, &mut self.gray);
+        flow::to_gray(frame, &mut self.gray)?;
         self.flow.push_frame(&self.gray)?;
         let min_area = (self.lost_area_fraction * self.init_area_px as f32) as u64;
         let present = match (seg.centroid_in_image, seg.axis_deg) {
