@@ -287,8 +287,17 @@ const TORSO_SCALE_Y_RANGE: (f32, f32) = (0.6, 1.1);
 const LAYER_MARGIN: f32 = 2.0;
 /// The first search levels (largest steps) run on the coarse grid.
 const COARSE_LEVELS: usize = 2;
+/// A limb end's second search (after its middle joint's) starts at this
+/// level: it has just been fitted with the larger steps, and the middle
+/// joint's search moves it only by its small re-clamping.
+const REFIT_FIRST_LEVEL: usize = COARSE_LEVELS;
 /// Most moves per step size before going finer.
 const MAX_MOVES_PER_STEP: usize = 3;
+/// From this search level on (the last: a step of 1/400 H, half a fine
+/// sample at the default downscale) a joint's pattern polls the 4 axes
+/// only: the diagonals' half-sample moves rarely change which samples a
+/// part covers, and the axes reach the same points in two moves.
+const FINE_AXES_LEVEL: usize = 4;
 const D: f32 = std::f32::consts::FRAC_1_SQRT_2;
 /// Unit pattern directions: the 4 axes and the 4 diagonals.
 const DIRECTIONS: [Vec2; 8] = [
@@ -301,6 +310,22 @@ const DIRECTIONS: [Vec2; 8] = [
     Vec2::new(D, -D),
     Vec2::new(-D, -D),
 ];
+
+/// Where a joint's pattern search starts: positions tried first (image
+/// cues in model coordinates) and the first step level.
+#[derive(Debug, Clone, Copy)]
+struct SearchStart<'a> {
+    cues: &'a [Vec2],
+    first_level: usize,
+}
+
+impl SearchStart<'_> {
+    /// No cues, all levels.
+    const FULL: SearchStart<'static> = SearchStart {
+        cues: &[],
+        first_level: 0,
+    };
+}
 
 /// The torso's pose: root position, turn, and shrink along the body's own
 /// x (width) and y (height) axes relative to the initial frame.
@@ -732,7 +757,14 @@ impl FitTracker {
         let mut points = *pred;
         self.torso_points(&torso, &mut points);
         let torso = self.fit_torso(torso, &mut points, pred);
-        self.fit_joint(Joint::Head, None, &mut points, pred, &torso, &[]);
+        self.fit_joint(
+            Joint::Head,
+            None,
+            &mut points,
+            pred,
+            &torso,
+            SearchStart::FULL,
+        );
         let cue_in_model = |i: usize, j: Joint| -> Vec<Vec2> {
             cues[i].iter().map(|c| *c + self.bias[j.index()]).collect()
         };
@@ -764,9 +796,26 @@ impl FitTracker {
         ] {
             // The middle joint first follows the moved root and end.
             points[middle.index()] = self.clamp_middle(points[middle.index()], root, end, &points);
-            self.fit_joint(end, Some((root, middle)), &mut points, pred, &torso, &cue);
-            self.fit_joint(middle, Some((root, end)), &mut points, pred, &torso, &[]);
-            self.fit_joint(end, Some((root, middle)), &mut points, pred, &torso, &[]);
+            let ends = Some((root, middle));
+            let with_cues = SearchStart {
+                cues: &cue,
+                first_level: 0,
+            };
+            let refit = SearchStart {
+                cues: &[],
+                first_level: REFIT_FIRST_LEVEL,
+            };
+            self.fit_joint(end, ends, &mut points, pred, &torso, with_cues);
+            let middle_start = SearchStart::FULL;
+            self.fit_joint(
+                middle,
+                Some((root, end)),
+                &mut points,
+                pred,
+                &torso,
+                middle_start,
+            );
+            self.fit_joint(end, ends, &mut points, pred, &torso, refit);
         }
         (points, torso)
     }
@@ -949,8 +998,9 @@ impl FitTracker {
         points: &mut [Vec2; JOINT_COUNT],
         pred: &[Vec2; JOINT_COUNT],
         torso: &TorsoPose,
-        cues: &[Vec2],
+        start: SearchStart<'_>,
     ) {
+        let SearchStart { cues, first_level } = start;
         let h = self.body_height_px;
         let is_middle = matches!(
             j,
@@ -1070,10 +1120,10 @@ impl FitTracker {
         };
         let key = |pts: &[Vec2; JOINT_COUNT]| [pts[j.index()], pts[key_joint.index()]];
         let mut seen = CostMemo::default();
-        for (level, step) in JOINT_STEPS_OF_HEIGHT.iter().enumerate() {
+        for (level, step) in JOINT_STEPS_OF_HEIGHT.iter().enumerate().skip(first_level) {
             let s = step * h;
             let coarse = level < COARSE_LEVELS;
-            if level == 0 || level == COARSE_LEVELS {
+            if level == first_level || level == COARSE_LEVELS {
                 // The static layer over all this phase's moves can reach
                 // (an end's move drags its middle joint by about as much).
                 let phase = if coarse {
@@ -1086,8 +1136,17 @@ impl FitTracker {
                 here_cost = None;
                 seen.clear();
             }
+            // The finest step polls the axes only (see FINE_AXES_LEVEL).
+            let directions = if level >= FINE_AXES_LEVEL {
+                &DIRECTIONS[..4]
+            } else {
+                &DIRECTIONS[..]
+            };
             for _ in 0..MAX_MOVES_PER_STEP {
-                let cands = DIRECTIONS.map(|d| place(cur[j.index()] + d * s, &cur));
+                let cands: Vec<_> = directions
+                    .iter()
+                    .map(|d| place(cur[j.index()] + *d * s, &cur))
+                    .collect();
                 let mut cost_at = |pts: &[Vec2; JOINT_COUNT]| {
                     seen.get_or_insert(key(pts), || {
                         self.layer_cost(layer, coarse, &self.shapes(pts, torso), &moving)
