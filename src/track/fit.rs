@@ -1058,19 +1058,51 @@ impl FitTracker {
             let touches = |x: Joint| d.a == x || d.b == x;
             touches(j) || limb.is_some_and(|(_, o)| !is_middle && touches(o))
         });
-        // Compares candidate against current on the fine grid, over the
-        // union of their moving parts' boxes.
-        let better = |cand: &[Vec2; JOINT_COUNT], cur: &[Vec2; JOINT_COUNT]| -> bool {
-            let bbox = union(moved_parts(cand), moved_parts(cur));
+        // The moved joints' positions already costed on a layer: after a
+        // move the pattern's opposite point is the old pose, and
+        // candidates clamped to a bone's reach often coincide.
+        let key_joint = match limb {
+            Some((_, o)) if !is_middle => o,
+            _ => j,
+        };
+        let key = |pts: &[Vec2; JOINT_COUNT]| [pts[j.index()], pts[key_joint.index()]];
+        // The jumps (bends, cues) are compared on the fine grid, on one
+        // layer over all the limb can reach from its root: a candidate's
+        // cost there does not depend on the box as long as its parts are
+        // inside it.
+        let mut jump_costs = CostMemo::default();
+        let mut jump_layer_built = false;
+        let mut jump_cost = |pts: &[Vec2; JOINT_COUNT]| -> f32 {
             let mut layer = self.layer.borrow_mut();
-            let (grid, f) = self.grid_of(false);
-            let shapes = self.shapes(cur, torso);
-            layer.build(grid, f, bbox, &shapes, &moving, &COST_TENTHS);
-            let mut cost_of = |pts: &[Vec2; JOINT_COUNT]| {
+            if !jump_layer_built {
+                jump_layer_built = true;
+                let (grid, f) = self.grid_of(false);
+                let bbox = match limb {
+                    Some((root, other)) => {
+                        let (middle, end) = if is_middle { (j, other) } else { (other, j) };
+                        let bones = self.bone_px[middle.index()] + self.bone_px[end.index()];
+                        let widest = (0..PART_COUNT)
+                            .filter(|i| moving[*i])
+                            .map(|i| self.radius_px[i])
+                            .fold(0.0f32, f32::max);
+                        let reach = bones * (1.0 + BONE_SLACK)
+                            + widest
+                            + (HAND_HALF_OF_HEIGHT + FOOT_DROP_OF_HEIGHT) * h;
+                        let c = pts[root.index()];
+                        [c.x - reach, c.y - reach, c.x + reach, c.y + reach]
+                    }
+                    None => moved_parts(pts),
+                };
+                let shapes = self.shapes(pts, torso);
+                layer.build(grid, f, bbox, &shapes, &moving, &COST_TENTHS);
+            }
+            jump_costs.get_or_insert(key(pts), || {
                 self.layer_cost(&mut layer, false, &self.shapes(pts, torso), &moving)
                     + prior_of(pts)
-            };
-            cost_of(cand) < cost_of(cur)
+            })
+        };
+        let mut better = |cand: &[Vec2; JOINT_COUNT], cur: &[Vec2; JOINT_COUNT]| -> bool {
+            jump_cost(cand) < jump_cost(cur)
         };
         // The two elbow (knee) positions with both bones at full length
         // for the pose's root and end: a jump out of a wrong bend.
@@ -1111,14 +1143,6 @@ impl FitTracker {
         let layer = &mut *layer;
         // The current pose's cost on the current layer, once known.
         let mut here_cost: Option<f32> = None;
-        // The moved joints' positions already costed on the current layer:
-        // after a move the pattern's opposite point is the old pose, and
-        // candidates clamped to a bone's reach often coincide.
-        let key_joint = match limb {
-            Some((_, o)) if !is_middle => o,
-            _ => j,
-        };
-        let key = |pts: &[Vec2; JOINT_COUNT]| [pts[j.index()], pts[key_joint.index()]];
         let mut seen = CostMemo::default();
         for (level, step) in JOINT_STEPS_OF_HEIGHT.iter().enumerate().skip(first_level) {
             let s = step * h;
