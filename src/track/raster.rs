@@ -270,6 +270,9 @@ pub(super) struct Layer {
     delta: [[i16; CLASS_COUNT]; EVIDENCE_COUNT * CLASS_COUNT],
     /// One row: the frontmost static part's index + 1, 0 for none (scratch).
     front: Vec<u8>,
+    /// One row: evidence × CLASS_COUNT + the frontmost static class, the
+    /// row of `delta` (scratch).
+    codes: Vec<u8>,
     /// The moving parts' spans of one row (scratch).
     spans: Vec<(usize, usize, u8)>,
     /// The samples of one row already claimed by a part in front (scratch).
@@ -378,19 +381,32 @@ impl Layer {
         let n = self.h.max(0) as usize * stride;
         let row = ((gy - self.y0) * self.w) as usize;
         let evidence = &self.evidence[row + lo..row + hi];
+        // Per sample, the row of `delta` (evidence and static class): one
+        // lookup per sample here instead of one per sample and group.
+        self.codes.clear();
+        self.codes.extend(
+            evidence
+                .iter()
+                .zip(&self.front[lo..hi])
+                .map(|(&e, &fr)| e * CLASS_COUNT as u8 + front_class[fr as usize]),
+        );
         let prefix_row = (gy - self.y0) as usize * stride;
         for (g, &(class, next_static)) in self.groups.iter().enumerate() {
             // Visible where the frontmost static part is behind the group.
             let behind = next_static.min(u8::MAX as usize) as u8;
+            let by_code: [i32; EVIDENCE_COUNT * CLASS_COUNT] =
+                std::array::from_fn(|k| self.delta[k][class] as i32);
             let start = g * n + prefix_row;
             let out = &mut self.change[start + lo..=start + hi];
             out[0] = 0;
             let mut acc = 0i32;
-            for ((o, &fr), &e) in out[1..].iter_mut().zip(&self.front[lo..hi]).zip(evidence) {
-                if fr <= behind {
-                    acc += self.delta[e as usize * CLASS_COUNT + front_class[fr as usize] as usize]
-                        [class] as i32;
-                }
+            for ((o, &fr), &code) in out[1..]
+                .iter_mut()
+                .zip(&self.front[lo..hi])
+                .zip(&self.codes)
+            {
+                let d = by_code[code as usize];
+                acc += if fr <= behind { d } else { 0 };
                 *o = acc;
             }
         }
