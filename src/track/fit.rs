@@ -225,11 +225,6 @@ const COST_TENTHS: [[i32; EVIDENCE_COUNT]; CLASS_COUNT] = [
 /// [`COST_TENTHS`] is in tenths of a mismatch.
 const COST_UNIT: f32 = 0.1;
 
-/// One entry of [`COST_TENTHS`] in mismatches.
-fn mismatch(model: usize, evidence: usize) -> f32 {
-    COST_TENTHS[model.min(CLASS_COUNT - 1)][evidence.min(EVIDENCE_COUNT - 1)] as f32 * COST_UNIT
-}
-
 /// Share of the last frame's velocity kept in the prediction: a damped
 /// constant-velocity model (half: a wrong step is not repeated in full).
 const VELOCITY_DAMPING: f32 = 0.5;
@@ -1202,32 +1197,37 @@ impl FitTracker {
     fn confidence(&self, points: &[Vec2; JOINT_COUNT], torso: &TorsoPose) -> [f32; JOINT_COUNT] {
         let shapes = self.shapes(points, torso);
         let f = self.downscale as f32;
-        std::array::from_fn(|ji| {
-            let j = Joint::ALL[ji];
-            let mut agree = 0.0;
-            let mut total = 0.0;
-            for (i, d) in PARTS.iter().enumerate() {
-                if d.b != j && d.a != j {
-                    continue;
-                }
-                let s = &shapes[i];
-                let [x0, y0, x1, y1] = s.bbox();
-                let (gx0, gy0) = ((x0 / f).max(0.0) as u32, (y0 / f).max(0.0) as u32);
-                let gx1 = ((x1 / f).max(0.0) as u32).min(self.grid.width);
-                let gy1 = ((y1 / f).max(0.0) as u32).min(self.grid.height);
-                for y in gy0..gy1 {
-                    for x in gx0..gx1 {
-                        let q = Vec2::new((x as f32 + 0.5) * f, (y as f32 + 0.5) * f);
-                        if s.contains(q) {
-                            total += 1.0;
-                            let e = (self.grid.get(x, y) as usize).min(5);
-                            agree += 1.0 - mismatch(s.class as usize, e);
-                        }
+        // Per part once (a part belongs to both its joints): its samples
+        // and their agreement, in tenths (integers: exact sums).
+        let per_part: [(i64, i64); PART_COUNT] = std::array::from_fn(|i| {
+            let s = &shapes[i];
+            let class = (s.class as usize).min(CLASS_COUNT - 1);
+            let [x0, y0, x1, y1] = s.bbox();
+            let (gx0, gy0) = ((x0 / f).max(0.0) as u32, (y0 / f).max(0.0) as u32);
+            let gx1 = ((x1 / f).max(0.0) as u32).min(self.grid.width);
+            let gy1 = ((y1 / f).max(0.0) as u32).min(self.grid.height);
+            let (mut agree, mut total) = (0i64, 0i64);
+            for y in gy0..gy1 {
+                for x in gx0..gx1 {
+                    let q = Vec2::new((x as f32 + 0.5) * f, (y as f32 + 0.5) * f);
+                    if s.contains(q) {
+                        total += 1;
+                        let e = (self.grid.get(x, y) as usize).min(EVIDENCE_COUNT - 1);
+                        agree += i64::from(10 - COST_TENTHS[class][e]);
                     }
                 }
             }
-            if total > 0.0 {
-                agree / total
+            (agree, total)
+        });
+        std::array::from_fn(|ji| {
+            let j = Joint::ALL[ji];
+            let (agree, total) = PARTS
+                .iter()
+                .zip(&per_part)
+                .filter(|(d, _)| d.a == j || d.b == j)
+                .fold((0i64, 0i64), |(a, t), (_, (pa, pt))| (a + pa, t + pt));
+            if total > 0 {
+                agree as f32 * COST_UNIT / total as f32
             } else {
                 0.0
             }
@@ -1270,16 +1270,31 @@ fn sample_grid(labels: &ImageGray8, f: u32, grid: &mut ImageGray8) {
     if gw == 0 {
         return;
     }
-    // Row slices and iterators: no per-sample index arithmetic or bounds
-    // check (this runs twice per frame over the whole image).
+    // Row slices cut into fixed-size chunks: no per-sample index
+    // arithmetic or bounds check, and the common steps (2 and 4) are
+    // constants the compiler vectorises (this runs twice per frame over
+    // the whole image).
     for (y, out) in grid.data.chunks_exact_mut(gw as usize).enumerate() {
         let src = (y * step + step / 2) * lw;
         let Some(row) = labels.data.get(src..src + lw) else {
             return;
         };
-        for (o, v) in out.iter_mut().zip(row.iter().skip(step / 2).step_by(step)) {
-            *o = *v;
+        match step {
+            2 => gather::<2>(out, row),
+            4 => gather::<4>(out, row),
+            _ => {
+                for (o, v) in out.iter_mut().zip(row.iter().skip(step / 2).step_by(step)) {
+                    *o = *v;
+                }
+            }
         }
+    }
+}
+
+/// `out[k] = row[k * N + N / 2]`.
+fn gather<const N: usize>(out: &mut [u8], row: &[u8]) {
+    for (o, c) in out.iter_mut().zip(row.chunks_exact(N)) {
+        *o = c[N / 2];
     }
 }
 
