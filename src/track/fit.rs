@@ -283,9 +283,11 @@ const LAYER_MARGIN: f32 = 2.0;
 /// The first search levels (largest steps) run on the coarse grid.
 const COARSE_LEVELS: usize = 2;
 /// A limb end's second search (after its middle joint's) starts at this
-/// level: it has just been fitted with the larger steps, and the middle
-/// joint's search moves it only by its small re-clamping.
-const REFIT_FIRST_LEVEL: usize = COARSE_LEVELS;
+/// level (a step of 1/200 H): it has just been fitted with the larger
+/// steps, and the middle joint's search moves it only by its small
+/// re-clamping. Measured on the accuracy table: starting at 1/100 H was
+/// no better, and slower.
+const REFIT_FIRST_LEVEL: usize = COARSE_LEVELS + 1;
 /// Most moves per step size before going finer.
 const MAX_MOVES_PER_STEP: usize = 3;
 /// From this search level on (the last: a step of 1/400 H, half a fine
