@@ -277,10 +277,9 @@ pub(super) struct Layer {
     spans: Vec<(usize, usize, u8)>,
     /// The samples of one row already claimed by a part in front (scratch).
     covered: Vec<(usize, usize)>,
-    /// The moving parts' model indices, front to back (scratch).
-    moving_order: Vec<u8>,
-    /// Per model part, its row spans when it last moved on this layer.
-    part_spans: Vec<PartSpans>,
+    /// The moving parts' row shapes, front to back, and their model
+    /// indices (scratch).
+    moving_rows: Vec<(RowShape, u8)>,
 }
 
 impl Layer {
@@ -346,9 +345,6 @@ impl Layer {
         }
         self.row_ready.clear();
         self.row_ready.resize(self.h.max(0) as usize, (0, 0));
-        for part in &mut self.part_spans {
-            part.shape = None;
-        }
         self.change.resize(
             self.h.max(0) as usize * self.stride() * self.groups.len(),
             0,
@@ -424,7 +420,7 @@ impl Layer {
         let stride = self.stride();
         let n = self.h.max(0) as usize * stride;
         let scale = 1.0 / f;
-        self.moving_order.clear();
+        self.moving_rows.clear();
         let mut bbox = [
             f32::INFINITY,
             f32::INFINITY,
@@ -438,11 +434,10 @@ impl Layer {
             {
                 continue;
             }
-            if self.moving_order.len() == MAX_MOVING {
+            if self.moving_rows.len() == MAX_MOVING {
                 continue;
             }
-            self.moving_order.push(i as u8);
-            self.ensure_spans(i, s, scale);
+            self.moving_rows.push((RowShape::new(s, scale), i as u8));
             let b = s.bbox();
             bbox = [
                 bbox[0].min(b[0]),
@@ -452,19 +447,20 @@ impl Layer {
             ];
         }
         let (r0, r1) = sample_range(bbox[1], bbox[3], f, self.y0 + self.h);
+        let x_end = self.x0 + self.w;
         let mut total = 0i32;
         for gy in r0.max(self.y0)..r1 {
+            let yc = gy as f32 + 0.5;
             self.spans.clear();
-            for &i in &self.moving_order {
-                let part = &self.part_spans[i as usize];
-                let Some(&(c0, c1)) = usize::try_from(gy - part.row0)
-                    .ok()
-                    .and_then(|k| part.cols.get(k))
-                else {
+            for &(ref r, i) in &self.moving_rows {
+                let Some((xl, xr)) = r.span(yc) else {
                     continue;
                 };
+                let (c0, c1) = grid_range(xl, xr, x_end);
+                let c0 = c0.max(self.x0);
                 if c0 < c1 {
-                    self.spans.push((c0 as usize, c1 as usize, i));
+                    self.spans
+                        .push(((c0 - self.x0) as usize, (c1 - self.x0) as usize, i));
                 }
             }
             let (lo, hi) = self
@@ -523,55 +519,6 @@ impl Layer {
         }
         total
     }
-}
-
-impl Layer {
-    /// Makes `part_spans[i]` the row spans of shape `s` (`scale` grid
-    /// samples per pixel), unless they already are: a candidate moves one
-    /// joint, and the parts not touching it keep their shapes.
-    fn ensure_spans(&mut self, i: usize, s: &Shape, scale: f32) {
-        if self.part_spans.len() <= i {
-            self.part_spans.resize_with(i + 1, PartSpans::default);
-        }
-        let (x0, x_end, rows_end) = (self.x0, self.x0 + self.w, self.y0 + self.h);
-        let part = &mut self.part_spans[i];
-        if part.shape == Some(*s) {
-            return;
-        }
-        part.shape = Some(*s);
-        part.cols.clear();
-        let r = RowShape::new(s, scale);
-        let [_, y0, _, y1] = s.bbox();
-        let (r0, r1) = sample_range(y0, y1, self.f, rows_end);
-        // A row more on each side: the rows' own test (`span`) decides,
-        // in its own rounding.
-        let (r0, r1) = ((r0 - 1).max(self.y0), (r1 + 1).min(rows_end));
-        part.row0 = r0;
-        for gy in r0..r1 {
-            let cols = r.span(gy as f32 + 0.5).map_or((0, 0), |(xl, xr)| {
-                let (c0, c1) = grid_range(xl, xr, x_end);
-                let c0 = c0.max(x0);
-                if c0 < c1 {
-                    ((c0 - x0) as u32, (c1 - x0) as u32)
-                } else {
-                    (0, 0)
-                }
-            });
-            part.cols.push(cols);
-        }
-    }
-}
-
-/// One moving part's row spans on a layer (see [`Layer::ensure_spans`]).
-#[derive(Debug, Default, Clone)]
-struct PartSpans {
-    /// The shape they are of; `None` after a build.
-    shape: Option<Shape>,
-    /// The grid row of `cols[0]`.
-    row0: i32,
-    /// Per row, the columns `[c0, c1)` relative to the layer's box (empty
-    /// when `c0 >= c1`).
-    cols: Vec<(u32, u32)>,
 }
 
 /// Adds `[c0, c1)` to a sorted list of disjoint intervals, merging.
