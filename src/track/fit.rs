@@ -288,6 +288,11 @@ const COARSE_LEVELS: usize = 2;
 /// re-clamping. Measured on the accuracy table: starting at 1/100 H was
 /// no better, and slower.
 const REFIT_FIRST_LEVEL: usize = COARSE_LEVELS + 1;
+/// The head's search starts at this level (1/50 H): it sits on the
+/// fitted neck, and its prediction is rarely a fast hand's motion away.
+/// Measured on the accuracy table (the same elbows and knees starting
+/// there lost accuracy on the arm-swing recording).
+const HEAD_FIRST_LEVEL: usize = 1;
 /// Most moves per step size before going finer.
 const MAX_MOVES_PER_STEP: usize = 3;
 /// From this search level on (the last: a step of 1/400 H, half a fine
@@ -754,14 +759,11 @@ impl FitTracker {
         let mut points = *pred;
         self.torso_points(&torso, &mut points);
         let torso = self.fit_torso(torso, &mut points, pred);
-        self.fit_joint(
-            Joint::Head,
-            None,
-            &mut points,
-            pred,
-            &torso,
-            SearchStart::FULL,
-        );
+        let head_start = SearchStart {
+            cues: &[],
+            first_level: HEAD_FIRST_LEVEL,
+        };
+        self.fit_joint(Joint::Head, None, &mut points, pred, &torso, head_start);
         let cue_in_model = |i: usize, j: Joint| -> Vec<Vec2> {
             cues[i].iter().map(|c| *c + self.bias[j.index()]).collect()
         };
