@@ -225,11 +225,6 @@ const COST_TENTHS: [[i32; EVIDENCE_COUNT]; CLASS_COUNT] = [
 /// [`COST_TENTHS`] is in tenths of a mismatch.
 const COST_UNIT: f32 = 0.1;
 
-/// One entry of [`COST_TENTHS`] in mismatches.
-fn mismatch(model: usize, evidence: usize) -> f32 {
-    COST_TENTHS[model.min(CLASS_COUNT - 1)][evidence.min(EVIDENCE_COUNT - 1)] as f32 * COST_UNIT
-}
-
 /// Share of the last frame's velocity kept in the prediction: a damped
 /// constant-velocity model (half: a wrong step is not repeated in full).
 const VELOCITY_DAMPING: f32 = 0.5;
@@ -292,8 +287,24 @@ const TORSO_SCALE_Y_RANGE: (f32, f32) = (0.6, 1.1);
 const LAYER_MARGIN: f32 = 2.0;
 /// The first search levels (largest steps) run on the coarse grid.
 const COARSE_LEVELS: usize = 2;
+/// A limb end's second search (after its middle joint's) starts at this
+/// level (a step of 1/200 H): it has just been fitted with the larger
+/// steps, and the middle joint's search moves it only by its small
+/// re-clamping. Measured on the accuracy table: starting at 1/100 H was
+/// no better, and slower.
+const REFIT_FIRST_LEVEL: usize = COARSE_LEVELS + 1;
+/// The head's search starts at this level (1/50 H): it sits on the
+/// fitted neck, and its prediction is rarely a fast hand's motion away.
+/// Measured on the accuracy table (the same elbows and knees starting
+/// there lost accuracy on the arm-swing recording).
+const HEAD_FIRST_LEVEL: usize = 1;
 /// Most moves per step size before going finer.
 const MAX_MOVES_PER_STEP: usize = 3;
+/// From this search level on (the last: a step of 1/400 H, half a fine
+/// sample at the default downscale) a joint's pattern polls the 4 axes
+/// only: the diagonals' half-sample moves rarely change which samples a
+/// part covers, and the axes reach the same points in two moves.
+const FINE_AXES_LEVEL: usize = 4;
 const D: f32 = std::f32::consts::FRAC_1_SQRT_2;
 /// Unit pattern directions: the 4 axes and the 4 diagonals.
 const DIRECTIONS: [Vec2; 8] = [
@@ -306,6 +317,22 @@ const DIRECTIONS: [Vec2; 8] = [
     Vec2::new(D, -D),
     Vec2::new(-D, -D),
 ];
+
+/// Where a joint's pattern search starts: positions tried first (image
+/// cues in model coordinates) and the first step level.
+#[derive(Debug, Clone, Copy)]
+struct SearchStart<'a> {
+    cues: &'a [Vec2],
+    first_level: usize,
+}
+
+impl SearchStart<'_> {
+    /// No cues, all levels.
+    const FULL: SearchStart<'static> = SearchStart {
+        cues: &[],
+        first_level: 0,
+    };
+}
 
 /// The torso's pose: root position, turn, and shrink along the body's own
 /// x (width) and y (height) axes relative to the initial frame.
@@ -488,7 +515,7 @@ impl FitTracker {
             foot_cue_offset: FLOW_JOINTS.map(|j| foot_cue_offset(init_seg, p[j.index()], h)),
         };
         tracker.fill_grid(&init_seg.labels);
-        flow::to_gray(init_frame, &mut tracker.gray);
+        flow::to_gray(init_frame, &mut tracker.gray)?;
         tracker.flow.push_frame(&tracker.gray)?;
         let no_cues = [Vec::new(), Vec::new(), Vec::new(), Vec::new()];
         // The model settles on the initial frame over a few fits (each one
@@ -620,7 +647,7 @@ impl FitTracker {
         self.fill_grid(&seg.labels);
         if self.lost {
             // Re-acquisition restarts the flow tracks anywhere.
-            flow::to_gray(frame, &mut self.gray);
+            flow::to_gray(frame, &mut self.gray)?;
         } else {
             // Only the feet are tracked by flow: the rows their tracks
             // (this frame's and the next's) can read.
@@ -638,7 +665,7 @@ impl FitTracker {
                 FLOW_MOTION_OF_HEIGHT * self.body_height_px,
                 frame.height,
             );
-            flow::to_gray_rows(frame, &mut self.gray, rows);
+            flow::to_gray_rows(frame, &mut self.gray, rows)?;
         }
         self.flow.push_frame(&self.gray)?;
         let mut pred = self.points;
@@ -752,7 +779,11 @@ impl FitTracker {
         let mut points = *pred;
         self.torso_points(&torso, &mut points);
         let torso = self.fit_torso(torso, &mut points, pred);
-        self.fit_joint(Joint::Head, None, &mut points, pred, &torso, &[]);
+        let head_start = SearchStart {
+            cues: &[],
+            first_level: HEAD_FIRST_LEVEL,
+        };
+        self.fit_joint(Joint::Head, None, &mut points, pred, &torso, head_start);
         let cue_in_model = |i: usize, j: Joint| -> Vec<Vec2> {
             cues[i].iter().map(|c| *c + self.bias[j.index()]).collect()
         };
@@ -784,9 +815,26 @@ impl FitTracker {
         ] {
             // The middle joint first follows the moved root and end.
             points[middle.index()] = self.clamp_middle(points[middle.index()], root, end, &points);
-            self.fit_joint(end, Some((root, middle)), &mut points, pred, &torso, &cue);
-            self.fit_joint(middle, Some((root, end)), &mut points, pred, &torso, &[]);
-            self.fit_joint(end, Some((root, middle)), &mut points, pred, &torso, &[]);
+            let ends = Some((root, middle));
+            let with_cues = SearchStart {
+                cues: &cue,
+                first_level: 0,
+            };
+            let refit = SearchStart {
+                cues: &[],
+                first_level: REFIT_FIRST_LEVEL,
+            };
+            self.fit_joint(end, ends, &mut points, pred, &torso, with_cues);
+            let middle_start = SearchStart::FULL;
+            self.fit_joint(
+                middle,
+                Some((root, end)),
+                &mut points,
+                pred,
+                &torso,
+                middle_start,
+            );
+            self.fit_joint(end, ends, &mut points, pred, &torso, refit);
         }
         (points, torso)
     }
@@ -848,6 +896,8 @@ impl FitTracker {
         let layer = &mut *layer;
         // The current pose's cost on the current layer, once known.
         let mut here_cost: Option<f32> = None;
+        // Poses already costed on the current layer (see fit_joint).
+        let mut seen = CostMemo::default();
         let mut best = start;
         for level in 0..TORSO_SHIFT_STEPS_OF_HEIGHT.len() {
             let coarse = level < COARSE_LEVELS;
@@ -875,6 +925,7 @@ impl FitTracker {
                     * LAYER_MARGIN;
                 self.build_layer(layer, coarse, &self.shapes(&pts, &best), &moving, grow);
                 here_cost = None;
+                seen.clear();
             }
             let s = TORSO_SHIFT_STEPS_OF_HEIGHT[level] * h;
             let a = TORSO_TURN_STEPS_DEG[level].to_radians();
@@ -925,8 +976,15 @@ impl FitTracker {
                     },
                 ];
                 let mut cost_of = |t: &TorsoPose| {
-                    let pts = carry(t, points);
-                    self.layer_cost(layer, coarse, &self.shapes(&pts, t), &moving) + prior(&pts)
+                    let key = [
+                        t.root,
+                        Vec2::new(t.turn_rad, 0.0),
+                        Vec2::new(t.scale_x, t.scale_y),
+                    ];
+                    seen.get_or_insert(key, || {
+                        let pts = carry(t, points);
+                        self.layer_cost(layer, coarse, &self.shapes(&pts, t), &moving) + prior(&pts)
+                    })
                 };
                 let here = here.unwrap_or_else(|| cost_of(&b));
                 let mut pick = (usize::MAX, here);
@@ -959,8 +1017,9 @@ impl FitTracker {
         points: &mut [Vec2; JOINT_COUNT],
         pred: &[Vec2; JOINT_COUNT],
         torso: &TorsoPose,
-        cues: &[Vec2],
+        start: SearchStart<'_>,
     ) {
+        let SearchStart { cues, first_level } = start;
         let h = self.body_height_px;
         let is_middle = matches!(
             j,
@@ -1018,19 +1077,51 @@ impl FitTracker {
             let touches = |x: Joint| d.a == x || d.b == x;
             touches(j) || limb.is_some_and(|(_, o)| !is_middle && touches(o))
         });
-        // Compares candidate against current on the fine grid, over the
-        // union of their moving parts' boxes.
-        let better = |cand: &[Vec2; JOINT_COUNT], cur: &[Vec2; JOINT_COUNT]| -> bool {
-            let bbox = union(moved_parts(cand), moved_parts(cur));
+        // The moved joints' positions already costed on a layer: after a
+        // move the pattern's opposite point is the old pose, and
+        // candidates clamped to a bone's reach often coincide.
+        let key_joint = match limb {
+            Some((_, o)) if !is_middle => o,
+            _ => j,
+        };
+        let key = |pts: &[Vec2; JOINT_COUNT]| [pts[j.index()], pts[key_joint.index()]];
+        // The jumps (bends, cues) are compared on the fine grid, on one
+        // layer over all the limb can reach from its root: a candidate's
+        // cost there does not depend on the box as long as its parts are
+        // inside it.
+        let mut jump_costs = CostMemo::default();
+        let mut jump_layer_built = false;
+        let mut jump_cost = |pts: &[Vec2; JOINT_COUNT]| -> f32 {
             let mut layer = self.layer.borrow_mut();
-            let (grid, f) = self.grid_of(false);
-            let shapes = self.shapes(cur, torso);
-            layer.build(grid, f, bbox, &shapes, &moving, &COST_TENTHS);
-            let mut cost_of = |pts: &[Vec2; JOINT_COUNT]| {
+            if !jump_layer_built {
+                jump_layer_built = true;
+                let (grid, f) = self.grid_of(false);
+                let bbox = match limb {
+                    Some((root, other)) => {
+                        let (middle, end) = if is_middle { (j, other) } else { (other, j) };
+                        let bones = self.bone_px[middle.index()] + self.bone_px[end.index()];
+                        let widest = (0..PART_COUNT)
+                            .filter(|i| moving[*i])
+                            .map(|i| self.radius_px[i])
+                            .fold(0.0f32, f32::max);
+                        let reach = bones * (1.0 + BONE_SLACK)
+                            + widest
+                            + (HAND_HALF_OF_HEIGHT + FOOT_DROP_OF_HEIGHT) * h;
+                        let c = pts[root.index()];
+                        [c.x - reach, c.y - reach, c.x + reach, c.y + reach]
+                    }
+                    None => moved_parts(pts),
+                };
+                let shapes = self.shapes(pts, torso);
+                layer.build(grid, f, bbox, &shapes, &moving, &COST_TENTHS);
+            }
+            jump_costs.get_or_insert(key(pts), || {
                 self.layer_cost(&mut layer, false, &self.shapes(pts, torso), &moving)
                     + prior_of(pts)
-            };
-            cost_of(cand) < cost_of(cur)
+            })
+        };
+        let mut better = |cand: &[Vec2; JOINT_COUNT], cur: &[Vec2; JOINT_COUNT]| -> bool {
+            jump_cost(cand) < jump_cost(cur)
         };
         // The two elbow (knee) positions with both bones at full length
         // for the pose's root and end: a jump out of a wrong bend.
@@ -1071,10 +1162,11 @@ impl FitTracker {
         let layer = &mut *layer;
         // The current pose's cost on the current layer, once known.
         let mut here_cost: Option<f32> = None;
-        for (level, step) in JOINT_STEPS_OF_HEIGHT.iter().enumerate() {
+        let mut seen = CostMemo::default();
+        for (level, step) in JOINT_STEPS_OF_HEIGHT.iter().enumerate().skip(first_level) {
             let s = step * h;
             let coarse = level < COARSE_LEVELS;
-            if level == 0 || level == COARSE_LEVELS {
+            if level == first_level || level == COARSE_LEVELS {
                 // The static layer over all this phase's moves can reach
                 // (an end's move drags its middle joint by about as much).
                 let phase = if coarse {
@@ -1085,12 +1177,24 @@ impl FitTracker {
                 let grow = phase.iter().sum::<f32>() * h * MAX_MOVES_PER_STEP as f32 * LAYER_MARGIN;
                 self.build_layer(layer, coarse, &self.shapes(&cur, torso), &moving, grow);
                 here_cost = None;
+                seen.clear();
             }
+            // The finest step polls the axes only (see FINE_AXES_LEVEL).
+            let directions = if level >= FINE_AXES_LEVEL {
+                &DIRECTIONS[..4]
+            } else {
+                &DIRECTIONS[..]
+            };
             for _ in 0..MAX_MOVES_PER_STEP {
-                let cands = DIRECTIONS.map(|d| place(cur[j.index()] + d * s, &cur));
+                let cands: Vec<_> = directions
+                    .iter()
+                    .map(|d| place(cur[j.index()] + *d * s, &cur))
+                    .collect();
                 let mut cost_at = |pts: &[Vec2; JOINT_COUNT]| {
-                    self.layer_cost(layer, coarse, &self.shapes(pts, torso), &moving)
-                        + prior_of(pts)
+                    seen.get_or_insert(key(pts), || {
+                        self.layer_cost(layer, coarse, &self.shapes(pts, torso), &moving)
+                            + prior_of(pts)
+                    })
                 };
                 let here = here_cost.unwrap_or_else(|| cost_at(&cur));
                 let mut best = (usize::MAX, here);
@@ -1117,36 +1221,66 @@ impl FitTracker {
     fn confidence(&self, points: &[Vec2; JOINT_COUNT], torso: &TorsoPose) -> [f32; JOINT_COUNT] {
         let shapes = self.shapes(points, torso);
         let f = self.downscale as f32;
-        std::array::from_fn(|ji| {
-            let j = Joint::ALL[ji];
-            let mut agree = 0.0;
-            let mut total = 0.0;
-            for (i, d) in PARTS.iter().enumerate() {
-                if d.b != j && d.a != j {
-                    continue;
-                }
-                let s = &shapes[i];
-                let [x0, y0, x1, y1] = s.bbox();
-                let (gx0, gy0) = ((x0 / f).max(0.0) as u32, (y0 / f).max(0.0) as u32);
-                let gx1 = ((x1 / f).max(0.0) as u32).min(self.grid.width);
-                let gy1 = ((y1 / f).max(0.0) as u32).min(self.grid.height);
-                for y in gy0..gy1 {
-                    for x in gx0..gx1 {
-                        let q = Vec2::new((x as f32 + 0.5) * f, (y as f32 + 0.5) * f);
-                        if s.contains(q) {
-                            total += 1.0;
-                            let e = (self.grid.get(x, y) as usize).min(5);
-                            agree += 1.0 - mismatch(s.class as usize, e);
-                        }
+        // Per part once (a part belongs to both its joints): its samples
+        // and their agreement, in tenths (integers: exact sums).
+        let per_part: [(i64, i64); PART_COUNT] = std::array::from_fn(|i| {
+            let s = &shapes[i];
+            let class = (s.class as usize).min(CLASS_COUNT - 1);
+            let [x0, y0, x1, y1] = s.bbox();
+            let (gx0, gy0) = ((x0 / f).max(0.0) as u32, (y0 / f).max(0.0) as u32);
+            let gx1 = ((x1 / f).max(0.0) as u32).min(self.grid.width);
+            let gy1 = ((y1 / f).max(0.0) as u32).min(self.grid.height);
+            let (mut agree, mut total) = (0i64, 0i64);
+            for y in gy0..gy1 {
+                for x in gx0..gx1 {
+                    let q = Vec2::new((x as f32 + 0.5) * f, (y as f32 + 0.5) * f);
+                    if s.contains(q) {
+                        total += 1;
+                        let e = (self.grid.get(x, y) as usize).min(EVIDENCE_COUNT - 1);
+                        agree += i64::from(10 - COST_TENTHS[class][e]);
                     }
                 }
             }
-            if total > 0.0 {
-                agree / total
+            (agree, total)
+        });
+        std::array::from_fn(|ji| {
+            let j = Joint::ALL[ji];
+            let (agree, total) = PARTS
+                .iter()
+                .zip(&per_part)
+                .filter(|(d, _)| d.a == j || d.b == j)
+                .fold((0i64, 0i64), |(a, t), (_, (pa, pt))| (a + pa, t + pt));
+            if total > 0 {
+                agree as f32 * COST_UNIT / total as f32
             } else {
                 0.0
             }
         })
+    }
+}
+
+/// Costs of the candidates already evaluated on one search layer, keyed
+/// by the exact bits of what the candidates vary (a pattern search
+/// revisits its previous point after every move). A linear list: a layer
+/// sees a few dozen candidates.
+#[derive(Default)]
+struct CostMemo<const N: usize> {
+    entries: Vec<([u64; N], f32)>,
+}
+
+impl<const N: usize> CostMemo<N> {
+    fn clear(&mut self) {
+        self.entries.clear();
+    }
+
+    fn get_or_insert(&mut self, key: [Vec2; N], cost: impl FnOnce() -> f32) -> f32 {
+        let bits = key.map(|v| (u64::from(v.x.to_bits()) << 32) | u64::from(v.y.to_bits()));
+        if let Some((_, c)) = self.entries.iter().find(|(k, _)| *k == bits) {
+            return *c;
+        }
+        let c = cost();
+        self.entries.push((bits, c));
+        c
     }
 }
 
@@ -1160,16 +1294,31 @@ fn sample_grid(labels: &ImageGray8, f: u32, grid: &mut ImageGray8) {
     if gw == 0 {
         return;
     }
-    // Row slices and iterators: no per-sample index arithmetic or bounds
-    // check (this runs twice per frame over the whole image).
+    // Row slices cut into fixed-size chunks: no per-sample index
+    // arithmetic or bounds check, and the common steps (2 and 4) are
+    // constants the compiler vectorises (this runs twice per frame over
+    // the whole image).
     for (y, out) in grid.data.chunks_exact_mut(gw as usize).enumerate() {
         let src = (y * step + step / 2) * lw;
         let Some(row) = labels.data.get(src..src + lw) else {
             return;
         };
-        for (o, v) in out.iter_mut().zip(row.iter().skip(step / 2).step_by(step)) {
-            *o = *v;
+        match step {
+            2 => gather::<2>(out, row),
+            4 => gather::<4>(out, row),
+            _ => {
+                for (o, v) in out.iter_mut().zip(row.iter().skip(step / 2).step_by(step)) {
+                    *o = *v;
+                }
+            }
         }
+    }
+}
+
+/// `out[k] = row[k * N + N / 2]`.
+fn gather<const N: usize>(out: &mut [u8], row: &[u8]) {
+    for (o, c) in out.iter_mut().zip(row.chunks_exact(N)) {
+        *o = c[N / 2];
     }
 }
 
