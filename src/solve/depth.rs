@@ -90,7 +90,7 @@ impl Default for SignCosts {
             front_prior_arms: 0.2,
             front_prior_legs: 0.02,
             evidence: 0.5,
-            middle_fit: 1000.0,
+            middle_fit: 3000.0,
         }
     }
 }

@@ -114,11 +114,11 @@ pub struct SolveConfig {
     /// Sign rule of the limb depths.
     pub depth_sign: DepthSignRule,
     /// How [`DepthSignRule::Plausible`] finds the depths it signs for the
-    /// arms. Per bone measures best: `accuracy::depth_model_sweep` on 9
-    /// real clips, `fit` points (mean MPJPE 5.42 cm with the legs' `limb`,
-    /// against 5.55 with `limb` for all four limbs).
+    /// arms. Per bone measures best: with `limb` for the arms too, an
+    /// earlier run of `accuracy::depth_model_sweep` (9 real clips, `fit`
+    /// points) gave a mean MPJPE of 5.55 cm against 5.42.
     pub depth_model_arms: DepthModel,
-    /// The same for the legs: `limb` (mean 5.42 cm against 5.61 with
+    /// The same for the legs: `limb` (mean 5.29 cm against 5.53 with
     /// `per_bone` everywhere, the seed's rule): the segmentation shows no
     /// knee inside a trouser leg, so the tracked knee slides along a
     /// straight leg, which per bone reads as depth.

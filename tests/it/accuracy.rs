@@ -516,7 +516,7 @@ fn deadband_sweep() {
 #[ignore = "long measurement; prints the depth-model sweep"]
 fn depth_model_sweep() {
     use mocapd::solve::{DepthModel, DepthSignRule, SignCosts, SolveConfig};
-    const MIDDLE_FITS: [f32; 4] = [160.0, 320.0, 1000.0, 3000.0];
+    const MIDDLE_FITS: [f32; 3] = [320.0, 1000.0, 3000.0];
     let (_keep, root) = sweep_root();
     let mut rows = Vec::new();
     for clip in sweep_clips(&root) {
