@@ -96,7 +96,6 @@ impl Silhouetter {
         let Some(rect) = roi_rect(roi, foreground.width, foreground.height) else {
             return Ok(None);
         };
-        clear_box(silhouette, rect);
         let view = gray_view(foreground)?;
         let fg = Mat::roi(&view, rect).map_err(cv_err("roi"))?;
         let border = imgproc::morphology_default_border_value().map_err(cv_err("border"))?;
@@ -137,7 +136,7 @@ impl Silhouetter {
             .map_err(cv_err("morphologyEx close"))?,
             None => source.copy_to(&mut self.closed).map_err(cv_err("copy"))?,
         }
-        self.trace(silhouette, contour, Point::new(rect.x, rect.y))
+        self.trace(silhouette, contour, rect, Start::CopyClosed)
     }
 
     /// Like [`Silhouetter::extract`] without the morphology: the largest
@@ -166,13 +165,12 @@ impl Silhouetter {
         let Some(rect) = roi_rect(roi, mask.width, mask.height) else {
             return Ok(None);
         };
-        clear_box(silhouette, rect);
         let view = gray_view(mask)?;
         Mat::roi(&view, rect)
             .map_err(cv_err("roi"))?
             .copy_to(&mut self.closed)
             .map_err(cv_err("copy"))?;
-        self.trace(silhouette, contour, Point::new(rect.x, rect.y))
+        self.trace(silhouette, contour, rect, Start::CopyClosed)
     }
 
     /// Like [`Silhouetter::outline_in`] with `silhouette` as its own mask:
@@ -194,17 +192,24 @@ impl Silhouetter {
                 .copy_to(&mut self.closed)
                 .map_err(cv_err("copy"))?;
         }
-        clear_box(silhouette, rect);
-        self.trace(silhouette, contour, Point::new(rect.x, rect.y))
+        self.trace(silhouette, contour, rect, Start::InPlace)
     }
 
     /// The largest region of `self.closed` into `silhouette` and `contour`.
-    /// `offset` is the position of `self.closed`'s origin in the image.
+    /// `rect` is `self.closed`'s place in the image; `start` says whether
+    /// `silhouette` already holds `self.closed` there.
+    ///
+    /// Rather than clearing the box and filling the outer contour (the
+    /// costliest draw of the stage), the mask itself is kept and only what
+    /// differs from it is drawn: the other regions erased, then the small
+    /// holes filled. A region's fill covers exactly its pixels and holes,
+    /// so the result is the same.
     fn trace(
         &mut self,
         silhouette: &mut ImageGray8,
         contour: &mut Vec<Vec2>,
-        offset: Point,
+        rect: Rect,
+        start: Start,
     ) -> Result<Option<f64>, SegmentError> {
         imgproc::find_contours_with_hierarchy(
             &self.closed,
@@ -212,24 +217,28 @@ impl Silhouetter {
             &mut self.hierarchy,
             imgproc::RETR_CCOMP,
             imgproc::CHAIN_APPROX_NONE,
-            offset,
+            Point::new(rect.x, rect.y),
         )
         .map_err(cv_err("findContours"))?;
-        let Some((best, area)) = self.largest_outer()? else {
+        let best = match self.largest_outer()? {
+            Some((best, area)) if area >= self.params.min_area_px => Some((best, area)),
+            _ => None,
+        };
+        let Some((best, area)) = best else {
+            clear_box(silhouette, rect);
             return Ok(None);
         };
-        if area < self.params.min_area_px {
-            return Ok(None);
+        if start == Start::CopyClosed {
+            copy_box(&self.closed, silhouette, rect)?;
         }
         let mut out = gray_view_mut(silhouette)?;
-        let white = Scalar::all(255.0);
-        let draw = |img: &mut _, idx: i32, color: Scalar, thickness: i32| {
+        let draw = |img: &mut _, idx: usize, color: Scalar| {
             imgproc::draw_contours(
                 img,
                 &self.contours,
-                idx,
+                idx as i32,
                 color,
-                thickness,
+                imgproc::FILLED,
                 imgproc::LINE_8,
                 &opencv::core::no_array(),
                 0,
@@ -237,9 +246,15 @@ impl Silhouetter {
             )
             .map_err(cv_err("drawContours"))
         };
-        draw(&mut out, best as i32, white, imgproc::FILLED)?;
-        // Big holes: cut them back out, then restore their rims, which are
-        // person pixels traced by the hole's contour.
+        // Every other region goes, islands in the holes included; those in
+        // small holes come back with the hole's fill below.
+        for (i, h) in self.hierarchy.iter().enumerate() {
+            if h[3] < 0 && i != best {
+                draw(&mut out, i, Scalar::all(0.0))?;
+            }
+        }
+        // Small holes are filled; big ones (an arm akimbo) stay as they are
+        // in the mask, background within a rim of person pixels.
         let max_hole = self.params.max_hole_fraction as f64 * area;
         for (i, h) in self.hierarchy.iter().enumerate() {
             if h[3] != best as i32 {
@@ -247,9 +262,8 @@ impl Silhouetter {
             }
             let hole = self.contours.get(i).map_err(cv_err("contour"))?;
             let hole_area = imgproc::contour_area(&hole, false).map_err(cv_err("contourArea"))?;
-            if hole_area > max_hole {
-                draw(&mut out, i as i32, Scalar::all(0.0), imgproc::FILLED)?;
-                draw(&mut out, i as i32, white, 1)?;
+            if hole_area <= max_hole {
+                draw(&mut out, i, Scalar::all(255.0))?;
             }
         }
         let outer = self.contours.get(best).map_err(cv_err("contour"))?;
@@ -276,6 +290,27 @@ impl Silhouetter {
         }
         Ok(best)
     }
+}
+
+/// Whether [`Silhouetter::trace`]'s silhouette box holds the mask already.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Start {
+    /// The mask is in `closed` only: copy it into the box.
+    CopyClosed,
+    /// The box of the silhouette is the mask (re-outlining in place).
+    InPlace,
+}
+
+/// Copies `src` (a `CV_8UC1` Mat of `rect`'s size) into `rect` of `img`.
+fn copy_box(src: &Mat, img: &mut ImageGray8, rect: Rect) -> Result<(), SegmentError> {
+    let bytes = src.data_bytes().map_err(cv_err("closed bytes"))?;
+    let (w, bw) = (img.width as usize, rect.width as usize);
+    let (x0, y0) = (rect.x as usize, rect.y as usize);
+    for (k, row) in bytes.chunks_exact(bw).enumerate() {
+        let start = (y0 + k) * w + x0;
+        img.data[start..start + bw].copy_from_slice(row);
+    }
+    Ok(())
 }
 
 /// Zeroes the pixels of `img` inside `rect` (within the image).
