@@ -7,7 +7,6 @@
 //! the person's colour just inside, its share of person is the projection
 //! t = (I - B)·(P - B) / |P - B|², and it is person when t >= 1/2.
 
-
 use super::background::{code, BackgroundModel};
 use super::morph::{Kernel, Morphology, Op, View};
 use super::SegmentError;
