@@ -3,11 +3,12 @@
 //! small holes filled, and its outer contour.
 
 use glam::Vec2;
-use opencv::core::{Mat, Point, Rect, Scalar, Size, Vec4i, Vector};
+use opencv::core::{Mat, Point, Rect, Scalar, Vec4i, Vector, CV_8UC1};
 use opencv::imgproc;
 use opencv::prelude::*;
 
 use super::cv::{cv_err, gray_view, gray_view_mut};
+use super::morph::{Kernel, Morphology, Op, View};
 use super::SegmentError;
 use crate::image::ImageGray8;
 
@@ -29,26 +30,18 @@ pub struct SilhouetteParams {
 #[derive(Debug)]
 pub struct Silhouetter {
     params: SilhouetteParams,
-    open_kernel: Option<Mat>,
-    close_kernel: Option<Mat>,
-    opened: Mat,
+    open_kernel: Option<Kernel>,
+    close_kernel: Option<Kernel>,
+    morphology: Morphology,
+    /// Box-sized scratch masks of the opening and closing.
+    scratch: [Vec<u8>; 2],
     closed: Mat,
     contours: Vector<Vector<Point>>,
     hierarchy: Vector<Vec4i>,
 }
 
-fn kernel(radius: u32) -> Result<Option<Mat>, SegmentError> {
-    if radius == 0 {
-        return Ok(None);
-    }
-    let side = 2 * radius as i32 + 1;
-    imgproc::get_structuring_element(
-        imgproc::MORPH_ELLIPSE,
-        Size::new(side, side),
-        Point::new(-1, -1),
-    )
-    .map(Some)
-    .map_err(cv_err("getStructuringElement"))
+fn kernel(radius: u32) -> Option<Kernel> {
+    (radius > 0).then(|| Kernel::ellipse(radius))
 }
 
 impl Silhouetter {
@@ -56,9 +49,10 @@ impl Silhouetter {
     pub fn new(params: SilhouetteParams) -> Result<Silhouetter, SegmentError> {
         Ok(Silhouetter {
             params,
-            open_kernel: kernel(params.open_radius_px)?,
-            close_kernel: kernel(params.close_radius_px)?,
-            opened: Mat::default(),
+            open_kernel: kernel(params.open_radius_px),
+            close_kernel: kernel(params.close_radius_px),
+            morphology: Morphology::default(),
+            scratch: [Vec::new(), Vec::new()],
             closed: Mat::default(),
             contours: Vector::new(),
             hierarchy: Vector::new(),
@@ -96,48 +90,43 @@ impl Silhouetter {
         let Some(rect) = roi_rect(roi, foreground.width, foreground.height) else {
             return Ok(None);
         };
-        clear_box(silhouette, rect);
-        let view = gray_view(foreground)?;
-        let fg = Mat::roi(&view, rect).map_err(cv_err("roi"))?;
-        let border = imgproc::morphology_default_border_value().map_err(cv_err("border"))?;
-        let anchor = Point::new(-1, -1);
-        // Isolated: pixels beyond the box are not read as the border.
-        let border_type = opencv::core::BORDER_CONSTANT | opencv::core::BORDER_ISOLATED;
-        let source: &Mat = match &self.open_kernel {
+        let (bw, bh) = (rect.width as usize, rect.height as usize);
+        let stride = foreground.width as usize;
+        let start = rect.y as usize * stride + rect.x as usize;
+        let fg = View {
+            data: &foreground.data[start..],
+            stride,
+            width: bw,
+            height: bh,
+        };
+        let closed = box_mat(&mut self.closed, rect)?;
+        let [a, b] = &mut self.scratch;
+        a.resize(bw * bh, 0);
+        b.resize(bw * bh, 0);
+        // Opening then closing: erode, dilate, dilate, erode, each as
+        // OpenCV's morphologyEx with its default border would.
+        let opened = match &self.open_kernel {
             Some(k) => {
-                imgproc::morphology_ex(
-                    &fg,
-                    &mut self.opened,
-                    imgproc::MORPH_OPEN,
-                    k,
-                    anchor,
-                    1,
-                    border_type,
-                    border,
-                )
-                .map_err(cv_err("morphologyEx open"))?;
-                &self.opened
+                self.morphology.apply(Op::Erode, k, fg, a, bw);
+                self.morphology
+                    .apply(Op::Dilate, k, View::packed(a, bw, bh), b, bw);
+                View::packed(b, bw, bh)
             }
-            None => {
-                fg.copy_to(&mut self.opened).map_err(cv_err("copy"))?;
-                &self.opened
-            }
+            None => fg,
         };
         match &self.close_kernel {
-            Some(k) => imgproc::morphology_ex(
-                source,
-                &mut self.closed,
-                imgproc::MORPH_CLOSE,
-                k,
-                anchor,
-                1,
-                border_type,
-                border,
-            )
-            .map_err(cv_err("morphologyEx close"))?,
-            None => source.copy_to(&mut self.closed).map_err(cv_err("copy"))?,
+            Some(k) => {
+                self.morphology.apply(Op::Dilate, k, opened, a, bw);
+                self.morphology
+                    .apply(Op::Erode, k, View::packed(a, bw, bh), closed, bw);
+            }
+            None => {
+                for (y, row) in closed.chunks_exact_mut(bw).enumerate() {
+                    row.copy_from_slice(&opened.data[y * opened.stride..][..bw]);
+                }
+            }
         }
-        self.trace(silhouette, contour, Point::new(rect.x, rect.y))
+        self.trace(silhouette, contour, rect, Start::CopyClosed)
     }
 
     /// Like [`Silhouetter::extract`] without the morphology: the largest
@@ -166,13 +155,12 @@ impl Silhouetter {
         let Some(rect) = roi_rect(roi, mask.width, mask.height) else {
             return Ok(None);
         };
-        clear_box(silhouette, rect);
         let view = gray_view(mask)?;
         Mat::roi(&view, rect)
             .map_err(cv_err("roi"))?
             .copy_to(&mut self.closed)
             .map_err(cv_err("copy"))?;
-        self.trace(silhouette, contour, Point::new(rect.x, rect.y))
+        self.trace(silhouette, contour, rect, Start::CopyClosed)
     }
 
     /// Like [`Silhouetter::outline_in`] with `silhouette` as its own mask:
@@ -194,17 +182,24 @@ impl Silhouetter {
                 .copy_to(&mut self.closed)
                 .map_err(cv_err("copy"))?;
         }
-        clear_box(silhouette, rect);
-        self.trace(silhouette, contour, Point::new(rect.x, rect.y))
+        self.trace(silhouette, contour, rect, Start::InPlace)
     }
 
     /// The largest region of `self.closed` into `silhouette` and `contour`.
-    /// `offset` is the position of `self.closed`'s origin in the image.
+    /// `rect` is `self.closed`'s place in the image; `start` says whether
+    /// `silhouette` already holds `self.closed` there.
+    ///
+    /// Rather than clearing the box and filling the outer contour (the
+    /// costliest draw of the stage), the mask itself is kept and only what
+    /// differs from it is drawn: the other regions erased, then the small
+    /// holes filled. A region's fill covers exactly its pixels and holes,
+    /// so the result is the same.
     fn trace(
         &mut self,
         silhouette: &mut ImageGray8,
         contour: &mut Vec<Vec2>,
-        offset: Point,
+        rect: Rect,
+        start: Start,
     ) -> Result<Option<f64>, SegmentError> {
         imgproc::find_contours_with_hierarchy(
             &self.closed,
@@ -212,24 +207,28 @@ impl Silhouetter {
             &mut self.hierarchy,
             imgproc::RETR_CCOMP,
             imgproc::CHAIN_APPROX_NONE,
-            offset,
+            Point::new(rect.x, rect.y),
         )
         .map_err(cv_err("findContours"))?;
-        let Some((best, area)) = self.largest_outer()? else {
+        let best = match self.largest_outer()? {
+            Some((best, area)) if area >= self.params.min_area_px => Some((best, area)),
+            _ => None,
+        };
+        let Some((best, area)) = best else {
+            clear_box(silhouette, rect);
             return Ok(None);
         };
-        if area < self.params.min_area_px {
-            return Ok(None);
+        if start == Start::CopyClosed {
+            copy_box(&self.closed, silhouette, rect)?;
         }
         let mut out = gray_view_mut(silhouette)?;
-        let white = Scalar::all(255.0);
-        let draw = |img: &mut _, idx: i32, color: Scalar, thickness: i32| {
+        let draw = |img: &mut _, idx: usize, color: Scalar| {
             imgproc::draw_contours(
                 img,
                 &self.contours,
-                idx,
+                idx as i32,
                 color,
-                thickness,
+                imgproc::FILLED,
                 imgproc::LINE_8,
                 &opencv::core::no_array(),
                 0,
@@ -237,9 +236,15 @@ impl Silhouetter {
             )
             .map_err(cv_err("drawContours"))
         };
-        draw(&mut out, best as i32, white, imgproc::FILLED)?;
-        // Big holes: cut them back out, then restore their rims, which are
-        // person pixels traced by the hole's contour.
+        // Every other region goes, islands in the holes included; those in
+        // small holes come back with the hole's fill below.
+        for (i, h) in self.hierarchy.iter().enumerate() {
+            if h[3] < 0 && i != best {
+                draw(&mut out, i, Scalar::all(0.0))?;
+            }
+        }
+        // Small holes are filled; big ones (an arm akimbo) stay as they are
+        // in the mask, background within a rim of person pixels.
         let max_hole = self.params.max_hole_fraction as f64 * area;
         for (i, h) in self.hierarchy.iter().enumerate() {
             if h[3] != best as i32 {
@@ -247,9 +252,8 @@ impl Silhouetter {
             }
             let hole = self.contours.get(i).map_err(cv_err("contour"))?;
             let hole_area = imgproc::contour_area(&hole, false).map_err(cv_err("contourArea"))?;
-            if hole_area > max_hole {
-                draw(&mut out, i as i32, Scalar::all(0.0), imgproc::FILLED)?;
-                draw(&mut out, i as i32, white, 1)?;
+            if hole_area <= max_hole {
+                draw(&mut out, i, Scalar::all(255.0))?;
             }
         }
         let outer = self.contours.get(best).map_err(cv_err("contour"))?;
@@ -276,6 +280,37 @@ impl Silhouetter {
         }
         Ok(best)
     }
+}
+
+/// Whether [`Silhouetter::trace`]'s silhouette box holds the mask already.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Start {
+    /// The mask is in `closed` only: copy it into the box.
+    CopyClosed,
+    /// The box of the silhouette is the mask (re-outlining in place).
+    InPlace,
+}
+
+/// `mat` made a `CV_8UC1` Mat of `rect`'s size (reallocated only when the
+/// size changes); its bytes, to be overwritten.
+fn box_mat(mat: &mut Mat, rect: Rect) -> Result<&mut [u8], SegmentError> {
+    if mat.rows() != rect.height || mat.cols() != rect.width || mat.typ() != CV_8UC1 {
+        *mat = Mat::new_rows_cols_with_default(rect.height, rect.width, CV_8UC1, Scalar::all(0.0))
+            .map_err(cv_err("Mat::new"))?;
+    }
+    mat.data_bytes_mut().map_err(cv_err("closed bytes"))
+}
+
+/// Copies `src` (a `CV_8UC1` Mat of `rect`'s size) into `rect` of `img`.
+fn copy_box(src: &Mat, img: &mut ImageGray8, rect: Rect) -> Result<(), SegmentError> {
+    let bytes = src.data_bytes().map_err(cv_err("closed bytes"))?;
+    let (w, bw) = (img.width as usize, rect.width as usize);
+    let (x0, y0) = (rect.x as usize, rect.y as usize);
+    for (k, row) in bytes.chunks_exact(bw).enumerate() {
+        let start = (y0 + k) * w + x0;
+        img.data[start..start + bw].copy_from_slice(row);
+    }
+    Ok(())
 }
 
 /// Zeroes the pixels of `img` inside `rect` (within the image).
