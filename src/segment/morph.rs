@@ -180,7 +180,7 @@ mod tests {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
         let (w, h) = (37, 29);
         let mut morph = Morphology::default();
-        for trial in 0..40u32 {
+        for trial in 0..40 {
             // Blobs of 255 on 0, with some grey values for the grey-level case.
             let img: Vec<u8> = (0..w * h)
                 .map(|_| match rng.random_range(0..10) {
@@ -199,8 +199,8 @@ mod tests {
             );
             let radius = 1 + trial % 4;
             let shapes = [
-                (imgproc::MORPH_ELLIPSE, Kernel::ellipse(radius)),
-                (imgproc::MORPH_RECT, Kernel::square(radius)),
+                (imgproc::MORPH_ELLIPSE, Kernel::ellipse(radius as u32)),
+                (imgproc::MORPH_RECT, Kernel::square(radius as u32)),
             ];
             for (shape, kernel) in shapes {
                 let side = 2 * radius as i32 + 1;
