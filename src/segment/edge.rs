@@ -7,8 +7,12 @@
 //! the person's colour just inside, its share of person is the projection
 //! t = (I - B)·(P - B) / |P - B|², and it is person when t >= 1/2.
 
+use opencv::core::{Mat, Point, Rect, Scalar, Size};
+use opencv::imgproc;
+use opencv::prelude::*;
+
 use super::background::{code, BackgroundModel};
-use super::morph::{Kernel, Morphology, Op, View};
+use super::cv::{cv_err, gray_view};
 use super::SegmentError;
 use crate::image::{ImageBgr8, ImageGray8};
 
@@ -33,11 +37,8 @@ const PERSON_SHARE: f32 = 0.5;
 /// Reusable buffers of the refinement.
 #[derive(Debug, Default)]
 pub struct EdgeRefiner {
-    /// Frame-sized erosion and dilation of the silhouette (valid in the
-    /// box of the last call only).
-    inner: Vec<u8>,
-    outer: Vec<u8>,
-    morphology: Morphology,
+    inner: Mat,
+    outer: Mat,
     /// The summed-area table's storage, kept between frames.
     sums: Vec<[u32; 4]>,
 }
@@ -62,9 +63,17 @@ impl EdgeRefiner {
         if p.band_px == 0 {
             return Ok(());
         }
-        // A square band: it measured better than a disc on the synthetic
-        // recordings (demo plain IoU 0.979 → 0.982, every recording up).
-        let kernel = Kernel::square(p.band_px);
+        let side = 2 * p.band_px as i32 + 1;
+        // A square band: OpenCV runs rectangular kernels separably, and it
+        // measured better than a disc on the synthetic recordings (demo
+        // plain IoU 0.979 → 0.982, every recording up).
+        let kernel = imgproc::get_structuring_element(
+            imgproc::MORPH_RECT,
+            Size::new(side, side),
+            Point::new(-1, -1),
+        )
+        .map_err(cv_err("getStructuringElement"))?;
+        let border = imgproc::morphology_default_border_value().map_err(cv_err("border"))?;
         let (w, h) = (frame.width as usize, frame.height as usize);
         let [sx0, sy0, sx1, sy1] = silhouette_box;
         if sx0 >= sx1.min(w) || sy0 >= sy1.min(h) {
@@ -75,26 +84,38 @@ impl EdgeRefiner {
         let grow = p.band_px as usize + 1;
         let (rx0, ry0) = (sx0.saturating_sub(grow), sy0.saturating_sub(grow));
         let (rx1, ry1) = ((sx1 + grow).min(w), (sy1 + grow).min(h));
+        let rect = Rect::new(
+            rx0 as i32,
+            ry0 as i32,
+            (rx1 - rx0) as i32,
+            (ry1 - ry0) as i32,
+        );
         for buffer in [&mut self.inner, &mut self.outer] {
+            if buffer.rows() != h as i32 || buffer.cols() != w as i32 {
+                *buffer = Mat::new_rows_cols_with_default(
+                    h as i32,
+                    w as i32,
+                    opencv::core::CV_8UC1,
+                    Scalar::all(0.0),
+                )
+                .map_err(cv_err("Mat::new"))?;
+            }
             // No clearing: only the box written below is read.
-            buffer.resize(w * h, 0);
         }
         {
-            let start = ry0 * w + rx0;
-            let src = View {
-                data: &silhouette.data[start..],
-                stride: w,
-                width: rx1 - rx0,
-                height: ry1 - ry0,
-            };
-            // Beyond the box the silhouette is zero within the band, so
-            // treating it as the operation's identity changes nothing.
-            for (buffer, op) in [(&mut self.inner, Op::Erode), (&mut self.outer, Op::Dilate)] {
-                self.morphology
-                    .apply(op, &kernel, src, &mut buffer[start..], w);
-            }
+            let view = gray_view(silhouette)?;
+            let src = Mat::roi(&view, rect).map_err(cv_err("roi"))?;
+            let anchor = Point::new(-1, -1);
+            let constant = opencv::core::BORDER_CONSTANT;
+            let mut inner_roi = Mat::roi_mut(&mut self.inner, rect).map_err(cv_err("roi"))?;
+            imgproc::erode(&src, &mut inner_roi, &kernel, anchor, 1, constant, border)
+                .map_err(cv_err("erode"))?;
+            let mut outer_roi = Mat::roi_mut(&mut self.outer, rect).map_err(cv_err("roi"))?;
+            imgproc::dilate(&src, &mut outer_roi, &kernel, anchor, 1, constant, border)
+                .map_err(cv_err("dilate"))?;
         }
-        let (inner, outer) = (&self.inner[..], &self.outer[..]);
+        let inner = self.inner.data_bytes().map_err(cv_err("inner bytes"))?;
+        let outer = self.outer.data_bytes().map_err(cv_err("outer bytes"))?;
         // The band reaches at most band_px beyond the silhouette's box.
         let [x0, y0, x1, y1] = [rx0, ry0, rx1, ry1];
         // Window sums of the strong interior's colours from a summed-area

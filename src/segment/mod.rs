@@ -16,7 +16,6 @@ pub(crate) mod cv;
 pub mod debug;
 pub mod edge;
 pub mod moments;
-mod morph;
 pub mod record;
 pub mod silhouette;
 pub mod skin;

@@ -3,12 +3,11 @@
 //! small holes filled, and its outer contour.
 
 use glam::Vec2;
-use opencv::core::{Mat, Point, Rect, Scalar, Vec4i, Vector, CV_8UC1};
+use opencv::core::{Mat, Point, Rect, Scalar, Size, Vec4i, Vector};
 use opencv::imgproc;
 use opencv::prelude::*;
 
 use super::cv::{cv_err, gray_view, gray_view_mut};
-use super::morph::{Kernel, Morphology, Op, View};
 use super::SegmentError;
 use crate::image::ImageGray8;
 
@@ -30,18 +29,26 @@ pub struct SilhouetteParams {
 #[derive(Debug)]
 pub struct Silhouetter {
     params: SilhouetteParams,
-    open_kernel: Option<Kernel>,
-    close_kernel: Option<Kernel>,
-    morphology: Morphology,
-    /// Box-sized scratch masks of the opening and closing.
-    scratch: [Vec<u8>; 2],
+    open_kernel: Option<Mat>,
+    close_kernel: Option<Mat>,
+    opened: Mat,
     closed: Mat,
     contours: Vector<Vector<Point>>,
     hierarchy: Vector<Vec4i>,
 }
 
-fn kernel(radius: u32) -> Option<Kernel> {
-    (radius > 0).then(|| Kernel::ellipse(radius))
+fn kernel(radius: u32) -> Result<Option<Mat>, SegmentError> {
+    if radius == 0 {
+        return Ok(None);
+    }
+    let side = 2 * radius as i32 + 1;
+    imgproc::get_structuring_element(
+        imgproc::MORPH_ELLIPSE,
+        Size::new(side, side),
+        Point::new(-1, -1),
+    )
+    .map(Some)
+    .map_err(cv_err("getStructuringElement"))
 }
 
 impl Silhouetter {
@@ -49,10 +56,9 @@ impl Silhouetter {
     pub fn new(params: SilhouetteParams) -> Result<Silhouetter, SegmentError> {
         Ok(Silhouetter {
             params,
-            open_kernel: kernel(params.open_radius_px),
-            close_kernel: kernel(params.close_radius_px),
-            morphology: Morphology::default(),
-            scratch: [Vec::new(), Vec::new()],
+            open_kernel: kernel(params.open_radius_px)?,
+            close_kernel: kernel(params.close_radius_px)?,
+            opened: Mat::default(),
             closed: Mat::default(),
             contours: Vector::new(),
             hierarchy: Vector::new(),
@@ -90,41 +96,45 @@ impl Silhouetter {
         let Some(rect) = roi_rect(roi, foreground.width, foreground.height) else {
             return Ok(None);
         };
-        let (bw, bh) = (rect.width as usize, rect.height as usize);
-        let stride = foreground.width as usize;
-        let start = rect.y as usize * stride + rect.x as usize;
-        let fg = View {
-            data: &foreground.data[start..],
-            stride,
-            width: bw,
-            height: bh,
-        };
-        let closed = box_mat(&mut self.closed, rect)?;
-        let [a, b] = &mut self.scratch;
-        a.resize(bw * bh, 0);
-        b.resize(bw * bh, 0);
-        // Opening then closing: erode, dilate, dilate, erode, each as
-        // OpenCV's morphologyEx with its default border would.
-        let opened = match &self.open_kernel {
+        let view = gray_view(foreground)?;
+        let fg = Mat::roi(&view, rect).map_err(cv_err("roi"))?;
+        let border = imgproc::morphology_default_border_value().map_err(cv_err("border"))?;
+        let anchor = Point::new(-1, -1);
+        // Isolated: pixels beyond the box are not read as the border.
+        let border_type = opencv::core::BORDER_CONSTANT | opencv::core::BORDER_ISOLATED;
+        let source: &Mat = match &self.open_kernel {
             Some(k) => {
-                self.morphology.apply(Op::Erode, k, fg, a, bw);
-                self.morphology
-                    .apply(Op::Dilate, k, View::packed(a, bw, bh), b, bw);
-                View::packed(b, bw, bh)
-            }
-            None => fg,
-        };
-        match &self.close_kernel {
-            Some(k) => {
-                self.morphology.apply(Op::Dilate, k, opened, a, bw);
-                self.morphology
-                    .apply(Op::Erode, k, View::packed(a, bw, bh), closed, bw);
+                imgproc::morphology_ex(
+                    &fg,
+                    &mut self.opened,
+                    imgproc::MORPH_OPEN,
+                    k,
+                    anchor,
+                    1,
+                    border_type,
+                    border,
+                )
+                .map_err(cv_err("morphologyEx open"))?;
+                &self.opened
             }
             None => {
-                for (y, row) in closed.chunks_exact_mut(bw).enumerate() {
-                    row.copy_from_slice(&opened.data[y * opened.stride..][..bw]);
-                }
+                fg.copy_to(&mut self.opened).map_err(cv_err("copy"))?;
+                &self.opened
             }
+        };
+        match &self.close_kernel {
+            Some(k) => imgproc::morphology_ex(
+                source,
+                &mut self.closed,
+                imgproc::MORPH_CLOSE,
+                k,
+                anchor,
+                1,
+                border_type,
+                border,
+            )
+            .map_err(cv_err("morphologyEx close"))?,
+            None => source.copy_to(&mut self.closed).map_err(cv_err("copy"))?,
         }
         self.trace(silhouette, contour, rect, Start::CopyClosed)
     }
@@ -289,16 +299,6 @@ enum Start {
     CopyClosed,
     /// The box of the silhouette is the mask (re-outlining in place).
     InPlace,
-}
-
-/// `mat` made a `CV_8UC1` Mat of `rect`'s size (reallocated only when the
-/// size changes); its bytes, to be overwritten.
-fn box_mat(mat: &mut Mat, rect: Rect) -> Result<&mut [u8], SegmentError> {
-    if mat.rows() != rect.height || mat.cols() != rect.width || mat.typ() != CV_8UC1 {
-        *mat = Mat::new_rows_cols_with_default(rect.height, rect.width, CV_8UC1, Scalar::all(0.0))
-            .map_err(cv_err("Mat::new"))?;
-    }
-    mat.data_bytes_mut().map_err(cv_err("closed bytes"))
 }
 
 /// Copies `src` (a `CV_8UC1` Mat of `rect`'s size) into `rect` of `img`.
