@@ -286,6 +286,8 @@ const TORSO_SCALE_Y_RANGE: (f32, f32) = (0.6, 1.1);
 /// middle joint (and turn the hand about it) by about as much again.
 const LAYER_MARGIN: f32 = 2.0;
 /// The first search levels (largest steps) run on the coarse grid.
+/// Measured on the stages bench: the torso's 1/200 H level on the coarse
+/// grid too, or the torso starting at 1/100 H, was no faster.
 const COARSE_LEVELS: usize = 2;
 /// A limb end's second search (after its middle joint's) starts at this
 /// level (a step of 1/200 H): it has just been fitted with the larger
@@ -304,6 +306,9 @@ const MAX_MOVES_PER_STEP: usize = 3;
 /// sample at the default downscale) a joint's pattern polls the 4 axes
 /// only: the diagonals' half-sample moves rarely change which samples a
 /// part covers, and the axes reach the same points in two moves.
+/// Measured on the accuracy table: the axes only from 1/200 H on (for all
+/// joints, or for the middle joints and the ends' refits only) was 6–10 %
+/// faster but lost up to 0.11 % H of 2D error on the ACCAD clips.
 const FINE_AXES_LEVEL: usize = 4;
 const D: f32 = std::f32::consts::FRAC_1_SQRT_2;
 /// Unit pattern directions: the 4 axes and the 4 diagonals.
