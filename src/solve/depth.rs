@@ -7,6 +7,7 @@ use glam::{Quat, Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 
 use super::ik::LimbRest;
+use crate::skeleton::Joint;
 
 /// How the sign of each limb bone's depth difference is chosen. Depth grows
 /// toward the camera (+Z: the subject faces the camera).
@@ -168,6 +169,40 @@ pub struct LimbImage<'a> {
     /// Evidence that the middle and end joints are nearer the camera than
     /// their parents, in [−1, 1].
     pub evidence: [Option<f32>; 2],
+}
+
+/// Radius of the face around the Head point, as a fraction of the
+/// Neck–Head distance: the Head joint sits near the middle of the head,
+/// and the face reaches about as far out as the neck is below it.
+const FACE_RADIUS_OF_NECK: f32 = 0.8;
+
+/// Whether `hand`'s image point lies over the trunk (the quadrilateral of
+/// the shoulder and hip joints) or the face (a disc about the Head point),
+/// image coordinates.
+pub fn over_body(points: &[Vec2; crate::skeleton::JOINT_COUNT], hand: Joint) -> bool {
+    let at = |j: Joint| points[j.index()];
+    let p = at(hand);
+    let head = at(Joint::Head);
+    if p.distance(head) <= FACE_RADIUS_OF_NECK * head.distance(at(Joint::Neck)) {
+        return true;
+    }
+    let quad = [
+        at(Joint::LeftUpperArm),
+        at(Joint::LeftUpperLeg),
+        at(Joint::RightUpperLeg),
+        at(Joint::RightUpperArm),
+    ];
+    // Inside a convex polygon: on the same side of every edge.
+    let sides = (0..4).map(|i| {
+        let (a, b) = (quad[i], quad[(i + 1) % 4]);
+        (b - a).perp_dot(p - a)
+    });
+    let (mut pos, mut neg) = (false, false);
+    for side in sides {
+        pos |= side > 0.0;
+        neg |= side < 0.0;
+    }
+    !(pos && neg)
 }
 
 /// The depths chosen for one limb.
@@ -433,6 +468,31 @@ mod tests {
             points_cm,
             evidence: [None; 2],
         }
+    }
+
+    #[test]
+    fn a_hand_over_the_trunk_or_the_face_is_over_the_body() {
+        use crate::skeleton::JOINT_COUNT;
+        // An upright figure, image coordinates (y down), shoulders at
+        // x 290 and 350, hips at 303 and 337, head at (320, 103).
+        let mut p = [Vec2::ZERO; JOINT_COUNT];
+        let mut set = |j: Joint, x: f32, y: f32| p[j.index()] = Vec2::new(x, y);
+        set(Joint::Head, 320.0, 103.0);
+        set(Joint::Neck, 320.0, 135.0);
+        set(Joint::LeftUpperArm, 350.0, 142.0);
+        set(Joint::RightUpperArm, 290.0, 142.0);
+        set(Joint::LeftUpperLeg, 337.0, 247.0);
+        set(Joint::RightUpperLeg, 303.0, 247.0);
+        let hand_at = |x: f32, y: f32| {
+            let mut q = p;
+            q[Joint::LeftHand.index()] = Vec2::new(x, y);
+            over_body(&q, Joint::LeftHand)
+        };
+        assert!(hand_at(320.0, 190.0), "on the chest");
+        assert!(hand_at(330.0, 100.0), "on the face");
+        assert!(!hand_at(360.0, 250.0), "hanging at the side");
+        assert!(!hand_at(350.0, 40.0), "raised above the head");
+        assert!(!hand_at(450.0, 142.0), "held out sideways");
     }
 
     #[test]

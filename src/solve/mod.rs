@@ -141,6 +141,11 @@ pub struct SolveConfig {
     /// shortened trunk leans forward. Off, the trunk stays at depth 0 (the
     /// seed's rule).
     pub torso_lean: bool,
+    /// Occlusion order as depth evidence: a hand drawn over the trunk or
+    /// the face is in front of the body, so its upper arm points forward
+    /// (a hand cannot reach there behind the body and stay visible).
+    /// Weighed by [`SignCosts::evidence`].
+    pub hand_over_body_evidence: bool,
     /// A limb bone takes depth only once its image is shorter than this
     /// fraction of its length (1: the seed's sqrt(l² − d²) as written).
     /// Tracked bones come out a few per cent short of their length even
@@ -185,6 +190,7 @@ impl Default for SolveConfig {
             depth_filter: FilterConfig::OneEuro(DEFAULT_ONE_EURO),
             fold_swivel: false,
             torso_lean: true,
+            hand_over_body_evidence: true,
             limb_deadband: 1.0,
             root_translation: RootTranslation::HipsPoint,
             root_rotation: RootRotation::HipsToNeck,
@@ -481,6 +487,14 @@ impl Solver {
             parent_world = world;
         }
 
+        let mut evidence = input.depth_evidence;
+        if self.cfg.hand_over_body_evidence {
+            for (hand, elbow) in [(LeftHand, LeftLowerArm), (RightHand, RightLowerArm)] {
+                if evidence[elbow.index()].is_none() && depth::over_body(points, hand) {
+                    evidence[elbow.index()] = Some(1.0);
+                }
+            }
+        }
         let world_rotations = self.skeleton.world_rotations(&pose);
         let mut points_cm = frontal.map(|p| rest_hips + Vec3::new(p.x, p.y, 0.0));
         let mut limbs_reached = [true; 4];
@@ -499,10 +513,7 @@ impl Solver {
                 },
                 parent_world,
                 points_cm: [at(root), at(middle), at(end)],
-                evidence: [
-                    input.depth_evidence[middle.index()],
-                    input.depth_evidence[end.index()],
-                ],
+                evidence: [evidence[middle.index()], evidence[end.index()]],
             };
             let mut state = self.depth_states[k];
             let chosen = depth::limb_depths(
