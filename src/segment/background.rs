@@ -46,7 +46,7 @@ pub struct BackgroundThresholds {
     pub weak_shadow_min_brightness: f32,
 }
 
-/// Per-pixel background statistics and the packed form the test reads.
+/// Per-pixel background statistics and the planes the test reads.
 #[derive(Debug, Clone)]
 pub struct BackgroundModel {
     width: u32,
@@ -56,14 +56,11 @@ pub struct BackgroundModel {
     sum_sq: Vec<[f32; 3]>,
     /// Exact per-pixel mean (kept for slow updates).
     mean: Vec<[f32; 3]>,
-    /// Per pixel: mean rounded to grey levels, then spread codes (see
-    /// [`SIGMA_CODE_STEPS`]); the source of `planes` and `inv_planes`,
-    /// and what a row's tail reads.
-    packed: Vec<[u8; 6]>,
-    /// The packed means by channel plane (B, G, R) and the inverse spreads
+    /// The means rounded to grey levels by channel plane (B, G, R), and
+    /// the inverse spreads (of the spread codes, see [`SIGMA_CODE_STEPS`])
     /// likewise: a row's values load as vectors, where gathering them from
-    /// the packed pixels and looking the inverse spreads up cost more than
-    /// the test's arithmetic (0.48 → 0.38 ms for a 196x400 box, one core;
+    /// packed pixels and looking the inverse spreads up cost more than the
+    /// test's arithmetic (0.48 → 0.38 ms for a 196x400 box, one core;
     /// 15 bytes a pixel instead of 6, and the pass stays compute-bound).
     planes: [Vec<u8>; 3],
     inv_planes: [Vec<f32>; 3],
@@ -107,7 +104,6 @@ impl BackgroundModel {
             sum: vec![[0.0; 3]; n],
             sum_sq: vec![[0.0; 3]; n],
             mean: vec![[0.0; 3]; n],
-            packed: vec![[0; 6]; n],
             planes: std::array::from_fn(|_| vec![0; n]),
             inv_planes: std::array::from_fn(|_| vec![0.0; n]),
             inv_sigma_of_code,
@@ -159,12 +155,12 @@ impl BackgroundModel {
             return Err(SegmentError::NoBackground);
         }
         let n = self.frames as f32;
-        for (((m, k), s), q) in self
+        for (index, ((m, s), q)) in self
             .mean
             .iter_mut()
-            .zip(self.packed.iter_mut())
             .zip(&self.sum)
             .zip(&self.sum_sq)
+            .enumerate()
         {
             let mut sigma = [0.0f32; 3];
             for c in 0..3 {
@@ -172,9 +168,7 @@ impl BackgroundModel {
                 let var = (q[c] / n - m[c] * m[c]).max(0.0);
                 sigma[c] = var.sqrt().max(self.noise_floor);
             }
-            *k = pack(*m, sigma);
-        }
-        for (index, k) in self.packed.iter().enumerate() {
+            let k = pack(*m, sigma);
             for c in 0..3 {
                 self.planes[c][index] = k[c];
                 self.inv_planes[c][index] = self.inv_sigma_of_code[k[3 + c] as usize];
@@ -209,22 +203,20 @@ impl BackgroundModel {
             self.finish()?;
         }
         let chroma_sq = t.chroma_sigmas * t.chroma_sigmas;
-        let inv = &self.inv_sigma_of_code;
         let w = self.width as usize;
         let [x0, y0, x1, y1] = clip_roi(roi, self.width, self.height);
         for y in y0..y1 {
             let span = y * w + x0..y * w + x1;
             let out_row = &mut out.data[span.clone()];
             let px_row = &frame.data[span.start * 3..span.end * 3];
-            let packed_row = &self.packed[span.clone()];
             let planes: [&[u8]; 3] = std::array::from_fn(|p| &self.planes[p][span.clone()]);
             let inv_planes: [&[f32]; 3] =
                 std::array::from_fn(|p| &self.inv_planes[p][span.clone()]);
             // Lanes of LANES pixels, channels apart (structure of arrays),
             // so that the arithmetic vectorises; the tail pixel by pixel.
+            let tail = out_row.len() / LANES * LANES;
             let mut o_chunks = out_row.chunks_exact_mut(LANES);
             let mut p_chunks = px_row.chunks_exact(3 * LANES);
-            let tail = packed_row.len() / LANES * LANES;
             for (start, (o, px)) in (0..).step_by(LANES).zip((&mut o_chunks).zip(&mut p_chunks)) {
                 let (Some(o), Some(px), Some(k)) = (
                     o.first_chunk_mut::<LANES>(),
@@ -252,14 +244,14 @@ impl BackgroundModel {
                 };
                 classify_lanes(&lanes, t, chroma_sq, o);
             }
-            for ((o, px), k) in o_chunks
+            for (j, (o, px)) in o_chunks
                 .into_remainder()
                 .iter_mut()
                 .zip(p_chunks.remainder().chunks_exact(3))
-                .zip(&packed_row[tail..])
+                .enumerate()
             {
-                let mean = [k[0] as f32, k[1] as f32, k[2] as f32];
-                let inv_sigma = [inv[k[3] as usize], inv[k[4] as usize], inv[k[5] as usize]];
+                let mean = planes.map(|p| p[tail + j] as f32);
+                let inv_sigma = inv_planes.map(|p| p[tail + j]);
                 *o = classify_pixel(
                     [px[0] as f32, px[1] as f32, px[2] as f32],
                     mean,
@@ -286,10 +278,9 @@ impl BackgroundModel {
         if !self.ready {
             self.finish()?;
         }
-        for (index, (((m, k), px), &skip)) in self
+        for (index, ((m, px), &skip)) in self
             .mean
             .iter_mut()
-            .zip(self.packed.iter_mut())
             .zip(frame.data.chunks_exact(3))
             .zip(&keep_out.data)
             .enumerate()
@@ -299,8 +290,7 @@ impl BackgroundModel {
             }
             for c in 0..3 {
                 m[c] += rate * (px[c] as f32 - m[c]);
-                k[c] = m[c].round().clamp(0.0, 255.0) as u8;
-                self.planes[c][index] = k[c];
+                self.planes[c][index] = m[c].round().clamp(0.0, 255.0) as u8;
             }
         }
         Ok(())
@@ -478,11 +468,10 @@ mod tests {
         let mut seen = std::collections::BTreeSet::new();
         for p in 0..(w * h) as usize {
             let px = &now.data[3 * p..3 * p + 3];
-            let k = m.packed[p];
             let want = classify_pixel(
                 [px[0] as f32, px[1] as f32, px[2] as f32],
-                [k[0] as f32, k[1] as f32, k[2] as f32],
-                [3, 4, 5].map(|c| m.inv_sigma_of_code[k[c] as usize]),
+                m.planes.each_ref().map(|q| q[p] as f32),
+                m.inv_planes.each_ref().map(|q| q[p]),
                 &T,
                 T.chroma_sigmas * T.chroma_sigmas,
             );
@@ -578,7 +567,7 @@ mod tests {
             m.update(&drifted, &person, 0.1).expect("update");
         }
         assert!((m.mean[0][0] - 104.0).abs() < 0.1);
-        assert_eq!(m.packed[0][0], 104);
+        assert_eq!(m.planes[0][0], 104);
         assert_eq!(m.mean[1][0], 100.0);
     }
 }

@@ -384,43 +384,42 @@ fn most_plausible_limb(
     };
     let z_step = 2.0 * max_end_z_cm / (LIMB_END_DEPTH_SAMPLES - 1) as f32;
     let swivel_step = std::f32::consts::TAU / LIMB_SWIVEL_SAMPLES as f32;
-    let mut best: Option<(f32, f32, f32)> = None;
+    // (cost, end depth, swivel, middle joint) of the best candidate.
+    let mut best: Option<(f32, f32, f32, Vec3)> = None;
+    let consider = |z: f32, swivel: f32, best: &mut Option<(f32, f32, f32, Vec3)>| {
+        if let Some((c, middle)) = cost(z, swivel) {
+            if best.is_none_or(|b| c < b.0) {
+                *best = Some((c, z, swivel, middle));
+            }
+        }
+    };
     for i in 0..LIMB_END_DEPTH_SAMPLES {
         let z = -max_end_z_cm + i as f32 * z_step;
         for j in 0..LIMB_SWIVEL_SAMPLES {
-            let swivel = j as f32 * swivel_step;
-            if let Some((c, _)) = cost(z, swivel) {
-                if best.is_none_or(|b| c < b.0) {
-                    best = Some((c, z, swivel));
-                }
-            }
+            consider(z, j as f32 * swivel_step, &mut best);
         }
         if max_end_z_cm == 0.0 {
             break;
         }
     }
-    let (mut best_cost, mut z, mut swivel) = best?;
     let (mut dz, mut ds) = (z_step / 2.0, swivel_step / 2.0);
     for _ in 0..LIMB_REFINE_HALVINGS {
+        // The four trials of a round step from where the round started.
+        let (_, z, swivel, _) = best?;
         for (tz, ts) in [
             (z + dz, swivel),
             (z - dz, swivel),
             (z, swivel + ds),
             (z, swivel - ds),
         ] {
-            if tz.abs() > max_end_z_cm {
-                continue;
-            }
-            if let Some((c, _)) = cost(tz, ts) {
-                if c < best_cost {
-                    (best_cost, z, swivel) = (c, tz, ts);
-                }
+            if tz.abs() <= max_end_z_cm {
+                consider(tz, ts, &mut best);
             }
         }
         dz /= 2.0;
         ds /= 2.0;
     }
-    cost(z, swivel).map(|(_, middle_from_root)| (middle_from_root, z))
+    best.map(|(_, z, _, middle_from_root)| (middle_from_root, z))
 }
 
 /// The middle joint of a limb with bones `upper_cm` and `lower_cm` whose

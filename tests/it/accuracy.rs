@@ -103,6 +103,15 @@ fn point(map: &serde_json::Map<String, serde_json::Value>, name: &str) -> Vec<f3
         .collect()
 }
 
+/// Joint `j`'s point (pixels) in a line of a `--track-out` file.
+fn tracked_point(line: &serde_json::Value, j: Joint) -> Vec2 {
+    let e = line["points"][j.name()].as_array().expect("point");
+    Vec2::new(
+        e[0].as_f64().expect("x") as f32,
+        e[1].as_f64().expect("y") as f32,
+    )
+}
+
 fn read_truth(dir: &Path) -> Vec<TruthLine> {
     eval::read_truth(&dir.join("truth.jsonl")).expect("truth")
 }
@@ -164,11 +173,7 @@ fn score(name: &str, dir: &Path, tracker: &str) -> ClipScore {
                 let true_2d = eval::truth_points(&truth[frame]).expect("true points");
                 for j in Joint::ALL {
                     let t = true_2d[j.index()];
-                    let e = v["points"][j.name()].as_array().expect("point");
-                    let e = Vec2::new(
-                        e[0].as_f64().expect("x") as f32,
-                        e[1].as_f64().expect("y") as f32,
-                    );
+                    let e = tracked_point(&v, j);
                     let err = e.distance(t) / body_height_px;
                     per_joint_pct[j.index()] += err;
                     sum += f64::from(err);
@@ -414,11 +419,7 @@ fn sweep_clips(root: &Path) -> Vec<SweepClip> {
             let mut points = [Vec2::ZERO; JOINT_COUNT];
             let mut joints = [Vec3::ZERO; JOINT_COUNT];
             for j in Joint::ALL {
-                let e = v["points"][j.name()].as_array().expect("point");
-                points[j.index()] = Vec2::new(
-                    e[0].as_f64().expect("x") as f32,
-                    e[1].as_f64().expect("y") as f32,
-                );
+                points[j.index()] = tracked_point(&v, j);
                 let p = point(&truth[frame].points_3d_cm, j.name());
                 joints[j.index()] = Vec3::new(p[0], -p[1], -p[2]);
             }
