@@ -2,7 +2,10 @@
 //! shoes), learnt at the initial frame, and a lookup table that labels any
 //! BGR colour with its class in one memory access.
 
+use glam::Vec2;
 use serde::{Deserialize, Serialize};
+
+use crate::image::ImageGray8;
 
 /// The class of a pixel in the label image ([`PartClass::code`] values).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -307,6 +310,97 @@ impl SubjectColours {
     }
 }
 
+/// Label value that marks a rim pixel while the rim is relabelled (never a
+/// [`PartClass::code`]).
+const RIM_MARK: u8 = 255;
+
+/// Relabels the silhouette's rim from the interior next to it. An outline
+/// pixel's colour is a mix of the person and the background (the optics'
+/// blur, and the codec's chroma at half resolution), and the mix of a blue
+/// shirt with warm wood matches the navy trousers, that of navy trousers
+/// with wood matches skin. So the pixels within `rim_px` of the outline
+/// (`contour`: every outer boundary pixel, as traced) take the most common
+/// class among the non-rim person pixels within `rim_px + 1` of them, and
+/// keep their own where there is none (a part thinner than the rim).
+/// `skin_mask` (255 = skin) follows the changed labels.
+pub fn relabel_rim(
+    contour: &[Vec2],
+    rim_px: u32,
+    labels: &mut ImageGray8,
+    skin_mask: &mut ImageGray8,
+) {
+    if rim_px == 0 || contour.is_empty() {
+        return;
+    }
+    let (w, h) = (labels.width as i64, labels.height as i64);
+    let spread = rim_px as i64 - 1;
+    // Mark the rim, remembering each rim pixel's own label.
+    let mut rim: Vec<(usize, u8)> = Vec::with_capacity(contour.len() * (2 * spread as usize + 1));
+    for p in contour {
+        let (cx, cy) = (p.x as i64, p.y as i64);
+        for y in (cy - spread).max(0)..=(cy + spread).min(h - 1) {
+            for x in (cx - spread).max(0)..=(cx + spread).min(w - 1) {
+                let i = (y * w + x) as usize;
+                let own = labels.data[i];
+                if own != PartClass::Background.code() && own != RIM_MARK {
+                    rim.push((i, own));
+                    labels.data[i] = RIM_MARK;
+                }
+            }
+        }
+    }
+    // The vote samples the eight compass points one pixel past the rim's
+    // width: as good as the whole window on the synthetic recordings, at an
+    // eighth of its cost.
+    let reach = rim_px as i64 + 1;
+    let probes: [(i64, i64); 8] = [
+        (reach, 0),
+        (-reach, 0),
+        (0, reach),
+        (0, -reach),
+        (reach, reach),
+        (-reach, reach),
+        (reach, -reach),
+        (-reach, -reach),
+    ];
+    let mut relabelled: Vec<u8> = Vec::with_capacity(rim.len());
+    for &(i, own) in &rim {
+        let (cx, cy) = ((i as i64) % w, (i as i64) / w);
+        let mut votes = [0u8; 5];
+        for (dx, dy) in probes {
+            let (x, y) = (cx + dx, cy + dy);
+            if x < 0 || y < 0 || x >= w || y >= h {
+                continue;
+            }
+            let l = labels.data[(y * w + x) as usize];
+            if (PartClass::Skin.code()..=PartClass::Shoes.code()).contains(&l) {
+                votes[l as usize] += 1;
+            }
+        }
+        // Most votes; the pixel's own class wins a tie (where two parts
+        // meet at the outline, e.g. shirt and trousers at the waist's side,
+        // any fixed order would push one part's outline into the other's).
+        let own_votes = votes.get(own as usize).copied().unwrap_or(0);
+        let (best, count) =
+            votes
+                .iter()
+                .enumerate()
+                .fold((own as usize, own_votes), |acc, (class, &n)| {
+                    if n > acc.1 {
+                        (class, n)
+                    } else {
+                        acc
+                    }
+                });
+        relabelled.push(if count == 0 { own } else { best as u8 });
+    }
+    let skin = PartClass::Skin.code();
+    for (&(i, _), &l) in rim.iter().zip(&relabelled) {
+        labels.data[i] = l;
+        skin_mask.data[i] = if l == skin { 255 } else { 0 };
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -382,5 +476,51 @@ mod tests {
                 && (red[1] - 255.5).abs() < 1.0
                 && (red[2] - 85.0).abs() < 1.0
         );
+    }
+
+    /// A 12×10 person: a skin square (left) and an upper-clothes square
+    /// (right), whose outline pixels were labelled from mixed colours.
+    #[test]
+    fn rim_pixels_take_the_class_of_the_interior_next_to_them() {
+        let (w, h) = (12u32, 10u32);
+        let mut labels = ImageGray8::new(w, h);
+        for y in 1..9 {
+            for x in 1..11 {
+                let class = if x < 6 {
+                    PartClass::Skin
+                } else {
+                    PartClass::Upper
+                };
+                labels.set(x, y, class.code());
+            }
+        }
+        // Wrong classes on the outline, as a blend with the room gives.
+        labels.set(1, 4, PartClass::Lower.code());
+        labels.set(10, 5, PartClass::Skin.code());
+        labels.set(7, 1, PartClass::Unknown.code());
+        let mut contour = Vec::new();
+        for x in 1..11 {
+            contour.push(Vec2::new(x as f32, 1.0));
+            contour.push(Vec2::new(x as f32, 8.0));
+        }
+        for y in 2..8 {
+            contour.push(Vec2::new(1.0, y as f32));
+            contour.push(Vec2::new(10.0, y as f32));
+        }
+        let mut skin = ImageGray8::new(w, h);
+        skin.set(10, 5, 255);
+        relabel_rim(&contour, 1, &mut labels, &mut skin);
+        assert_eq!(labels.get(1, 4), PartClass::Skin.code());
+        assert_eq!(labels.get(10, 5), PartClass::Upper.code());
+        assert_eq!(labels.get(7, 1), PartClass::Upper.code());
+        assert_eq!((skin.get(1, 4), skin.get(10, 5)), (255, 0));
+        // The interior and the room are untouched.
+        assert_eq!(labels.get(3, 4), PartClass::Skin.code());
+        assert_eq!(labels.get(8, 4), PartClass::Upper.code());
+        assert_eq!(labels.get(0, 0), PartClass::Background.code());
+        // No rim, no change.
+        let before = labels.clone();
+        relabel_rim(&contour, 0, &mut labels, &mut skin);
+        assert_eq!(labels.data, before.data);
     }
 }

@@ -106,6 +106,13 @@ pub struct SegmentConfig {
     /// (measured on the synthetic recordings: 4 left 5-10 % of person
     /// pixels unknown) keeps far colours such as hair out.
     pub class_max_mahalanobis: f32,
+    /// Person pixels within this many pixels of the outline take the class
+    /// of the interior next to them instead of their own colour's (a blend
+    /// with the room; 0 = off). 2 raises the label accuracy on every
+    /// synthetic recording (warm wood 0.924 → 0.961), but the `fit` tracker,
+    /// which fits these labels, measured worse on them (ACCAD swing 0.27 →
+    /// 0.52 % of height), so it is off by default.
+    pub label_rim_px: u32,
     /// Smallest skin blob kept, as a fraction of height squared. A hand is
     /// about 0.004 H²; a tenth of it is a fingertip-sized speck.
     pub min_skin_blob_of_height_sq: f32,
@@ -160,6 +167,7 @@ impl Default for SegmentConfig {
             skin_y_min: 40,
             adapt_skin: true,
             class_max_mahalanobis: 8.0,
+            label_rim_px: 0,
             min_skin_blob_of_height_sq: 0.0004,
             max_skin_jump_of_height: 0.2,
             max_skin_area_ratio: 3.0,
@@ -235,6 +243,15 @@ impl SegmentConfig {
                 return Err(bad(field, format!("must be at least 1, got {v}")));
             }
         }
+        if self.label_rim_px > MAX_LABEL_RIM_PX {
+            return Err(bad(
+                "label_rim_px",
+                format!(
+                    "must be at most {MAX_LABEL_RIM_PX}, got {}",
+                    self.label_rim_px
+                ),
+            ));
+        }
         if self.skin_cr_min > self.skin_cr_max {
             return Err(bad("skin_cr_min", "must not exceed skin_cr_max".into()));
         }
@@ -244,6 +261,10 @@ impl SegmentConfig {
         Ok(())
     }
 }
+
+/// Widest rim relabelled: a limb is a dozen pixels wide at 640×480, and a
+/// rim wider than a third of it would have no interior left to vote.
+const MAX_LABEL_RIM_PX: u32 = 4;
 
 fn bad(field: &'static str, message: String) -> SegmentError {
     SegmentError::Config { field, message }

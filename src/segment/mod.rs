@@ -489,6 +489,12 @@ impl Segmenter {
             &mut seg.labels,
             &mut self.skin_mask,
         );
+        classes::relabel_rim(
+            &contour,
+            self.cfg.label_rim_px,
+            &mut seg.labels,
+            &mut self.skin_mask,
+        );
         let min_blob = (self.cfg.min_skin_blob_of_height_sq * body_h * body_h).max(1.0) as u32;
         // Arms hang from the shoulders: a hand is the end of its skin blob
         // farther from the shoulder line than the other end (the elbow).
