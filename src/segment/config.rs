@@ -110,8 +110,8 @@ pub struct SegmentConfig {
     /// of the interior next to them instead of their own colour's (a blend
     /// with the room; 0 = off). 2 raises the label accuracy on every
     /// synthetic recording (warm wood 0.924 → 0.961), but the `fit` tracker,
-    /// which fits these labels, measured worse on them (ACCAD swing 0.27 →
-    /// 0.52 % of height), so it is off by default.
+    /// which fits these labels, measured worse on them (ACCAD swing 0.23 →
+    /// 0.45 % of height), so it is off by default.
     pub label_rim_px: u32,
     /// Smallest skin blob kept, as a fraction of height squared. A hand is
     /// about 0.004 H²; a tenth of it is a fingertip-sized speck.
