@@ -41,6 +41,8 @@ pub struct EdgeRefiner {
     outer: Mat,
     /// The summed-area table's storage, kept between frames.
     sums: Vec<[u32; 4]>,
+    /// The columns of a row's pixels to re-decide.
+    candidates: Vec<usize>,
 }
 
 impl EdgeRefiner {
@@ -129,16 +131,25 @@ impl EdgeRefiner {
         );
         let min_contrast_sq = p.min_contrast * p.min_contrast;
         let r = COLOUR_WINDOW_PX;
+        let mut candidates = std::mem::take(&mut self.candidates);
         for y in y0..y1 {
             let span = y * w + x0..y * w + x1;
             let rows = outer[span.clone()]
                 .iter()
                 .zip(&inner[span.clone()])
                 .zip(&strong.data[span]);
-            for (x, ((&o, &n), &s)) in (x0..x1).zip(rows) {
-                if o == 0 || (n != 0 && s == code::FOREGROUND) {
-                    continue;
-                }
+            // First the row's pixels to re-decide, then their decisions in
+            // a loop without unpredictable branches: its loads of the
+            // background means (cold: 12 bytes a pixel over the frame) and
+            // the window sums then overlap.
+            candidates.clear();
+            candidates.extend(
+                (x0..x1)
+                    .zip(rows)
+                    .filter(|(_, ((&o, &n), &s))| o != 0 && !(n != 0 && s == code::FOREGROUND))
+                    .map(|(x, _)| x),
+            );
+            for &x in &candidates {
                 let i = y * w + x;
                 let window = [
                     x.saturating_sub(r).max(x0),
@@ -146,20 +157,24 @@ impl EdgeRefiner {
                     (x + r + 1).min(x1),
                     (y + r + 1).min(y1),
                 ];
-                let Some(person) = table.mean(window) else {
-                    continue;
-                };
+                let total = table.total(window);
+                let count = total[0].max(1) as f32;
+                let person = [1, 2, 3].map(|k| total[k] as f32 / count);
                 let bg = background.mean_bgr(i);
                 let d = [0, 1, 2].map(|c| person[c] - bg[c]);
                 let d_sq = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-                if d_sq < min_contrast_sq {
-                    continue;
-                }
                 let px = &frame.data[i * 3..i * 3 + 3];
+                // Without counted pixels or contrast the share is not
+                // used (and may be a division by zero).
                 let share = (0..3).map(|c| (px[c] as f32 - bg[c]) * d[c]).sum::<f32>() / d_sq;
-                silhouette.data[i] = if share >= PERSON_SHARE { 255 } else { 0 };
+                let told = total[0] > 0 && d_sq >= min_contrast_sq;
+                let decided = if share >= PERSON_SHARE { 255 } else { 0 };
+                if let Some(v) = silhouette.data.get_mut(i) {
+                    *v = if told { decided } else { *v };
+                }
             }
         }
+        self.candidates = candidates;
         self.sums = table.sums;
         Ok(())
     }
@@ -222,15 +237,21 @@ impl SummedArea {
         }
     }
 
-    /// Mean colour over `[x0, y0, x1, y1)` (inside the table's box), or
-    /// `None` without any counted pixel there.
-    fn mean(&self, window: [usize; 4]) -> Option<[f32; 3]> {
+    /// Sums of (count, B, G, R) over `[x0, y0, x1, y1)` (inside the
+    /// table's box). At most the window's area times 255: exact as i32,
+    /// whose conversion to f32 is one instruction (u32's is several on
+    /// x86-64).
+    #[inline]
+    fn total(&self, window: [usize; 4]) -> [i32; 4] {
         let [ox, oy] = self.origin;
         let at = |x: usize, y: usize| self.sums[(y - oy) * self.stride + (x - ox)];
         let [x0, y0, x1, y1] = window;
         let (a, b, c, d) = (at(x0, y0), at(x1, y0), at(x0, y1), at(x1, y1));
-        let total = [0, 1, 2, 3].map(|k| d[k] + a[k] - b[k] - c[k]);
-        (total[0] > 0).then(|| [1, 2, 3].map(|k| total[k] as f32 / total[0] as f32))
+        [0, 1, 2, 3].map(|k| {
+            d[k].wrapping_add(a[k])
+                .wrapping_sub(b[k])
+                .wrapping_sub(c[k]) as i32
+        })
     }
 }
 

@@ -10,6 +10,7 @@
 
 pub mod background;
 pub mod classes;
+mod coarse;
 mod config;
 pub mod contour;
 pub(crate) mod cv;
@@ -205,6 +206,8 @@ pub struct Segmenter {
     colours: Option<SubjectColours>,
     tracker: SkinTracker,
     edges: EdgeRefiner,
+    /// The blocks of the coarse-to-fine background test.
+    blocks: coarse::TestedBlocks,
     previous: PreviousSilhouette,
     body_height_px: Option<f32>,
     // Reused buffers.
@@ -240,6 +243,7 @@ impl Segmenter {
             colours: None,
             tracker: SkinTracker::default(),
             edges: EdgeRefiner::default(),
+            blocks: coarse::TestedBlocks::default(),
             previous: PreviousSilhouette::default(),
             body_height_px: None,
             codes: ImageGray8::new(0, 0),
@@ -441,6 +445,9 @@ impl Segmenter {
         if work != full
             && (found.is_none() || !well_inside(contour_box(&contour), work, full, self.guard_px()))
         {
+            // The look in the work box may have written pixels that the
+            // whole-frame look (over the blocks it tests) does not rewrite.
+            silhouette.data.fill(0);
             found = self.find_silhouette(frame, full, &mut silhouette, &mut contour)?;
         }
         let mut seg = Segmentation {
@@ -603,31 +610,71 @@ impl Segmenter {
     ) -> Result<Option<f64>, SegmentError> {
         let (w, h) = (frame.width, frame.height);
         let model = self.background.as_mut().ok_or(SegmentError::NoBackground)?;
-        match &mut self.subtractor {
-            // The subtractor's model is the whole frame's.
-            Some(sub) => sub.classify(frame, &mut self.codes)?,
-            None => model.classify_in(frame, &self.thresholds, &mut self.codes, work)?,
-        }
+        let [x0, y0, x1, y1] = background::clip_roi(work, w, h);
+        // Coarse to fine when nothing else reads the codes of the pixels
+        // it leaves out (the background update reads every pixel's), and
+        // the clean-up looks no farther than a block.
+        let coarse_to_fine = self.subtractor.is_none()
+            && self.cfg.background_update_rate <= 0.0
+            && coarse::interaction_px(self.cfg.open_radius_px, self.cfg.close_radius_px)
+                <= coarse::TEST_BLOCK_PX;
         // Strong foreground anywhere; weak foreground only near where the
         // person was in the previous frame.
         let reach_px = self
             .body_height_px
             .map_or(0.0, |hp| self.cfg.hysteresis_reach_of_height * hp);
         let near = self.previous.reach(reach_px, self.codes.data.len())?;
-        let [x0, y0, x1, y1] = background::clip_roi(work, w, h);
+        match &mut self.subtractor {
+            // The subtractor's model is the whole frame's.
+            Some(sub) => sub.classify(frame, &mut self.codes)?,
+            None if coarse_to_fine => {
+                self.blocks.classify(
+                    model,
+                    frame,
+                    &self.thresholds,
+                    &mut self.codes,
+                    near,
+                    [x0, y0, x1, y1],
+                )?;
+            }
+            None => model.classify_in(frame, &self.thresholds, &mut self.codes, work)?,
+        }
+
         let wu = w as usize;
+        let blocks = &self.blocks;
         for y in y0..y1 {
-            let span = y * wu + x0..y * wu + x1;
-            for ((f, &c), &n) in self.foreground.data[span.clone()]
-                .iter_mut()
-                .zip(&self.codes.data[span.clone()])
-                .zip(&near[span])
-            {
-                let person =
-                    c == background::code::FOREGROUND || (c == background::code::WEAK && n != 0);
-                *f = if person { 255 } else { 0 };
+            let row = |xa: usize, xb: usize| y * wu + xa..y * wu + xb;
+            if !coarse_to_fine {
+                let span = row(x0, x1);
+                person_mask(
+                    &mut self.foreground.data[span.clone()],
+                    &self.codes.data[span.clone()],
+                    &near[span],
+                );
+                continue;
+            }
+            for (xa, xb, tested) in blocks.spans(y) {
+                let span = row(xa, xb);
+                if tested {
+                    person_mask(
+                        &mut self.foreground.data[span.clone()],
+                        &self.codes.data[span.clone()],
+                        &near[span],
+                    );
+                } else {
+                    self.foreground.data[span.clone()].fill(0);
+                    self.codes.data[span].fill(background::code::BACKGROUND);
+                }
             }
         }
+        // All foreground lies in the tested blocks, a block's side from
+        // their box's edges (or at the work box's): the clean-up within
+        // that box gives what it gives within the work box.
+        let clean_box = if coarse_to_fine {
+            blocks.tested_box()
+        } else {
+            work
+        };
         let silhouetter = match &mut self.silhouetter {
             Some(s) => s,
             None => self.silhouetter.insert(Silhouetter::new(SilhouetteParams {
@@ -637,7 +684,7 @@ impl Segmenter {
                 min_area_px: (self.cfg.min_person_area_fraction * (w * h) as f32) as f64,
             })?),
         };
-        let found = silhouetter.extract_in(&self.foreground, work, silhouette, contour)?;
+        let found = silhouetter.extract_in(&self.foreground, clean_box, silhouette, contour)?;
         if found.is_none() || self.cfg.edge_band_px == 0 {
             return Ok(found);
         }
@@ -827,6 +874,15 @@ impl PreviousSilhouette {
             self.near_written = Some(rect);
         }
         self.near.data_bytes().map_err(cv::cv_err("bytes"))
+    }
+}
+
+/// 255 where the codes say person: strong foreground, or weak foreground
+/// `near` the previous silhouette; 0 elsewhere.
+fn person_mask(foreground: &mut [u8], codes: &[u8], near: &[u8]) {
+    for ((f, &c), &n) in foreground.iter_mut().zip(codes).zip(near) {
+        let person = c == background::code::FOREGROUND || (c == background::code::WEAK && n != 0);
+        *f = if person { 255 } else { 0 };
     }
 }
 
