@@ -230,3 +230,119 @@ fn has_person(codes: &[u8], near: &[u8]) -> bool {
         any | (c == code::FOREGROUND) | ((c == code::WEAK) & (n != 0))
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    use super::*;
+
+    const T: BackgroundThresholds = BackgroundThresholds {
+        noise_floor: 3.0,
+        chroma_sigmas: 4.0,
+        shadow_min_brightness: 0.4,
+        highlight_max_brightness: 1.3,
+        brightness_sigmas: 3.0,
+        weak_chroma_sigmas: 2.5,
+        weak_shadow_min_brightness: 0.5,
+    };
+
+    fn noisy(base: &[[u8; 3]], w: u32, h: u32, rng: &mut ChaCha8Rng) -> ImageBgr8 {
+        let mut f = ImageBgr8::new(w, h);
+        for (px, b) in f.data.chunks_exact_mut(3).zip(base) {
+            for c in 0..3 {
+                px[c] = (b[c] as i32 + rng.random_range(-4..=4)).clamp(0, 255) as u8;
+            }
+        }
+        f
+    }
+
+    /// Random scenes: a textured background, rectangles of other colours
+    /// (some one to three pixels thin), specks, and a random "near" box.
+    /// Every tested pixel has the full test's code, every person pixel on a
+    /// coarse row is tested, and every person pixel left untested is more
+    /// than a block's side from all the tested person pixels.
+    #[test]
+    fn tested_blocks_agree_with_the_full_test_and_miss_only_far_thin_parts() {
+        let (w, h) = (120u32, 90u32);
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for _ in 0..40 {
+            let base: Vec<[u8; 3]> = (0..w * h)
+                .map(|_| std::array::from_fn(|_| rng.random_range(40..200)))
+                .collect();
+            let mut model = BackgroundModel::new(w, h, T.noise_floor);
+            for _ in 0..4 {
+                model.learn(&noisy(&base, w, h, &mut rng)).expect("learn");
+            }
+            let mut frame = noisy(&base, w, h, &mut rng);
+            for _ in 0..rng.random_range(0..6) {
+                let (rw, rh) = if rng.random_bool(0.5) {
+                    (rng.random_range(1..40), rng.random_range(1..4))
+                } else {
+                    (rng.random_range(1..30), rng.random_range(1..50))
+                };
+                let (x, y) = (rng.random_range(0..w), rng.random_range(0..h));
+                let colour: [u8; 3] = std::array::from_fn(|_| rng.random_range(0..=255));
+                for yy in y..(y + rh).min(h) {
+                    for xx in x..(x + rw).min(w) {
+                        frame.set(xx, yy, colour);
+                    }
+                }
+            }
+            let mut near = vec![0u8; (w * h) as usize];
+            let (nx, ny) = (rng.random_range(0..w), rng.random_range(0..h));
+            for y in ny..(ny + 40).min(h) {
+                for x in nx..(nx + 50).min(w) {
+                    near[(y * w + x) as usize] = 255;
+                }
+            }
+            let mut full = ImageGray8::new(w, h);
+            model.classify(&frame, &T, &mut full).expect("full test");
+            let x0 = rng.random_range(0..w / 3) as usize;
+            let y0 = rng.random_range(0..h / 3) as usize;
+            let x1 = rng.random_range(2 * w / 3..=w) as usize;
+            let y1 = rng.random_range(2 * h / 3..=h) as usize;
+            let mut coarse = ImageGray8::new(w, h);
+            let mut blocks = TestedBlocks::default();
+            blocks
+                .classify(&mut model, &frame, &T, &mut coarse, &near, [x0, y0, x1, y1])
+                .expect("coarse test");
+            let wu = w as usize;
+            let person = |i: usize| {
+                full.data[i] == code::FOREGROUND || (full.data[i] == code::WEAK && near[i] != 0)
+            };
+            let mut tested = vec![false; wu * h as usize];
+            for y in y0..y1 {
+                for (xa, xb, t) in blocks.spans(y) {
+                    for x in xa..xb {
+                        tested[y * wu + x] = t;
+                    }
+                }
+            }
+            for y in y0..y1 {
+                for x in x0..x1 {
+                    let i = y * wu + x;
+                    if tested[i] {
+                        assert_eq!(coarse.data[i], full.data[i], "code at ({x}, {y})");
+                        continue;
+                    }
+                    if !person(i) {
+                        continue;
+                    }
+                    assert_ne!((y - y0) % COARSE_ROW_STRIDE, 0, "coarse row ({x}, {y})");
+                    let r = TEST_BLOCK_PX;
+                    for yy in y.saturating_sub(r).max(y0)..(y + r + 1).min(y1) {
+                        for xx in x.saturating_sub(r).max(x0)..(x + r + 1).min(x1) {
+                            let j = yy * wu + xx;
+                            assert!(
+                                !(tested[j] && person(j)),
+                                "untested ({x}, {y}) near tested person ({xx}, {yy})"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
