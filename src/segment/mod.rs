@@ -640,12 +640,23 @@ impl Segmenter {
             None => model.classify_in(frame, &self.thresholds, &mut self.codes, work)?,
         }
 
+        // All person pixels lie in the tested blocks, a block's side from
+        // their box's edges (or at the work box's): the clean-up within
+        // that box gives what it gives within the work box, and reads
+        // nothing outside it (nor does the edge refinement, within the
+        // silhouette's box grown by its band).
+        let clean_box = if coarse_to_fine {
+            self.blocks.tested_box()
+        } else {
+            [x0, y0, x1, y1].map(|v| v as u32)
+        };
+        let [cx0, cy0, cx1, cy1] = background::clip_roi(clean_box, w, h);
         let wu = w as usize;
         let blocks = &self.blocks;
-        for y in y0..y1 {
+        for y in cy0..cy1 {
             let row = |xa: usize, xb: usize| y * wu + xa..y * wu + xb;
             if !coarse_to_fine {
-                let span = row(x0, x1);
+                let span = row(cx0, cx1);
                 person_mask(
                     &mut self.foreground.data[span.clone()],
                     &self.codes.data[span.clone()],
@@ -654,6 +665,9 @@ impl Segmenter {
                 continue;
             }
             for (xa, xb, tested) in blocks.spans(y) {
+                if xa < cx0 || xb > cx1 {
+                    continue;
+                }
                 let span = row(xa, xb);
                 if tested {
                     person_mask(
@@ -667,14 +681,6 @@ impl Segmenter {
                 }
             }
         }
-        // All foreground lies in the tested blocks, a block's side from
-        // their box's edges (or at the work box's): the clean-up within
-        // that box gives what it gives within the work box.
-        let clean_box = if coarse_to_fine {
-            blocks.tested_box()
-        } else {
-            work
-        };
         let silhouetter = match &mut self.silhouetter {
             Some(s) => s,
             None => self.silhouetter.insert(Silhouetter::new(SilhouetteParams {
