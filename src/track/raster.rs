@@ -357,9 +357,44 @@ impl Layer {
         self.w.max(0) as usize + 1
     }
 
-    /// Fills columns `[lo, hi)` (relative to the box) of row `gy` (grid
-    /// coordinates, inside the box) of `change`: prefix entries `lo..=hi`.
-    fn prepare_row(&mut self, gy: i32, lo: usize, hi: usize) {
+    /// Grows the filled columns of row `gy` (grid coordinates, inside the
+    /// box) of `change` from `ready` to `[lo, hi)` (relative to the box,
+    /// containing `ready` unless it is empty). Only the new columns are
+    /// computed: the prefix sums are read as differences within a row, so
+    /// the columns added on the left count down from the old first entry
+    /// and those on the right count on from the old last one (integers:
+    /// the differences are exactly those of a fill from scratch).
+    fn prepare_row(&mut self, gy: i32, ready: (usize, usize), lo: usize, hi: usize) {
+        let stride = self.stride();
+        let n = self.h.max(0) as usize * stride;
+        let prefix_row = (gy - self.y0) as usize * stride;
+        if ready.0 >= ready.1 {
+            self.row_codes(gy, lo, hi);
+            for g in 0..self.groups.len() {
+                let start = g * n + prefix_row;
+                self.change[start + lo] = 0;
+                self.accumulate_right(g, start, lo);
+            }
+            return;
+        }
+        if lo < ready.0 {
+            self.row_codes(gy, lo, ready.0);
+            for g in 0..self.groups.len() {
+                self.accumulate_left(g, g * n + prefix_row, lo);
+            }
+        }
+        if hi > ready.1 {
+            self.row_codes(gy, ready.1, hi);
+            for g in 0..self.groups.len() {
+                self.accumulate_right(g, g * n + prefix_row, ready.1);
+            }
+        }
+    }
+
+    /// Per sample of columns `[lo, hi)` (relative to the box) of row `gy`:
+    /// the row of `delta` (evidence and frontmost static class) into
+    /// `codes`, and the frontmost static part into `front`.
+    fn row_codes(&mut self, gy: i32, lo: usize, hi: usize) {
         let yc = gy as f32 + 0.5;
         let (xa, xb) = (self.x0 + lo as i32, self.x0 + hi as i32);
         self.front[lo..hi].fill(0);
@@ -377,8 +412,6 @@ impl Layer {
                 front_class[*i as usize + 1] = *class as u8;
             }
         }
-        let stride = self.stride();
-        let n = self.h.max(0) as usize * stride;
         let row = ((gy - self.y0) * self.w) as usize;
         let evidence = &self.evidence[row + lo..row + hi];
         // Per sample, the row of `delta` (evidence and static class): one
@@ -390,25 +423,54 @@ impl Layer {
                 .zip(&self.front[lo..hi])
                 .map(|(&e, &fr)| e * CLASS_COUNT as u8 + front_class[fr as usize]),
         );
-        let prefix_row = (gy - self.y0) as usize * stride;
-        for (g, &(class, next_static)) in self.groups.iter().enumerate() {
-            // Visible where the frontmost static part is behind the group.
-            let behind = next_static.min(u8::MAX as usize) as u8;
-            let by_code: [i32; EVIDENCE_COUNT * CLASS_COUNT] =
-                std::array::from_fn(|k| self.delta[k][class] as i32);
-            let start = g * n + prefix_row;
-            let out = &mut self.change[start + lo..=start + hi];
-            out[0] = 0;
-            let mut acc = 0i32;
-            for ((o, &fr), &code) in out[1..]
-                .iter_mut()
-                .zip(&self.front[lo..hi])
-                .zip(&self.codes)
-            {
-                let d = by_code[code as usize];
-                acc += if fr <= behind { d } else { 0 };
-                *o = acc;
-            }
+    }
+
+    /// Group `g`'s mismatch change per code, and the last static part
+    /// index + 1 it is visible behind.
+    fn group_table(&self, g: usize) -> ([i32; EVIDENCE_COUNT * CLASS_COUNT], u8) {
+        let (class, next_static) = self.groups[g];
+        // Visible where the frontmost static part is behind the group.
+        let behind = next_static.min(u8::MAX as usize) as u8;
+        let by_code = std::array::from_fn(|k| self.delta[k][class] as i32);
+        (by_code, behind)
+    }
+
+    /// Prefix entries after column `from` (relative to the box) of group
+    /// `g`'s row at `start` in `change`, on from the entry at `from`, over
+    /// the columns of `codes`.
+    fn accumulate_right(&mut self, g: usize, start: usize, from: usize) {
+        let (by_code, behind) = self.group_table(g);
+        let cols = self.codes.len();
+        let out = &mut self.change[start + from..=start + from + cols];
+        let mut acc = out[0];
+        for ((o, &fr), &code) in out[1..]
+            .iter_mut()
+            .zip(&self.front[from..from + cols])
+            .zip(&self.codes)
+        {
+            let d = by_code[code as usize];
+            acc += if fr <= behind { d } else { 0 };
+            *o = acc;
+        }
+    }
+
+    /// Prefix entries from column `from` (relative to the box) of group
+    /// `g`'s row at `start` in `change`, back from the entry after the
+    /// columns of `codes`.
+    fn accumulate_left(&mut self, g: usize, start: usize, from: usize) {
+        let (by_code, behind) = self.group_table(g);
+        let cols = self.codes.len();
+        let out = &mut self.change[start + from..=start + from + cols];
+        let mut acc = out[cols];
+        for ((o, &fr), &code) in out[..cols]
+            .iter_mut()
+            .zip(&self.front[from..from + cols])
+            .zip(&self.codes)
+            .rev()
+        {
+            let d = by_code[code as usize];
+            acc -= if fr <= behind { d } else { 0 };
+            *o = acc;
         }
     }
 
@@ -482,8 +544,9 @@ impl Layer {
                         (hi.max(ready.1) + ROW_SLACK).min(w),
                     )
                 };
+                let old = *ready;
                 *ready = (l, h);
-                self.prepare_row(gy, l, h);
+                self.prepare_row(gy, old, l, h);
             }
             let base = (gy - self.y0) as usize * stride;
             let sum = |g: u8, c0: usize, c1: usize| -> i32 {
