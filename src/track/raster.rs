@@ -127,6 +127,8 @@ struct RowShape {
     /// (x at `a.y`, slope) of the strip's two lower and two upper bounds.
     lo: [(f32, f32); 2],
     hi: [(f32, f32); 2],
+    /// `a == b`.
+    disc: bool,
 }
 
 impl RowShape {
@@ -153,6 +155,7 @@ impl RowShape {
             strip_y: (f32::INFINITY, f32::NEG_INFINITY),
             lo: [(f32::NEG_INFINITY, 0.0); 2],
             hi: [(f32::INFINITY, 0.0); 2],
+            disc: s.a == s.b,
         };
         if len2 <= 1e-9 || s.r < 0.0 {
             return out;
@@ -197,7 +200,9 @@ impl RowShape {
         // for handling it on every row.
         let mut lo = f32::INFINITY;
         let mut hi = f32::NEG_INFINITY;
-        for c in [self.a, self.b] {
+        // A disc's two ends are one: its chord once.
+        let ends = if self.disc { 1 } else { 2 };
+        for c in [self.a, self.b].into_iter().take(ends) {
             let dy = y - c.y;
             let w2 = self.r2 - dy * dy;
             if w2 >= 0.0 {
@@ -257,7 +262,7 @@ pub(super) struct Layer {
     statics: Vec<(u8, usize, RowShape)>,
     /// The grid's evidence codes over the box.
     evidence: Vec<u8>,
-    /// Per row, the columns `[lo, hi)` of `change` filled so far (filled
+    /// Per group and row, the columns `[lo, hi)` of `change` filled so far (filled
     /// when a candidate first reaches them: most searches stay near their
     /// start, far from the box's worst-case edges).
     row_ready: Vec<(usize, usize)>,
@@ -322,8 +327,17 @@ impl Layer {
             self.group_of[i] = g as u8;
         }
         self.statics.clear();
+        // A static part wholly outside the box covers none of its samples
+        // (kept when in doubt: half a sample of margin).
+        let outside = |s: &Shape| {
+            let [bx0, by0, bx1, by1] = s.bbox().map(|v| v / f);
+            !(bx1 >= (x0 as f32 - 0.5)
+                && bx0 <= (x1 as f32 + 0.5)
+                && by1 >= (y0 as f32 - 0.5)
+                && by0 <= (y1 as f32 + 0.5))
+        };
         for (i, s) in shapes.iter().enumerate().take(u8::MAX as usize) {
-            if !is_moving(i) {
+            if !is_moving(i) && !outside(s) {
                 self.statics
                     .push((i as u8, class_of(i), RowShape::new(s, 1.0 / f)));
             }
@@ -344,7 +358,8 @@ impl Layer {
             );
         }
         self.row_ready.clear();
-        self.row_ready.resize(self.h.max(0) as usize, (0, 0));
+        self.row_ready
+            .resize(self.h.max(0) as usize * self.groups.len(), (0, 0));
         self.change.resize(
             self.h.max(0) as usize * self.stride() * self.groups.len(),
             0,
@@ -357,37 +372,32 @@ impl Layer {
         self.w.max(0) as usize + 1
     }
 
-    /// Grows the filled columns of row `gy` (grid coordinates, inside the
-    /// box) of `change` from `ready` to `[lo, hi)` (relative to the box,
-    /// containing `ready` unless it is empty). Only the new columns are
-    /// computed: the prefix sums are read as differences within a row, so
-    /// the columns added on the left count down from the old first entry
-    /// and those on the right count on from the old last one (integers:
-    /// the differences are exactly those of a fill from scratch).
-    fn prepare_row(&mut self, gy: i32, ready: (usize, usize), lo: usize, hi: usize) {
+    /// Grows the filled columns of group `g`'s row `gy` (grid
+    /// coordinates, inside the box) of `change` from `ready` to `[lo, hi)`
+    /// (relative to the box, containing `ready` unless it is empty). Only
+    /// the new columns are computed: the prefix sums are read as
+    /// differences within a row, so the columns added on the left count
+    /// down from the old first entry and those on the right count on from
+    /// the old last one (integers: the differences are exactly those of a
+    /// fill from scratch). Each group's rows are filled on their own: a
+    /// row of the box is mostly reached by one or two of the groups.
+    fn prepare_row(&mut self, g: usize, gy: i32, ready: (usize, usize), lo: usize, hi: usize) {
         let stride = self.stride();
         let n = self.h.max(0) as usize * stride;
-        let prefix_row = (gy - self.y0) as usize * stride;
+        let start = g * n + (gy - self.y0) as usize * stride;
         if ready.0 >= ready.1 {
             self.row_codes(gy, lo, hi);
-            for g in 0..self.groups.len() {
-                let start = g * n + prefix_row;
-                self.change[start + lo] = 0;
-                self.accumulate_right(g, start, lo);
-            }
+            self.change[start + lo] = 0;
+            self.accumulate_right(g, start, lo);
             return;
         }
         if lo < ready.0 {
             self.row_codes(gy, lo, ready.0);
-            for g in 0..self.groups.len() {
-                self.accumulate_left(g, g * n + prefix_row, lo);
-            }
+            self.accumulate_left(g, start, lo);
         }
         if hi > ready.1 {
             self.row_codes(gy, ready.1, hi);
-            for g in 0..self.groups.len() {
-                self.accumulate_right(g, g * n + prefix_row, ready.1);
-            }
+            self.accumulate_right(g, start, ready.1);
         }
     }
 
@@ -525,28 +535,28 @@ impl Layer {
                         .push(((c0 - self.x0) as usize, (c1 - self.x0) as usize, i));
                 }
             }
-            let (lo, hi) = self
-                .spans
-                .iter()
-                .fold((usize::MAX, 0), |(l, h), s| (l.min(s.0), h.max(s.1)));
-            if lo >= hi {
+            if self.spans.is_empty() {
                 continue;
             }
-            let ready = &mut self.row_ready[(gy - self.y0) as usize];
-            if lo < ready.0 || hi > ready.1 {
-                // Grown with some slack: the next candidates move a step.
-                let w = self.w as usize;
-                let (l, h) = if ready.0 >= ready.1 {
-                    (lo.saturating_sub(ROW_SLACK), (hi + ROW_SLACK).min(w))
-                } else {
-                    (
-                        lo.min(ready.0).saturating_sub(ROW_SLACK),
-                        (hi.max(ready.1) + ROW_SLACK).min(w),
-                    )
-                };
-                let old = *ready;
-                *ready = (l, h);
-                self.prepare_row(gy, old, l, h);
+            let row = (gy - self.y0) as usize;
+            for k in 0..self.spans.len() {
+                let (lo, hi, i) = self.spans[k];
+                let g = self.group_of[i as usize] as usize;
+                let ready = self.row_ready[g * self.h as usize + row];
+                if lo < ready.0 || hi > ready.1 {
+                    // Grown with some slack: the next candidates move a step.
+                    let w = self.w as usize;
+                    let (l, h) = if ready.0 >= ready.1 {
+                        (lo.saturating_sub(ROW_SLACK), (hi + ROW_SLACK).min(w))
+                    } else {
+                        (
+                            lo.min(ready.0).saturating_sub(ROW_SLACK),
+                            (hi.max(ready.1) + ROW_SLACK).min(w),
+                        )
+                    };
+                    self.row_ready[g * self.h as usize + row] = (l, h);
+                    self.prepare_row(g, gy, ready, l, h);
+                }
             }
             let base = (gy - self.y0) as usize * stride;
             let sum = |g: u8, c0: usize, c1: usize| -> i32 {
