@@ -262,7 +262,7 @@ pub(super) struct Layer {
     statics: Vec<(u8, usize, RowShape)>,
     /// The grid's evidence codes over the box.
     evidence: Vec<u8>,
-    /// Per group and row, the columns `[lo, hi)` of `change` filled so far (filled
+    /// Per row, the columns `[lo, hi)` of `change` filled so far (filled
     /// when a candidate first reaches them: most searches stay near their
     /// start, far from the box's worst-case edges).
     row_ready: Vec<(usize, usize)>,
@@ -358,12 +358,14 @@ impl Layer {
             );
         }
         self.row_ready.clear();
-        self.row_ready
-            .resize(self.h.max(0) as usize * self.groups.len(), (0, 0));
-        self.change.resize(
-            self.h.max(0) as usize * self.stride() * self.groups.len(),
-            0,
-        );
+        self.row_ready.resize(self.h.max(0) as usize, (0, 0));
+        // Only grown: entries are written before they are read (see
+        // `row_ready`), and clearing a torso layer's worth on every build
+        // cost more than the searches' own reads.
+        let change_len = self.h.max(0) as usize * self.stride() * self.groups.len();
+        if self.change.len() < change_len {
+            self.change.resize(change_len, 0);
+        }
         self.front.resize(self.w.max(0) as usize, 0);
     }
 
@@ -372,32 +374,37 @@ impl Layer {
         self.w.max(0) as usize + 1
     }
 
-    /// Grows the filled columns of group `g`'s row `gy` (grid
-    /// coordinates, inside the box) of `change` from `ready` to `[lo, hi)`
-    /// (relative to the box, containing `ready` unless it is empty). Only
-    /// the new columns are computed: the prefix sums are read as
-    /// differences within a row, so the columns added on the left count
-    /// down from the old first entry and those on the right count on from
-    /// the old last one (integers: the differences are exactly those of a
-    /// fill from scratch). Each group's rows are filled on their own: a
-    /// row of the box is mostly reached by one or two of the groups.
-    fn prepare_row(&mut self, g: usize, gy: i32, ready: (usize, usize), lo: usize, hi: usize) {
+    /// Grows the filled columns of row `gy` (grid coordinates, inside the
+    /// box) of `change` from `ready` to `[lo, hi)` (relative to the box,
+    /// containing `ready` unless it is empty). Only the new columns are
+    /// computed: the prefix sums are read as differences within a row, so
+    /// the columns added on the left count down from the old first entry
+    /// and those on the right count on from the old last one (integers:
+    /// the differences are exactly those of a fill from scratch).
+    fn prepare_row(&mut self, gy: i32, ready: (usize, usize), lo: usize, hi: usize) {
         let stride = self.stride();
         let n = self.h.max(0) as usize * stride;
-        let start = g * n + (gy - self.y0) as usize * stride;
+        let prefix_row = (gy - self.y0) as usize * stride;
         if ready.0 >= ready.1 {
             self.row_codes(gy, lo, hi);
-            self.change[start + lo] = 0;
-            self.accumulate_right(g, start, lo);
+            for g in 0..self.groups.len() {
+                let start = g * n + prefix_row;
+                self.change[start + lo] = 0;
+                self.accumulate_right(g, start, lo);
+            }
             return;
         }
         if lo < ready.0 {
             self.row_codes(gy, lo, ready.0);
-            self.accumulate_left(g, start, lo);
+            for g in 0..self.groups.len() {
+                self.accumulate_left(g, g * n + prefix_row, lo);
+            }
         }
         if hi > ready.1 {
             self.row_codes(gy, ready.1, hi);
-            self.accumulate_right(g, start, ready.1);
+            for g in 0..self.groups.len() {
+                self.accumulate_right(g, g * n + prefix_row, ready.1);
+            }
         }
     }
 
@@ -535,28 +542,28 @@ impl Layer {
                         .push(((c0 - self.x0) as usize, (c1 - self.x0) as usize, i));
                 }
             }
-            if self.spans.is_empty() {
+            let (lo, hi) = self
+                .spans
+                .iter()
+                .fold((usize::MAX, 0), |(l, h), s| (l.min(s.0), h.max(s.1)));
+            if lo >= hi {
                 continue;
             }
-            let row = (gy - self.y0) as usize;
-            for k in 0..self.spans.len() {
-                let (lo, hi, i) = self.spans[k];
-                let g = self.group_of[i as usize] as usize;
-                let ready = self.row_ready[g * self.h as usize + row];
-                if lo < ready.0 || hi > ready.1 {
-                    // Grown with some slack: the next candidates move a step.
-                    let w = self.w as usize;
-                    let (l, h) = if ready.0 >= ready.1 {
-                        (lo.saturating_sub(ROW_SLACK), (hi + ROW_SLACK).min(w))
-                    } else {
-                        (
-                            lo.min(ready.0).saturating_sub(ROW_SLACK),
-                            (hi.max(ready.1) + ROW_SLACK).min(w),
-                        )
-                    };
-                    self.row_ready[g * self.h as usize + row] = (l, h);
-                    self.prepare_row(g, gy, ready, l, h);
-                }
+            let ready = &mut self.row_ready[(gy - self.y0) as usize];
+            if lo < ready.0 || hi > ready.1 {
+                // Grown with some slack: the next candidates move a step.
+                let w = self.w as usize;
+                let (l, h) = if ready.0 >= ready.1 {
+                    (lo.saturating_sub(ROW_SLACK), (hi + ROW_SLACK).min(w))
+                } else {
+                    (
+                        lo.min(ready.0).saturating_sub(ROW_SLACK),
+                        (hi.max(ready.1) + ROW_SLACK).min(w),
+                    )
+                };
+                let old = *ready;
+                *ready = (l, h);
+                self.prepare_row(gy, old, l, h);
             }
             let base = (gy - self.y0) as usize * stride;
             let sum = |g: u8, c0: usize, c1: usize| -> i32 {
