@@ -280,8 +280,6 @@ pub(super) struct Layer {
     codes: Vec<u8>,
     /// The moving parts' spans of one row (scratch).
     spans: Vec<(usize, usize, u8)>,
-    /// The samples of one row already claimed by a part in front (scratch).
-    covered: Vec<(usize, usize)>,
     /// The moving parts' row shapes, front to back, and their model
     /// indices (scratch).
     moving_rows: Vec<(RowShape, u8)>,
@@ -528,6 +526,7 @@ impl Layer {
         let (r0, r1) = sample_range(bbox[1], bbox[3], f, self.y0 + self.h);
         let x_end = self.x0 + self.w;
         let mut total = 0i32;
+        let mut covered = Covered::default();
         for gy in r0.max(self.y0)..r1 {
             let yc = gy as f32 + 0.5;
             self.spans.clear();
@@ -572,54 +571,78 @@ impl Layer {
             };
             // Each part claims the samples of its span that no part in
             // front of it claimed.
-            self.covered.clear();
+            covered.len = 0;
             for &(c0, c1, i) in &self.spans {
                 let g = self.group_of[i as usize];
-                let mut start = c0;
-                for &(u0, u1) in &self.covered {
-                    if u1 <= start {
-                        continue;
-                    }
-                    if u0 >= c1 {
-                        break;
-                    }
-                    if u0 > start {
-                        total += sum(g, start, u0);
-                    }
-                    start = start.max(u1);
-                    if start >= c1 {
-                        break;
-                    }
-                }
-                if start < c1 {
-                    total += sum(g, start, c1);
-                }
-                insert_interval(&mut self.covered, (c0, c1));
+                covered.claim(c0, c1, |u0, u1| total += sum(g, u0, u1));
             }
         }
         total
     }
 }
 
-/// Adds `[c0, c1)` to a sorted list of disjoint intervals, merging.
-fn insert_interval(list: &mut Vec<(usize, usize)>, (c0, c1): (usize, usize)) {
-    let mut lo = c0;
-    let mut hi = c1;
-    let mut k = 0;
-    while k < list.len() && list[k].1 < lo {
-        k += 1;
+/// The samples of one row claimed so far: sorted disjoint column
+/// intervals `[u0, u1)`, in a fixed array (a row has at most one per
+/// moving part, and a few in practice: no allocation or shifting call).
+struct Covered {
+    list: [(usize, usize); MAX_MOVING],
+    len: usize,
+}
+
+impl Default for Covered {
+    fn default() -> Covered {
+        Covered {
+            list: [(0, 0); MAX_MOVING],
+            len: 0,
+        }
     }
-    let first = k;
-    while k < list.len() && list[k].0 <= hi {
-        lo = lo.min(list[k].0);
-        hi = hi.max(list[k].1);
-        k += 1;
-    }
-    if first == k {
-        list.insert(first, (lo, hi));
-    } else {
-        list[first] = (lo, hi);
-        list.drain(first + 1..k);
+}
+
+impl Covered {
+    /// Calls `add(u0, u1)` for the parts of `[c0, c1)` not claimed yet
+    /// (left to right), then claims all of it. Past `MAX_MOVING`
+    /// intervals nothing more is claimed (a row never has that many).
+    fn claim(&mut self, c0: usize, c1: usize, mut add: impl FnMut(usize, usize)) {
+        let n = self.len;
+        let list = &mut self.list;
+        let mut k = 0;
+        while k < n && list[k].1 < c0 {
+            k += 1;
+        }
+        let first = k;
+        let (mut lo, mut hi, mut start) = (c0, c1, c0);
+        // The intervals touching or overlapping [c0, c1): their gaps are
+        // new, and they merge with it.
+        while k < n && list[k].0 <= c1 {
+            let (u0, u1) = list[k];
+            if u0 > start {
+                add(start, u0);
+            }
+            start = start.max(u1);
+            lo = lo.min(u0);
+            hi = hi.max(u1);
+            k += 1;
+        }
+        if start < c1 {
+            add(start, c1);
+        }
+        let merged = k - first;
+        if merged == 0 {
+            if n == MAX_MOVING {
+                return;
+            }
+            for m in (first..n).rev() {
+                list[m + 1] = list[m];
+            }
+            list[first] = (lo, hi);
+            self.len = n + 1;
+        } else {
+            list[first] = (lo, hi);
+            for m in k..n {
+                list[m - merged + 1] = list[m];
+            }
+            self.len = n - merged + 1;
+        }
     }
 }
 
@@ -670,6 +693,30 @@ mod tests {
             r,
             class,
         }
+    }
+
+    #[test]
+    fn claims_are_the_new_samples_of_each_span() {
+        let spans = [
+            (10, 20),
+            (30, 40),
+            (15, 35),
+            (5, 12),
+            (40, 45),
+            (0, 50),
+            (60, 61),
+            (55, 70),
+        ];
+        let mut covered = Covered::default();
+        let mut seen = [false; 80];
+        for (c0, c1) in spans {
+            let mut got = Vec::new();
+            covered.claim(c0, c1, |u0, u1| got.extend(u0..u1));
+            let want: Vec<usize> = (c0..c1).filter(|c| !seen[*c]).collect();
+            assert_eq!(got, want, "span {c0}..{c1}");
+            seen[c0..c1].fill(true);
+        }
+        assert_eq!(covered.list[..covered.len], [(0, 50), (55, 70)]);
     }
 
     #[test]
