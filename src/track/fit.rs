@@ -565,6 +565,24 @@ impl FitTracker {
         )
     }
 
+    /// The `moving` parts' shapes for a pose, the others left empty: a
+    /// candidate's cost on a layer reads only its moving parts.
+    fn moving_shapes(
+        &self,
+        points: &[Vec2; JOINT_COUNT],
+        t: &TorsoPose,
+        moving: &[bool; PART_COUNT],
+    ) -> [Shape; PART_COUNT] {
+        draw_parts_where(
+            points,
+            &self.radius_px,
+            &self.class,
+            t.scale_x.min(1.0),
+            self.body_height_px,
+            moving,
+        )
+    }
+
     /// Draws the parts of `shapes` that are not `moving` on the fine or
     /// coarse grid over the moving parts' box grown by `grow_px`.
     fn build_layer(
@@ -988,7 +1006,8 @@ impl FitTracker {
                     ];
                     seen.get_or_insert(key, || {
                         let pts = carry(t, points);
-                        self.layer_cost(layer, coarse, &self.shapes(&pts, t), &moving) + prior(&pts)
+                        let shapes = self.moving_shapes(&pts, t, &moving);
+                        self.layer_cost(layer, coarse, &shapes, &moving) + prior(&pts)
                     })
                 };
                 let here = here.unwrap_or_else(|| cost_of(&b));
@@ -1121,8 +1140,8 @@ impl FitTracker {
                 layer.build(grid, f, bbox, &shapes, &moving, &COST_TENTHS);
             }
             jump_costs.get_or_insert(key(pts), || {
-                self.layer_cost(&mut layer, false, &self.shapes(pts, torso), &moving)
-                    + prior_of(pts)
+                let shapes = self.moving_shapes(pts, torso, &moving);
+                self.layer_cost(&mut layer, false, &shapes, &moving) + prior_of(pts)
             })
         };
         let mut better = |cand: &[Vec2; JOINT_COUNT], cur: &[Vec2; JOINT_COUNT]| -> bool {
@@ -1197,8 +1216,8 @@ impl FitTracker {
                     .collect();
                 let mut cost_at = |pts: &[Vec2; JOINT_COUNT]| {
                     seen.get_or_insert(key(pts), || {
-                        self.layer_cost(layer, coarse, &self.shapes(pts, torso), &moving)
-                            + prior_of(pts)
+                        let shapes = self.moving_shapes(pts, torso, &moving);
+                        self.layer_cost(layer, coarse, &shapes, &moving) + prior_of(pts)
                     })
                 };
                 let here = here_cost.unwrap_or_else(|| cost_at(&cur));
@@ -1335,7 +1354,29 @@ fn draw_parts(
     torso_width: f32,
     body_height_px: f32,
 ) -> [Shape; PART_COUNT] {
+    let all = [true; PART_COUNT];
+    draw_parts_where(points, radius_px, class, torso_width, body_height_px, &all)
+}
+
+/// The same for the parts with `drawn[i]`; the others are an empty disc
+/// at the origin (radius -1: no sample is inside it).
+fn draw_parts_where(
+    points: &[Vec2; JOINT_COUNT],
+    radius_px: &[f32; PART_COUNT],
+    class: &[u8; PART_COUNT],
+    torso_width: f32,
+    body_height_px: f32,
+    drawn: &[bool; PART_COUNT],
+) -> [Shape; PART_COUNT] {
     std::array::from_fn(|i| {
+        if !drawn[i] {
+            return Shape {
+                a: Vec2::ZERO,
+                b: Vec2::ZERO,
+                r: -1.0,
+                class: class[i],
+            };
+        }
         let d = &PARTS[i];
         let (pa, pb) = (points[d.a.index()], points[d.b.index()]);
         let along = (pb - pa).normalize_or(Vec2::new(0.0, 1.0));
