@@ -80,34 +80,28 @@ fn grid_range(xl: f32, xr: f32, width: i32) -> (i32, i32) {
     }
 }
 
-/// `ceil(v)` clamped to `[0, max]` (without a libm call: the default
-/// x86-64 target has no rounding instruction, and this runs per span).
-fn ceil_clamped(v: f32, max: i32) -> i32 {
-    if v.is_nan() || v <= 0.0 {
-        return 0;
-    }
-    if v >= max as f32 {
-        return max;
-    }
+/// `ceil(v)` clamped to `[0, max]`, 0 for NaN (without a libm call: the
+/// default x86-64 target has no rounding instruction, and this runs per
+/// span; without branches: the clamps are plain comparisons).
+fn ceil_clamped(v: f32, max_value: i32) -> i32 {
+    let v = min(max(v, 0.0), max_value as f32);
     let i = v as i32;
-    if (i as f32) < v {
-        i + 1
-    } else {
-        i
-    }
+    i + i32::from((i as f32) < v)
 }
 
-/// `floor(v)` clamped to `[-1, max]`.
-fn floor_clamped(v: f32, max: i32) -> i32 {
-    if v.is_nan() || v < 0.0 {
+/// `floor(v)` clamped to `[-1, max]`, -1 for NaN.
+fn floor_clamped(v: f32, max_value: i32) -> i32 {
+    if !(v >= 0.0) {
         return -1;
     }
-    if v >= max as f32 {
-        return max;
-    }
-    v as i32
+    min(v, max_value as f32) as i32
 }
 
+/// Entries of a group's table by code (evidence × CLASS_COUNT + static
+/// class): a power of two, so that a masked code indexes it without a
+/// bounds check.
+const CODE_SLOTS: usize = 32;
+const _: () = assert!(EVIDENCE_COUNT * CLASS_COUNT <= CODE_SLOTS);
 /// Columns a row's filled range grows by beyond what a candidate needs.
 const ROW_SLACK: usize = 8;
 /// Most moving parts a layer handles (the model has 22 parts).
@@ -278,8 +272,6 @@ pub(super) struct Layer {
     /// One row: evidence × CLASS_COUNT + the frontmost static class, the
     /// row of `delta` (scratch).
     codes: Vec<u8>,
-    /// The moving parts' spans of one row (scratch).
-    spans: Vec<(usize, usize, u8)>,
     /// The moving parts' row shapes, front to back, and their model
     /// indices (scratch).
     moving_rows: Vec<(RowShape, u8)>,
@@ -442,11 +434,11 @@ impl Layer {
 
     /// Group `g`'s mismatch change per code, and the last static part
     /// index + 1 it is visible behind.
-    fn group_table(&self, g: usize) -> ([i32; EVIDENCE_COUNT * CLASS_COUNT], u8) {
+    fn group_table(&self, g: usize) -> ([i32; CODE_SLOTS], u8) {
         let (class, next_static) = self.groups[g];
         // Visible where the frontmost static part is behind the group.
         let behind = next_static.min(u8::MAX as usize) as u8;
-        let by_code = std::array::from_fn(|k| self.delta[k][class] as i32);
+        let by_code = std::array::from_fn(|k| self.delta.get(k).map_or(0, |row| row[class] as i32));
         (by_code, behind)
     }
 
@@ -463,7 +455,7 @@ impl Layer {
             .zip(&self.front[from..from + cols])
             .zip(&self.codes)
         {
-            let d = by_code[code as usize];
+            let d = by_code[code as usize & (CODE_SLOTS - 1)];
             acc += if fr <= behind { d } else { 0 };
             *o = acc;
         }
@@ -483,7 +475,7 @@ impl Layer {
             .zip(&self.codes)
             .rev()
         {
-            let d = by_code[code as usize];
+            let d = by_code[code as usize & (CODE_SLOTS - 1)];
             acc -= if fr <= behind { d } else { 0 };
             *o = acc;
         }
@@ -527,9 +519,13 @@ impl Layer {
         let x_end = self.x0 + self.w;
         let mut total = 0i32;
         let mut covered = Covered::default();
+        // The moving parts' spans of one row, front to back (at most one
+        // per moving row shape).
+        let mut spans = [(0usize, 0usize, 0u8); MAX_MOVING];
         for gy in r0.max(self.y0)..r1 {
             let yc = gy as f32 + 0.5;
-            self.spans.clear();
+            let mut n_spans = 0;
+            let (mut lo, mut hi) = (usize::MAX, 0);
             for &(ref r, i) in &self.moving_rows {
                 let Some((xl, xr)) = r.span(yc) else {
                     continue;
@@ -537,14 +533,13 @@ impl Layer {
                 let (c0, c1) = grid_range(xl, xr, x_end);
                 let c0 = c0.max(self.x0);
                 if c0 < c1 {
-                    self.spans
-                        .push(((c0 - self.x0) as usize, (c1 - self.x0) as usize, i));
+                    let (c0, c1) = ((c0 - self.x0) as usize, (c1 - self.x0) as usize);
+                    spans[n_spans] = (c0, c1, i);
+                    n_spans += 1;
+                    lo = lo.min(c0);
+                    hi = hi.max(c1);
                 }
             }
-            let (lo, hi) = self
-                .spans
-                .iter()
-                .fold((usize::MAX, 0), |(l, h), s| (l.min(s.0), h.max(s.1)));
             if lo >= hi {
                 continue;
             }
@@ -572,7 +567,7 @@ impl Layer {
             // Each part claims the samples of its span that no part in
             // front of it claimed.
             covered.len = 0;
-            for &(c0, c1, i) in &self.spans {
+            for &(c0, c1, i) in &spans[..n_spans] {
                 let g = self.group_of[i as usize];
                 covered.claim(c0, c1, |u0, u1| total += sum(g, u0, u1));
             }
