@@ -341,11 +341,13 @@ impl Layer {
         self.evidence.clear();
         for gy in y0..y1 {
             let src = (gy * gw + x0) as usize;
-            self.evidence.extend(
-                grid.data[src..src + self.w as usize]
-                    .iter()
-                    .map(|e| (*e).min(EVIDENCE_COUNT as u8 - 1)),
-            );
+            self.evidence
+                .extend_from_slice(&grid.data[src..src + self.w as usize]);
+        }
+        // Clamped in one pass over the box: the rows are short, and a
+        // clamp per row ran mostly in its unvectorised tail.
+        for e in &mut self.evidence {
+            *e = (*e).min(EVIDENCE_COUNT as u8 - 1);
         }
         self.row_ready.clear();
         self.row_ready.resize(self.h.max(0) as usize, (0, 0));
