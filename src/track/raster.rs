@@ -91,7 +91,7 @@ fn ceil_clamped(v: f32, max_value: i32) -> i32 {
 
 /// `floor(v)` clamped to `[-1, max]`, -1 for NaN.
 fn floor_clamped(v: f32, max_value: i32) -> i32 {
-    if !(v >= 0.0) {
+    if v.is_nan() || v < 0.0 {
         return -1;
     }
     min(v, max_value as f32) as i32
