@@ -186,6 +186,12 @@ impl RowShape {
     }
 
     /// The x interval (pixels) of the row at height `y`.
+    ///
+    /// Measured dead end (callgrind, fit tracker on the Bandai dance): four
+    /// shapes' spans at once in glam `Vec4` lanes (bit-identical spans)
+    /// ran 22 % more instructions than this, one shape at a time: selects
+    /// cost three SSE2 instructions each, and the square roots stay
+    /// scalar without unsafe code.
     fn span(&self, y: f32) -> Option<(f32, f32)> {
         if !(y >= self.y_range.0 && y <= self.y_range.1) {
             return None;
@@ -366,6 +372,10 @@ impl Layer {
         self.w.max(0) as usize + 1
     }
 
+    /// Measured dead end: filling each group's rows on their own (a row
+    /// is mostly reached by one or two groups) ran 1 % more instructions,
+    /// the codes of a row being computed once per group.
+    ///
     /// Grows the filled columns of row `gy` (grid coordinates, inside the
     /// box) of `change` from `ready` to `[lo, hi)` (relative to the box,
     /// containing `ready` unless it is empty). Only the new columns are
