@@ -80,34 +80,28 @@ fn grid_range(xl: f32, xr: f32, width: i32) -> (i32, i32) {
     }
 }
 
-/// `ceil(v)` clamped to `[0, max]` (without a libm call: the default
-/// x86-64 target has no rounding instruction, and this runs per span).
-fn ceil_clamped(v: f32, max: i32) -> i32 {
-    if v.is_nan() || v <= 0.0 {
-        return 0;
-    }
-    if v >= max as f32 {
-        return max;
-    }
+/// `ceil(v)` clamped to `[0, max]`, 0 for NaN (without a libm call: the
+/// default x86-64 target has no rounding instruction, and this runs per
+/// span; without branches: the clamps are plain comparisons).
+fn ceil_clamped(v: f32, max_value: i32) -> i32 {
+    let v = min(max(v, 0.0), max_value as f32);
     let i = v as i32;
-    if (i as f32) < v {
-        i + 1
-    } else {
-        i
-    }
+    i + i32::from((i as f32) < v)
 }
 
-/// `floor(v)` clamped to `[-1, max]`.
-fn floor_clamped(v: f32, max: i32) -> i32 {
+/// `floor(v)` clamped to `[-1, max]`, -1 for NaN.
+fn floor_clamped(v: f32, max_value: i32) -> i32 {
     if v.is_nan() || v < 0.0 {
         return -1;
     }
-    if v >= max as f32 {
-        return max;
-    }
-    v as i32
+    min(v, max_value as f32) as i32
 }
 
+/// Entries of a group's table by code (evidence × CLASS_COUNT + static
+/// class): a power of two, so that a masked code indexes it without a
+/// bounds check.
+const CODE_SLOTS: usize = 32;
+const _: () = assert!(EVIDENCE_COUNT * CLASS_COUNT <= CODE_SLOTS);
 /// Columns a row's filled range grows by beyond what a candidate needs.
 const ROW_SLACK: usize = 8;
 /// Most moving parts a layer handles (the model has 22 parts).
@@ -127,6 +121,8 @@ struct RowShape {
     /// (x at `a.y`, slope) of the strip's two lower and two upper bounds.
     lo: [(f32, f32); 2],
     hi: [(f32, f32); 2],
+    /// `a == b`.
+    disc: bool,
 }
 
 impl RowShape {
@@ -153,6 +149,7 @@ impl RowShape {
             strip_y: (f32::INFINITY, f32::NEG_INFINITY),
             lo: [(f32::NEG_INFINITY, 0.0); 2],
             hi: [(f32::INFINITY, 0.0); 2],
+            disc: s.a == s.b,
         };
         if len2 <= 1e-9 || s.r < 0.0 {
             return out;
@@ -189,6 +186,12 @@ impl RowShape {
     }
 
     /// The x interval (pixels) of the row at height `y`.
+    ///
+    /// Measured dead end (callgrind, fit tracker on the Bandai dance): four
+    /// shapes' spans at once in glam `Vec4` lanes (bit-identical spans)
+    /// ran 22 % more instructions than this, one shape at a time: selects
+    /// cost three SSE2 instructions each, and the square roots stay
+    /// scalar without unsafe code.
     fn span(&self, y: f32) -> Option<(f32, f32)> {
         if !(y >= self.y_range.0 && y <= self.y_range.1) {
             return None;
@@ -197,7 +200,9 @@ impl RowShape {
         // for handling it on every row.
         let mut lo = f32::INFINITY;
         let mut hi = f32::NEG_INFINITY;
-        for c in [self.a, self.b] {
+        // A disc's two ends are one: its chord once.
+        let ends = if self.disc { 1 } else { 2 };
+        for c in [self.a, self.b].into_iter().take(ends) {
             let dy = y - c.y;
             let w2 = self.r2 - dy * dy;
             if w2 >= 0.0 {
@@ -273,10 +278,6 @@ pub(super) struct Layer {
     /// One row: evidence × CLASS_COUNT + the frontmost static class, the
     /// row of `delta` (scratch).
     codes: Vec<u8>,
-    /// The moving parts' spans of one row (scratch).
-    spans: Vec<(usize, usize, u8)>,
-    /// The samples of one row already claimed by a part in front (scratch).
-    covered: Vec<(usize, usize)>,
     /// The moving parts' row shapes, front to back, and their model
     /// indices (scratch).
     moving_rows: Vec<(RowShape, u8)>,
@@ -322,8 +323,17 @@ impl Layer {
             self.group_of[i] = g as u8;
         }
         self.statics.clear();
+        // A static part wholly outside the box covers none of its samples
+        // (kept when in doubt: half a sample of margin).
+        let outside = |s: &Shape| {
+            let [bx0, by0, bx1, by1] = s.bbox().map(|v| v / f);
+            !(bx1 >= (x0 as f32 - 0.5)
+                && bx0 <= (x1 as f32 + 0.5)
+                && by1 >= (y0 as f32 - 0.5)
+                && by0 <= (y1 as f32 + 0.5))
+        };
         for (i, s) in shapes.iter().enumerate().take(u8::MAX as usize) {
-            if !is_moving(i) {
+            if !is_moving(i) && !outside(s) {
                 self.statics
                     .push((i as u8, class_of(i), RowShape::new(s, 1.0 / f)));
             }
@@ -337,18 +347,23 @@ impl Layer {
         self.evidence.clear();
         for gy in y0..y1 {
             let src = (gy * gw + x0) as usize;
-            self.evidence.extend(
-                grid.data[src..src + self.w as usize]
-                    .iter()
-                    .map(|e| (*e).min(EVIDENCE_COUNT as u8 - 1)),
-            );
+            self.evidence
+                .extend_from_slice(&grid.data[src..src + self.w as usize]);
+        }
+        // Clamped in one pass over the box: the rows are short, and a
+        // clamp per row ran mostly in its unvectorised tail.
+        for e in &mut self.evidence {
+            *e = (*e).min(EVIDENCE_COUNT as u8 - 1);
         }
         self.row_ready.clear();
         self.row_ready.resize(self.h.max(0) as usize, (0, 0));
-        self.change.resize(
-            self.h.max(0) as usize * self.stride() * self.groups.len(),
-            0,
-        );
+        // Only grown: entries are written before they are read (see
+        // `row_ready`), and clearing a torso layer's worth on every build
+        // cost more than the searches' own reads.
+        let change_len = self.h.max(0) as usize * self.stride() * self.groups.len();
+        if self.change.len() < change_len {
+            self.change.resize(change_len, 0);
+        }
         self.front.resize(self.w.max(0) as usize, 0);
     }
 
@@ -357,9 +372,48 @@ impl Layer {
         self.w.max(0) as usize + 1
     }
 
-    /// Fills columns `[lo, hi)` (relative to the box) of row `gy` (grid
-    /// coordinates, inside the box) of `change`: prefix entries `lo..=hi`.
-    fn prepare_row(&mut self, gy: i32, lo: usize, hi: usize) {
+    /// Measured dead end: filling each group's rows on their own (a row
+    /// is mostly reached by one or two groups) ran 1 % more instructions,
+    /// the codes of a row being computed once per group.
+    ///
+    /// Grows the filled columns of row `gy` (grid coordinates, inside the
+    /// box) of `change` from `ready` to `[lo, hi)` (relative to the box,
+    /// containing `ready` unless it is empty). Only the new columns are
+    /// computed: the prefix sums are read as differences within a row, so
+    /// the columns added on the left count down from the old first entry
+    /// and those on the right count on from the old last one (integers:
+    /// the differences are exactly those of a fill from scratch).
+    fn prepare_row(&mut self, gy: i32, ready: (usize, usize), lo: usize, hi: usize) {
+        let stride = self.stride();
+        let n = self.h.max(0) as usize * stride;
+        let prefix_row = (gy - self.y0) as usize * stride;
+        if ready.0 >= ready.1 {
+            self.row_codes(gy, lo, hi);
+            for g in 0..self.groups.len() {
+                let start = g * n + prefix_row;
+                self.change[start + lo] = 0;
+                self.accumulate_right(g, start, lo);
+            }
+            return;
+        }
+        if lo < ready.0 {
+            self.row_codes(gy, lo, ready.0);
+            for g in 0..self.groups.len() {
+                self.accumulate_left(g, g * n + prefix_row, lo);
+            }
+        }
+        if hi > ready.1 {
+            self.row_codes(gy, ready.1, hi);
+            for g in 0..self.groups.len() {
+                self.accumulate_right(g, g * n + prefix_row, ready.1);
+            }
+        }
+    }
+
+    /// Per sample of columns `[lo, hi)` (relative to the box) of row `gy`:
+    /// the row of `delta` (evidence and frontmost static class) into
+    /// `codes`, and the frontmost static part into `front`.
+    fn row_codes(&mut self, gy: i32, lo: usize, hi: usize) {
         let yc = gy as f32 + 0.5;
         let (xa, xb) = (self.x0 + lo as i32, self.x0 + hi as i32);
         self.front[lo..hi].fill(0);
@@ -377,8 +431,6 @@ impl Layer {
                 front_class[*i as usize + 1] = *class as u8;
             }
         }
-        let stride = self.stride();
-        let n = self.h.max(0) as usize * stride;
         let row = ((gy - self.y0) * self.w) as usize;
         let evidence = &self.evidence[row + lo..row + hi];
         // Per sample, the row of `delta` (evidence and static class): one
@@ -390,25 +442,54 @@ impl Layer {
                 .zip(&self.front[lo..hi])
                 .map(|(&e, &fr)| e * CLASS_COUNT as u8 + front_class[fr as usize]),
         );
-        let prefix_row = (gy - self.y0) as usize * stride;
-        for (g, &(class, next_static)) in self.groups.iter().enumerate() {
-            // Visible where the frontmost static part is behind the group.
-            let behind = next_static.min(u8::MAX as usize) as u8;
-            let by_code: [i32; EVIDENCE_COUNT * CLASS_COUNT] =
-                std::array::from_fn(|k| self.delta[k][class] as i32);
-            let start = g * n + prefix_row;
-            let out = &mut self.change[start + lo..=start + hi];
-            out[0] = 0;
-            let mut acc = 0i32;
-            for ((o, &fr), &code) in out[1..]
-                .iter_mut()
-                .zip(&self.front[lo..hi])
-                .zip(&self.codes)
-            {
-                let d = by_code[code as usize];
-                acc += if fr <= behind { d } else { 0 };
-                *o = acc;
-            }
+    }
+
+    /// Group `g`'s mismatch change per code, and the last static part
+    /// index + 1 it is visible behind.
+    fn group_table(&self, g: usize) -> ([i32; CODE_SLOTS], u8) {
+        let (class, next_static) = self.groups[g];
+        // Visible where the frontmost static part is behind the group.
+        let behind = next_static.min(u8::MAX as usize) as u8;
+        let by_code = std::array::from_fn(|k| self.delta.get(k).map_or(0, |row| row[class] as i32));
+        (by_code, behind)
+    }
+
+    /// Prefix entries after column `from` (relative to the box) of group
+    /// `g`'s row at `start` in `change`, on from the entry at `from`, over
+    /// the columns of `codes`.
+    fn accumulate_right(&mut self, g: usize, start: usize, from: usize) {
+        let (by_code, behind) = self.group_table(g);
+        let cols = self.codes.len();
+        let out = &mut self.change[start + from..=start + from + cols];
+        let mut acc = out[0];
+        for ((o, &fr), &code) in out[1..]
+            .iter_mut()
+            .zip(&self.front[from..from + cols])
+            .zip(&self.codes)
+        {
+            let d = by_code[code as usize & (CODE_SLOTS - 1)];
+            acc += if fr <= behind { d } else { 0 };
+            *o = acc;
+        }
+    }
+
+    /// Prefix entries from column `from` (relative to the box) of group
+    /// `g`'s row at `start` in `change`, back from the entry after the
+    /// columns of `codes`.
+    fn accumulate_left(&mut self, g: usize, start: usize, from: usize) {
+        let (by_code, behind) = self.group_table(g);
+        let cols = self.codes.len();
+        let out = &mut self.change[start + from..=start + from + cols];
+        let mut acc = out[cols];
+        for ((o, &fr), &code) in out[..cols]
+            .iter_mut()
+            .zip(&self.front[from..from + cols])
+            .zip(&self.codes)
+            .rev()
+        {
+            let d = by_code[code as usize & (CODE_SLOTS - 1)];
+            acc -= if fr <= behind { d } else { 0 };
+            *o = acc;
         }
     }
 
@@ -449,9 +530,14 @@ impl Layer {
         let (r0, r1) = sample_range(bbox[1], bbox[3], f, self.y0 + self.h);
         let x_end = self.x0 + self.w;
         let mut total = 0i32;
+        let mut covered = Covered::default();
+        // The moving parts' spans of one row, front to back (at most one
+        // per moving row shape).
+        let mut spans = [(0usize, 0usize, 0u8); MAX_MOVING];
         for gy in r0.max(self.y0)..r1 {
             let yc = gy as f32 + 0.5;
-            self.spans.clear();
+            let mut n_spans = 0;
+            let (mut lo, mut hi) = (usize::MAX, 0);
             for &(ref r, i) in &self.moving_rows {
                 let Some((xl, xr)) = r.span(yc) else {
                     continue;
@@ -459,14 +545,13 @@ impl Layer {
                 let (c0, c1) = grid_range(xl, xr, x_end);
                 let c0 = c0.max(self.x0);
                 if c0 < c1 {
-                    self.spans
-                        .push(((c0 - self.x0) as usize, (c1 - self.x0) as usize, i));
+                    let (c0, c1) = ((c0 - self.x0) as usize, (c1 - self.x0) as usize);
+                    spans[n_spans] = (c0, c1, i);
+                    n_spans += 1;
+                    lo = lo.min(c0);
+                    hi = hi.max(c1);
                 }
             }
-            let (lo, hi) = self
-                .spans
-                .iter()
-                .fold((usize::MAX, 0), |(l, h), s| (l.min(s.0), h.max(s.1)));
             if lo >= hi {
                 continue;
             }
@@ -482,8 +567,9 @@ impl Layer {
                         (hi.max(ready.1) + ROW_SLACK).min(w),
                     )
                 };
+                let old = *ready;
                 *ready = (l, h);
-                self.prepare_row(gy, l, h);
+                self.prepare_row(gy, old, l, h);
             }
             let base = (gy - self.y0) as usize * stride;
             let sum = |g: u8, c0: usize, c1: usize| -> i32 {
@@ -492,54 +578,78 @@ impl Layer {
             };
             // Each part claims the samples of its span that no part in
             // front of it claimed.
-            self.covered.clear();
-            for &(c0, c1, i) in &self.spans {
+            covered.len = 0;
+            for &(c0, c1, i) in &spans[..n_spans] {
                 let g = self.group_of[i as usize];
-                let mut start = c0;
-                for &(u0, u1) in &self.covered {
-                    if u1 <= start {
-                        continue;
-                    }
-                    if u0 >= c1 {
-                        break;
-                    }
-                    if u0 > start {
-                        total += sum(g, start, u0);
-                    }
-                    start = start.max(u1);
-                    if start >= c1 {
-                        break;
-                    }
-                }
-                if start < c1 {
-                    total += sum(g, start, c1);
-                }
-                insert_interval(&mut self.covered, (c0, c1));
+                covered.claim(c0, c1, |u0, u1| total += sum(g, u0, u1));
             }
         }
         total
     }
 }
 
-/// Adds `[c0, c1)` to a sorted list of disjoint intervals, merging.
-fn insert_interval(list: &mut Vec<(usize, usize)>, (c0, c1): (usize, usize)) {
-    let mut lo = c0;
-    let mut hi = c1;
-    let mut k = 0;
-    while k < list.len() && list[k].1 < lo {
-        k += 1;
+/// The samples of one row claimed so far: sorted disjoint column
+/// intervals `[u0, u1)`, in a fixed array (a row has at most one per
+/// moving part, and a few in practice: no allocation or shifting call).
+struct Covered {
+    list: [(usize, usize); MAX_MOVING],
+    len: usize,
+}
+
+impl Default for Covered {
+    fn default() -> Covered {
+        Covered {
+            list: [(0, 0); MAX_MOVING],
+            len: 0,
+        }
     }
-    let first = k;
-    while k < list.len() && list[k].0 <= hi {
-        lo = lo.min(list[k].0);
-        hi = hi.max(list[k].1);
-        k += 1;
-    }
-    if first == k {
-        list.insert(first, (lo, hi));
-    } else {
-        list[first] = (lo, hi);
-        list.drain(first + 1..k);
+}
+
+impl Covered {
+    /// Calls `add(u0, u1)` for the parts of `[c0, c1)` not claimed yet
+    /// (left to right), then claims all of it. Past `MAX_MOVING`
+    /// intervals nothing more is claimed (a row never has that many).
+    fn claim(&mut self, c0: usize, c1: usize, mut add: impl FnMut(usize, usize)) {
+        let n = self.len;
+        let list = &mut self.list;
+        let mut k = 0;
+        while k < n && list[k].1 < c0 {
+            k += 1;
+        }
+        let first = k;
+        let (mut lo, mut hi, mut start) = (c0, c1, c0);
+        // The intervals touching or overlapping [c0, c1): their gaps are
+        // new, and they merge with it.
+        while k < n && list[k].0 <= c1 {
+            let (u0, u1) = list[k];
+            if u0 > start {
+                add(start, u0);
+            }
+            start = start.max(u1);
+            lo = lo.min(u0);
+            hi = hi.max(u1);
+            k += 1;
+        }
+        if start < c1 {
+            add(start, c1);
+        }
+        let merged = k - first;
+        if merged == 0 {
+            if n == MAX_MOVING {
+                return;
+            }
+            for m in (first..n).rev() {
+                list[m + 1] = list[m];
+            }
+            list[first] = (lo, hi);
+            self.len = n + 1;
+        } else {
+            list[first] = (lo, hi);
+            for m in k..n {
+                list[m - merged + 1] = list[m];
+            }
+            self.len = n - merged + 1;
+        }
     }
 }
 
@@ -590,6 +700,30 @@ mod tests {
             r,
             class,
         }
+    }
+
+    #[test]
+    fn claims_are_the_new_samples_of_each_span() {
+        let spans = [
+            (10, 20),
+            (30, 40),
+            (15, 35),
+            (5, 12),
+            (40, 45),
+            (0, 50),
+            (60, 61),
+            (55, 70),
+        ];
+        let mut covered = Covered::default();
+        let mut seen = [false; 80];
+        for (c0, c1) in spans {
+            let mut got = Vec::new();
+            covered.claim(c0, c1, |u0, u1| got.extend(u0..u1));
+            let want: Vec<usize> = (c0..c1).filter(|c| !seen[*c]).collect();
+            assert_eq!(got, want, "span {c0}..{c1}");
+            seen[c0..c1].fill(true);
+        }
+        assert_eq!(covered.list[..covered.len], [(0, 50), (55, 70)]);
     }
 
     #[test]
