@@ -26,6 +26,7 @@ use crate::output::{MotionFrame, Recorder, VideoFileWriter};
 use crate::segment::debug::draw_debug;
 use crate::segment::{mask_file_name, write_mask_png, SegmentConfig, Segmentation, Segmenter};
 use crate::skeleton::Skeleton;
+use crate::solve::thickness::ThicknessCue;
 use crate::solve::{SolveConfig, SolveInput, Solver};
 use crate::track::{draw_track, TrackConfig, TrackOutput, Tracker};
 
@@ -352,7 +353,7 @@ impl Stage for TrackStage {
 #[derive(Debug)]
 pub struct SolveStage {
     cfg: SolveConfig,
-    solver: Option<(u64, Solver)>,
+    solver: Option<(u64, Solver, ThicknessCue)>,
 }
 
 impl SolveStage {
@@ -380,11 +381,17 @@ impl Stage for SolveStage {
         if starts {
             let subject = &session.subject;
             let solver = Solver::new(subject.skeleton.clone(), &subject.init, &self.cfg);
-            self.solver = Some((session.id, solver));
+            let cue = ThicknessCue::new(&subject.init);
+            self.solver = Some((session.id, solver, cue));
         }
-        let solver = match self.solver.as_mut() {
-            Some((id, solver)) if *id == session.id => solver,
+        let (solver, cue) = match self.solver.as_mut() {
+            Some((id, solver, cue)) if *id == session.id => (solver, cue),
             _ => return Ok(None),
+        };
+        let lower_middle_forward = if self.cfg.thickness_evidence && !track.lost {
+            cue.observe(&seg.silhouette, &track.points_in_image)
+        } else {
+            [None; 4]
         };
         let input = SolveInput {
             time_s: msg.header.frame_time_s,
@@ -394,6 +401,7 @@ impl Stage for SolveStage {
             centroid_in_image: seg.centroid_in_image,
             axis_deg: seg.axis_deg,
             depth_evidence: [None; crate::skeleton::JOINT_COUNT],
+            lower_middle_forward,
         };
         let out = solver.process(&input).map_err(StageError::frame)?;
         let motion = MotionFrame {

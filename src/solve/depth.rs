@@ -169,6 +169,10 @@ pub struct LimbImage<'a> {
     /// Evidence that the middle and end joints are nearer the camera than
     /// their parents, in [−1, 1].
     pub evidence: [Option<f32>; 2],
+    /// Evidence that the lower bone's middle (mid-forearm, mid-shin) is
+    /// nearer the camera than the limb's root, in [−1, 1]
+    /// ([`super::thickness::ThicknessCue`]).
+    pub lower_middle_forward: Option<f32>,
 }
 
 /// Radius of the face around the Head point, as a fraction of the
@@ -204,6 +208,10 @@ pub fn over_body(points: &[Vec2; crate::skeleton::JOINT_COUNT], hand: Joint) -> 
     }
     !(pos && neg)
 }
+
+/// Depth of a lower bone's middle, as a fraction of the limb's length, at
+/// which [`LimbImage::lower_middle_forward`] counts in full.
+const LOWER_MIDDLE_FULL_OF_LIMB: f32 = 0.1;
 
 /// The depths chosen for one limb.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -328,9 +336,17 @@ fn candidate_cost(
 
     let front = -end_from_root.z / limb_cm;
 
-    let evidence: f32 = (0..2)
+    let mut evidence: f32 = (0..2)
         .filter_map(|i| limb.evidence[i].map(|e| -depths_cm[i].signum() * e.clamp(-1.0, 1.0)))
         .sum();
+    if let Some(e) = limb.lower_middle_forward {
+        // Soft sign of the lower bone's middle depth: full beyond a tenth
+        // of the limb, so that candidates near the image plane differ
+        // little (the width there says little).
+        let z = 0.5 * (middle_from_root.z + end_from_root.z);
+        evidence -=
+            e.clamp(-1.0, 1.0) * (z / (LOWER_MIDDLE_FULL_OF_LIMB * limb_cm)).clamp(-1.0, 1.0);
+    }
 
     let (bend_weight, front_weight) = if limb.is_arm {
         (costs.bend_limit_arms, costs.front_prior_arms)
@@ -466,6 +482,7 @@ mod tests {
             parent_world: Quat::IDENTITY,
             points_cm,
             evidence: [None; 2],
+            lower_middle_forward: None,
         }
     }
 
@@ -566,5 +583,34 @@ mod tests {
         );
         assert!(limb.depths_cm[1].abs() < 0.05 * shin_cm, "{limb:?}");
         assert!(limb.middle_cm.distance(knee) < 0.02 * thigh_cm, "{limb:?}");
+    }
+
+    /// A straight arm held out to the side, its image 70 % of its length
+    /// (a trunk twisted 45°): the width of its forearm decides whether the
+    /// forearm's middle is in front of the shoulder or behind it (the
+    /// front prior alone puts it in front).
+    #[test]
+    fn a_wide_forearm_is_in_front_a_narrow_one_behind() {
+        let skeleton = eval::synthetic_skeleton().expect("skeleton");
+        let rest = Limb::LeftArm.rest(&skeleton);
+        let (upper_cm, lower_cm) = rest.lengths_cm();
+        let shoulder = Vec2::new(20.0, 140.0);
+        let elbow = shoulder + Vec2::new(0.7 * upper_cm, 0.0);
+        let hand = elbow + Vec2::new(0.7 * lower_cm, 0.0);
+        let costs = SignCosts::default();
+        let forearm_middle_cm = |forward: Option<f32>| {
+            let image = LimbImage {
+                is_arm: true,
+                lower_middle_forward: forward,
+                ..leg_image(&rest, [shoulder, elbow, hand], DepthModel::PerBone)
+            };
+            let mut state = LimbDepthState::default();
+            let d = limb_depths(DepthSignRule::Plausible, &costs, &image, &mut state).depths_cm;
+            d[0] + 0.5 * d[1]
+        };
+        let quarter = 0.25 * upper_cm;
+        assert!(forearm_middle_cm(None) > quarter);
+        assert!(forearm_middle_cm(Some(1.0)) > quarter);
+        assert!(forearm_middle_cm(Some(-1.0)) < -quarter);
     }
 }

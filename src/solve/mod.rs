@@ -47,6 +47,7 @@ pub mod filter;
 pub mod ik;
 #[cfg(test)]
 mod tests;
+pub mod thickness;
 
 use glam::{Quat, Vec2, Vec3};
 use serde::{Deserialize, Serialize};
@@ -146,6 +147,15 @@ pub struct SolveConfig {
     /// (a hand cannot reach there behind the body and stay visible).
     /// Weighed by [`SignCosts::evidence`].
     pub hand_over_body_evidence: bool,
+    /// Apparent thickness as depth evidence ([`thickness::ThicknessCue`]):
+    /// a forearm wider than its in-plane reference is nearer the camera
+    /// (a pinhole camera), a narrower one farther. Weighed by
+    /// [`SignCosts::evidence`]; the solve stage measures it on the
+    /// segmentation's silhouette. Measured with `fit` (`accuracy::table`):
+    /// MPJPE on the scripted side twists 7.74 → 6.21 cm (depth 0: 6.57),
+    /// reaching 5.65 → 5.15, hands over the face 3.06 → 2.21, the 7 real
+    /// clips within 0.01 cm.
+    pub thickness_evidence: bool,
     /// A limb bone takes depth only once its image is shorter than this
     /// fraction of its length (1: the seed's sqrt(l² − d²) as written).
     /// Tracked bones come out a few per cent short of their length even
@@ -191,6 +201,7 @@ impl Default for SolveConfig {
             fold_swivel: false,
             torso_lean: true,
             hand_over_body_evidence: true,
+            thickness_evidence: true,
             limb_deadband: 1.0,
             root_translation: RootTranslation::HipsPoint,
             root_rotation: RootRotation::HipsToNeck,
@@ -291,6 +302,10 @@ pub struct SolveInput {
     /// [−1, 1] (occlusion order from the label image, apparent thickness);
     /// used for elbows, hands, knees and feet.
     pub depth_evidence: [Option<f32>; JOINT_COUNT],
+    /// Evidence per limb ([`Limb::ALL`] order) that the middle of its lower
+    /// bone is nearer the camera than the limb's root, in [−1, 1]
+    /// (apparent thickness, [`thickness::ThicknessCue`]).
+    pub lower_middle_forward: [Option<f32>; 4],
 }
 
 impl SolveInput {
@@ -304,6 +319,7 @@ impl SolveInput {
             centroid_in_image: None,
             axis_deg: None,
             depth_evidence: [None; JOINT_COUNT],
+            lower_middle_forward: [None; 4],
         }
     }
 }
@@ -514,6 +530,7 @@ impl Solver {
                 parent_world,
                 points_cm: [at(root), at(middle), at(end)],
                 evidence: [evidence[middle.index()], evidence[end.index()]],
+                lower_middle_forward: input.lower_middle_forward[k],
             };
             let mut state = self.depth_states[k];
             let chosen = depth::limb_depths(

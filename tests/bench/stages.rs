@@ -112,6 +112,7 @@ fn stages(c: &mut Criterion) {
                     centroid_in_image: segs[i + 1].centroid_in_image,
                     axis_deg: segs[i + 1].axis_deg,
                     depth_evidence: [None; mocapd::skeleton::JOINT_COUNT],
+                    lower_middle_forward: [None; 4],
                 };
                 s.process(&input).expect("solve");
             })
