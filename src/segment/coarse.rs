@@ -238,16 +238,6 @@ mod tests {
 
     use super::*;
 
-    const T: BackgroundThresholds = BackgroundThresholds {
-        noise_floor: 3.0,
-        chroma_sigmas: 4.0,
-        shadow_min_brightness: 0.4,
-        highlight_max_brightness: 1.3,
-        brightness_sigmas: 3.0,
-        weak_chroma_sigmas: 2.5,
-        weak_shadow_min_brightness: 0.5,
-    };
-
     fn noisy(base: &[[u8; 3]], w: u32, h: u32, rng: &mut ChaCha8Rng) -> ImageBgr8 {
         let mut f = ImageBgr8::new(w, h);
         for (px, b) in f.data.chunks_exact_mut(3).zip(base) {
@@ -266,12 +256,13 @@ mod tests {
     #[test]
     fn tested_blocks_agree_with_the_full_test_and_miss_only_far_thin_parts() {
         let (w, h) = (120u32, 90u32);
+        let t = crate::segment::SegmentConfig::default().background_thresholds();
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         for _ in 0..40 {
             let base: Vec<[u8; 3]> = (0..w * h)
                 .map(|_| std::array::from_fn(|_| rng.random_range(40..200)))
                 .collect();
-            let mut model = BackgroundModel::new(w, h, T.noise_floor);
+            let mut model = BackgroundModel::new(w, h, t.noise_floor);
             for _ in 0..4 {
                 model.learn(&noisy(&base, w, h, &mut rng)).expect("learn");
             }
@@ -298,7 +289,7 @@ mod tests {
                 }
             }
             let mut full = ImageGray8::new(w, h);
-            model.classify(&frame, &T, &mut full).expect("full test");
+            model.classify(&frame, &t, &mut full).expect("full test");
             let x0 = rng.random_range(0..w / 3) as usize;
             let y0 = rng.random_range(0..h / 3) as usize;
             let x1 = rng.random_range(2 * w / 3..=w) as usize;
@@ -306,7 +297,7 @@ mod tests {
             let mut coarse = ImageGray8::new(w, h);
             let mut blocks = TestedBlocks::default();
             blocks
-                .classify(&mut model, &frame, &T, &mut coarse, &near, [x0, y0, x1, y1])
+                .classify(&mut model, &frame, &t, &mut coarse, &near, [x0, y0, x1, y1])
                 .expect("coarse test");
             let wu = w as usize;
             let person = |i: usize| {

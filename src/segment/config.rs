@@ -2,6 +2,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::background::BackgroundThresholds;
 use super::SegmentError;
 
 /// How foreground is told from background.
@@ -182,6 +183,19 @@ impl Default for SegmentConfig {
 }
 
 impl SegmentConfig {
+    /// The shadow-aware background test's thresholds of this configuration.
+    pub fn background_thresholds(&self) -> BackgroundThresholds {
+        BackgroundThresholds {
+            noise_floor: self.noise_floor,
+            chroma_sigmas: self.chroma_sigmas,
+            shadow_min_brightness: self.shadow_min_brightness,
+            highlight_max_brightness: self.highlight_max_brightness,
+            brightness_sigmas: self.brightness_sigmas,
+            weak_chroma_sigmas: self.weak_chroma_sigmas,
+            weak_shadow_min_brightness: self.weak_shadow_min_brightness,
+        }
+    }
+
     /// Checks every field's range; the error names the first bad field.
     pub fn validate(&self) -> Result<(), SegmentError> {
         let positive = [

@@ -293,15 +293,7 @@ mod tests {
         }
         // The model's means are computed on first use.
         let mut codes = ImageGray8::new(w, h);
-        let t = super::super::background::BackgroundThresholds {
-            noise_floor: 3.0,
-            chroma_sigmas: 4.0,
-            shadow_min_brightness: 0.4,
-            highlight_max_brightness: 1.3,
-            brightness_sigmas: 3.0,
-            weak_chroma_sigmas: 2.5,
-            weak_shadow_min_brightness: 0.5,
-        };
+        let t = super::super::SegmentConfig::default().background_thresholds();
         model.classify(&frame, &t, &mut codes).expect("classify");
         let mut r = EdgeRefiner::default();
         let p = EdgeParams {

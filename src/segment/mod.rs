@@ -225,15 +225,7 @@ impl Segmenter {
     /// segmentations (never a panic).
     pub fn new(cfg: &SegmentConfig) -> Segmenter {
         Segmenter {
-            thresholds: BackgroundThresholds {
-                noise_floor: cfg.noise_floor,
-                chroma_sigmas: cfg.chroma_sigmas,
-                shadow_min_brightness: cfg.shadow_min_brightness,
-                highlight_max_brightness: cfg.highlight_max_brightness,
-                brightness_sigmas: cfg.brightness_sigmas,
-                weak_chroma_sigmas: cfg.weak_chroma_sigmas,
-                weak_shadow_min_brightness: cfg.weak_shadow_min_brightness,
-            },
+            thresholds: cfg.background_thresholds(),
             lut: ClassLut::from_skin_range(&skin_range(cfg)),
             lut_above_feet: ClassLut::from_skin_range(&skin_range(cfg)),
             cfg: cfg.clone(),
