@@ -33,8 +33,9 @@ const REFERENCE_SAMPLES: usize = 5;
 /// Width ratios within this of 1 are no evidence: a pixel of a 10 px wide
 /// forearm is 10 %, and the edge decision wobbles by that much.
 const DEAD_ZONE: f32 = 0.08;
-/// A width ratio this far past the dead zone is full evidence (±1): a
-/// forearm half its length toward the camera at 3.5 m.
+/// A width ratio this far past the dead zone is full evidence (±1): 20 %
+/// wider is a forearm about 60 cm nearer than the body at 3.5 m (an arm
+/// reaching forward); the dead zone's 8 % is about 26 cm.
 const FULL_EVIDENCE_RATIO: f32 = 0.12;
 
 /// The forearms measured, (elbow, hand), in [`crate::solve::Limb::ALL`]
