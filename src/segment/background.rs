@@ -21,6 +21,15 @@ pub mod code {
     /// Foreground by the weak thresholds only: person where it continues
     /// the person of the previous frame (hysteresis).
     pub const WEAK: u8 = 192;
+
+    /// Whether a pixel of code `c` is person: strong foreground, or weak
+    /// foreground `near` (non-zero) the previous silhouette. Weak
+    /// foreground elsewhere is background: camera noise makes much of it.
+    /// Without short-circuits, so that loops over rows vectorise.
+    #[inline]
+    pub fn is_person(c: u8, near: u8) -> bool {
+        (c == FOREGROUND) | ((c == WEAK) & (near != 0))
+    }
 }
 
 /// Thresholds of the per-pixel test (see [`super::SegmentConfig`] for the

@@ -222,13 +222,12 @@ fn roi(x0: usize, y0: usize, x1: usize, y1: usize) -> [u32; 4] {
     [x0, y0, x1, y1].map(|v| v as u32)
 }
 
-/// Whether a span of codes holds person: strong foreground, or weak
-/// foreground `near` the previous silhouette (weak foreground elsewhere is
-/// background to the clean-up, and camera noise makes much of it).
+/// Whether a span of codes holds person ([`code::is_person`]).
 fn has_person(codes: &[u8], near: &[u8]) -> bool {
-    codes.iter().zip(near).fold(false, |any, (&c, &n)| {
-        any | (c == code::FOREGROUND) | ((c == code::WEAK) & (n != 0))
-    })
+    codes
+        .iter()
+        .zip(near)
+        .fold(false, |any, (&c, &n)| any | code::is_person(c, n))
 }
 
 #[cfg(test)]
@@ -300,9 +299,7 @@ mod tests {
                 .classify(&mut model, &frame, &t, &mut coarse, &near, [x0, y0, x1, y1])
                 .expect("coarse test");
             let wu = w as usize;
-            let person = |i: usize| {
-                full.data[i] == code::FOREGROUND || (full.data[i] == code::WEAK && near[i] != 0)
-            };
+            let person = |i: usize| code::is_person(full.data[i], near[i]);
             let mut tested = vec![false; wu * h as usize];
             for y in y0..y1 {
                 for (xa, xb, t) in blocks.spans(y) {

@@ -881,12 +881,15 @@ impl PreviousSilhouette {
     }
 }
 
-/// 255 where the codes say person: strong foreground, or weak foreground
-/// `near` the previous silhouette; 0 elsewhere.
+/// 255 where the codes say person ([`background::code::is_person`]), 0
+/// elsewhere.
 fn person_mask(foreground: &mut [u8], codes: &[u8], near: &[u8]) {
     for ((f, &c), &n) in foreground.iter_mut().zip(codes).zip(near) {
-        let person = c == background::code::FOREGROUND || (c == background::code::WEAK && n != 0);
-        *f = if person { 255 } else { 0 };
+        *f = if background::code::is_person(c, n) {
+            255
+        } else {
+            0
+        };
     }
 }
 
