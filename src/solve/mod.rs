@@ -299,8 +299,10 @@ pub struct SolveInput {
     /// degrees, positive when the upper end leans to image +x.
     pub axis_deg: Option<f32>,
     /// Evidence per joint that it is nearer the camera than its parent, in
-    /// [−1, 1] (occlusion order from the label image, apparent thickness);
-    /// used for elbows, hands, knees and feet.
+    /// [−1, 1] (e.g. occlusion order from the label image); used for
+    /// elbows, hands, knees and feet. The solver adds its own "hand over
+    /// the body" evidence ([`SolveConfig::hand_over_body_evidence`]); the
+    /// forearms' apparent thickness comes in `lower_middle_forward`.
     pub depth_evidence: [Option<f32>; JOINT_COUNT],
     /// Evidence per limb ([`Limb::ALL`] order) that the middle of its lower
     /// bone is nearer the camera than the limb's root, in [−1, 1]

@@ -11,6 +11,7 @@ use glam::Vec2;
 
 use crate::image::ImageGray8;
 use crate::skeleton::{InitPoints, Joint, JOINT_COUNT};
+use crate::track::geometry::{mask_at, steps_on_mask};
 
 /// Stations along a bone where its width is measured (fractions from the
 /// parent joint): away from the joints, whose silhouette bulges (elbow,
@@ -50,43 +51,30 @@ const FOREARMS: [(Joint, Joint); 2] = [
 /// The half-width of the silhouette across the bone `a`→`b` where the limb
 /// stands free: the mean over [`STATIONS`] of the walks from the bone
 /// across to the background (without the widest and the narrowest), `None`
-/// unless [`MIN_FREE_STATIONS`] end in the background within `max_px` on
-/// both sides.
+/// unless [`MIN_FREE_STATIONS`] end in the background within `max_px`
+/// steps on both sides.
 pub fn free_half_width(silhouette: &ImageGray8, a: Vec2, b: Vec2, max_px: f32) -> Option<f32> {
     let dir = (b - a).try_normalize()?;
     let n = dir.perp();
-    let inside = |p: Vec2| {
-        p.x >= 0.0
-            && p.y >= 0.0
-            && (p.x as u32) < silhouette.width
-            && (p.y as u32) < silhouette.height
-            && silhouette.get(p.x as u32, p.y as u32) != 0
-    };
-    let walk = |from: Vec2, step: Vec2| {
-        let mut t = 0.0;
-        while inside(from + step * t) {
-            t += 1.0;
-            if t > max_px {
-                return None;
-            }
+    let mut widths = [0.0f32; STATIONS.len()];
+    let mut free = 0;
+    for &s in &STATIONS {
+        let at = a.lerp(b, s);
+        if !mask_at(silhouette, at) {
+            continue;
         }
-        Some(t)
-    };
-    let mut widths: Vec<f32> = STATIONS
-        .iter()
-        .filter_map(|&s| {
-            let at = a.lerp(b, s);
-            if !inside(at) {
-                return None;
-            }
-            Some((walk(at, n)? + walk(at, -n)?) * 0.5)
-        })
-        .collect();
-    if widths.len() < MIN_FREE_STATIONS {
+        let walk = |step: Vec2| steps_on_mask(silhouette, at, step, max_px);
+        if let (Some(left), Some(right)) = (walk(n), walk(-n)) {
+            widths[free] = (left + right) * 0.5;
+            free += 1;
+        }
+    }
+    if free < MIN_FREE_STATIONS {
         return None;
     }
+    let widths = &mut widths[..free];
     widths.sort_by(f32::total_cmp);
-    let kept = &widths[1..widths.len() - 1];
+    let kept = &widths[1..free - 1];
     Some(kept.iter().sum::<f32>() / kept.len() as f32)
 }
 

@@ -401,12 +401,9 @@ fn measured_radius(silhouette: &ImageGray8, a: Vec2, b: Vec2, max_px: f32) -> Op
     }
     let mid = a.lerp(b, 0.5);
     let n = dir.perp();
+    // A walk that runs out counts as the whole-pixel steps it took.
     let walk = |s: Vec2| {
-        let mut t = 0.0;
-        while t < max_px && super::geometry::mask_at(silhouette, mid + s * t) {
-            t += 1.0;
-        }
-        t
+        super::geometry::steps_on_mask(silhouette, mid, s, max_px).unwrap_or(max_px.max(0.0).ceil())
     };
     let w = walk(n) + walk(-n);
     (w > 0.0).then_some(w * 0.5)

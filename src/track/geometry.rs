@@ -17,6 +17,21 @@ pub fn mask_at(mask: &ImageGray8, p: Vec2) -> bool {
     x < mask.width && y < mask.height && mask.get(x, y) != 0
 }
 
+/// Whole-pixel steps from `from` along `step` while the mask is set there:
+/// the first step off the mask, or `None` when every step below
+/// `max_steps` is on it (the walk ran out). Measures a limb's width from
+/// its bone out to the background.
+pub fn steps_on_mask(mask: &ImageGray8, from: Vec2, step: Vec2, max_steps: f32) -> Option<f32> {
+    let mut t = 0.0;
+    while t < max_steps {
+        if !mask_at(mask, from + step * t) {
+            return Some(t);
+        }
+        t += 1.0;
+    }
+    None
+}
+
 /// The difference `to - from` of two principal-axis angles in degrees,
 /// wrapped into (-90, 90]: the axis has no direction, so 89° → -89° is a
 /// turn of 2°, not 178°.
