@@ -473,7 +473,8 @@ mod tests {
     use super::super::ik::Limb;
     use super::*;
 
-    fn leg_image(rest: &LimbRest, points_cm: [Vec2; 3], model: DepthModel) -> LimbImage<'_> {
+    /// A leg's image (set `is_arm` for an arm) without evidence.
+    fn limb_image(rest: &LimbRest, points_cm: [Vec2; 3], model: DepthModel) -> LimbImage<'_> {
         LimbImage {
             rest,
             is_arm: false,
@@ -544,7 +545,7 @@ mod tests {
         let costs = SignCosts::default();
         let depths = |model| {
             let mut state = LimbDepthState::default();
-            let image = leg_image(&rest, [hip, knee, foot], model);
+            let image = limb_image(&rest, [hip, knee, foot], model);
             limb_depths(DepthSignRule::Plausible, &costs, &image, &mut state)
         };
         let per_bone = depths(DepthModel::PerBone);
@@ -574,7 +575,7 @@ mod tests {
         let foot = knee - Vec2::new(0.0, shin_cm);
         let costs = SignCosts::default();
         let mut state = LimbDepthState::default();
-        let image = leg_image(&rest, [hip, knee, foot], DepthModel::Limb);
+        let image = limb_image(&rest, [hip, knee, foot], DepthModel::Limb);
         let limb = limb_depths(DepthSignRule::Plausible, &costs, &image, &mut state);
         let want = thigh_cm * tilt.sin();
         assert!(
@@ -602,7 +603,7 @@ mod tests {
             let image = LimbImage {
                 is_arm: true,
                 lower_middle_forward: forward,
-                ..leg_image(&rest, [shoulder, elbow, hand], DepthModel::PerBone)
+                ..limb_image(&rest, [shoulder, elbow, hand], DepthModel::PerBone)
             };
             let mut state = LimbDepthState::default();
             let d = limb_depths(DepthSignRule::Plausible, &costs, &image, &mut state).depths_cm;
