@@ -67,6 +67,12 @@ const VELOCITY_KEEP: f32 = 0.5;
 /// Reference areas adapt this fast to the tracked blobs (per frame), so
 /// that slow changes of apparent size (turning, approaching) are followed.
 const AREA_ADAPT_RATE: f32 = 0.05;
+/// A track that finds no blob widens its gate by one jump per missed frame,
+/// up to this many jumps: a hand whose blob was lost for a frame or two
+/// (shrunk by a skin-coloured background, or hidden) has moved on by then,
+/// and a fixed gate would never find it again. Four jumps (0.8 of the
+/// height by default) reach anywhere an arm can put the hand.
+const MAX_GATE_JUMPS: f32 = 4.0;
 /// A missing hand whose prediction lies within this many face radii
 /// (sqrt(area/pi)) of the face blob centre is taken to be over the face.
 const MERGE_RADII: f32 = 2.5;
@@ -76,11 +82,19 @@ struct Track {
     position: Vec2,
     velocity: Vec2,
     reference_area: f32,
+    /// Frames in a row without a blob (not counting a hand over the face,
+    /// whose place is known).
+    missed_frames: u32,
 }
 
 impl Track {
     fn predicted(&self) -> Vec2 {
         self.position + VELOCITY_KEEP * self.velocity
+    }
+
+    /// How far from its prediction this track takes a blob.
+    fn gate_px(&self, p: &SkinTrackParams) -> f32 {
+        p.max_jump_px * (1.0 + self.missed_frames as f32).min(MAX_GATE_JUMPS)
     }
 }
 
@@ -102,6 +116,7 @@ impl SkinTracker {
                 position: positions[k],
                 velocity: Vec2::ZERO,
                 reference_area: areas[k],
+                missed_frames: 0,
             });
         }
     }
@@ -173,6 +188,7 @@ impl SkinTracker {
         let choice = best_assignment(&tracks, &blobs[..considered], p);
 
         let mut merged = false;
+        let mut over_face = [false; 3];
         if let Some(fi) = choice[0] {
             let face_blob = blobs[fi];
             let face_radius = (tracks[0].reference_area / std::f32::consts::PI).sqrt();
@@ -182,6 +198,7 @@ impl SkinTracker {
                     <= MERGE_RADII * face_radius;
                 if choice[hand].is_none() && near && grown {
                     merged = true;
+                    over_face[hand] = true;
                 }
             }
         }
@@ -197,6 +214,7 @@ impl SkinTracker {
                     let at = target_point(k, blob);
                     track.velocity = at - track.position;
                     track.position = at;
+                    track.missed_frames = 0;
                     track.reference_area +=
                         AREA_ADAPT_RATE * (blob.area_px as f32 - track.reference_area);
                 }
@@ -206,10 +224,17 @@ impl SkinTracker {
                     blobs[*bi].label = SkinLabel::FaceAndHand;
                     track.velocity = Vec2::ZERO;
                 }
-                None => {
-                    // Not seen: coast on the prediction, then stop.
+                None if over_face[k] => {
+                    // Over the face: it is where the face is, so the gate
+                    // stays narrow and no forearm nearby is taken for it.
                     track.position = track.predicted();
                     track.velocity = Vec2::ZERO;
+                }
+                None => {
+                    // Not seen: coast on a decaying velocity and look wider.
+                    track.position = track.predicted();
+                    track.velocity *= VELOCITY_KEEP;
+                    track.missed_frames += 1;
                 }
             }
         }
@@ -251,7 +276,7 @@ fn best_assignment(
     p: &SkinTrackParams,
 ) -> [Option<usize>; 3] {
     let cost = |k: usize, t: &Track, b: &SkinBlob| -> Option<f32> {
-        let d = t.predicted().distance(target_point(k, b)) / p.max_jump_px;
+        let d = t.predicted().distance(target_point(k, b)) / t.gate_px(p);
         let ratio = b.area_px as f32 / t.reference_area.max(1.0);
         if d > 1.0 || ratio > p.max_area_ratio || ratio * p.max_area_ratio < 1.0 {
             return None;
@@ -675,6 +700,34 @@ mod tests {
         assert_eq!(blobs[0].label, SkinLabel::Face);
         // A far-away blob is not taken for the left hand (beyond the gate).
         let mut blobs = vec![blob(100.0, 40.0, 600), blob(300.0, 300.0, 150)];
+        t.associate(&mut blobs, &P);
+        assert_eq!(blobs[1].label, SkinLabel::Other);
+    }
+
+    /// A hand moving fast whose blob vanishes for two frames (shrunk by a
+    /// skin-coloured wall) is picked up again where it went, beyond the
+    /// one-frame gate from where it was lost.
+    #[test]
+    fn lost_hand_is_found_again_beyond_one_jump() {
+        let mut t = tracker();
+        let left = || blob(160.0, 120.0, 150);
+        for step in 1..=3 {
+            let y = 120.0 - 20.0 * step as f32;
+            let mut blobs = vec![blob(100.0, 40.0, 600), blob(40.0, y, 150), left()];
+            t.associate(&mut blobs, &P);
+            assert_eq!(blobs[1].label, SkinLabel::RightHand, "step {step}");
+        }
+        for _ in 0..2 {
+            let mut blobs = vec![blob(100.0, 40.0, 600), left()];
+            t.associate(&mut blobs, &P);
+        }
+        // Lost at y = 60 moving up 20 px per frame; after two more frames
+        // it shows 90 px from there: more than the 60 px gate.
+        let mut blobs = vec![blob(100.0, 40.0, 600), blob(45.0, -30.0, 150), left()];
+        t.associate(&mut blobs, &P);
+        assert_eq!(blobs[1].label, SkinLabel::RightHand);
+        // Found, the gate is narrow again.
+        let mut blobs = vec![blob(100.0, 40.0, 600), blob(45.0, 60.0, 150), left()];
         t.associate(&mut blobs, &P);
         assert_eq!(blobs[1].label, SkinLabel::Other);
     }

@@ -443,7 +443,7 @@ fn clip_walk_cluttered() {
 }
 
 #[test]
-#[ignore = "known gap: with the final synth renderer IoU mean is 0.963 (target 0.97), the right-hand blob 0.59 and labels 0.924 on warm wood"]
+#[ignore = "known gap: with the final synth renderer IoU mean is 0.963 (target 0.97), labels 0.924 on warm wood (the right-hand blob 0.97 since lost hands widen their gate)"]
 fn clip_raise_both_hands_wood() {
     run_clip(
         "bandai raise both wood",
