@@ -668,6 +668,7 @@ impl FitTracker {
         if self.lost {
             // Re-acquisition restarts the flow tracks anywhere.
             flow::to_gray(frame, &mut self.gray)?;
+            self.flow.push_frame(&self.gray)?;
         } else {
             // Only the feet are tracked by flow: the rows their tracks
             // (this frame's and the next's) can read.
@@ -685,9 +686,9 @@ impl FitTracker {
                 FLOW_MOTION_OF_HEIGHT * self.body_height_px,
                 frame.height,
             );
-            flow::to_gray_rows(frame, &mut self.gray, rows)?;
+            flow::to_gray_rows(frame, &mut self.gray, rows.clone())?;
+            self.flow.push_frame_rows(&self.gray, rows)?;
         }
-        self.flow.push_frame(&self.gray)?;
         let mut pred = self.points;
         let mut torso = self.torso;
         if self.lost {

@@ -1,11 +1,14 @@
 //! Pyramidal Lucas–Kanade optical flow (OpenCV's `calcOpticalFlowPyrLK`)
 //! of a few points, checked forward–backward. OpenCV types stay here.
 
+use std::ops::Range;
+
 use glam::Vec2;
 use opencv::boxed_ref::BoxedRef;
 use opencv::core::{
     Mat, Point2f, Size, TermCriteria, TermCriteria_Type, ToInputArray, Vec3b, Vector,
 };
+use opencv::prelude::{MatTrait, MatTraitConst};
 use opencv::{imgproc, video};
 
 use super::TrackError;
@@ -203,10 +206,15 @@ fn forward_backward(
 /// Flow between consecutive frames with each frame's image pyramid (and
 /// its derivatives) built once: the forward and the backward pass, and the
 /// next frame's forward pass, reuse them.
+///
+/// A pyramid may be built over a band of image rows only, in place inside
+/// whole-image levels: the flow then runs in image coordinates on the
+/// whole levels (the same arithmetic as with a whole-image pyramid), and
+/// reads the same values as long as it reads inside the band.
 pub struct PyramidFlow {
     params: FlowParams,
-    prev: Vector<Mat>,
-    next: Vector<Mat>,
+    prev: Pyramid,
+    next: Pyramid,
     frames: u64,
 }
 
@@ -214,10 +222,155 @@ impl std::fmt::Debug for PyramidFlow {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("PyramidFlow")
             .field("params", &self.params)
-            .field("levels", &self.next.len())
+            .field("levels", &self.next.levels.len())
+            .field("band", &self.next.band)
             .field("frames", &self.frames)
             .finish()
     }
+}
+
+/// One frame's pyramid: per level the image and its derivatives, each a
+/// view (without the border) into its own bordered buffer.
+struct Pyramid {
+    /// The bordered buffers: image, derivatives, per level.
+    buffers: Vec<Mat>,
+    /// The views the flow reads (OpenCV's pyramid layout).
+    levels: Vector<Mat>,
+    /// Image size the buffers are for.
+    size: (u32, u32),
+    /// The image rows built last.
+    band: Range<u32>,
+}
+
+impl Pyramid {
+    fn empty() -> Pyramid {
+        Pyramid {
+            buffers: Vec::new(),
+            levels: Vector::new(),
+            size: (0, 0),
+            band: 0..0,
+        }
+    }
+
+    /// Builds the pyramid of `gray`'s rows `band` (aligned as by
+    /// [`band_for`], or the whole image) in place.
+    fn build(
+        &mut self,
+        gray: &ImageGray8,
+        band: Range<u32>,
+        p: &FlowParams,
+    ) -> Result<(), TrackError> {
+        let side = p.window_px as i32;
+        let levels = p.pyramid_levels as usize;
+        if self.size != (gray.width, gray.height) || self.buffers.len() != 2 * (levels + 1) {
+            self.allocate(gray.width, gray.height, side, levels)?;
+        }
+        let w = gray.width as usize;
+        let (y0, y1) = (
+            band.start.min(gray.height) as usize,
+            band.end.min(gray.height) as usize,
+        );
+        let view = Mat::new_rows_cols_with_data::<u8>(
+            (y1 - y0) as i32,
+            w as i32,
+            &gray.data[y0 * w..y1 * w],
+        )
+        .map_err(cv_err("wrap gray rows"))?;
+        // Views of the band's rows of every level (OpenCV fills a given
+        // view of the right size in place, border included).
+        let mut in_band = Vector::<Mat>::new();
+        let mut expected = Vec::with_capacity(self.buffers.len());
+        let (mut rows, mut first) = ((y1 - y0) as i32, y0 as i32);
+        for level in 0..=levels {
+            for buffer in &mut self.buffers[2 * level..2 * level + 2] {
+                let inner = view_rows(buffer, side, first, rows)?;
+                expected.push(inner.data());
+                in_band.push(inner);
+            }
+            rows = (rows + 1) / 2;
+            first /= 2;
+        }
+        video::build_optical_flow_pyramid(
+            &view,
+            &mut in_band,
+            Size::new(side, side),
+            levels as i32,
+            true,
+            opencv::core::BORDER_REFLECT_101,
+            opencv::core::BORDER_CONSTANT,
+            false,
+        )
+        .map_err(cv_err("buildOpticalFlowPyramid"))?;
+        let in_place = in_band.len() == expected.len()
+            && in_band.iter().zip(&expected).all(|(m, e)| m.data() == *e);
+        if !in_place {
+            // OpenCV allocated its own levels (a band too short for all
+            // levels): a whole-image pyramid instead.
+            self.size = (0, 0);
+            self.levels.clear();
+            let whole = gray_view(gray)?;
+            video::build_optical_flow_pyramid(
+                &whole,
+                &mut self.levels,
+                Size::new(side, side),
+                levels as i32,
+                true,
+                opencv::core::BORDER_REFLECT_101,
+                opencv::core::BORDER_CONSTANT,
+                false,
+            )
+            .map_err(cv_err("buildOpticalFlowPyramid"))?;
+        }
+        self.band = band;
+        Ok(())
+    }
+
+    /// Whole-image bordered buffers for `levels` levels of a `width` ×
+    /// `height` image (OpenCV's level sizes), and their views.
+    fn allocate(
+        &mut self,
+        width: u32,
+        height: u32,
+        side: i32,
+        levels: usize,
+    ) -> Result<(), TrackError> {
+        self.buffers.clear();
+        self.levels.clear();
+        let (mut w, mut h) = (width as i32, height as i32);
+        for _ in 0..=levels {
+            for typ in [opencv::core::CV_8UC1, opencv::core::CV_16SC2] {
+                let mut buffer = Mat::new_rows_cols_with_default(
+                    h + 2 * side,
+                    w + 2 * side,
+                    typ,
+                    opencv::core::Scalar::all(0.0),
+                )
+                .map_err(cv_err("allocate pyramid level"))?;
+                self.levels.push(view_rows(&mut buffer, side, 0, h)?);
+                self.buffers.push(buffer);
+            }
+            (w, h) = ((w + 1) / 2, (h + 1) / 2);
+        }
+        self.size = (width, height);
+        Ok(())
+    }
+}
+
+/// A view (sharing the data) of `rows` image rows from `first` of a
+/// buffer bordered by `side` on every side.
+fn view_rows(buffer: &mut Mat, side: i32, first: i32, rows: i32) -> Result<Mat, TrackError> {
+    let total = buffer.rows();
+    let mut view = buffer
+        .adjust_roi(0, 0, 0, 0)
+        .map_err(cv_err("pyramid view"))?;
+    view.adjust_roi(
+        -(side + first),
+        -(total - side - first - rows),
+        -side,
+        -side,
+    )
+    .map_err(cv_err("pyramid view"))?;
+    Ok(view)
 }
 
 impl PyramidFlow {
@@ -225,8 +378,8 @@ impl PyramidFlow {
     pub fn new(params: FlowParams) -> PyramidFlow {
         PyramidFlow {
             params,
-            prev: Vector::new(),
-            next: Vector::new(),
+            prev: Pyramid::empty(),
+            next: Pyramid::empty(),
             frames: 0,
         }
     }
@@ -237,24 +390,23 @@ impl PyramidFlow {
     }
 
     /// Makes `gray` the current frame (the old current one becomes the
-    /// previous one).
+    /// previous one), its pyramid over the whole image.
     pub fn push_frame(&mut self, gray: &ImageGray8) -> Result<(), TrackError> {
+        self.push_frame_rows(gray, 0..gray.height)
+    }
+
+    /// Makes `gray` the current frame, its pyramid built only over a band
+    /// of rows containing `rows` (see [`band_for`]). Flow from the
+    /// previous frame is the whole-image pyramid's while it reads (see
+    /// [`support_rows`]) only rows that both frames' bands contain.
+    pub fn push_frame_rows(
+        &mut self,
+        gray: &ImageGray8,
+        rows: Range<u32>,
+    ) -> Result<(), TrackError> {
         std::mem::swap(&mut self.prev, &mut self.next);
-        let side = self.params.window_px as i32;
-        let view = gray_view(gray)?;
-        self.next.clear();
-        video::build_optical_flow_pyramid(
-            &view,
-            &mut self.next,
-            Size::new(side, side),
-            self.params.pyramid_levels as i32,
-            true,
-            opencv::core::BORDER_REFLECT_101,
-            opencv::core::BORDER_CONSTANT,
-            // Copy level 0: the pyramid must not borrow `gray`.
-            false,
-        )
-        .map_err(cv_err("buildOpticalFlowPyramid"))?;
+        let band = band_for(rows, gray.height, &self.params);
+        self.next.build(gray, band, &self.params)?;
         self.frames += 1;
         Ok(())
     }
@@ -272,8 +424,29 @@ impl PyramidFlow {
                 })
                 .collect());
         }
-        forward_backward(&self.prev, &self.next, points, &self.params)
+        forward_backward(&self.prev.levels, &self.next.levels, points, &self.params)
     }
+}
+
+/// Rows a band spans beyond the requested ones on each side: the
+/// pyramid's rows within a few of the band's edges are smoothed with
+/// reflected rows instead of the image's (2 rows of each level above the
+/// image's, 16 image rows at 3 levels).
+const BAND_MARGIN_ROWS: u32 = 16;
+
+/// The rows a pyramid is built over for flow reading `rows`: grown by
+/// [`BAND_MARGIN_ROWS`], starting on a multiple of the top level's scale
+/// (its levels then sample the same rows as the whole image's), and tall
+/// enough for all levels (OpenCV builds no level smaller than the window).
+pub fn band_for(rows: Range<u32>, height: u32, p: &FlowParams) -> Range<u32> {
+    let scale = 1u32 << p.pyramid_levels.min(16);
+    let min_rows = (p.window_px + 1).saturating_mul(scale);
+    let start = rows.start.saturating_sub(BAND_MARGIN_ROWS) / scale * scale;
+    let end = rows.end.saturating_add(BAND_MARGIN_ROWS).min(height);
+    // Grown downward first, then upward (keeping the alignment).
+    let end = end.max(start.saturating_add(min_rows).min(height));
+    let start = start.min(end.saturating_sub(min_rows)) / scale * scale;
+    start..end
 }
 
 #[cfg(test)]
@@ -333,6 +506,48 @@ mod tests {
         assert!(by_pyramid.ok);
         assert!(by_pyramid.point_in_image.distance(by_image.point_in_image) < 0.05);
         assert!(by_pyramid.point_in_image.distance(Vec2::new(67.0, 65.0)) < 0.3);
+    }
+
+    #[test]
+    fn a_band_of_rows_gives_the_flow_of_the_whole_image() {
+        let (w, h) = (160, 400);
+        let frames = [
+            pattern(w, h, 0.0, 0.0),
+            pattern(w, h, 2.0, 3.0),
+            pattern(w, h, 4.0, 7.0),
+        ];
+        let pts = [Vec2::new(70.0, 300.0), Vec2::new(110.0, 290.5)];
+        let mut whole = PyramidFlow::new(PARAMS);
+        let mut banded = PyramidFlow::new(PARAMS);
+        for (k, frame) in frames.iter().enumerate() {
+            // Each frame's band its own (lower and lower).
+            let rows = (140 + 20 * k as u32)..h;
+            whole.push_frame(frame).expect("pyramid");
+            banded
+                .push_frame_rows(frame, rows.clone())
+                .expect("pyramid");
+            assert_eq!(banded.next.band, band_for(rows, h, &PARAMS));
+            assert!(banded.next.band.start > 0);
+        }
+        let (a, b) = (
+            whole.track(&pts).expect("flow"),
+            banded.track(&pts).expect("flow"),
+        );
+        for (a, b) in a.iter().zip(&b) {
+            assert!(a.ok, "{a:?}");
+            // The same arithmetic on the same values: the same bits.
+            assert_eq!(a, b);
+        }
+    }
+
+    #[test]
+    fn bands_are_aligned_and_tall_enough() {
+        // 8 rows per top-level row, 22 × 8 rows at least.
+        assert_eq!(band_for(300..480, 480, &PARAMS), 280..480);
+        assert_eq!(band_for(100..120, 480, &PARAMS), 80..256);
+        assert_eq!(band_for(400..420, 480, &PARAMS), 304..480);
+        assert_eq!(band_for(0..480, 480, &PARAMS), 0..480);
+        assert_eq!(band_for(0..100, 150, &PARAMS), 0..150);
     }
 
     #[test]
