@@ -213,7 +213,8 @@ impl RowShape {
         }
         if y >= self.strip_y.0 && y <= self.strip_y.1 {
             let dy = y - self.a.y;
-            let at = |(x0, slope): (f32, f32)| if slope == 0.0 { x0 } else { x0 + slope * dy };
+            // A zero slope adds a zero (`x0` may be infinite, `dy` is not).
+            let at = |(x0, slope): (f32, f32)| x0 + slope * dy;
             let l = max(at(self.lo[0]), at(self.lo[1]));
             let h = min(at(self.hi[0]), at(self.hi[1]));
             if l <= h {
@@ -578,6 +579,12 @@ impl Layer {
             };
             // Each part claims the samples of its span that no part in
             // front of it claimed.
+            if n_spans == 1 {
+                // One part in the row: all of its span is new.
+                let (c0, c1, i) = spans[0];
+                total += sum(self.group_of[i as usize], c0, c1);
+                continue;
+            }
             covered.len = 0;
             for &(c0, c1, i) in &spans[..n_spans] {
                 let g = self.group_of[i as usize];
