@@ -211,6 +211,12 @@ fn forward_backward(
 /// whole-image levels: the flow then runs in image coordinates on the
 /// whole levels (the same arithmetic as with a whole-image pyramid), and
 /// reads the same values as long as it reads inside the band.
+///
+/// Measured dead end: band-sized levels with the points shifted into the
+/// band's rows read the same pixels, but the flow's float arithmetic on
+/// smaller coordinates rounds differently (1e-5 px); the fit tracker's
+/// searches amplify that, and the accuracy table lost up to 0.07 % H
+/// (CMU walk).
 pub struct PyramidFlow {
     params: FlowParams,
     prev: Pyramid,

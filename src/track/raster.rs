@@ -497,6 +497,13 @@ impl Layer {
     /// The mismatch change (cost-table units) of drawing the parts with
     /// `moving[i] == true` of `shapes` over the static layer, on the
     /// layer's samples (`moving` as given to [`Self::build`]).
+    ///
+    /// Measured dead ends (callgrind, fit tracker on the demo motion, same
+    /// output): the spans part by part over all its rows into per-row
+    /// lists, then the rows (fewer branches from one part to the next),
+    /// ran 12 % more instructions here; reusing the spans of a part whose
+    /// shape did not change since the last candidate (a limb end's upper
+    /// bone) ran 31 % more: it rarely stays put, and the stores cost.
     pub fn moved_cost(&mut self, shapes: &[Shape], moving: &[bool]) -> i32 {
         let f = self.f;
         let stride = self.stride();
