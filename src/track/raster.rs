@@ -70,7 +70,13 @@ fn sample_range(xl: f32, xr: f32, f: f32, width: i32) -> (i32, i32) {
 
 /// The same for `[xl, xr]` in grid units (sample centres at `x + 0.5`).
 fn grid_range(xl: f32, xr: f32, width: i32) -> (i32, i32) {
-    let lo = ceil_clamped(xl - 0.5, width);
+    grid_range_from(xl, xr, 0, width)
+}
+
+/// The same clipped to `[start, width)` (`0 <= start`): `ceil` commutes
+/// with the whole lower bound, so the clip is the clamp's.
+fn grid_range_from(xl: f32, xr: f32, start: i32, width: i32) -> (i32, i32) {
+    let lo = ceil_clamped_from(xl - 0.5, start, width);
     let hi = floor_clamped(xr - 0.5, width) + 1;
     let hi = hi.min(width);
     if lo >= hi {
@@ -80,11 +86,12 @@ fn grid_range(xl: f32, xr: f32, width: i32) -> (i32, i32) {
     }
 }
 
-/// `ceil(v)` clamped to `[0, max]`, 0 for NaN (without a libm call: the
-/// default x86-64 target has no rounding instruction, and this runs per
-/// span; without branches: the clamps are plain comparisons).
-fn ceil_clamped(v: f32, max_value: i32) -> i32 {
-    let v = min(max(v, 0.0), max_value as f32);
+/// `ceil(v)` clamped to `[min_value, max]`, `min_value` for NaN (without
+/// a libm call: the default x86-64 target has no rounding instruction,
+/// and this runs per span; without branches: the clamps are plain
+/// comparisons).
+fn ceil_clamped_from(v: f32, min_value: i32, max_value: i32) -> i32 {
+    let v = min(max(v, min_value as f32), max_value as f32);
     let i = v as i32;
     i + i32::from((i as f32) < v)
 }
@@ -550,8 +557,7 @@ impl Layer {
                 let Some((xl, xr)) = r.span(yc) else {
                     continue;
                 };
-                let (c0, c1) = grid_range(xl, xr, x_end);
-                let c0 = c0.max(self.x0);
+                let (c0, c1) = grid_range_from(xl, xr, self.x0, x_end);
                 if c0 < c1 {
                     let (c0, c1) = ((c0 - self.x0) as usize, (c1 - self.x0) as usize);
                     spans[n_spans] = (c0, c1, i);
