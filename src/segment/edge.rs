@@ -39,8 +39,8 @@ const PERSON_SHARE: f32 = 0.5;
 pub struct EdgeRefiner {
     inner: Mat,
     outer: Mat,
-    /// The summed-area table's storage, kept between frames.
-    sums: Vec<[u32; 4]>,
+    /// The window column sums' storage, kept between frames.
+    columns: Vec<[u32; 4]>,
     /// The columns of a row's pixels to re-decide.
     candidates: Vec<usize>,
 }
@@ -120,19 +120,24 @@ impl EdgeRefiner {
         let outer = self.outer.data_bytes().map_err(cv_err("outer bytes"))?;
         // The band reaches at most band_px beyond the silhouette's box.
         let [x0, y0, x1, y1] = [rx0, ry0, rx1, ry1];
-        // Window sums of the strong interior's colours from a summed-area
-        // table over the box: every window mean in constant time.
-        let table = SummedArea::build(
+        // Window sums of the strong interior's colours: per column, the
+        // sums over the window's rows, slid down a row at a time; a
+        // candidate's window is then the sum of its 2r + 1 columns. The
+        // column sums of a row stay in the L1 cache, where a summed-area
+        // table over the box (16 bytes a pixel) went out to memory and back
+        // (edge refinement 0.42 → see the commit message).
+        let mut columns = ColumnSums::start(
             frame,
             inner,
             &strong.data,
             [x0, y0, x1, y1],
-            std::mem::take(&mut self.sums),
+            COLOUR_WINDOW_PX,
+            std::mem::take(&mut self.columns),
         );
         let min_contrast_sq = p.min_contrast * p.min_contrast;
-        let r = COLOUR_WINDOW_PX;
         let mut candidates = std::mem::take(&mut self.candidates);
         for y in y0..y1 {
+            columns.slide_to(frame, inner, &strong.data, y);
             let span = y * w + x0..y * w + x1;
             let rows = outer[span.clone()]
                 .iter()
@@ -151,13 +156,7 @@ impl EdgeRefiner {
             );
             for &x in &candidates {
                 let i = y * w + x;
-                let window = [
-                    x.saturating_sub(r).max(x0),
-                    y.saturating_sub(r).max(y0),
-                    (x + r + 1).min(x1),
-                    (y + r + 1).min(y1),
-                ];
-                let total = table.total(window);
+                let total = columns.window(x);
                 let count = total[0].max(1) as f32;
                 let person = [1, 2, 3].map(|k| total[k] as f32 / count);
                 let bg = background.mean_bgr(i);
@@ -175,89 +174,171 @@ impl EdgeRefiner {
             }
         }
         self.candidates = candidates;
-        self.sums = table.sums;
+        self.columns = columns.sums;
         Ok(())
     }
 }
 
-/// Summed-area table of (count, B, G, R) of the pixels that are both
-/// interior and strong, over a box of the frame.
-struct SummedArea {
-    origin: [usize; 2],
-    stride: usize,
+/// Per column of a box, the sums of (count, B, G, R) of the pixels that
+/// are both interior and strong over the rows `y - r..=y + r` (within the
+/// box) of the current row `y`.
+struct ColumnSums {
+    bbox: [usize; 4],
+    r: usize,
+    /// The current row.
+    y: usize,
     sums: Vec<[u32; 4]>,
 }
 
-impl SummedArea {
-    /// `sums` is storage reused for the table.
-    fn build(
+impl ColumnSums {
+    /// The sums for row `bbox[1]` (the box's first); `sums` is storage
+    /// reused between frames.
+    fn start(
         frame: &ImageBgr8,
         inner: &[u8],
         strong: &[u8],
         bbox: [usize; 4],
+        r: usize,
         mut sums: Vec<[u32; 4]>,
-    ) -> SummedArea {
+    ) -> ColumnSums {
         let [x0, y0, x1, y1] = bbox;
-        let w = frame.width as usize;
-        let stride = x1 - x0 + 1;
-        // Row 0 and column 0 are zero; every other entry is written below,
-        // so the reused storage is not cleared (that cost a fifth of the
-        // build).
-        sums.resize(stride * (y1 - y0 + 1), [0; 4]);
-        sums[..stride].fill([0; 4]);
-        for y in y0..y1 {
-            let mut row = [0u32; 4];
-            let span = y * w + x0..y * w + x1;
-            let (above, below) =
-                sums[(y - y0) * stride..(y - y0 + 2) * stride].split_at_mut(stride);
-            below[0] = [0; 4];
-            for ((((a, b), &i), &s), px) in above[1..]
-                .iter()
-                .zip(&mut below[1..])
-                .zip(&inner[span.clone()])
-                .zip(&strong[span.clone()])
-                .zip(frame.data[span.start * 3..span.end * 3].chunks_exact(3))
-            {
-                // A mask rather than a product: baseline x86-64 has no
-                // packed 32-bit multiply, and this loop is a hot one.
-                let take = 0u32.wrapping_sub((i != 0 && s == code::FOREGROUND) as u32);
-                row = [
-                    row[0] + (take & 1),
-                    row[1] + (take & px[0] as u32),
-                    row[2] + (take & px[1] as u32),
-                    row[3] + (take & px[2] as u32),
-                ];
-                *b = [a[0] + row[0], a[1] + row[1], a[2] + row[2], a[3] + row[3]];
-            }
-        }
-        SummedArea {
-            origin: [x0, y0],
-            stride,
+        sums.clear();
+        sums.resize(x1 - x0, [0; 4]);
+        let mut c = ColumnSums {
+            bbox,
+            r,
+            y: y0,
             sums,
+        };
+        for y in y0..(y0 + r + 1).min(y1) {
+            c.add_row::<false>(frame, inner, strong, y);
+        }
+        c
+    }
+
+    /// Moves the sums to row `y` (the current row or the next).
+    #[inline]
+    fn slide_to(&mut self, frame: &ImageBgr8, inner: &[u8], strong: &[u8], y: usize) {
+        if y == self.y {
+            return;
+        }
+        self.y = y;
+        let [_, y0, _, y1] = self.bbox;
+        if y + self.r < y1 {
+            self.add_row::<false>(frame, inner, strong, y + self.r);
+        }
+        if y >= y0 + self.r + 1 {
+            self.add_row::<true>(frame, inner, strong, y - self.r - 1);
         }
     }
 
-    /// Sums of (count, B, G, R) over `[x0, y0, x1, y1)` (inside the
-    /// table's box). At most the window's area times 255: exact as i32,
-    /// whose conversion to f32 is one instruction (u32's is several on
-    /// x86-64).
+    /// Adds (or with `REMOVE` takes away) row `y`'s strong interior
+    /// pixels to the sums.
     #[inline]
-    fn total(&self, window: [usize; 4]) -> [i32; 4] {
-        let [ox, oy] = self.origin;
-        let at = |x: usize, y: usize| self.sums[(y - oy) * self.stride + (x - ox)];
-        let [x0, y0, x1, y1] = window;
-        let (a, b, c, d) = (at(x0, y0), at(x1, y0), at(x0, y1), at(x1, y1));
-        [0, 1, 2, 3].map(|k| {
-            d[k].wrapping_add(a[k])
-                .wrapping_sub(b[k])
-                .wrapping_sub(c[k]) as i32
-        })
+    fn add_row<const REMOVE: bool>(
+        &mut self,
+        frame: &ImageBgr8,
+        inner: &[u8],
+        strong: &[u8],
+        y: usize,
+    ) {
+        let [x0, _, x1, _] = self.bbox;
+        let w = frame.width as usize;
+        let span = y * w + x0..y * w + x1;
+        for (((c, &i), &s), px) in self
+            .sums
+            .iter_mut()
+            .zip(&inner[span.clone()])
+            .zip(&strong[span.clone()])
+            .zip(frame.data[span.start * 3..span.end * 3].chunks_exact(3))
+        {
+            // A mask rather than a product by the flag: baseline x86-64
+            // has no packed 32-bit multiply, and this loop is a hot one.
+            let take = 0u32.wrapping_sub((i != 0 && s == code::FOREGROUND) as u32);
+            let v = [
+                take & 1,
+                take & px[0] as u32,
+                take & px[1] as u32,
+                take & px[2] as u32,
+            ];
+            // Sums only ever lose what they gained: no wrap-around.
+            *c = if REMOVE {
+                [0, 1, 2, 3].map(|k| c[k] - v[k])
+            } else {
+                [0, 1, 2, 3].map(|k| c[k] + v[k])
+            };
+        }
+    }
+
+    /// Sums of (count, B, G, R) over the window of column `x` (inside the
+    /// box) and the current row, clipped to the box. At most the window's
+    /// area times 255: exact as i32, whose conversion to f32 is one
+    /// instruction (u32's is several on x86-64).
+    #[inline]
+    fn window(&self, x: usize) -> [i32; 4] {
+        let [x0, _, x1, _] = self.bbox;
+        let a = x.saturating_sub(self.r).max(x0) - x0;
+        let b = (x + self.r + 1).min(x1) - x0;
+        let t = self.sums[a..b].iter().fold([0u32; 4], |t, c| {
+            [0, 1, 2, 3].map(|k| t[k].wrapping_add(c[k]))
+        });
+        t.map(|v| v as i32)
     }
 }
 
 #[cfg(test)]
 mod tests {
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
     use super::*;
+
+    /// The slid column sums give every window the direct sum over it, on
+    /// random masks, colours and boxes (some thinner than a window).
+    #[test]
+    fn column_sums_agree_with_direct_window_sums() {
+        let (w, h) = (37u32, 29u32);
+        let wu = w as usize;
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        for _ in 0..30 {
+            let mut frame = ImageBgr8::new(w, h);
+            rng.fill(&mut frame.data[..]);
+            let inner: Vec<u8> = (0..wu * h as usize)
+                .map(|_| if rng.random_bool(0.6) { 255 } else { 0 })
+                .collect();
+            let strong: Vec<u8> = (0..wu * h as usize)
+                .map(|_| match rng.random_range(0..3) {
+                    0 => code::FOREGROUND,
+                    1 => code::WEAK,
+                    _ => code::BACKGROUND,
+                })
+                .collect();
+            let x0 = rng.random_range(0..w as usize - 1);
+            let y0 = rng.random_range(0..h as usize - 1);
+            let x1 = rng.random_range(x0 + 1..=wu);
+            let y1 = rng.random_range(y0 + 1..=h as usize);
+            let r = rng.random_range(0..5);
+            let mut c = ColumnSums::start(&frame, &inner, &strong, [x0, y0, x1, y1], r, Vec::new());
+            for y in y0..y1 {
+                c.slide_to(&frame, &inner, &strong, y);
+                for x in x0..x1 {
+                    let mut want = [0i32; 4];
+                    for yy in y.saturating_sub(r).max(y0)..(y + r + 1).min(y1) {
+                        for xx in x.saturating_sub(r).max(x0)..(x + r + 1).min(x1) {
+                            let i = yy * wu + xx;
+                            if inner[i] != 0 && strong[i] == code::FOREGROUND {
+                                want[0] += 1;
+                                for k in 0..3 {
+                                    want[k + 1] += frame.data[3 * i + k] as i32;
+                                }
+                            }
+                        }
+                    }
+                    assert_eq!(c.window(x), want, "window at ({x}, {y}), r {r}");
+                }
+            }
+        }
+    }
 
     /// A frame of a bright background with a dark square whose edge
     /// columns are 30 % and 70 % person.
