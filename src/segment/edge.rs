@@ -40,7 +40,7 @@ pub struct EdgeRefiner {
     inner: Mat,
     outer: Mat,
     /// The window column sums' storage, kept between frames.
-    columns: Vec<[u32; 4]>,
+    columns: ColumnStorage,
     /// The columns of a row's pixels to re-decide.
     candidates: Vec<usize>,
 }
@@ -174,46 +174,93 @@ impl EdgeRefiner {
             }
         }
         self.candidates = candidates;
-        self.columns = columns.sums;
+        self.columns = columns.into_storage();
         Ok(())
     }
 }
 
 /// Per column of a box, the sums of (count, B, G, R) of the pixels that
 /// are both interior and strong over the rows `y - r..=y + r` (within the
-/// box) of the current row `y`.
+/// box) of the current row `y`. Each step down enters one row and drops
+/// the row `2r + 1` above it, whose values a ring of the last `2r + 1`
+/// rows keeps, so that each pixel's mask and colour are read once.
+///
+/// The four sums of a column are 16-bit lanes of one `u64` (see
+/// [`lanes`]): every partial sum is a sum of at most `(2r + 2)` rows, or for
+/// a window `(2r + 1)²` pixels, of values up to 255, below 2¹⁶ (see
+/// [`MAX_WINDOW_SUM`]), so plain 64-bit adds and subtracts never carry or
+/// borrow between lanes and stay exact.
 struct ColumnSums {
     bbox: [usize; 4],
     r: usize,
     /// The current row.
     y: usize,
-    sums: Vec<[u32; 4]>,
+    sums: Vec<u64>,
+    /// Row `e`'s lanes at ring slot `(e - y0) % (2r + 1)`.
+    ring: Vec<u64>,
+}
+
+/// Storage of [`ColumnSums`] kept between frames.
+#[derive(Debug, Default)]
+struct ColumnStorage {
+    sums: Vec<u64>,
+    ring: Vec<u64>,
+}
+
+/// The largest window sum: a (2r + 1)² window of channel values of 255,
+/// with r = [`COLOUR_WINDOW_PX`]; it fits a 16-bit lane.
+const MAX_WINDOW_SUM: usize = (2 * COLOUR_WINDOW_PX + 1) * (2 * COLOUR_WINDOW_PX + 1) * 255;
+const _: () = assert!(MAX_WINDOW_SUM <= u16::MAX as usize);
+
+/// A pixel's (count 1, B, G, R) as the 16-bit lanes of a `u64`.
+#[inline]
+fn lanes(px: &[u8]) -> u64 {
+    let channel = |c: usize| px.get(c).copied().unwrap_or(0) as u64;
+    1 | channel(0) << 16 | channel(1) << 32 | channel(2) << 48
+}
+
+/// The four 16-bit lanes of `v`, low first.
+#[inline]
+fn unpack(v: u64) -> [i32; 4] {
+    [0, 16, 32, 48].map(|shift| ((v >> shift) & 0xffff) as i32)
 }
 
 impl ColumnSums {
-    /// The sums for row `bbox[1]` (the box's first); `sums` is storage
-    /// reused between frames.
+    /// The sums for row `bbox[1]` (the box's first), windows of radius `r`
+    /// (at most [`COLOUR_WINDOW_PX`], for 16-bit lanes).
     fn start(
         frame: &ImageBgr8,
         inner: &[u8],
         strong: &[u8],
         bbox: [usize; 4],
         r: usize,
-        mut sums: Vec<[u32; 4]>,
+        storage: ColumnStorage,
     ) -> ColumnSums {
-        let [x0, y0, x1, y1] = bbox;
+        let [x0, y0, x1, _] = bbox;
+        let ColumnStorage { mut sums, mut ring } = storage;
         sums.clear();
-        sums.resize(x1 - x0, [0; 4]);
+        sums.resize(x1 - x0, 0);
+        ring.clear();
+        ring.resize((2 * r + 1) * (x1 - x0), 0);
         let mut c = ColumnSums {
             bbox,
             r,
             y: y0,
             sums,
+            ring,
         };
-        for y in y0..(y0 + r + 1).min(y1) {
-            c.add_row::<false>(frame, inner, strong, y);
+        for e in y0..=y0 + r {
+            c.enter(frame, inner, strong, e);
         }
         c
+    }
+
+    /// The storage, for the next frame.
+    fn into_storage(self) -> ColumnStorage {
+        ColumnStorage {
+            sums: self.sums,
+            ring: self.ring,
+        }
     }
 
     /// Moves the sums to row `y` (the current row or the next).
@@ -223,66 +270,65 @@ impl ColumnSums {
             return;
         }
         self.y = y;
-        let [_, y0, _, y1] = self.bbox;
-        if y + self.r < y1 {
-            self.add_row::<false>(frame, inner, strong, y + self.r);
-        }
-        if y >= y0 + self.r + 1 {
-            self.add_row::<true>(frame, inner, strong, y - self.r - 1);
-        }
+        self.enter(frame, inner, strong, y + self.r);
     }
 
-    /// Adds (or with `REMOVE` takes away) row `y`'s strong interior
-    /// pixels to the sums.
-    #[inline]
-    fn add_row<const REMOVE: bool>(
-        &mut self,
-        frame: &ImageBgr8,
-        inner: &[u8],
-        strong: &[u8],
-        y: usize,
-    ) {
-        let [x0, _, x1, _] = self.bbox;
+    /// Adds row `e`'s strong interior pixels to the sums (nothing for a row
+    /// past the box), and takes away those of row `e - (2r + 1)`, whose
+    /// ring slot row `e` takes (zeros for a row above the box).
+    fn enter(&mut self, frame: &ImageBgr8, inner: &[u8], strong: &[u8], e: usize) {
+        let [x0, y0, x1, y1] = self.bbox;
+        let bw = x1 - x0;
+        let slot = (e - y0) % (2 * self.r + 1);
+        let ring = &mut self.ring[slot * bw..(slot + 1) * bw];
         let w = frame.width as usize;
-        let span = y * w + x0..y * w + x1;
-        for (((c, &i), &s), px) in self
-            .sums
-            .iter_mut()
-            .zip(&inner[span.clone()])
-            .zip(&strong[span.clone()])
-            .zip(frame.data[span.start * 3..span.end * 3].chunks_exact(3))
-        {
-            // A mask rather than a product by the flag: baseline x86-64
-            // has no packed 32-bit multiply, and this loop is a hot one.
-            let take = 0u32.wrapping_sub((i != 0 && s == code::FOREGROUND) as u32);
-            let v = [
-                take & 1,
-                take & px[0] as u32,
-                take & px[1] as u32,
-                take & px[2] as u32,
-            ];
-            // Sums only ever lose what they gained: no wrap-around.
-            *c = if REMOVE {
-                [0, 1, 2, 3].map(|k| c[k] - v[k])
-            } else {
-                [0, 1, 2, 3].map(|k| c[k] + v[k])
-            };
+        let span = e * w + x0..e * w + x1;
+        let rows = (
+            inner.get(span.clone()),
+            strong.get(span.clone()),
+            frame.data.get(span.start * 3..span.end * 3),
+        );
+        match rows {
+            (Some(inner), Some(strong), Some(px)) if e < y1 => {
+                for ((((c, old), &i), &s), px) in self
+                    .sums
+                    .iter_mut()
+                    .zip(ring.iter_mut())
+                    .zip(inner)
+                    .zip(strong)
+                    .zip(px.chunks_exact(3))
+                {
+                    // A branch, not a mask: the colour is loaded only for
+                    // the strong interior, which the background test read
+                    // just before; the rest of the box (between the limbs)
+                    // may be pixels it skipped, still cold in memory.
+                    let new = if i != 0 && s == code::FOREGROUND {
+                        lanes(px)
+                    } else {
+                        0
+                    };
+                    *c = *c + new - *old;
+                    *old = new;
+                }
+            }
+            _ => {
+                for (c, old) in self.sums.iter_mut().zip(ring.iter_mut()) {
+                    *c -= *old;
+                    *old = 0;
+                }
+            }
         }
     }
 
     /// Sums of (count, B, G, R) over the window of column `x` (inside the
-    /// box) and the current row, clipped to the box. At most the window's
-    /// area times 255: exact as i32, whose conversion to f32 is one
-    /// instruction (u32's is several on x86-64).
+    /// box) and the current row, clipped to the box. As i32, whose
+    /// conversion to f32 is one instruction (u32's is several on x86-64).
     #[inline]
     fn window(&self, x: usize) -> [i32; 4] {
         let [x0, _, x1, _] = self.bbox;
         let a = x.saturating_sub(self.r).max(x0) - x0;
         let b = (x + self.r + 1).min(x1) - x0;
-        let t = self.sums[a..b].iter().fold([0u32; 4], |t, c| {
-            [0, 1, 2, 3].map(|k| t[k].wrapping_add(c[k]))
-        });
-        t.map(|v| v as i32)
+        unpack(self.sums[a..b].iter().sum())
     }
 }
 
@@ -300,6 +346,8 @@ mod tests {
         let (w, h) = (37u32, 29u32);
         let wu = w as usize;
         let mut rng = ChaCha8Rng::seed_from_u64(7);
+        // Reused like the refiner's, across boxes of other sizes.
+        let mut storage = ColumnStorage::default();
         for _ in 0..30 {
             let mut frame = ImageBgr8::new(w, h);
             rng.fill(&mut frame.data[..]);
@@ -317,8 +365,15 @@ mod tests {
             let y0 = rng.random_range(0..h as usize - 1);
             let x1 = rng.random_range(x0 + 1..=wu);
             let y1 = rng.random_range(y0 + 1..=h as usize);
-            let r = rng.random_range(0..5);
-            let mut c = ColumnSums::start(&frame, &inner, &strong, [x0, y0, x1, y1], r, Vec::new());
+            let r = rng.random_range(0..=COLOUR_WINDOW_PX);
+            let mut c = ColumnSums::start(
+                &frame,
+                &inner,
+                &strong,
+                [x0, y0, x1, y1],
+                r,
+                std::mem::take(&mut storage),
+            );
             for y in y0..y1 {
                 c.slide_to(&frame, &inner, &strong, y);
                 for x in x0..x1 {
@@ -337,6 +392,7 @@ mod tests {
                     assert_eq!(c.window(x), want, "window at ({x}, {y}), r {r}");
                 }
             }
+            storage = c.into_storage();
         }
     }
 
