@@ -780,9 +780,10 @@ impl PreviousSilhouette {
         self.stored = self.copy_box(silhouette, bbox).is_ok();
     }
 
-    /// Copies `silhouette`'s pixels in `bbox` into `mask`, after zeroing the
-    /// box stored before; the pixels outside `bbox` are zero in a
-    /// silhouette.
+    /// Copies `silhouette`'s pixels in `bbox` into `mask`, and zeros the
+    /// box stored before: one copy of both boxes' union from the
+    /// silhouette, whose pixels outside `bbox` are zero (rather than a fill
+    /// then a copy).
     fn copy_box(&mut self, silhouette: &ImageGray8, bbox: [u32; 4]) -> Result<(), SegmentError> {
         use opencv::core::Scalar;
         use opencv::prelude::*;
@@ -800,15 +801,14 @@ impl PreviousSilhouette {
         }
         let wu = w as usize;
         let data = self.mask.data_bytes_mut().map_err(cv::cv_err("bytes"))?;
-        let [x0, y0, x1, y1] = background::clip_roi(self.bbox, w, h);
-        for y in y0..y1 {
-            data[y * wu + x0..y * wu + x1].fill(0);
-        }
+        let old = background::clip_roi(self.bbox, w, h);
+        let new = background::clip_roi(bbox, w, h);
         self.bbox = bbox;
-        let [x0, y0, x1, y1] = background::clip_roi(bbox, w, h);
-        for y in y0..y1 {
-            let span = y * wu + x0..y * wu + x1;
-            data[span.clone()].copy_from_slice(&silhouette.data[span]);
+        for y in old[1].min(new[1])..old[3].max(new[3]) {
+            if let Some((x0, x1)) = row_span_of_boxes(y, [old, new]) {
+                let span = y * wu + x0..y * wu + x1;
+                data[span.clone()].copy_from_slice(&silhouette.data[span]);
+            }
         }
         Ok(())
     }
@@ -879,6 +879,16 @@ impl PreviousSilhouette {
         }
         self.near.data_bytes().map_err(cv::cv_err("bytes"))
     }
+}
+
+/// The columns `[x0, x1)` of row `y` inside either of two boxes (`[x0, y0,
+/// x1, y1)`), spanning the gap between them; `None` outside both.
+fn row_span_of_boxes(y: usize, boxes: [[usize; 4]; 2]) -> Option<(usize, usize)> {
+    boxes
+        .iter()
+        .filter(|r| r[0] < r[2] && r[1] <= y && y < r[3])
+        .map(|r| (r[0], r[2]))
+        .reduce(|p, q| (p.0.min(q.0), p.1.max(q.1)))
 }
 
 /// 255 where the codes say person ([`background::code::is_person`]), 0
