@@ -139,20 +139,17 @@ impl EdgeRefiner {
         for y in y0..y1 {
             columns.slide_to(frame, inner, &strong.data, y);
             let span = y * w + x0..y * w + x1;
-            let rows = outer[span.clone()]
-                .iter()
-                .zip(&inner[span.clone()])
-                .zip(&strong.data[span]);
             // First the row's pixels to re-decide, then their decisions in
             // a loop without unpredictable branches: its loads of the
             // background means (cold: 12 bytes a pixel over the frame) and
             // the window sums then overlap.
             candidates.clear();
-            candidates.extend(
-                (x0..x1)
-                    .zip(rows)
-                    .filter(|(_, ((&o, &n), &s))| o != 0 && !(n != 0 && s == code::FOREGROUND))
-                    .map(|(x, _)| x),
+            row_candidates(
+                &outer[span.clone()],
+                &inner[span.clone()],
+                &strong.data[span],
+                x0,
+                &mut candidates,
             );
             for &x in &candidates {
                 let i = y * w + x;
@@ -176,6 +173,47 @@ impl EdgeRefiner {
         self.candidates = candidates;
         self.columns = columns.into_storage();
         Ok(())
+    }
+}
+
+/// Pixels per step of [`row_candidates`]' scan: sixteen bytes fill an SSE
+/// register.
+const SCAN_CHUNK_PX: usize = 16;
+
+/// Appends to `candidates` the columns (`x0` + index) of a row's pixels to
+/// re-decide: in the band (`outer` non-zero) and not strong interior
+/// (`inner` non-zero with `strong` foreground). Chunks without one are
+/// skipped by a test that vectorises; the band is a small part of a row.
+fn row_candidates(
+    outer: &[u8],
+    inner: &[u8],
+    strong: &[u8],
+    x0: usize,
+    candidates: &mut Vec<usize>,
+) {
+    let is_candidate = |o: u8, n: u8, s: u8| (o != 0) & !((n != 0) & (s == code::FOREGROUND));
+    let chunks = outer
+        .chunks(SCAN_CHUNK_PX)
+        .zip(inner.chunks(SCAN_CHUNK_PX))
+        .zip(strong.chunks(SCAN_CHUNK_PX));
+    for (k, ((o, n), s)) in chunks.enumerate() {
+        let any = o
+            .iter()
+            .zip(n)
+            .zip(s)
+            .fold(false, |any, ((&o, &n), &s)| any | is_candidate(o, n, s));
+        if !any {
+            continue;
+        }
+        let start = x0 + k * SCAN_CHUNK_PX;
+        candidates.extend(
+            o.iter()
+                .zip(n)
+                .zip(s)
+                .enumerate()
+                .filter(|(_, ((&o, &n), &s))| is_candidate(o, n, s))
+                .map(|(j, _)| start + j),
+        );
     }
 }
 
@@ -338,6 +376,38 @@ mod tests {
     use rand_chacha::ChaCha8Rng;
 
     use super::*;
+
+    /// The chunked candidate scan finds exactly the pixels of the plain
+    /// per-pixel rule, on random rows of every length about a chunk's.
+    #[test]
+    fn row_candidates_agree_with_the_per_pixel_rule() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut got = Vec::new();
+        for _ in 0..300 {
+            let len = rng.random_range(0..3 * SCAN_CHUNK_PX + 2);
+            let sparse = rng.random_bool(0.5);
+            let pick = |rng: &mut ChaCha8Rng, v: u8| {
+                if rng.random_bool(if sparse { 0.1 } else { 0.6 }) {
+                    v
+                } else {
+                    0
+                }
+            };
+            let outer: Vec<u8> = (0..len).map(|_| pick(&mut rng, 255)).collect();
+            let inner: Vec<u8> = (0..len).map(|_| pick(&mut rng, 255)).collect();
+            let strong: Vec<u8> = (0..len)
+                .map(|_| [code::FOREGROUND, code::WEAK, code::SHADOW][rng.random_range(0..3)])
+                .collect();
+            let x0 = rng.random_range(0..100);
+            got.clear();
+            row_candidates(&outer, &inner, &strong, x0, &mut got);
+            let want: Vec<usize> = (0..len)
+                .filter(|&j| outer[j] != 0 && !(inner[j] != 0 && strong[j] == code::FOREGROUND))
+                .map(|j| x0 + j)
+                .collect();
+            assert_eq!(got, want);
+        }
+    }
 
     /// The slid column sums give every window the direct sum over it, on
     /// random masks, colours and boxes (some thinner than a window).
