@@ -65,6 +65,15 @@ pub struct BackgroundModel {
     sum_sq: Vec<[f32; 3]>,
     /// Exact per-pixel mean (kept for slow updates).
     mean: Vec<[f32; 3]>,
+    /// The learnt frames' channel sums as integers, while `mean` is their
+    /// plain quotient by the frame count (until an update blends a frame
+    /// in): [`BackgroundModel::mean_bgr`] then divides them again, the same
+    /// f32 division and so the same value, from 6 bytes a pixel where
+    /// `mean` takes 12 (the edge refinement reads means at scattered band
+    /// pixels, from memory).
+    sums_u16: Vec<[u16; 3]>,
+    /// Whether `sums_u16` gives the means.
+    sums_exact: bool,
     /// The means rounded to grey levels by channel plane (B, G, R), and
     /// the inverse spreads (of the spread codes, see [`SIGMA_CODE_STEPS`])
     /// likewise: a row's values load as vectors, where gathering them from
@@ -113,6 +122,8 @@ impl BackgroundModel {
             sum: vec![[0.0; 3]; n],
             sum_sq: vec![[0.0; 3]; n],
             mean: vec![[0.0; 3]; n],
+            sums_u16: Vec::new(),
+            sums_exact: false,
             planes: std::array::from_fn(|_| vec![0; n]),
             inv_planes: std::array::from_fn(|_| vec![0.0; n]),
             inv_sigma_of_code,
@@ -135,7 +146,13 @@ impl BackgroundModel {
     /// before the first classification.
     #[inline]
     pub fn mean_bgr(&self, index: usize) -> [f32; 3] {
-        self.mean[index]
+        if self.sums_exact {
+            let n = self.frames as f32;
+            let s = self.sums_u16[index];
+            [s[0] as f32 / n, s[1] as f32 / n, s[2] as f32 / n]
+        } else {
+            self.mean[index]
+        }
     }
 
     /// Adds one background-only frame to the statistics.
@@ -164,6 +181,15 @@ impl BackgroundModel {
             return Err(SegmentError::NoBackground);
         }
         let n = self.frames as f32;
+        // Sums of u8 values, exact in f32 (below 2²⁴) and in u16 up to
+        // 257 frames.
+        self.sums_exact = self.frames as usize * u8::MAX as usize <= u16::MAX as usize;
+        if self.sums_exact {
+            self.sums_u16.resize(self.sum.len(), [0; 3]);
+            for (k, s) in self.sums_u16.iter_mut().zip(&self.sum) {
+                *k = s.map(|v| v as u16);
+            }
+        }
         for (index, ((m, s), q)) in self
             .mean
             .iter_mut()
@@ -287,6 +313,7 @@ impl BackgroundModel {
         if !self.ready {
             self.finish()?;
         }
+        self.sums_exact = false;
         for (index, ((m, px), &skip)) in self
             .mean
             .iter_mut()
@@ -563,6 +590,39 @@ mod tests {
             m.learn(&flat(5, 4, [0, 0, 0])),
             Err(SegmentError::FrameSize { .. })
         ));
+    }
+
+    /// The means from the integer sums are the stored f32 means, bit for
+    /// bit, for frame counts with non-terminating quotients; after an
+    /// update they are the updated ones.
+    #[test]
+    fn means_from_sums_equal_the_stored_means() {
+        let (w, h) = (13u32, 7u32);
+        for frames in [1u32, 3, 7, 15, 29, 257, 258] {
+            let mut m = BackgroundModel::new(w, h, T.noise_floor);
+            for f in 0..frames {
+                let mut img = ImageBgr8::new(w, h);
+                for (k, v) in img.data.iter_mut().enumerate() {
+                    *v = ((k * 37 + f as usize * 101) % 256) as u8;
+                }
+                m.learn(&img).expect("learn");
+            }
+            m.finish().expect("finish");
+            assert_eq!(m.sums_exact, frames <= 257, "{frames} frames");
+            for i in 0..(w * h) as usize {
+                let got = m.mean_bgr(i).map(f32::to_bits);
+                assert_eq!(
+                    got,
+                    m.mean[i].map(f32::to_bits),
+                    "{frames} frames, pixel {i}"
+                );
+            }
+            m.update(&flat(w, h, [9, 99, 199]), &ImageGray8::new(w, h), 0.5)
+                .expect("update");
+            for i in 0..(w * h) as usize {
+                assert_eq!(m.mean_bgr(i), m.mean[i], "updated pixel {i}");
+            }
+        }
     }
 
     #[test]
