@@ -250,20 +250,6 @@ struct ColumnStorage {
 const MAX_WINDOW_SUM: usize = (2 * COLOUR_WINDOW_PX + 1) * (2 * COLOUR_WINDOW_PX + 1) * 255;
 const _: () = assert!(MAX_WINDOW_SUM <= u16::MAX as usize);
 
-/// Pixels per step of [`ColumnSums::enter`]'s test for a run without
-/// strong interior.
-const ENTER_CHUNK_PX: usize = 8;
-
-/// Takes a ring row's values `old` out of the column sums `sums` and
-/// clears them: the step of a row with nothing entering.
-#[inline]
-fn drop_row(sums: &mut [u64], old: &mut [u64]) {
-    for (c, o) in sums.iter_mut().zip(old.iter_mut()) {
-        *c -= *o;
-        *o = 0;
-    }
-}
-
 /// A pixel's (count 1, B, G, R) as the 16-bit lanes of a `u64`.
 #[inline]
 fn lanes(px: &[u8]) -> u64 {
@@ -342,40 +328,33 @@ impl ColumnSums {
         );
         match rows {
             (Some(inner), Some(strong), Some(px)) if e < y1 => {
-                let k = ENTER_CHUNK_PX;
-                let chunks = self
+                for ((((c, old), &i), &s), px) in self
                     .sums
-                    .chunks_mut(k)
-                    .zip(ring.chunks_mut(k))
-                    .zip(inner.chunks(k))
-                    .zip(strong.chunks(k))
-                    .zip(px.chunks(3 * k));
-                for ((((c, old), inner), strong), px) in chunks {
-                    let taken = |(&i, &s): (&u8, &u8)| (i != 0) & (s == code::FOREGROUND);
-                    if !inner.iter().zip(strong).fold(false, |a, p| a | taken(p)) {
-                        // Nothing enters (outside the person, or between
-                        // the limbs): a loop that vectorises.
-                        drop_row(c, old);
-                        continue;
-                    }
-                    for ((((c, old), &i), &s), px) in c
-                        .iter_mut()
-                        .zip(old.iter_mut())
-                        .zip(inner)
-                        .zip(strong)
-                        .zip(px.chunks_exact(3))
-                    {
-                        // A branch, not a mask: the colour is loaded only
-                        // for the strong interior, which the background
-                        // test read just before; the rest of the box may be
-                        // pixels it skipped, still cold in memory.
-                        let new = if taken((&i, &s)) { lanes(px) } else { 0 };
-                        *c = *c + new - *old;
-                        *old = new;
-                    }
+                    .iter_mut()
+                    .zip(ring.iter_mut())
+                    .zip(inner)
+                    .zip(strong)
+                    .zip(px.chunks_exact(3))
+                {
+                    // A branch, not a mask: the colour is loaded only for
+                    // the strong interior, which the background test read
+                    // just before; the rest of the box (between the limbs)
+                    // may be pixels it skipped, still cold in memory.
+                    let new = if i != 0 && s == code::FOREGROUND {
+                        lanes(px)
+                    } else {
+                        0
+                    };
+                    *c = *c + new - *old;
+                    *old = new;
                 }
             }
-            _ => drop_row(&mut self.sums, ring),
+            _ => {
+                for (c, old) in self.sums.iter_mut().zip(ring.iter_mut()) {
+                    *c -= *old;
+                    *old = 0;
+                }
+            }
         }
     }
 
@@ -442,11 +421,8 @@ mod tests {
         for _ in 0..30 {
             let mut frame = ImageBgr8::new(w, h);
             rng.fill(&mut frame.data[..]);
-            // Dense and sparse interiors: runs with and without strong
-            // interior pixels.
-            let dense = rng.random_range(0.02..0.9);
             let inner: Vec<u8> = (0..wu * h as usize)
-                .map(|_| if rng.random_bool(dense) { 255 } else { 0 })
+                .map(|_| if rng.random_bool(0.6) { 255 } else { 0 })
                 .collect();
             let strong: Vec<u8> = (0..wu * h as usize)
                 .map(|_| match rng.random_range(0..3) {
