@@ -421,8 +421,10 @@ mod tests {
         for _ in 0..30 {
             let mut frame = ImageBgr8::new(w, h);
             rng.fill(&mut frame.data[..]);
+            // Dense and sparse interiors.
+            let dense = rng.random_range(0.02..0.9);
             let inner: Vec<u8> = (0..wu * h as usize)
-                .map(|_| if rng.random_bool(0.6) { 255 } else { 0 })
+                .map(|_| if rng.random_bool(dense) { 255 } else { 0 })
                 .collect();
             let strong: Vec<u8> = (0..wu * h as usize)
                 .map(|_| match rng.random_range(0..3) {
