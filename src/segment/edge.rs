@@ -124,8 +124,9 @@ impl EdgeRefiner {
         // sums over the window's rows, slid down a row at a time; a
         // candidate's window is then the sum of its 2r + 1 columns. The
         // column sums of a row stay in the L1 cache, where a summed-area
-        // table over the box (16 bytes a pixel) went out to memory and back
-        // (edge refinement 0.42 → see the commit message).
+        // table over the box (16 bytes a pixel) went out to the L2 and back:
+        // the refinement's own code fell from 1.13 to 0.86 times the
+        // background test's time (perf samples on the stage bench).
         let mut columns = ColumnSums::start(
             frame,
             inner,
@@ -141,7 +142,7 @@ impl EdgeRefiner {
             let span = y * w + x0..y * w + x1;
             // First the row's pixels to re-decide, then their decisions in
             // a loop without unpredictable branches: its loads of the
-            // background means (cold: 12 bytes a pixel over the frame) and
+            // background means (cold: 6 bytes a pixel over the frame) and
             // the window sums then overlap.
             candidates.clear();
             row_candidates(
