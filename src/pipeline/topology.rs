@@ -388,11 +388,7 @@ impl Stage for SolveStage {
             Some((id, solver, cue)) if *id == session.id => (solver, cue),
             _ => return Ok(None),
         };
-        // Only the plausible rule's sign costs read the widths.
-        let lower_middle_forward = if self.cfg.thickness_evidence
-            && self.cfg.depth_sign == crate::solve::DepthSignRule::Plausible
-            && !track.lost
-        {
+        let lower_middle_forward = if self.cfg.reads_thickness() && !track.lost {
             cue.observe(&seg.silhouette, &track.points_in_image)
         } else {
             [None; 4]

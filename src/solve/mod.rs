@@ -210,6 +210,13 @@ impl Default for SolveConfig {
 }
 
 impl SolveConfig {
+    /// Whether the forearms' apparent widths should be measured: only the
+    /// plausible depth rule's sign costs read them
+    /// ([`SolveInput::lower_middle_forward`]).
+    pub fn reads_thickness(&self) -> bool {
+        self.thickness_evidence && self.depth_sign == DepthSignRule::Plausible
+    }
+
     /// Checks every numeric value; the error names the key.
     pub fn validate(&self) -> Result<(), SolveError> {
         let check = |key: &'static str, value: f32, ok: bool, expected: &'static str| {

@@ -296,17 +296,7 @@ impl Pyramid {
             rows = (rows + 1) / 2;
             first /= 2;
         }
-        video::build_optical_flow_pyramid(
-            &view,
-            &mut in_band,
-            Size::new(side, side),
-            levels as i32,
-            true,
-            opencv::core::BORDER_REFLECT_101,
-            opencv::core::BORDER_CONSTANT,
-            false,
-        )
-        .map_err(cv_err("buildOpticalFlowPyramid"))?;
+        build_levels(&view, &mut in_band, side, levels)?;
         let in_place = in_band.len() == expected.len()
             && in_band.iter().zip(&expected).all(|(m, e)| m.data() == *e);
         if !in_place {
@@ -315,17 +305,7 @@ impl Pyramid {
             self.size = (0, 0);
             self.levels.clear();
             let whole = gray_view(gray)?;
-            video::build_optical_flow_pyramid(
-                &whole,
-                &mut self.levels,
-                Size::new(side, side),
-                levels as i32,
-                true,
-                opencv::core::BORDER_REFLECT_101,
-                opencv::core::BORDER_CONSTANT,
-                false,
-            )
-            .map_err(cv_err("buildOpticalFlowPyramid"))?;
+            build_levels(&whole, &mut self.levels, side, levels)?;
         }
         self.band = band;
         Ok(())
@@ -360,6 +340,28 @@ impl Pyramid {
         self.size = (width, height);
         Ok(())
     }
+}
+
+/// OpenCV's pyramid of `image` (with derivatives) into `levels`, in the
+/// layout the flow reads.
+fn build_levels(
+    image: &impl ToInputArray,
+    levels: &mut Vector<Mat>,
+    side: i32,
+    max_level: usize,
+) -> Result<(), TrackError> {
+    video::build_optical_flow_pyramid(
+        image,
+        levels,
+        Size::new(side, side),
+        max_level as i32,
+        true,
+        opencv::core::BORDER_REFLECT_101,
+        opencv::core::BORDER_CONSTANT,
+        false,
+    )
+    .map_err(cv_err("buildOpticalFlowPyramid"))?;
+    Ok(())
 }
 
 /// A view (sharing the data) of `rows` image rows from `first` of a
