@@ -80,6 +80,11 @@ pub struct SegmentConfig {
     /// Person and background colours closer than this (grey levels) make
     /// an edge too faint to re-decide.
     pub edge_min_contrast: f32,
+    /// Widest strip of the body's own shading (its side turned from the
+    /// light) that is added outside the edge where the per-pixel test took
+    /// it for a cast shadow, pixels (0 = off): a hand's dark side on the
+    /// warm-wood recording is up to 6 px wide at 640x480.
+    pub shaded_side_max_px: u32,
     /// Holes in the silhouette smaller than this fraction of its area are
     /// filled (clothes like the wall); larger ones (an arm akimbo) stay.
     pub max_hole_fraction: f32,
@@ -159,6 +164,7 @@ impl Default for SegmentConfig {
             close_radius_px: 2,
             edge_band_px: 2,
             edge_min_contrast: 12.0,
+            shaded_side_max_px: 7,
             max_hole_fraction: 0.01,
             min_person_area_fraction: 0.002,
             skin_cr_min: 133,
@@ -266,6 +272,15 @@ impl SegmentConfig {
                 ),
             ));
         }
+        if self.shaded_side_max_px > MAX_SHADED_SIDE_PX {
+            return Err(bad(
+                "shaded_side_max_px",
+                format!(
+                    "must be at most {MAX_SHADED_SIDE_PX}, got {}",
+                    self.shaded_side_max_px
+                ),
+            ));
+        }
         if self.skin_cr_min > self.skin_cr_max {
             return Err(bad("skin_cr_min", "must not exceed skin_cr_max".into()));
         }
@@ -279,6 +294,10 @@ impl SegmentConfig {
 /// Widest rim relabelled: a limb is a dozen pixels wide at 640×480, and a
 /// rim wider than a third of it would have no interior left to vote.
 const MAX_LABEL_RIM_PX: u32 = 4;
+
+/// Widest shaded side looked for: a strip wider than a forearm at 640×480
+/// would be a shadow of the person's own size.
+const MAX_SHADED_SIDE_PX: u32 = 16;
 
 fn bad(field: &'static str, message: String) -> SegmentError {
     SegmentError::Config { field, message }

@@ -18,6 +18,7 @@ pub mod debug;
 pub mod edge;
 pub mod moments;
 pub mod record;
+pub mod shading;
 pub mod silhouette;
 pub mod skin;
 pub mod subtractor;
@@ -206,6 +207,7 @@ pub struct Segmenter {
     colours: Option<SubjectColours>,
     tracker: SkinTracker,
     edges: EdgeRefiner,
+    shaded: shading::ShadedSides,
     /// The blocks of the coarse-to-fine background test.
     blocks: coarse::TestedBlocks,
     previous: PreviousSilhouette,
@@ -235,6 +237,7 @@ impl Segmenter {
             colours: None,
             tracker: SkinTracker::default(),
             edges: EdgeRefiner::default(),
+            shaded: shading::ShadedSides::default(),
             blocks: coarse::TestedBlocks::default(),
             previous: PreviousSilhouette::default(),
             body_height_px: None,
@@ -589,11 +592,15 @@ impl Segmenter {
     }
 
     /// How close (pixels) a silhouette found in a work box may come to the
-    /// box's inner edges: the opening, the closing and the edge band each
-    /// look that far beyond a pixel, so nearer than this the box may have
-    /// cut the person.
+    /// box's inner edges: the opening, the closing, the edge band and the
+    /// shaded sides each look that far beyond a pixel, so nearer than this
+    /// the box may have cut the person.
     fn guard_px(&self) -> u32 {
-        self.cfg.open_radius_px + self.cfg.close_radius_px + self.cfg.edge_band_px + 2
+        self.cfg.open_radius_px
+            + self.cfg.close_radius_px
+            + self.cfg.edge_band_px
+            + self.cfg.shaded_side_max_px
+            + 2
     }
 
     /// Background test, hysteresis, clean-up and edge refinement within
@@ -689,11 +696,11 @@ impl Segmenter {
             })?),
         };
         let found = silhouetter.extract_in(&self.foreground, clean_box, silhouette, contour)?;
-        if found.is_none() || self.cfg.edge_band_px == 0 {
+        let (band, side) = (self.cfg.edge_band_px, self.cfg.shaded_side_max_px);
+        if found.is_none() || (band == 0 && side == 0) {
             return Ok(found);
         }
         let [bx0, by0, bx1, by1] = contour_box(contour);
-        let band = self.cfg.edge_band_px;
         self.edges.refine(
             frame,
             model,
@@ -705,13 +712,20 @@ impl Segmenter {
                 min_contrast: self.cfg.edge_min_contrast,
             },
         )?;
+        // From the outline before the refinement, which is where the
+        // per-pixel test stopped.
+        self.shaded
+            .extend(frame, model, &self.codes, contour, band, side, silhouette);
         // The refinement changes pixels within the band about the
-        // silhouette's box only: outline that box, not the work box.
+        // silhouette's box only, and a shaded side reaches at most `side`
+        // beyond the refined edge, itself at most a band (and a step)
+        // outside the first: outline that box, not the work box.
+        let reach = 2 * band + side + 3;
         let grown = [
-            bx0.saturating_sub(band + 1).max(work[0]),
-            by0.saturating_sub(band + 1).max(work[1]),
-            (bx1 + band + 1).min(work[2]),
-            (by1 + band + 1).min(work[3]),
+            bx0.saturating_sub(reach).max(work[0]),
+            by0.saturating_sub(reach).max(work[1]),
+            (bx1 + reach).min(work[2]),
+            (by1 + reach).min(work[3]),
         ];
         silhouetter.reoutline_in(grown, silhouette, contour)
     }

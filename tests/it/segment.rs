@@ -406,8 +406,11 @@ fn demo_wave_plain_background() {
 
 /// Known gap: on warm wood the bare forearms and the face have the wall's
 /// chromaticity, and the per-pixel test loses part of them (measured mean
-/// IoU 0.901, min 0.835; hand blobs 0.76 / 0.61; labels 0.63, the beige
-/// trousers mostly labelled skin).
+/// IoU 0.918, min 0.870; labels 0.65, the beige trousers mostly labelled
+/// skin). The hand blobs, 0.76 / 0.69 before the shaded sides were kept,
+/// are now 0.04 / 0.00: at the initial frame the strips along the bare
+/// forearms lengthen each hand's blob, whose centre then lies past the
+/// match distance from the initial hand point.
 #[test]
 #[ignore = "known gap: skin in front of skin-coloured wood, mean IoU 0.901 < 0.97"]
 fn demo_wave_wooden_background_short_sleeves() {
@@ -443,7 +446,7 @@ fn clip_walk_cluttered() {
 }
 
 #[test]
-#[ignore = "known gap: with the final synth renderer IoU mean is 0.963 (target 0.97), labels 0.924 on warm wood (the right-hand blob 0.97 since lost hands widen their gate)"]
+#[ignore = "known gap: labels 0.931 on warm wood (target 0.95), the outline blends; IoU mean 0.971 since the shaded sides are kept"]
 fn clip_raise_both_hands_wood() {
     run_clip(
         "bandai raise both wood",
