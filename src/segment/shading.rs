@@ -53,7 +53,7 @@ pub fn shaded_side_len(ratio: &[f32], max_px: usize) -> Option<usize> {
         .take(max_px)
         .copied()
         .fold(f32::INFINITY, f32::min);
-    if !(darkest <= 1.0 - MIN_DEPTH) {
+    if darkest.is_nan() || darkest > 1.0 - MIN_DEPTH {
         return None;
     }
     let half_way = 0.5 * (darkest + 1.0);
