@@ -714,18 +714,31 @@ impl Segmenter {
         )?;
         // From the outline before the refinement, which is where the
         // per-pixel test stopped.
-        self.shaded
+        let added = self
+            .shaded
             .extend(frame, model, &self.codes, contour, band, side, silhouette);
         // The refinement changes pixels within the band about the
-        // silhouette's box only, and a shaded side reaches at most `side`
-        // beyond the refined edge, itself at most a band (and a step)
-        // outside the first: outline that box, not the work box.
-        let reach = 2 * band + side + 3;
+        // silhouette's box only, and the shaded sides within their own
+        // box: outline those, not the work box.
+        let mut grown = [
+            bx0.saturating_sub(band + 1),
+            by0.saturating_sub(band + 1),
+            bx1 + band + 1,
+            by1 + band + 1,
+        ];
+        if let Some([ax0, ay0, ax1, ay1]) = added {
+            grown = [
+                grown[0].min(ax0.saturating_sub(1)),
+                grown[1].min(ay0.saturating_sub(1)),
+                grown[2].max(ax1 + 1),
+                grown[3].max(ay1 + 1),
+            ];
+        }
         let grown = [
-            bx0.saturating_sub(reach).max(work[0]),
-            by0.saturating_sub(reach).max(work[1]),
-            (bx1 + reach).min(work[2]),
-            (by1 + reach).min(work[3]),
+            grown[0].max(work[0]),
+            grown[1].max(work[1]),
+            grown[2].min(work[2]),
+            grown[3].min(work[3]),
         ];
         silhouetter.reoutline_in(grown, silhouette, contour)
     }

@@ -81,8 +81,8 @@ impl ShadedSides {
     /// called shadow: elsewhere the edge refinement's decision stands (the
     /// dark side of a garment of another colour than the wall's is no
     /// shadow to the per-pixel test, and where the refinement dropped it,
-    /// it was a blend of more wall than garment). Returns the number of
-    /// pixels added.
+    /// it was a blend of more wall than garment). Returns the box
+    /// `[x0, y0, x1, y1)` of the pixels added, `None` without.
     #[allow(clippy::too_many_arguments)]
     pub fn extend(
         &mut self,
@@ -93,10 +93,10 @@ impl ShadedSides {
         band_px: u32,
         max_px: u32,
         silhouette: &mut ImageGray8,
-    ) -> usize {
+    ) -> Option<[u32; 4]> {
         let n = outline.len();
         if max_px == 0 || n < 2 * TANGENT_STEPS + 1 {
-            return 0;
+            return None;
         }
         let (w, h) = (frame.width as i32, frame.height as i32);
         // The outward side of the tangent: outlines of either turning
@@ -117,9 +117,24 @@ impl ShadedSides {
             let inside = |x: i32, y: i32| {
                 x >= 0 && y >= 0 && x < w && y < h && silhouette.data[(y * w + x) as usize] != 0
             };
+            // A strip holds a shadow code, and lies between the search's
+            // start and its farthest end (see below): most of the outline
+            // has none there and costs only these byte reads.
+            let back = 2 * band_px as i32 + 1;
+            let reach = (band_px + 2 + max_px) as i32;
+            let shadow_ahead = (-back..=reach).any(|j| {
+                let (x, y) = (px + j * step.0, py + j * step.1);
+                x >= 0
+                    && y >= 0
+                    && x < w
+                    && y < h
+                    && codes.data[(y * w + x) as usize] == code::SHADOW
+            });
+            if !shadow_ahead {
+                continue;
+            }
             // From inside the first outline to the refined edge, which the
             // refinement may have moved by the band either way.
-            let back = 2 * band_px as i32 + 1;
             let start = (px - step.0 * back, py - step.1 * back);
             if !inside(start.0, start.1) {
                 continue;
@@ -167,10 +182,14 @@ impl ShadedSides {
             }
         }
         // Set only now, so that no profile reads another's additions.
+        let mut added_box: Option<[u32; 4]> = None;
         for &i in &self.added {
             silhouette.data[i] = 255;
+            let (x, y) = ((i % w as usize) as u32, (i / w as usize) as u32);
+            let b = added_box.get_or_insert([x, y, x + 1, y + 1]);
+            *b = [b[0].min(x), b[1].min(y), b[2].max(x + 1), b[3].max(y + 1)];
         }
-        self.added.len()
+        added_box
     }
 }
 
@@ -279,8 +298,10 @@ mod tests {
         model.classify(&frame, &t, &mut codes).expect("classify");
         assert_eq!(codes.data[15 * 40 + 22], code::SHADOW);
         let added = sides.extend(&frame, &model, &codes, &outline, 0, 7, &mut sil);
-        // Rows 10..=19 (the corners' tangents turn) gain columns 20..=23.
-        assert!(added >= 4 * 10, "added {added}");
+        // Rows 10..=19 (the corners' tangents turn) gain columns 20..=23,
+        // maybe rows 8, 9, 20, 21 too.
+        let [x0, y0, x1, y1] = added.expect("added");
+        assert!([x0, x1] == [20, 24] && y0 <= 10 && y1 >= 20, "{added:?}");
         for y in 10..=19 {
             for x in 20..=23 {
                 assert_eq!(sil.data[y * 40 + x], 255, "({x}, {y})");
@@ -307,6 +328,6 @@ mod tests {
             }
         }
         let added = sides.extend(&frame, &model, &no_shadow, &outline, 0, 7, &mut sil3);
-        assert_eq!(added, 0);
+        assert_eq!(added, None);
     }
 }
