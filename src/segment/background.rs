@@ -241,6 +241,9 @@ impl BackgroundModel {
         let w = self.width as usize;
         let [x0, y0, x1, y1] = clip_roi(roi, self.width, self.height);
         for y in y0..y1 {
+            if y + 1 < y1 {
+                touch_frame_row(frame, [x0, y + 1, x1]);
+            }
             let span = y * w + x0..y * w + x1;
             let out_row = &mut out.data[span.clone()];
             let px_row = &frame.data[span.start * 3..span.end * 3];
@@ -428,6 +431,32 @@ fn classify_pixel(
     } else {
         code::BACKGROUND
     }
+}
+
+/// Bytes between the loads of [`touch_frame_row`]: a cache line.
+const CACHE_LINE_BYTES: usize = 64;
+
+/// Loads one byte of each cache line of the pixels `x0..x1` of `frame`'s
+/// row `y` (clipped), so that the test finds them in cache when it comes to
+/// that row: the frame is new each time, and its rows' first loads waited
+/// on memory (a third of the test's time, by perf), the hardware
+/// prefetcher catching on only within a row. A plain load, as prefetch
+/// intrinsics take `unsafe`.
+#[inline]
+pub(crate) fn touch_frame_row(frame: &ImageBgr8, [x0, y, x1]: [usize; 3]) {
+    let w = frame.width as usize;
+    let start = 3 * (y * w + x0);
+    let end = (3 * (y * w + x1)).min(frame.data.len());
+    let mut any = 0u8;
+    let mut i = start;
+    while i < end {
+        any |= frame.data[i];
+        i += CACHE_LINE_BYTES;
+    }
+    if let Some(&last) = frame.data.get(end.wrapping_sub(1)) {
+        any |= last;
+    }
+    std::hint::black_box(any);
 }
 
 /// `roi` clipped to a `width` × `height` frame, as `usize`s; empty when

@@ -15,7 +15,7 @@
 //! empty), this skips a large share of the test, the stage's costliest
 //! pass.
 
-use super::background::{code, BackgroundModel, BackgroundThresholds};
+use super::background::{code, touch_frame_row, BackgroundModel, BackgroundThresholds};
 use super::SegmentError;
 use crate::image::{ImageBgr8, ImageGray8};
 
@@ -80,6 +80,9 @@ impl TestedBlocks {
         }
         let w = frame.width as usize;
         for y in (y0..y1).step_by(COARSE_ROW_STRIDE) {
+            if y + COARSE_ROW_STRIDE < y1 {
+                touch_frame_row(frame, [x0, y + COARSE_ROW_STRIDE, x1]);
+            }
             model.classify_in(frame, t, codes, roi(x0, y, x1, y + 1))?;
             let by = (y - y0) / TEST_BLOCK_PX;
             for bx in 0..self.cols {
@@ -188,13 +191,24 @@ impl TestedBlocks {
         (ya, (ya + TEST_BLOCK_PX).min(self.work[3]))
     }
 
-    /// The tested spans of pixel row `y` (within the work box), in order:
-    /// `(xa, xb, tested)` for each block column.
+    /// The spans of pixel row `y` (within the work box), left to right:
+    /// `(xa, xb, tested)` for each maximal run of block columns alike
+    /// (runs rather than blocks, so that the passes over them work on long
+    /// slices).
     pub fn spans(&self, y: usize) -> impl Iterator<Item = (usize, usize, bool)> + '_ {
         let by = (y - self.work[1]) / TEST_BLOCK_PX;
-        (0..self.cols).map(move |bx| {
-            let (xa, xb) = self.block_cols(bx);
-            (xa, xb, self.tested[by * self.cols + bx])
+        let row = self
+            .tested
+            .get(by * self.cols..(by + 1) * self.cols)
+            .unwrap_or(&[]);
+        let mut bx = 0;
+        std::iter::from_fn(move || {
+            let tested = *row.get(bx)?;
+            let start = bx;
+            while row.get(bx) == Some(&tested) {
+                bx += 1;
+            }
+            Some((self.block_cols(start).0, self.block_cols(bx - 1).1, tested))
         })
     }
 

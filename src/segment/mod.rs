@@ -663,7 +663,9 @@ impl Segmenter {
                 continue;
             }
             for (xa, xb, tested) in blocks.spans(y) {
-                if xa < cx0 || xb > cx1 {
+                // Block edges: the clean box's are the tested blocks'.
+                let (xa, xb) = (xa.max(cx0), xb.min(cx1));
+                if xa >= xb {
                     continue;
                 }
                 let span = row(xa, xb);
@@ -1012,12 +1014,10 @@ fn silhouette_rows(
     let mut sums = moments::MomentSums::default();
     for y in y0..y1 {
         let row = &silhouette.data[y * w + x0..y * w + x1];
-        sums.add_row(row, x0, y);
-        for (b, &s) in column_bottom.iter_mut().zip(row) {
-            if s != 0 {
-                *b = y as u32;
-            }
-        }
+        moments::for_each_set_run(row, |a, b| {
+            sums.add_run(x0 + a, x0 + b, y);
+            column_bottom[a..b].fill(y as u32);
+        });
     }
     sums.shape()
 }

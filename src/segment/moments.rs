@@ -63,19 +63,24 @@ impl MomentSums {
     /// Adds the set pixels of `row`, the pixels `x0..` of image row `y`.
     #[inline]
     pub fn add_row(&mut self, row: &[u8], x0: usize, y: usize) {
-        let (mut n, mut sx, mut sxx) = (0u64, 0u64, 0u64);
-        // Branch-free, so that the row loop vectorises.
-        for (x, &v) in row.iter().enumerate() {
-            let set = (v != 0) as u64;
-            let x = (x + x0) as u64;
-            n += set;
-            sx += set * x;
-            sxx += set * x * x;
-        }
-        if n == 0 {
+        for_each_set_run(row, |a, b| self.add_run(x0 + a, x0 + b, y));
+    }
+
+    /// Adds the pixels `xa..xb` of image row `y`, all set: closed forms of
+    /// the sums over the run, the same integers as pixel by pixel (a
+    /// silhouette row is a few long runs, and the per-pixel sums took u64
+    /// lanes, two to an SSE2 register).
+    #[inline]
+    pub fn add_run(&mut self, xa: usize, xb: usize, y: usize) {
+        if xa >= xb {
             return;
         }
-        let y = y as u64;
+        let (a, b, y) = (xa as u64, xb as u64, y as u64);
+        let n = b - a;
+        // Σx over a..b, and Σx² as the difference of the sums below b and a.
+        let sx = (a + b - 1) * n / 2;
+        let squares_below = |k: u64| k.saturating_sub(1) * k * (2 * k).saturating_sub(1) / 6;
+        let sxx = squares_below(b) - squares_below(a);
         self.m00 += n;
         self.m10 += sx;
         self.m01 += n * y;
@@ -115,6 +120,50 @@ impl MomentSums {
             major_sigma_px: (half_trace + root).max(0.0).sqrt() as f32,
             minor_sigma_px: (half_trace - root).max(0.0).sqrt() as f32,
         })
+    }
+}
+
+/// Calls `f(a, b)` for each maximal run `a..b` of non-zero bytes of `row`,
+/// left to right. Eight bytes at a time where they are all zero or all
+/// non-zero (the long runs inside and outside a silhouette), bytewise
+/// around the changes.
+#[inline]
+pub fn for_each_set_run(row: &[u8], mut f: impl FnMut(usize, usize)) {
+    const WORD: usize = 8;
+    const LOW_BITS: u64 = u64::from_ne_bytes([0x01; WORD]);
+    const HIGH_BITS: u64 = u64::from_ne_bytes([0x80; WORD]);
+    let mut start: Option<usize> = None;
+    let mut x = 0;
+    while x < row.len() {
+        if let Some(chunk) = row.get(x..x + WORD).and_then(|c| c.first_chunk::<WORD>()) {
+            let word = u64::from_ne_bytes(*chunk);
+            // The usual "has a zero byte" test, exact as a yes/no.
+            let has_zero = word.wrapping_sub(LOW_BITS) & !word & HIGH_BITS != 0;
+            let skip = if start.is_some() {
+                !has_zero
+            } else {
+                word == 0
+            };
+            if skip {
+                x += WORD;
+                continue;
+            }
+        }
+        let end = (x + WORD).min(row.len());
+        for (i, &v) in row[x..end].iter().enumerate() {
+            match (start, v != 0) {
+                (None, true) => start = Some(x + i),
+                (Some(a), false) => {
+                    f(a, x + i);
+                    start = None;
+                }
+                _ => {}
+            }
+        }
+        x = end;
+    }
+    if let Some(a) = start {
+        f(a, row.len());
     }
 }
 
@@ -222,5 +271,56 @@ mod tests {
         let s = shape_moments(&m).expect("line");
         assert!((s.axis_deg - 45.0).abs() < 0.5, "axis {}", s.axis_deg);
         assert!(s.axis_up_in_image.x > 0.0 && s.axis_up_in_image.y < 0.0);
+    }
+
+    /// The run sums equal the per-pixel sums on random rows (few and many
+    /// changes, any non-zero value, any offset and length).
+    #[test]
+    fn run_sums_equal_pixel_sums_on_random_rows() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        for _ in 0..3000 {
+            let len = rng.random_range(0..90);
+            let x0 = rng.random_range(0..3000);
+            let y = rng.random_range(0..3000);
+            let p_change = [0.02, 0.2, 0.7][rng.random_range(0..3)];
+            let mut on = rng.random_bool(0.5);
+            let row: Vec<u8> = (0..len)
+                .map(|_| {
+                    if rng.random_bool(p_change) {
+                        on = !on;
+                    }
+                    if on {
+                        rng.random_range(1..=255)
+                    } else {
+                        0
+                    }
+                })
+                .collect();
+            let mut runs = MomentSums::default();
+            runs.add_row(&row, x0, y);
+            let mut pixels = MomentSums::default();
+            for (i, &v) in row.iter().enumerate() {
+                if v != 0 {
+                    let (x, y) = ((x0 + i) as u64, y as u64);
+                    pixels.m00 += 1;
+                    pixels.m10 += x;
+                    pixels.m01 += y;
+                    pixels.m20 += (x * x) as u128;
+                    pixels.m11 += (x * y) as u128;
+                    pixels.m02 += (y * y) as u128;
+                }
+            }
+            assert_eq!(runs, pixels, "row {row:?} at x0 {x0}");
+            let mut covered = vec![0u8; len];
+            let mut last_end = None;
+            for_each_set_run(&row, |a, b| {
+                assert!(a < b && last_end.is_none_or(|e| e < a), "run {a}..{b}");
+                covered[a..b].fill(1);
+                last_end = Some(b);
+            });
+            let set: Vec<u8> = row.iter().map(|&v| (v != 0) as u8).collect();
+            assert_eq!(covered, set, "row {row:?}");
+        }
     }
 }
