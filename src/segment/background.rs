@@ -242,7 +242,7 @@ impl BackgroundModel {
         let [x0, y0, x1, y1] = clip_roi(roi, self.width, self.height);
         for y in y0..y1 {
             if y + 1 < y1 {
-                touch_frame_row(frame, [x0, y + 1, x1]);
+                self.touch_row(frame, [x0, y + 1, x1]);
             }
             let span = y * w + x0..y * w + x1;
             let out_row = &mut out.data[span.clone()];
@@ -300,6 +300,25 @@ impl BackgroundModel {
             }
         }
         Ok(())
+    }
+
+    /// Loads one byte of each cache line that the test of the pixels
+    /// `x0..x1` of row `y` (clipped) reads, from the frame and the planes,
+    /// so that the test finds them in cache when it comes to that row: the
+    /// frame is new each time, and its rows' first loads waited on memory
+    /// (a third of the test's time, by perf), the hardware prefetcher
+    /// catching on only within a row. Plain loads, as prefetch intrinsics
+    /// take `unsafe`.
+    #[inline]
+    pub(crate) fn touch_row(&self, frame: &ImageBgr8, [x0, y, x1]: [usize; 3]) {
+        let w = self.width as usize;
+        let span = y * w + x0..y * w + x1;
+        let mut any = touch_lines(&frame.data, 3 * span.start..3 * span.end, |v| v);
+        for (p, q) in self.planes.iter().zip(&self.inv_planes) {
+            any |= touch_lines(p, span.clone(), |v| v);
+            any |= touch_lines(q, span.clone(), |v| v.to_bits() as u8);
+        }
+        std::hint::black_box(any);
     }
 
     /// Blends the current frame into the background mean where `keep_out`
@@ -433,30 +452,26 @@ fn classify_pixel(
     }
 }
 
-/// Bytes between the loads of [`touch_frame_row`]: a cache line.
+/// Bytes between the loads of [`BackgroundModel::touch_row`]: a cache
+/// line.
 const CACHE_LINE_BYTES: usize = 64;
 
-/// Loads one byte of each cache line of the pixels `x0..x1` of `frame`'s
-/// row `y` (clipped), so that the test finds them in cache when it comes to
-/// that row: the frame is new each time, and its rows' first loads waited
-/// on memory (a third of the test's time, by perf), the hardware
-/// prefetcher catching on only within a row. A plain load, as prefetch
-/// intrinsics take `unsafe`.
+/// One byte of each cache line of `bytes[span]` (clipped), or-ed: loads
+/// whose only use is to bring the lines into cache.
 #[inline]
-pub(crate) fn touch_frame_row(frame: &ImageBgr8, [x0, y, x1]: [usize; 3]) {
-    let w = frame.width as usize;
-    let start = 3 * (y * w + x0);
-    let end = (3 * (y * w + x1)).min(frame.data.len());
+fn touch_lines<T: Copy>(data: &[T], span: std::ops::Range<usize>, to_byte: impl Fn(T) -> u8) -> u8 {
+    let step = (CACHE_LINE_BYTES / std::mem::size_of::<T>()).max(1);
+    let end = span.end.min(data.len());
     let mut any = 0u8;
-    let mut i = start;
+    let mut i = span.start;
     while i < end {
-        any |= frame.data[i];
-        i += CACHE_LINE_BYTES;
+        any |= to_byte(data[i]);
+        i += step;
     }
-    if let Some(&last) = frame.data.get(end.wrapping_sub(1)) {
-        any |= last;
+    if span.start < end {
+        any |= to_byte(data[end - 1]);
     }
-    std::hint::black_box(any);
+    any
 }
 
 /// `roi` clipped to a `width` × `height` frame, as `usize`s; empty when

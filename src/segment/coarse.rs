@@ -15,7 +15,7 @@
 //! empty), this skips a large share of the test, the stage's costliest
 //! pass.
 
-use super::background::{code, touch_frame_row, BackgroundModel, BackgroundThresholds};
+use super::background::{code, BackgroundModel, BackgroundThresholds};
 use super::SegmentError;
 use crate::image::{ImageBgr8, ImageGray8};
 
@@ -81,7 +81,7 @@ impl TestedBlocks {
         let w = frame.width as usize;
         for y in (y0..y1).step_by(COARSE_ROW_STRIDE) {
             if y + COARSE_ROW_STRIDE < y1 {
-                touch_frame_row(frame, [x0, y + COARSE_ROW_STRIDE, x1]);
+                model.touch_row(frame, [x0, y + COARSE_ROW_STRIDE, x1]);
             }
             model.classify_in(frame, t, codes, roi(x0, y, x1, y + 1))?;
             let by = (y - y0) / TEST_BLOCK_PX;
@@ -163,6 +163,10 @@ impl TestedBlocks {
             let start = y;
             while y < yb && !coarse(y) {
                 y += 1;
+            }
+            // Row y is a coarse row: the next run starts after it.
+            if y + 1 < yb {
+                model.touch_row(frame, [xa, y + 1, xb]);
             }
             model.classify_in(frame, t, codes, roi(xa, start, xb, y))?;
         }

@@ -55,11 +55,25 @@ fn box_circular(values: &[f32], radius: usize, out: &mut [f32]) {
     let mut sum: f64 = (0..window)
         .map(|k| values[(k + n * window - radius) % n] as f64)
         .sum();
-    for (i, slot) in out.iter_mut().enumerate() {
+    // The indices leaving and entering the window, stepped with a wrap
+    // rather than taken modulo n at each sample (divisions dominated).
+    let mut leaving = (n * window - radius) % n;
+    let mut entering = (radius + 1) % n;
+    for slot in out.iter_mut() {
         *slot = (sum / window as f64) as f32;
-        let leaving = values[(i + n * window - radius) % n] as f64;
-        let entering = values[(i + radius + 1) % n] as f64;
-        sum += entering - leaving;
+        sum += values[entering] as f64 - values[leaving] as f64;
+        leaving = next_index(leaving, n);
+        entering = next_index(entering, n);
+    }
+}
+
+/// `i + 1` modulo `n`, for `i < n`.
+#[inline]
+fn next_index(i: usize, n: usize) -> usize {
+    if i + 1 == n {
+        0
+    } else {
+        i + 1
     }
 }
 
@@ -75,8 +89,8 @@ pub fn prominent_maxima(values: &[f32], min_prominence: f32) -> Vec<Peak> {
     let global_min = values.iter().copied().fold(f32::INFINITY, f32::min);
     for i in 0..n {
         let v = values[i];
-        let prev = values[(i + n - 1) % n];
-        let next = values[(i + 1) % n];
+        let prev = values[if i == 0 { n - 1 } else { i - 1 }];
+        let next = values[next_index(i, n)];
         if !(v > prev && v >= next) {
             continue;
         }
@@ -100,21 +114,27 @@ pub fn prominent_maxima(values: &[f32], min_prominence: f32) -> Vec<Peak> {
 /// than `values[start]`; the lowest value met on the way, or `None` when the
 /// walk came back round without meeting a higher one.
 fn walk_min(values: &[f32], start: usize, forward: bool) -> Option<f32> {
-    let n = values.len();
     let v = values[start];
-    let mut lowest = v;
-    for step in 1..n {
-        let j = if forward {
-            (start + step) % n
+    let (before, after) = (&values[..start], &values[start + 1..]);
+    // The circular walk as two plain slices (a modulo per step cost more
+    // than the comparisons): the same values in the same order.
+    let step = |lowest: f32, &x: &f32| {
+        if x > v {
+            Err(lowest)
         } else {
-            (start + n - step) % n
-        };
-        if values[j] > v {
-            return Some(lowest);
+            Ok(lowest.min(x))
         }
-        lowest = lowest.min(values[j]);
-    }
-    None
+    };
+    let walk = if forward {
+        after.iter().chain(before).try_fold(v, step)
+    } else {
+        before
+            .iter()
+            .rev()
+            .chain(after.iter().rev())
+            .try_fold(v, step)
+    };
+    walk.err()
 }
 
 /// The head top: of the contour points within `band_half_width_px` of the
@@ -287,5 +307,70 @@ mod tests {
         assert!((top - Vec2::new(50.0, 10.0)).length() < 1.5, "{top}");
         let corner = head_top(&contour, Vec2::new(50.0, 50.0), up, 30.0, 0.0).expect("top");
         assert!(corner.x > 55.0, "without tolerance the corner: {corner}");
+    }
+
+    /// The wrap-stepped smoothing and the sliced walks give what the
+    /// modulo-indexed originals (below) gave, bit for bit, on random
+    /// sequences with plateaus, short ones and radii beyond the length.
+    #[test]
+    fn stepped_indices_agree_with_modulo_indexing() {
+        use rand::{Rng, SeedableRng};
+        fn box_modulo(values: &[f32], radius: usize, out: &mut [f32]) {
+            let n = values.len();
+            let window = 2 * radius + 1;
+            let mut sum: f64 = (0..window)
+                .map(|k| values[(k + n * window - radius) % n] as f64)
+                .sum();
+            for (i, slot) in out.iter_mut().enumerate() {
+                *slot = (sum / window as f64) as f32;
+                let leaving = values[(i + n * window - radius) % n] as f64;
+                let entering = values[(i + radius + 1) % n] as f64;
+                sum += entering - leaving;
+            }
+        }
+        fn walk_modulo(values: &[f32], start: usize, forward: bool) -> Option<f32> {
+            let n = values.len();
+            let v = values[start];
+            let mut lowest = v;
+            for step in 1..n {
+                let j = if forward {
+                    (start + step) % n
+                } else {
+                    (start + n - step) % n
+                };
+                if values[j] > v {
+                    return Some(lowest);
+                }
+                lowest = lowest.min(values[j]);
+            }
+            None
+        }
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+        for _ in 0..500 {
+            let n = rng.random_range(1..300);
+            let levels = [3.0f32, 50.0, 1000.0][rng.random_range(0..3)];
+            let values: Vec<f32> = (0..n)
+                .map(|_| (rng.random_range(0.0..levels)).floor())
+                .collect();
+            let radius = rng.random_range(0..n + 5);
+            let mut got = vec![0.0f32; n];
+            let mut want = vec![0.0f32; n];
+            box_circular(&values, radius, &mut got);
+            box_modulo(&values, radius, &mut want);
+            assert_eq!(
+                got.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                want.iter().map(|v| v.to_bits()).collect::<Vec<_>>(),
+                "n {n} radius {radius}"
+            );
+            for start in 0..n {
+                for forward in [true, false] {
+                    assert_eq!(
+                        walk_min(&values, start, forward).map(f32::to_bits),
+                        walk_modulo(&values, start, forward).map(f32::to_bits),
+                        "n {n} start {start} forward {forward}"
+                    );
+                }
+            }
+        }
     }
 }
