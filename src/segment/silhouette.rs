@@ -784,7 +784,7 @@ mod tests {
             let w = [64, 128, 129, rng.random_range(1..220)][case % 4];
             let h = rng.random_range(1..50);
             let mut fg = ImageGray8::new(w, h);
-            let density = [0.03, 0.3, 0.6, 0.97][case % 4 ^ (case / 4) % 4];
+            let density = [0.03, 0.3, 0.6, 0.97][(case / 4) % 4];
             // Binary masks (the stage's) half the time, any values else.
             let binary = case % 2 == 0;
             for v in fg.data.iter_mut() {
