@@ -1,6 +1,11 @@
 //! From the per-pixel foreground test to the person's silhouette: opening
 //! (noise specks), closing (small gaps), the largest outer region, its
 //! small holes filled, and its outer contour.
+//!
+//! The opening and closing work on the box packed 64 pixels to a word
+//! (`bits`): OpenCV's filter for elliptic kernels cost about a tenth of
+//! the stage, the packed one about a third of that (the stage 1.32 → 1.24
+//! ms per frame, best of 10 runs); OpenCV still finds the contours.
 
 use glam::Vec2;
 use opencv::core::{Mat, Point, Rect, Scalar, Size, Vec4i, Vector};
