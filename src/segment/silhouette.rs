@@ -12,7 +12,7 @@ use opencv::core::{Mat, Point, Rect, Scalar, Size, Vec4i, Vector};
 use opencv::imgproc;
 use opencv::prelude::*;
 
-use super::cv::{cv_err, gray_view_mut};
+use super::cv::{cv_err, gray_view, gray_view_mut};
 use super::SegmentError;
 use crate::image::ImageGray8;
 
@@ -133,9 +133,10 @@ impl Silhouetter {
             [open, close],
             &mut self.planes,
             &mut self.scratch,
-            &mut self.closed,
         );
-        self.trace(silhouette, contour, rect, Start::CopyClosed)
+        // Straight into the silhouette's box, outlined there.
+        self.planes[0].unpack_into(silhouette, [rect.x as usize, rect.y as usize]);
+        self.trace(silhouette, contour, rect, Start::InPlace)
     }
 
     /// Like [`Silhouetter::extract`] without the morphology: the largest
@@ -180,13 +181,12 @@ impl Silhouetter {
         let Some(rect) = roi_rect(roi, silhouette.width, silhouette.height) else {
             return Ok(None);
         };
-        copy_out(silhouette, rect, &mut self.closed);
         self.trace(silhouette, contour, rect, Start::InPlace)
     }
 
-    /// The largest region of `self.closed` into `silhouette` and `contour`.
-    /// `rect` is `self.closed`'s place in the image; `start` says whether
-    /// `silhouette` already holds `self.closed` there.
+    /// The largest region of the mask into `silhouette` and `contour`:
+    /// the mask is `self.closed` (placed at `rect`) or, by `start`, the
+    /// silhouette's `rect` itself.
     ///
     /// Rather than clearing the box and filling the outer contour (the
     /// costliest draw of the stage), the mask itself is kept and only what
@@ -200,17 +200,22 @@ impl Silhouetter {
         rect: Rect,
         start: Start,
     ) -> Result<Option<f64>, SegmentError> {
-        let closed = Mat::new_rows_cols_with_data::<u8>(rect.height, rect.width, &self.closed)
-            .map_err(cv_err("wrap closed mask"))?;
-        imgproc::find_contours_with_hierarchy(
-            &closed,
-            &mut self.contours,
-            &mut self.hierarchy,
-            imgproc::RETR_CCOMP,
-            imgproc::CHAIN_APPROX_NONE,
-            Point::new(rect.x, rect.y),
-        )
-        .map_err(cv_err("findContours"))?;
+        let offset = Point::new(rect.x, rect.y);
+        // findContours copies its input (with a border, isolated from the
+        // pixels around a box): a box of the silhouette is read as is.
+        match start {
+            Start::CopyClosed => {
+                let closed =
+                    Mat::new_rows_cols_with_data::<u8>(rect.height, rect.width, &self.closed)
+                        .map_err(cv_err("wrap closed mask"))?;
+                find_contours(&closed, &mut self.contours, &mut self.hierarchy, offset)?;
+            }
+            Start::InPlace => {
+                let view = gray_view(silhouette)?;
+                let mask = Mat::roi(&view, rect).map_err(cv_err("roi"))?;
+                find_contours(&mask, &mut self.contours, &mut self.hierarchy, offset)?;
+            }
+        }
         let best = match self.largest_outer()? {
             Some((best, area)) if area >= self.params.min_area_px => Some((best, area)),
             _ => None,
@@ -283,6 +288,25 @@ impl Silhouetter {
     }
 }
 
+/// The outer and hole contours of the mask `m` (its pixels offset by
+/// `offset` in the image), two levels (`RETR_CCOMP`), every pixel.
+fn find_contours(
+    m: &impl opencv::core::ToInputArray,
+    contours: &mut Vector<Vector<Point>>,
+    hierarchy: &mut Vector<Vec4i>,
+    offset: Point,
+) -> Result<(), SegmentError> {
+    imgproc::find_contours_with_hierarchy(
+        m,
+        contours,
+        hierarchy,
+        imgproc::RETR_CCOMP,
+        imgproc::CHAIN_APPROX_NONE,
+        offset,
+    )
+    .map_err(cv_err("findContours"))
+}
+
 /// Whether [`Silhouetter::trace`]'s silhouette box holds the mask already.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Start {
@@ -314,15 +338,13 @@ fn copy_out(img: &ImageGray8, rect: Rect, out: &mut Vec<u8>) {
 }
 
 /// The opening then closing of `foreground`'s pixels in `rect` by
-/// `kernels` (none: no operation), the box isolated, as 0 / 255 bytes row
-/// by row into `out`.
+/// `kernels` (none: no operation), the box isolated, into `planes[0]`.
 fn open_close_bits(
     foreground: &ImageGray8,
     rect: Rect,
     [open, close]: [&Option<bits::Kernel>; 2],
     [a, b]: &mut [bits::Plane; 2],
     scratch: &mut bits::Scratch,
-    out: &mut Vec<u8>,
 ) {
     let (x0, y0) = (rect.x as usize, rect.y as usize);
     let (w, h) = (rect.width as usize, rect.height as usize);
@@ -337,7 +359,6 @@ fn open_close_bits(
         bits::morph(a, k, false, scratch, b);
         bits::morph(b, k, true, scratch, a);
     }
-    a.unpack(out);
 }
 
 /// OpenCV's opening then closing of `foreground`'s pixels in `rect` by
@@ -417,6 +438,7 @@ mod bits {
 
     use super::super::cv::cv_err;
     use super::super::SegmentError;
+    use crate::image::ImageGray8;
 
     const WORD_BITS: usize = 64;
 
@@ -533,13 +555,13 @@ mod bits {
             }
         }
 
-        /// Writes the pixels as 0 / 255 bytes into `out`, rows `width`
-        /// bytes apart.
-        pub fn unpack(&self, out: &mut Vec<u8>) {
-            out.clear();
-            out.resize(self.width * self.height, 0);
+        /// Writes the pixels as 0 / 255 bytes into `img`, the plane's
+        /// pixel (0, 0) at `[x0, y0]` (the plane within the image).
+        pub fn unpack_into(&self, img: &mut ImageGray8, [x0, y0]: [usize; 2]) {
+            let stride = img.width as usize;
             for y in 0..self.height {
-                let dst = &mut out[y * self.width..(y + 1) * self.width];
+                let start = (y0 + y) * stride + x0;
+                let dst = &mut img.data[start..start + self.width];
                 for (&word, px) in self.row(y).iter().zip(dst.chunks_mut(WORD_BITS)) {
                     unpack_word(word, px);
                 }
@@ -817,15 +839,10 @@ mod tests {
             let [open, close] = bit_kernels(&kernels[0], &kernels[1])
                 .expect("spans")
                 .expect("fit a word");
-            let mut got_px = Vec::new();
-            open_close_bits(
-                &fg,
-                rect,
-                [&open, &close],
-                &mut planes,
-                &mut scratch,
-                &mut got_px,
-            );
+            open_close_bits(&fg, rect, [&open, &close], &mut planes, &mut scratch);
+            let mut got = ImageGray8::new(rect.width as u32, rect.height as u32);
+            planes[0].unpack_into(&mut got, [0, 0]);
+            let got_px = got.data;
             if !binary {
                 // OpenCV's grey-level min and max are non-zero where the
                 // binary ones are set.
