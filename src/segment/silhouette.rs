@@ -427,8 +427,10 @@ fn roi_rect(roi: [u32; 4], width: u32, height: u32) -> Option<Rect> {
 
 /// Binary morphology on masks packed 64 pixels to a word: the opening and
 /// closing of [`Silhouetter::extract_in`], the same pixels as OpenCV's
-/// `morphologyEx` with the same kernel and an isolated constant border
-/// (checked on random masks in the tests), at a fraction of its cost: a
+/// `morphologyEx` with the same kernel and an isolated constant border on
+/// 0 / 255 masks (on others, set where OpenCV's grey-level result is
+/// non-zero; checked on random masks in the tests), at a fraction of its
+/// cost: a
 /// word op does 64 pixels, where OpenCV's generic (non-rectangular)
 /// kernel filter does one vector op per kernel pixel per 16 or 32 bytes
 /// (the open and close took about a tenth of the stage, by perf).
