@@ -628,7 +628,10 @@ impl Segmenter {
         let reach_px = self
             .body_height_px
             .map_or(0.0, |hp| self.cfg.hysteresis_reach_of_height * hp);
-        let near = self.previous.reach(reach_px, self.codes.data.len())?;
+        let discs = self.tracker.hand_discs(reach_px);
+        let near = self
+            .previous
+            .reach(reach_px, &discs, self.codes.data.len())?;
         match &mut self.subtractor {
             // The subtractor's model is the whole frame's.
             Some(sub) => sub.classify(frame, &mut self.codes)?,
@@ -846,8 +849,14 @@ impl PreviousSilhouette {
         self.stored = false;
     }
 
-    /// The previous silhouette grown by `reach_px`; `len` zeros without one.
-    fn reach(&mut self, reach_px: f32, len: usize) -> Result<&[u8], SegmentError> {
+    /// The previous silhouette grown by `reach_px`, and the `discs`
+    /// (centre, radius) grown likewise; `len` zeros without a silhouette.
+    fn reach(
+        &mut self,
+        reach_px: f32,
+        discs: &[Option<(Vec2, f32)>],
+        len: usize,
+    ) -> Result<&[u8], SegmentError> {
         use opencv::core::{Point, Rect, Scalar, Size};
         use opencv::prelude::*;
         let mask = &self.mask;
@@ -905,6 +914,30 @@ impl PreviousSilhouette {
             )
             .map_err(cv::cv_err("dilate"))?;
             self.near_written = Some(rect);
+        }
+        for &(centre, radius) in discs.iter().flatten() {
+            let r = (radius + reach as f32).round() as i32;
+            let c = Point::new(centre.x.round() as i32, centre.y.round() as i32);
+            let disc = Rect::new(c.x - r, c.y - r, 2 * r + 1, 2 * r + 1)
+                & Rect::new(0, 0, w as i32, h as i32);
+            if disc.width <= 0 || disc.height <= 0 {
+                continue;
+            }
+            opencv::imgproc::circle(
+                &mut self.near,
+                c,
+                r,
+                Scalar::all(255.0),
+                opencv::imgproc::FILLED,
+                opencv::imgproc::LINE_8,
+                0,
+            )
+            .map_err(cv::cv_err("circle"))?;
+            // The next frame clears what was written.
+            self.near_written = Some(match self.near_written {
+                Some(written) => written | disc,
+                None => disc,
+            });
         }
         self.near.data_bytes().map_err(cv::cv_err("bytes"))
     }

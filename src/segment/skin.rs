@@ -245,6 +245,24 @@ impl SkinTracker {
     pub fn positions(&self) -> [Option<Vec2>; 3] {
         self.tracks.map(|t| t.map(|t| t.position))
     }
+
+    /// Where each hand seen in the last frame may be in the next one, as a
+    /// disc: one full step of its velocity on, with its blob's radius plus
+    /// half the step around that (a hand speeding up or slowing down).
+    /// `None` for a hand not seen or at rest (within `min_step_px` a frame),
+    /// which the previous silhouette covers. A fast hand outruns that
+    /// silhouette's reach, and its blob, pale against a wall of its own
+    /// colour, would be lost for the weak test's want of a neighbour.
+    pub fn hand_discs(&self, min_step_px: f32) -> [Option<(Vec2, f32)>; 2] {
+        [1, 2].map(|k| {
+            let t = self.tracks[k]?;
+            let step = t.velocity.length();
+            (t.missed_frames == 0 && step > min_step_px).then(|| {
+                let radius = (t.reference_area.max(0.0) / std::f32::consts::PI).sqrt();
+                (t.position + t.velocity, radius + 0.5 * step)
+            })
+        })
+    }
 }
 
 /// Where target `k` (0 face, 1 and 2 hands) is in a blob: the face at the
@@ -730,6 +748,26 @@ mod tests {
         let mut blobs = vec![blob(100.0, 40.0, 600), blob(45.0, 60.0, 150), left()];
         t.associate(&mut blobs, &P);
         assert_eq!(blobs[1].label, SkinLabel::Other);
+    }
+
+    #[test]
+    fn a_fast_hand_is_looked_for_one_step_on() {
+        let mut t = tracker();
+        assert_eq!(t.hand_discs(5.0), [None, None], "at rest");
+        let left = || blob(160.0, 120.0, 150);
+        let mut blobs = vec![blob(100.0, 40.0, 600), blob(40.0, 96.0, 150), left()];
+        t.associate(&mut blobs, &P);
+        assert_eq!(blobs[1].label, SkinLabel::RightHand);
+        let [l, r] = t.hand_discs(5.0);
+        assert_eq!(l, None, "the left hand did not move");
+        let (centre, radius) = r.expect("the right hand moved 24 px");
+        assert!(centre.distance(Vec2::new(40.0, 72.0)) < 1e-3, "{centre}");
+        // The blob's radius, sqrt(150 / pi) = 6.9, and half the step.
+        assert!((radius - (6.91 + 12.0)).abs() < 0.05, "{radius}");
+        // Not seen in a frame: no disc.
+        let mut blobs = vec![blob(100.0, 40.0, 600), left()];
+        t.associate(&mut blobs, &P);
+        assert_eq!(t.hand_discs(5.0)[1], None);
     }
 
     #[test]
