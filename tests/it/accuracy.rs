@@ -36,6 +36,11 @@ struct ClipScore {
 const SIGN_RULES: [&str; 3] = ["plausible", "zero", "toward_camera"];
 
 fn render(clip: &Path, out: &Path, seconds: f64, background: &str) {
+    render_seeded(clip, out, seconds, background, 1);
+}
+
+/// [`render`] with the synth's `--seed` (sensor noise, flicker).
+fn render_seeded(clip: &Path, out: &Path, seconds: f64, background: &str, seed: u64) {
     let run = mocapd(&[
         "synth",
         clip.to_str().expect("utf-8"),
@@ -45,6 +50,8 @@ fn render(clip: &Path, out: &Path, seconds: f64, background: &str) {
         &seconds.to_string(),
         "--background",
         background,
+        "--seed",
+        &seed.to_string(),
     ]);
     assert!(
         run.status.success(),
@@ -56,6 +63,11 @@ fn render(clip: &Path, out: &Path, seconds: f64, background: &str) {
 
 /// Renders a built-in motion of `mocapd synth` (all of it).
 fn render_builtin(name: &str, out: &Path, background: &str) {
+    render_builtin_seeded(name, out, background, 1);
+}
+
+/// [`render_builtin`] with the synth's `--seed`.
+fn render_builtin_seeded(name: &str, out: &Path, background: &str, seed: u64) {
     let run = mocapd(&[
         "synth",
         "--builtin",
@@ -64,6 +76,8 @@ fn render_builtin(name: &str, out: &Path, background: &str) {
         out.to_str().expect("utf-8"),
         "--background",
         background,
+        "--seed",
+        &seed.to_string(),
     ]);
     assert!(run.status.success(), "synth {name}: {}", stderr_of(&run));
 }
@@ -72,10 +86,26 @@ fn render_builtin(name: &str, out: &Path, background: &str) {
 const BUILTIN: &str = "builtin:";
 
 fn convert(dir: &Path, rule: &str, tracker: &str) -> (PathBuf, PathBuf) {
-    let config = dir.join(format!("{rule}.toml"));
-    std::fs::write(&config, format!("[solve]\ndepth_sign = \"{rule}\"\n")).expect("config");
-    let take = dir.join(format!("take-{rule}-{tracker}.bvh"));
-    let track = dir.join(format!("track-{rule}-{tracker}.jsonl"));
+    convert_with(dir, rule, tracker, "", "")
+}
+
+/// [`convert`] with more configuration (`extra`, TOML without a `[solve]`
+/// table) and a `tag` that keeps its outputs apart.
+fn convert_with(
+    dir: &Path,
+    rule: &str,
+    tracker: &str,
+    extra: &str,
+    tag: &str,
+) -> (PathBuf, PathBuf) {
+    let config = dir.join(format!("{rule}{tag}.toml"));
+    std::fs::write(
+        &config,
+        format!("[solve]\ndepth_sign = \"{rule}\"\n{extra}"),
+    )
+    .expect("config");
+    let take = dir.join(format!("take-{rule}-{tracker}{tag}.bvh"));
+    let track = dir.join(format!("track-{rule}-{tracker}{tag}.jsonl"));
     let run = mocapd(&[
         "convert",
         dir.join("video.mp4").to_str().expect("utf-8"),
@@ -116,8 +146,9 @@ fn read_truth(dir: &Path) -> Vec<TruthLine> {
     eval::read_truth(&dir.join("truth.jsonl")).expect("truth")
 }
 
-fn score(name: &str, dir: &Path, tracker: &str) -> ClipScore {
-    let truth = read_truth(dir);
+/// The initial frame of a rendered recording and the body's height in it
+/// (head top to the lower toe tip, pixels).
+fn initial_frame_and_height(dir: &Path, truth: &[TruthLine]) -> (usize, f32) {
     let init_frame = serde_json::from_str::<serde_json::Value>(
         &std::fs::read_to_string(dir.join("init.json")).expect("init"),
     )
@@ -130,7 +161,29 @@ fn score(name: &str, dir: &Path, tracker: &str) -> ClipScore {
         point(&init_line.tips, "LeftToeTip"),
         point(&init_line.tips, "RightToeTip"),
     ];
-    let body_height_px = toes[0][1].max(toes[1][1]) - head_top[1];
+    (init_frame, toes[0][1].max(toes[1][1]) - head_top[1])
+}
+
+/// Mean 2D error (% of body height) of the joints of a `--track-out` file.
+fn mean_track_pct(truth: &[TruthLine], track: &Path, body_height_px: f32) -> f32 {
+    let text = std::fs::read_to_string(track).expect("track");
+    let (mut sum, mut n) = (0.0f64, 0usize);
+    for l in text.lines() {
+        let v: serde_json::Value = serde_json::from_str(l).expect("track line");
+        let frame = v["frame"].as_u64().expect("frame") as usize;
+        let true_2d = eval::truth_points(&truth[frame]).expect("true points");
+        for j in Joint::ALL {
+            sum += f64::from(tracked_point(&v, j).distance(true_2d[j.index()]) / body_height_px);
+            n += 1;
+        }
+    }
+    (100.0 * sum / n.max(1) as f64) as f32
+}
+
+fn score(name: &str, dir: &Path, tracker: &str) -> ClipScore {
+    let truth = read_truth(dir);
+    let (init_frame, body_height_px) = initial_frame_and_height(dir, &truth);
+    let init_line = &truth[init_frame];
     let init_2d = eval::truth_points(init_line).expect("true initial points");
 
     let mut mpjpe_cm = [0.0; 3];
@@ -257,47 +310,51 @@ fn quick() {
     assert!(s.mpjpe_cm[0] < 15.0, "MPJPE {:.2} cm", s.mpjpe_cm[0]);
 }
 
+/// The accuracy table's clips: (clip under `../shared/data/mocap`, or
+/// `builtin:` and a built-in motion; name; background).
+const TABLE_CLIPS: [(&str, &str, &str); 11] = [
+    (
+        "bandai/dataset-2_raise-up-both-hands_normal_047.bvh",
+        "raise both hands",
+        "plain",
+    ),
+    (
+        "bandai/dataset-2_wave-right-hand_normal_018.bvh",
+        "wave right hand",
+        "cluttered",
+    ),
+    (
+        "bandai/dataset-2_wave-both-hands_normal_012.bvh",
+        "wave both hands",
+        "wood",
+    ),
+    ("accad/Male1_A3_SwingArms.bvh", "ACCAD swing arms", "plain"),
+    (
+        "accad/Male1_B22_SideStepLeft.bvh",
+        "ACCAD side step",
+        "cluttered",
+    ),
+    ("cmu/02_01_leeds.bvh", "CMU walk", "plain"),
+    (
+        "bandai/dataset-1_dance-short_normal_001.bvh",
+        "Bandai dance",
+        "plain",
+    ),
+    // The whole-body motions that no shared clip has: scripted.
+    ("builtin:jumping-jacks", "jumping jacks (scripted)", "plain"),
+    ("builtin:side-twist", "side twists (scripted)", "cluttered"),
+    ("builtin:reaching", "reaching (scripted)", "wood"),
+    (
+        "builtin:hands-cross-face",
+        "hands over the face (scripted)",
+        "plain",
+    ),
+];
+
 #[test]
 #[ignore = "long measurement; prints the README's accuracy table"]
 fn table() {
-    let clips = [
-        (
-            "bandai/dataset-2_raise-up-both-hands_normal_047.bvh",
-            "raise both hands",
-            "plain",
-        ),
-        (
-            "bandai/dataset-2_wave-right-hand_normal_018.bvh",
-            "wave right hand",
-            "cluttered",
-        ),
-        (
-            "bandai/dataset-2_wave-both-hands_normal_012.bvh",
-            "wave both hands",
-            "wood",
-        ),
-        ("accad/Male1_A3_SwingArms.bvh", "ACCAD swing arms", "plain"),
-        (
-            "accad/Male1_B22_SideStepLeft.bvh",
-            "ACCAD side step",
-            "cluttered",
-        ),
-        ("cmu/02_01_leeds.bvh", "CMU walk", "plain"),
-        (
-            "bandai/dataset-1_dance-short_normal_001.bvh",
-            "Bandai dance",
-            "plain",
-        ),
-        // The whole-body motions that no shared clip has: scripted.
-        ("builtin:jumping-jacks", "jumping jacks (scripted)", "plain"),
-        ("builtin:side-twist", "side twists (scripted)", "cluttered"),
-        ("builtin:reaching", "reaching (scripted)", "wood"),
-        (
-            "builtin:hands-cross-face",
-            "hands over the face (scripted)",
-            "plain",
-        ),
-    ];
+    let clips = TABLE_CLIPS;
     let trackers = std::env::var("MOCAPD_TRACKERS").unwrap_or_else(|_| "seed,fit".into());
     let root = tempfile::tempdir().expect("tempdir");
     let mut rendered = Vec::new();
@@ -326,6 +383,76 @@ fn table() {
             .map(|(name, dir)| score(name, dir, tracker))
             .collect();
         print_table(tracker, &scores);
+    }
+}
+
+/// The `fit` tracker's 2D error over several synth seeds (`MOCAPD_SEEDS`,
+/// default 4) of the accuracy table's clips (`MOCAPD_CLIPS` filters them),
+/// and, with `MOCAPD_CONFIG_B=FILE` (TOML without a `[solve]` table), the
+/// same runs converted with that configuration too, paired. One run per
+/// clip moves by up to 0.3 % of height with the sensor noise's seed alone,
+/// so a change of a few hundredths on one run says nothing; this says how
+/// the mean moves against the spread of the paired differences.
+#[test]
+#[ignore = "long measurement; prints the fit tracker's spread over synth seeds"]
+fn seed_spread() {
+    let seeds: u64 = std::env::var("MOCAPD_SEEDS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(4);
+    let config_b = std::env::var("MOCAPD_CONFIG_B").ok().map(|p| {
+        std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("MOCAPD_CONFIG_B {p}: {e}"))
+    });
+    let only = std::env::var("MOCAPD_CLIPS").ok();
+    let root = tempfile::tempdir().expect("tempdir");
+    let mut rows: Vec<(String, u64, f32, Option<f32>)> = Vec::new();
+    for seed in 1..=seeds {
+        for (i, (rel, name, background)) in TABLE_CLIPS.iter().enumerate() {
+            if only
+                .as_ref()
+                .is_some_and(|o| !o.split(',').any(|c| rel.contains(c)))
+            {
+                continue;
+            }
+            let dir = root.path().join(format!("clip{i}-seed{seed}"));
+            if let Some(builtin) = rel.strip_prefix(BUILTIN) {
+                render_builtin_seeded(builtin, &dir, background, seed);
+            } else {
+                let Some(clip) = shared_clip(rel) else {
+                    continue;
+                };
+                render_seeded(&clip, &dir, 8.0, background, seed);
+            }
+            let truth = read_truth(&dir);
+            let (_, height) = initial_frame_and_height(&dir, &truth);
+            let (_, track_a) = convert(&dir, SIGN_RULES[0], "fit");
+            let a = mean_track_pct(&truth, &track_a, height);
+            let b = config_b.as_deref().map(|extra| {
+                let (_, track_b) = convert_with(&dir, SIGN_RULES[0], "fit", extra, "-b");
+                mean_track_pct(&truth, &track_b, height)
+            });
+            match b {
+                Some(b) => println!("{name}, seed {seed}: {a:.3} %, with B {b:.3} %"),
+                None => println!("{name}, seed {seed}: {a:.3} %"),
+            }
+            rows.push((name.to_string(), seed, a, b));
+        }
+    }
+    assert!(!rows.is_empty(), "no clip rendered");
+    let n = rows.len() as f32;
+    let mean_a = rows.iter().map(|r| r.2).sum::<f32>() / n;
+    println!("{} runs: mean 2D error {mean_a:.3} % of height", rows.len());
+    let diffs: Vec<f32> = rows.iter().filter_map(|r| r.3.map(|b| b - r.2)).collect();
+    if diffs.len() >= 2 {
+        let m = diffs.iter().sum::<f32>() / diffs.len() as f32;
+        let var = diffs.iter().map(|d| (d - m) * (d - m)).sum::<f32>() / (diffs.len() - 1) as f32;
+        let worse = diffs.iter().filter(|d| **d > 0.0).count();
+        println!(
+            "B - A: mean {m:+.3} %, spread {:.3}, standard error {:.3}, B worse in {worse} of {}",
+            var.sqrt(),
+            (var / diffs.len() as f32).sqrt(),
+            diffs.len()
+        );
     }
 }
 
