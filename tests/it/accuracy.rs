@@ -61,12 +61,8 @@ fn render_seeded(clip: &Path, out: &Path, seconds: f64, background: &str, seed: 
     );
 }
 
-/// Renders a built-in motion of `mocapd synth` (all of it).
-fn render_builtin(name: &str, out: &Path, background: &str) {
-    render_builtin_seeded(name, out, background, 1);
-}
-
-/// [`render_builtin`] with the synth's `--seed`.
+/// Renders a built-in motion of `mocapd synth` (all of it) with the
+/// synth's `--seed`.
 fn render_builtin_seeded(name: &str, out: &Path, background: &str, seed: u64) {
     let run = mocapd(&[
         "synth",
@@ -351,31 +347,37 @@ const TABLE_CLIPS: [(&str, &str, &str); 11] = [
     ),
 ];
 
+/// Renders [`TABLE_CLIPS`]`[i]` with synth seed `seed` into `dir` (8 s of a
+/// clip, all of a built-in motion); `false` when `MOCAPD_CLIPS` (a comma
+/// list of parts of the clip's path) leaves it out or its clip is absent.
+fn render_table_clip(i: usize, seed: u64, dir: &Path) -> bool {
+    let (rel, _, background) = TABLE_CLIPS[i];
+    let only = std::env::var("MOCAPD_CLIPS").ok();
+    if only.is_some_and(|o| !o.split(',').any(|c| rel.contains(c))) {
+        return false;
+    }
+    if let Some(builtin) = rel.strip_prefix(BUILTIN) {
+        render_builtin_seeded(builtin, dir, background, seed);
+    } else {
+        let Some(clip) = shared_clip(rel) else {
+            return false;
+        };
+        render_seeded(&clip, dir, 8.0, background, seed);
+    }
+    true
+}
+
 #[test]
 #[ignore = "long measurement; prints the README's accuracy table"]
 fn table() {
-    let clips = TABLE_CLIPS;
     let trackers = std::env::var("MOCAPD_TRACKERS").unwrap_or_else(|_| "seed,fit".into());
     let root = tempfile::tempdir().expect("tempdir");
     let mut rendered = Vec::new();
-    let only = std::env::var("MOCAPD_CLIPS").ok();
-    for (i, (rel, name, background)) in clips.iter().enumerate() {
-        if only
-            .as_ref()
-            .is_some_and(|o| !o.split(',').any(|c| rel.contains(c)))
-        {
-            continue;
-        }
+    for (i, (_, name, _)) in TABLE_CLIPS.iter().enumerate() {
         let dir = root.path().join(format!("clip{i}"));
-        if let Some(builtin) = rel.strip_prefix(BUILTIN) {
-            render_builtin(builtin, &dir, background);
-        } else {
-            let Some(clip) = shared_clip(rel) else {
-                continue;
-            };
-            render(&clip, &dir, 8.0, background);
+        if render_table_clip(i, 1, &dir) {
+            rendered.push((name.to_string(), dir));
         }
-        rendered.push((name.to_string(), dir));
     }
     for tracker in trackers.split(',') {
         let scores: Vec<ClipScore> = rendered
@@ -403,25 +405,13 @@ fn seed_spread() {
     let config_b = std::env::var("MOCAPD_CONFIG_B").ok().map(|p| {
         std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("MOCAPD_CONFIG_B {p}: {e}"))
     });
-    let only = std::env::var("MOCAPD_CLIPS").ok();
     let root = tempfile::tempdir().expect("tempdir");
     let mut rows: Vec<(String, u64, f32, Option<f32>)> = Vec::new();
     for seed in 1..=seeds {
-        for (i, (rel, name, background)) in TABLE_CLIPS.iter().enumerate() {
-            if only
-                .as_ref()
-                .is_some_and(|o| !o.split(',').any(|c| rel.contains(c)))
-            {
-                continue;
-            }
+        for (i, (_, name, _)) in TABLE_CLIPS.iter().enumerate() {
             let dir = root.path().join(format!("clip{i}-seed{seed}"));
-            if let Some(builtin) = rel.strip_prefix(BUILTIN) {
-                render_builtin_seeded(builtin, &dir, background, seed);
-            } else {
-                let Some(clip) = shared_clip(rel) else {
-                    continue;
-                };
-                render_seeded(&clip, &dir, 8.0, background, seed);
+            if !render_table_clip(i, seed, &dir) {
+                continue;
             }
             let truth = read_truth(&dir);
             let (_, height) = initial_frame_and_height(&dir, &truth);
