@@ -114,51 +114,35 @@ impl ShadedSides {
             };
             let p = outline[k];
             let (px, py) = (p.x.round() as i32, p.y.round() as i32);
-            let inside = |x: i32, y: i32| {
-                x >= 0 && y >= 0 && x < w && y < h && silhouette.data[(y * w + x) as usize] != 0
+            // The index of the pixel `j` steps from the outline point, if
+            // it is in the frame.
+            let at = |j: i32| {
+                let (x, y) = (px + j * step.0, py + j * step.1);
+                (x >= 0 && y >= 0 && x < w && y < h).then(|| (y * w + x) as usize)
             };
+            let inside = |j: i32| at(j).is_some_and(|i| silhouette.data[i] != 0);
             // A strip holds a shadow code, and lies between the search's
             // start and its farthest end (see below): most of the outline
             // has none there and costs only these byte reads.
             let back = 2 * band_px as i32 + 1;
             let reach = (band_px + 2 + max_px) as i32;
-            let shadow_ahead = (-back..=reach).any(|j| {
-                let (x, y) = (px + j * step.0, py + j * step.1);
-                x >= 0
-                    && y >= 0
-                    && x < w
-                    && y < h
-                    && codes.data[(y * w + x) as usize] == code::SHADOW
-            });
-            if !shadow_ahead {
+            if !(-back..=reach).any(|j| at(j).is_some_and(|i| codes.data[i] == code::SHADOW)) {
                 continue;
             }
             // From inside the first outline to the refined edge, which the
             // refinement may have moved by the band either way.
-            let start = (px - step.0 * back, py - step.1 * back);
-            if !inside(start.0, start.1) {
+            if !inside(-back) {
                 continue;
             }
-            let mut first = start;
-            let mut found = false;
-            for _ in 0..=3 * band_px + 2 {
-                first = (first.0 + step.0, first.1 + step.1);
-                if !inside(first.0, first.1) {
-                    found = true;
-                    break;
-                }
-            }
-            if !found {
+            let Some(first) = (1 - back..=reach - max_px as i32).find(|&j| !inside(j)) else {
                 continue;
-            }
+            };
             self.ratio.clear();
             let mut dark = false;
-            for j in 0..=max_px as i32 {
-                let (x, y) = (first.0 + j * step.0, first.1 + j * step.1);
-                if x < 0 || y < 0 || x >= w || y >= h || inside(x, y) {
+            for j in first..=first + max_px as i32 {
+                let Some(i) = at(j).filter(|_| !inside(j)) else {
                     break;
-                }
-                let i = (y * w + x) as usize;
+                };
                 let e = background.mean_bgr(i);
                 let e_sq = e[0] * e[0] + e[1] * e[1] + e[2] * e[2];
                 if e_sq < DARK_NORM_SQ {
@@ -175,8 +159,8 @@ impl ShadedSides {
             let Some(len) = shaded_side_len(&self.ratio, max_px as usize) else {
                 continue;
             };
-            let strip = (0..len as i32)
-                .map(|j| ((first.1 + j * step.1) * w + first.0 + j * step.0) as usize);
+            // Every pixel of the strip was read above, so it is in the frame.
+            let strip = (first..first + len as i32).filter_map(at);
             if strip.clone().any(|i| codes.data[i] == code::SHADOW) {
                 self.added.extend(strip);
             }
