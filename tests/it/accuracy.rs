@@ -176,6 +176,34 @@ fn mean_track_pct(truth: &[TruthLine], track: &Path, body_height_px: f32) -> f32
     (100.0 * sum / n.max(1) as f64) as f32
 }
 
+/// MPJPE of the take at `take` against the truth of the frames from the
+/// initial frame on.
+fn take_mpjpe(truth: &[TruthLine], init_frame: usize, take: &Path) -> mocapd::solve::eval::Mpjpe {
+    let take = Bvh::read_file(take).expect("take parses");
+    let index: Vec<usize> = Joint::ALL
+        .iter()
+        .map(|j| take.joint_index(j.name()).expect("joint"))
+        .collect();
+    let mut truth_3d = Vec::new();
+    let mut take_3d = Vec::new();
+    for f in 0..take.frame_count() {
+        let line = &truth[init_frame + f];
+        let world = take.world_positions(f);
+        let mut t = [Vec3::ZERO; JOINT_COUNT];
+        let mut e = [Vec3::ZERO; JOINT_COUNT];
+        for j in Joint::ALL {
+            let p = point(&line.points_3d_cm, j.name());
+            // Camera frame (x right, y down, z forward) → BVH world
+            // (X the subject's left = image right, Y up, Z toward the camera).
+            t[j.index()] = Vec3::new(p[0], -p[1], -p[2]);
+            e[j.index()] = world[index[j.index()]];
+        }
+        truth_3d.push(t);
+        take_3d.push(e);
+    }
+    mpjpe(&truth_3d, &take_3d).expect("mpjpe")
+}
+
 fn score(name: &str, dir: &Path, tracker: &str) -> ClipScore {
     let truth = read_truth(dir);
     let (init_frame, body_height_px) = initial_frame_and_height(dir, &truth);
@@ -188,29 +216,7 @@ fn score(name: &str, dir: &Path, tracker: &str) -> ClipScore {
     let (mut track_pct, mut within_5pct, mut hold_pct, mut frames) = (0.0, 0.0, 0.0, 0);
     for (k, rule) in SIGN_RULES.iter().enumerate() {
         let (take, track) = convert(dir, rule, tracker);
-        let take = Bvh::read_file(&take).expect("take parses");
-        let index: Vec<usize> = Joint::ALL
-            .iter()
-            .map(|j| take.joint_index(j.name()).expect("joint"))
-            .collect();
-        let mut truth_3d = Vec::new();
-        let mut take_3d = Vec::new();
-        for f in 0..take.frame_count() {
-            let line = &truth[init_frame + f];
-            let world = take.world_positions(f);
-            let mut t = [Vec3::ZERO; JOINT_COUNT];
-            let mut e = [Vec3::ZERO; JOINT_COUNT];
-            for j in Joint::ALL {
-                let p = point(&line.points_3d_cm, j.name());
-                // Camera frame (x right, y down, z forward) → BVH world
-                // (X the subject's left = image right, Y up, Z toward the camera).
-                t[j.index()] = Vec3::new(p[0], -p[1], -p[2]);
-                e[j.index()] = world[index[j.index()]];
-            }
-            truth_3d.push(t);
-            take_3d.push(e);
-        }
-        let m = mpjpe(&truth_3d, &take_3d).expect("mpjpe");
+        let m = take_mpjpe(&truth, init_frame, &take);
         mpjpe_cm[k] = m.mean_cm;
         if k == 0 {
             per_joint_cm = m.per_joint_cm;
@@ -388,15 +394,20 @@ fn table() {
     }
 }
 
-/// The `fit` tracker's 2D error over several synth seeds (`MOCAPD_SEEDS`,
-/// default 4) of the accuracy table's clips (`MOCAPD_CLIPS` filters them),
-/// and, with `MOCAPD_CONFIG_B=FILE` (TOML without a `[solve]` table), the
+/// One run of [`seed_spread`]: the clip's index in [`TABLE_CLIPS`], and its
+/// 2D error (% of height) and take's MPJPE (cm) with the defaults and with
+/// the configuration B.
+type SpreadRow = (usize, [f32; 2], Option<[f32; 2]>);
+
+/// A tracker's (`MOCAPD_TRACKER`, default `fit`) 2D error and its takes'
+/// MPJPE over several synth seeds (`MOCAPD_SEEDS`, default 4) of the
+/// accuracy table's clips (`MOCAPD_CLIPS` filters them), and, with `MOCAPD_CONFIG_B=FILE` (TOML without a `[solve]` table), the
 /// same runs converted with that configuration too, paired. One run per
 /// clip moves by up to 0.3 % of height with the sensor noise's seed alone,
 /// so a change of a few hundredths on one run says nothing; this says how
 /// the mean moves against the spread of the paired differences.
 #[test]
-#[ignore = "long measurement; prints the fit tracker's spread over synth seeds"]
+#[ignore = "long measurement; prints a tracker's spread over synth seeds"]
 fn seed_spread() {
     let seeds: u64 = std::env::var("MOCAPD_SEEDS")
         .ok()
@@ -405,8 +416,9 @@ fn seed_spread() {
     let config_b = std::env::var("MOCAPD_CONFIG_B").ok().map(|p| {
         std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("MOCAPD_CONFIG_B {p}: {e}"))
     });
+    let tracker = std::env::var("MOCAPD_TRACKER").unwrap_or_else(|_| "fit".into());
     let root = tempfile::tempdir().expect("tempdir");
-    let mut rows: Vec<(String, u64, f32, Option<f32>)> = Vec::new();
+    let mut rows: Vec<SpreadRow> = Vec::new();
     for seed in 1..=seeds {
         for (i, (_, name, _)) in TABLE_CLIPS.iter().enumerate() {
             let dir = root.path().join(format!("clip{i}-seed{seed}"));
@@ -414,31 +426,73 @@ fn seed_spread() {
                 continue;
             }
             let truth = read_truth(&dir);
-            let (_, height) = initial_frame_and_height(&dir, &truth);
-            let (_, track_a) = convert(&dir, SIGN_RULES[0], "fit");
-            let a = mean_track_pct(&truth, &track_a, height);
-            let b = config_b.as_deref().map(|extra| {
-                let (_, track_b) = convert_with(&dir, SIGN_RULES[0], "fit", extra, "-b");
-                mean_track_pct(&truth, &track_b, height)
-            });
+            let (init_frame, height) = initial_frame_and_height(&dir, &truth);
+            let figures = |(take, track): (PathBuf, PathBuf)| {
+                [
+                    mean_track_pct(&truth, &track, height),
+                    take_mpjpe(&truth, init_frame, &take).mean_cm,
+                ]
+            };
+            let a = figures(convert(&dir, SIGN_RULES[0], &tracker));
+            let b = config_b
+                .as_deref()
+                .map(|extra| figures(convert_with(&dir, SIGN_RULES[0], &tracker, extra, "-b")));
             match b {
-                Some(b) => println!("{name}, seed {seed}: {a:.3} %, with B {b:.3} %"),
-                None => println!("{name}, seed {seed}: {a:.3} %"),
+                Some(b) => println!(
+                    "{name}, seed {seed}: {:.3} % {:.2} cm, with B {:.3} % {:.2} cm",
+                    a[0], a[1], b[0], b[1]
+                ),
+                None => println!("{name}, seed {seed}: {:.3} % {:.2} cm", a[0], a[1]),
             }
-            rows.push((name.to_string(), seed, a, b));
+            rows.push((i, a, b));
         }
     }
     assert!(!rows.is_empty(), "no clip rendered");
+    println!("\nmean over the seeds (A = defaults, B = MOCAPD_CONFIG_B):");
+    println!("| clip | 2D error A, % height | B | MPJPE A, cm | B |");
+    println!("|---|---|---|---|---|");
+    for (i, (_, name, _)) in TABLE_CLIPS.iter().enumerate() {
+        let clip: Vec<_> = rows.iter().filter(|r| r.0 == i).collect();
+        if clip.is_empty() {
+            continue;
+        }
+        let mean = |f: &dyn Fn(&SpreadRow) -> Option<f32>| {
+            let v: Vec<f32> = clip.iter().filter_map(|r| f(r)).collect();
+            if v.is_empty() {
+                "—".to_string()
+            } else {
+                format!("{:.2}", v.iter().sum::<f32>() / v.len() as f32)
+            }
+        };
+        println!(
+            "| {name} | {} | {} | {} | {} |",
+            mean(&|r| Some(r.1[0])),
+            mean(&|r| r.2.map(|b| b[0])),
+            mean(&|r| Some(r.1[1])),
+            mean(&|r| r.2.map(|b| b[1])),
+        );
+    }
     let n = rows.len() as f32;
-    let mean_a = rows.iter().map(|r| r.2).sum::<f32>() / n;
-    println!("{} runs: mean 2D error {mean_a:.3} % of height", rows.len());
-    let diffs: Vec<f32> = rows.iter().filter_map(|r| r.3.map(|b| b - r.2)).collect();
-    if diffs.len() >= 2 {
+    let mean_a = [0, 1].map(|k| rows.iter().map(|r| r.1[k]).sum::<f32>() / n);
+    println!(
+        "{} runs: mean 2D error {:.3} % of height, mean MPJPE {:.2} cm",
+        rows.len(),
+        mean_a[0],
+        mean_a[1]
+    );
+    for (k, unit) in [(0, "% of height"), (1, "cm MPJPE")] {
+        let diffs: Vec<f32> = rows
+            .iter()
+            .filter_map(|r| r.2.map(|b| b[k] - r.1[k]))
+            .collect();
+        if diffs.len() < 2 {
+            continue;
+        }
         let m = diffs.iter().sum::<f32>() / diffs.len() as f32;
         let var = diffs.iter().map(|d| (d - m) * (d - m)).sum::<f32>() / (diffs.len() - 1) as f32;
         let worse = diffs.iter().filter(|d| **d > 0.0).count();
         println!(
-            "B - A: mean {m:+.3} %, spread {:.3}, standard error {:.3}, B worse in {worse} of {}",
+            "B - A, {unit}: mean {m:+.3}, spread {:.3}, standard error {:.3}, B worse in {worse} of {}",
             var.sqrt(),
             (var / diffs.len() as f32).sqrt(),
             diffs.len()
