@@ -114,10 +114,13 @@ pub struct SegmentConfig {
     pub class_max_mahalanobis: f32,
     /// Person pixels within this many pixels of the outline take the class
     /// of the interior next to them instead of their own colour's (a blend
-    /// with the room; 0 = off). 2 raises the label accuracy on every
-    /// synthetic recording (warm wood 0.924 → 0.961), but the `fit` tracker,
-    /// which fits these labels, measured worse on them (ACCAD swing 0.23 →
-    /// 0.45 % of height), so it is off by default.
+    /// with the room; 0 = off). 1 (the outline's own pixels) raises the
+    /// label accuracy on every synthetic recording (warm wood 0.932 →
+    /// 0.956, the others to 0.973–0.979), and over 44 synthetic runs the
+    /// `fit` tracker's takes are the same within noise (2D error +0.015 %
+    /// of height, standard error 0.020; MPJPE +0.03 cm, standard error
+    /// 0.16). 2 labels better still on wood (0.970) but is not measured
+    /// over seeds.
     pub label_rim_px: u32,
     /// Smallest skin blob kept, as a fraction of height squared. A hand is
     /// about 0.004 H²; a tenth of it is a fingertip-sized speck.
@@ -174,7 +177,7 @@ impl Default for SegmentConfig {
             skin_y_min: 40,
             adapt_skin: true,
             class_max_mahalanobis: 8.0,
-            label_rim_px: 0,
+            label_rim_px: 1,
             min_skin_blob_of_height_sq: 0.0004,
             max_skin_jump_of_height: 0.2,
             max_skin_area_ratio: 3.0,

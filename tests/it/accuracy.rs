@@ -28,9 +28,30 @@ struct ClipScore {
     within_5pct: f32,
     hold_pct: f32,
     mpjpe_cm: [f32; 3],
+    /// The largest MPJPE (default depth rule) among the runs averaged.
+    worst_mpjpe_cm: f32,
     per_joint_cm: [f32; JOINT_COUNT],
     /// Mean 2D error per joint, % of body height.
     per_joint_pct: [f32; JOINT_COUNT],
+}
+
+impl ClipScore {
+    /// The mean of one clip's runs (its renders with several synth seeds).
+    fn mean(runs: &[ClipScore]) -> ClipScore {
+        let n = runs.len().max(1) as f32;
+        let avg = |f: &dyn Fn(&ClipScore) -> f32| runs.iter().map(f).sum::<f32>() / n;
+        ClipScore {
+            name: runs[0].name.clone(),
+            frames: runs[0].frames,
+            track_pct: avg(&|r| r.track_pct),
+            within_5pct: avg(&|r| r.within_5pct),
+            hold_pct: avg(&|r| r.hold_pct),
+            mpjpe_cm: std::array::from_fn(|k| avg(&|r| r.mpjpe_cm[k])),
+            worst_mpjpe_cm: runs.iter().map(|r| r.worst_mpjpe_cm).fold(0.0, f32::max),
+            per_joint_cm: std::array::from_fn(|j| avg(&|r| r.per_joint_cm[j])),
+            per_joint_pct: std::array::from_fn(|j| avg(&|r| r.per_joint_pct[j])),
+        }
+    }
 }
 
 const SIGN_RULES: [&str; 3] = ["plausible", "zero", "toward_camera"];
@@ -253,6 +274,7 @@ fn score(name: &str, dir: &Path, tracker: &str) -> ClipScore {
         within_5pct,
         hold_pct,
         mpjpe_cm,
+        worst_mpjpe_cm: mpjpe_cm[0],
         per_joint_cm,
         per_joint_pct,
     }
@@ -261,18 +283,19 @@ fn score(name: &str, dir: &Path, tracker: &str) -> ClipScore {
 fn print_table(tracker: &str, scores: &[ClipScore]) {
     println!("\ntracker = {tracker}");
     println!(
-        "| clip | frames | 2D error, % height | within 5 % | hold initial pose | MPJPE cm | depth 0 | toward camera |"
+        "| clip | frames | 2D error, % height | within 5 % | hold initial pose | MPJPE cm | worst seed | depth 0 | toward camera |"
     );
-    println!("|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|");
     for s in scores {
         println!(
-            "| {} | {} | {:.2} | {:.1} | {:.2} | {:.2} | {:.2} | {:.2} |",
+            "| {} | {} | {:.2} | {:.1} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} |",
             s.name,
             s.frames,
             s.track_pct,
             s.within_5pct,
             s.hold_pct,
             s.mpjpe_cm[0],
+            s.worst_mpjpe_cm,
             s.mpjpe_cm[1],
             s.mpjpe_cm[2]
         );
@@ -377,21 +400,41 @@ fn render_table_clip(i: usize, seed: u64, dir: &Path) -> bool {
 #[ignore = "long measurement; prints the README's accuracy table"]
 fn table() {
     let trackers = std::env::var("MOCAPD_TRACKERS").unwrap_or_else(|_| "seed,fit".into());
+    let seeds = seeds_from_env();
     let root = tempfile::tempdir().expect("tempdir");
-    let mut rendered = Vec::new();
+    // Per clip, its renders over the synth seeds.
+    let mut rendered: Vec<(String, Vec<PathBuf>)> = Vec::new();
     for (i, (_, name, _)) in TABLE_CLIPS.iter().enumerate() {
-        let dir = root.path().join(format!("clip{i}"));
-        if render_table_clip(i, 1, &dir) {
-            rendered.push((name.to_string(), dir));
+        let dirs: Vec<PathBuf> = (1..=seeds)
+            .filter_map(|seed| {
+                let dir = root.path().join(format!("clip{i}-seed{seed}"));
+                render_table_clip(i, seed, &dir).then_some(dir)
+            })
+            .collect();
+        if !dirs.is_empty() {
+            rendered.push((name.to_string(), dirs));
         }
     }
+    println!("synth seeds 1 to {seeds}: each figure is the mean over them");
     for tracker in trackers.split(',') {
         let scores: Vec<ClipScore> = rendered
             .iter()
-            .map(|(name, dir)| score(name, dir, tracker))
+            .map(|(name, dirs)| {
+                let runs: Vec<ClipScore> = dirs.iter().map(|d| score(name, d, tracker)).collect();
+                ClipScore::mean(&runs)
+            })
             .collect();
         print_table(tracker, &scores);
     }
+}
+
+/// `MOCAPD_SEEDS`: how many synth seeds (1, 2, …) a measurement renders
+/// each clip with; 4 unless set.
+fn seeds_from_env() -> u64 {
+    std::env::var("MOCAPD_SEEDS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(4)
 }
 
 /// One run of [`seed_spread`]: the clip's index in [`TABLE_CLIPS`], and its
@@ -409,10 +452,7 @@ type SpreadRow = (usize, [f32; 2], Option<[f32; 2]>);
 #[test]
 #[ignore = "long measurement; prints a tracker's spread over synth seeds"]
 fn seed_spread() {
-    let seeds: u64 = std::env::var("MOCAPD_SEEDS")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(4);
+    let seeds = seeds_from_env();
     let config_b = std::env::var("MOCAPD_CONFIG_B").ok().map(|p| {
         std::fs::read_to_string(&p).unwrap_or_else(|e| panic!("MOCAPD_CONFIG_B {p}: {e}"))
     });

@@ -446,7 +446,6 @@ fn clip_walk_cluttered() {
 }
 
 #[test]
-#[ignore = "known gap: labels 0.931 on warm wood (target 0.95), the outline blends; IoU mean 0.971 since the shaded sides are kept"]
 fn clip_raise_both_hands_wood() {
     run_clip(
         "bandai raise both wood",
