@@ -322,20 +322,22 @@ const RIM_MARK: u8 = 255;
 /// (`contour`: every outer boundary pixel, as traced) take the most common
 /// class among the non-rim person pixels within `rim_px + 1` of them, and
 /// keep their own where there is none (a part thinner than the rim).
-/// `skin_mask` (255 = skin) follows the changed labels.
+/// `skin_mask` (255 = skin) follows the changed labels. `scratch` is any
+/// buffer, kept by the caller so that no frame allocates.
 pub fn relabel_rim(
     contour: &[Vec2],
     rim_px: u32,
     labels: &mut ImageGray8,
     skin_mask: &mut ImageGray8,
+    scratch: &mut Vec<RimPixel>,
 ) {
+    scratch.clear();
     if rim_px == 0 || contour.is_empty() {
         return;
     }
     let (w, h) = (labels.width as i64, labels.height as i64);
     let spread = rim_px as i64 - 1;
     // Mark the rim, remembering each rim pixel's own label.
-    let mut rim: Vec<(usize, u8)> = Vec::with_capacity(contour.len() * (2 * spread as usize + 1));
     for p in contour {
         let (cx, cy) = (p.x as i64, p.y as i64);
         for y in (cy - spread).max(0)..=(cy + spread).min(h - 1) {
@@ -343,7 +345,11 @@ pub fn relabel_rim(
                 let i = (y * w + x) as usize;
                 let own = labels.data[i];
                 if own != PartClass::Background.code() && own != RIM_MARK {
-                    rim.push((i, own));
+                    scratch.push(RimPixel {
+                        index: i,
+                        own,
+                        new: own,
+                    });
                     labels.data[i] = RIM_MARK;
                 }
             }
@@ -363,42 +369,62 @@ pub fn relabel_rim(
         (reach, -reach),
         (-reach, -reach),
     ];
-    let mut relabelled: Vec<u8> = Vec::with_capacity(rim.len());
-    for &(i, own) in &rim {
-        let (cx, cy) = ((i as i64) % w, (i as i64) / w);
+    let offsets = probes.map(|(dx, dy)| dy * w + dx);
+    let person = PartClass::Skin.code()..=PartClass::Shoes.code();
+    for px in scratch.iter_mut() {
+        let (cx, cy) = ((px.index as i64) % w, (px.index as i64) / w);
         let mut votes = [0u8; 5];
-        for (dx, dy) in probes {
-            let (x, y) = (cx + dx, cy + dy);
-            if x < 0 || y < 0 || x >= w || y >= h {
-                continue;
-            }
-            let l = labels.data[(y * w + x) as usize];
-            if (PartClass::Skin.code()..=PartClass::Shoes.code()).contains(&l) {
+        let mut vote = |l: u8| {
+            if person.contains(&l) {
                 votes[l as usize] += 1;
+            }
+        };
+        if cx >= reach && cy >= reach && cx + reach < w && cy + reach < h {
+            // Every probe is inside the frame (nearly every rim pixel).
+            for off in offsets {
+                vote(labels.data[(px.index as i64 + off) as usize]);
+            }
+        } else {
+            for (dx, dy) in probes {
+                let (x, y) = (cx + dx, cy + dy);
+                if x >= 0 && y >= 0 && x < w && y < h {
+                    vote(labels.data[(y * w + x) as usize]);
+                }
             }
         }
         // Most votes; the pixel's own class wins a tie (where two parts
         // meet at the outline, e.g. shirt and trousers at the waist's side,
         // any fixed order would push one part's outline into the other's).
-        let own_votes = votes.get(own as usize).copied().unwrap_or(0);
+        let own_votes = votes.get(px.own as usize).copied().unwrap_or(0);
         let (best, count) =
             votes
                 .iter()
                 .enumerate()
-                .fold((own as usize, own_votes), |acc, (class, &n)| {
+                .fold((px.own as usize, own_votes), |acc, (class, &n)| {
                     if n > acc.1 {
                         (class, n)
                     } else {
                         acc
                     }
                 });
-        relabelled.push(if count == 0 { own } else { best as u8 });
+        if count > 0 {
+            px.new = best as u8;
+        }
     }
     let skin = PartClass::Skin.code();
-    for (&(i, _), &l) in rim.iter().zip(&relabelled) {
-        labels.data[i] = l;
-        skin_mask.data[i] = if l == skin { 255 } else { 0 };
+    for px in scratch.iter() {
+        labels.data[px.index] = px.new;
+        skin_mask.data[px.index] = if px.new == skin { 255 } else { 0 };
     }
+}
+
+/// A pixel of the rim that [`relabel_rim`] relabels: its index in the
+/// image, its own class and the class it takes.
+#[derive(Debug, Clone, Copy)]
+pub struct RimPixel {
+    index: usize,
+    own: u8,
+    new: u8,
 }
 
 #[cfg(test)]
@@ -509,7 +535,7 @@ mod tests {
         }
         let mut skin = ImageGray8::new(w, h);
         skin.set(10, 5, 255);
-        relabel_rim(&contour, 1, &mut labels, &mut skin);
+        relabel_rim(&contour, 1, &mut labels, &mut skin, &mut Vec::new());
         assert_eq!(labels.get(1, 4), PartClass::Skin.code());
         assert_eq!(labels.get(10, 5), PartClass::Upper.code());
         assert_eq!(labels.get(7, 1), PartClass::Upper.code());
@@ -520,7 +546,7 @@ mod tests {
         assert_eq!(labels.get(0, 0), PartClass::Background.code());
         // No rim, no change.
         let before = labels.clone();
-        relabel_rim(&contour, 0, &mut labels, &mut skin);
+        relabel_rim(&contour, 0, &mut labels, &mut skin, &mut Vec::new());
         assert_eq!(labels.data, before.data);
     }
 }

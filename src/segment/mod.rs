@@ -219,6 +219,8 @@ pub struct Segmenter {
     l_raw: Vec<f32>,
     l_smooth: Vec<f32>,
     column_bottom: Vec<u32>,
+    /// [`classes::relabel_rim`]'s buffer, kept between frames.
+    rim_scratch: Vec<classes::RimPixel>,
 }
 
 impl Segmenter {
@@ -247,6 +249,7 @@ impl Segmenter {
             l_raw: Vec::new(),
             l_smooth: Vec::new(),
             column_bottom: Vec::new(),
+            rim_scratch: Vec::new(),
         }
     }
 
@@ -496,6 +499,7 @@ impl Segmenter {
             self.cfg.label_rim_px,
             &mut seg.labels,
             &mut self.skin_mask,
+            &mut self.rim_scratch,
         );
         let min_blob = (self.cfg.min_skin_blob_of_height_sq * body_h * body_h).max(1.0) as u32;
         // Arms hang from the shoulders: a hand is the end of its skin blob
