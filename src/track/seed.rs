@@ -113,6 +113,11 @@ pub struct SeedTracker {
     init_area_px: u64,
     body_height_px: f32,
     points: [Vec2; JOINT_COUNT],
+    /// Each hand's (left, right) last step between two frames in which it
+    /// sat on its own blob; zero otherwise.
+    hand_step: [Vec2; 2],
+    /// Whether each hand sat on its own blob in the last frame.
+    hand_on_blob: [bool; 2],
     gray: ImageGray8,
     prev_centroid: Vec2,
     prev_axis_deg: f32,
@@ -221,6 +226,9 @@ impl SeedTracker {
             init_area_px: init_seg.area_px,
             body_height_px: h,
             points,
+            hand_step: [Vec2::ZERO; 2],
+            // The initial points are the user's: each hand starts on itself.
+            hand_on_blob: [true; 2],
             gray,
             prev_centroid: centroid,
             prev_axis_deg: axis,
@@ -263,6 +271,7 @@ impl SeedTracker {
             return Ok(self.reacquire(centroid, axis_deg));
         }
         let mut conf = [1.0f32; JOINT_COUNT];
+        let before = self.points;
 
         // Head/torso (Fig. 4): centroid shift, turn about the moved root.
         let shift = centroid - self.prev_centroid;
@@ -286,10 +295,28 @@ impl SeedTracker {
         }
 
         let gate = self.max_correction_of_height * seg.body_height_px;
-        // Hands (Fig. 5 left): own skin blob, else the L(s) maximum.
-        for (limb, label) in ARMS.iter().zip([SkinLabel::LeftHand, SkinLabel::RightHand]) {
+        // Hands (Fig. 5 left): own skin blob, else the L(s) maximum. The
+        // blob is taken near the flow's point or near where the hand's
+        // last step on its blob leads: a hand moving about the gate per
+        // frame blurs, its flow fails and holds it with the body, and the
+        // blob is out of the flow point's gate from the next frame on
+        // (the scripted reaching over wood lost its right hand so on two
+        // of four synth seeds).
+        for (k, (limb, label)) in ARMS
+            .iter()
+            .zip([SkinLabel::LeftHand, SkinLabel::RightHand])
+            .enumerate()
+        {
             let q = self.points[limb.end.index()];
-            if let Some(c) = hand_blob(seg, label).filter(|c| c.distance(q) <= gate) {
+            let stepped = before[limb.end.index()] + self.hand_step[k];
+            let near = |c: &Vec2| c.distance(q) <= gate || c.distance(stepped) <= gate;
+            let blob = hand_blob(seg, label).filter(near);
+            self.hand_step[k] = match blob {
+                Some(c) if self.hand_on_blob[k] => c - before[limb.end.index()],
+                _ => Vec2::ZERO,
+            };
+            self.hand_on_blob[k] = blob.is_some();
+            if let Some(c) = blob {
                 self.points[limb.end.index()] = c;
                 conf[limb.end.index()] = CONF_EVIDENCE;
             } else if let Some(tip) = nearest_extremity(seg, ExtremityLabel::Hand, q, gate) {
@@ -370,6 +397,8 @@ impl SeedTracker {
     /// The person is back after a loss: the held pose follows the
     /// silhouette's centroid; flow restarts from this frame.
     fn reacquire(&mut self, centroid: Vec2, axis_deg: f32) -> TrackOutput {
+        self.hand_on_blob = [false; 2];
+        self.hand_step = [Vec2::ZERO; 2];
         let shift = centroid - self.prev_centroid;
         for p in &mut self.points {
             *p += shift;

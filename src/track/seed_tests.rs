@@ -164,6 +164,31 @@ fn a_translating_figure_is_followed_by_every_point() {
 }
 
 #[test]
+fn a_hand_speeding_past_the_gate_is_followed_on_its_blob() {
+    // The figure stands still while its left hand's blob speeds up to
+    // 20 px a frame, past the gate (0.08 of 170 px = 13.6 px) around the
+    // flow's point, which the still image holds in place.
+    let pose = t_pose();
+    let mut tracker = start(&pose);
+    let mask = mask_of(&pose);
+    let frame = frame_of(&mask, Vec2::ZERO);
+    let mut blob_at = pose;
+    for (k, step_px) in [10.0, 20.0, 20.0, 20.0].into_iter().enumerate() {
+        blob_at[Joint::LeftHand.index()].x += step_px;
+        let out = tracker
+            .process(&frame, &seg_of(mask.clone(), &blob_at))
+            .expect("test value");
+        let hand = out.points_in_image[Joint::LeftHand.index()];
+        let want = blob_at[Joint::LeftHand.index()];
+        assert!(
+            hand.distance(want) < 0.5,
+            "frame {}: hand at {hand}, its blob at {want}",
+            k + 1
+        );
+    }
+}
+
+#[test]
 fn a_leaning_figure_turns_the_torso_about_the_root() {
     let pose = t_pose();
     let mut tracker = start(&pose);
