@@ -160,11 +160,13 @@ pub struct SolveConfig {
     /// fraction of its length (1: the seed's sqrt(l² − d²) as written).
     /// Tracked bones come out a few per cent short of their length even
     /// when they lie in the image plane, and sqrt(l² − d²) turns 4 %
-    /// of shortening into 28 % of the bone's length in depth. Measured by
-    /// `accuracy::deadband_sweep` on 9 real clips: 0.98 takes the `fit`
-    /// tracker's mean MPJPE from 5.76 to 5.68 cm, but costs 0.2 cm on the
-    /// true points (0.34 cm on arm motions), so it stays off (1.0): it
-    /// only hides tracker error.
+    /// of shortening into 28 % of the bone's length in depth. Over synth
+    /// seeds 1–4 of the accuracy table's 11 clips (44 runs), 0.98 takes
+    /// the `fit` takes' MPJPE down by 0.26 cm against 1.0 (standard error
+    /// 0.046; better on every clip's mean), 0.99 by 0.18 and 0.96 by 0.23;
+    /// the `seed` takes' by 0.09. On the true 2D points it costs about
+    /// 0.2 cm (`accuracy::deadband_sweep`): it hides tracker error, and the
+    /// takes come from tracked points.
     pub limb_deadband: f32,
     /// Source of the root translation.
     pub root_translation: RootTranslation,
@@ -202,7 +204,7 @@ impl Default for SolveConfig {
             torso_lean: true,
             hand_over_body_evidence: true,
             thickness_evidence: true,
-            limb_deadband: 1.0,
+            limb_deadband: 0.98,
             root_translation: RootTranslation::HipsPoint,
             root_rotation: RootRotation::HipsToNeck,
         }

@@ -444,8 +444,10 @@ type SpreadRow = (usize, [f32; 2], Option<[f32; 2]>);
 
 /// A tracker's (`MOCAPD_TRACKER`, default `fit`) 2D error and its takes'
 /// MPJPE over several synth seeds (`MOCAPD_SEEDS`, default 4) of the
-/// accuracy table's clips (`MOCAPD_CLIPS` filters them), and, with `MOCAPD_CONFIG_B=FILE` (TOML without a `[solve]` table), the
-/// same runs converted with that configuration too, paired. One run per
+/// accuracy table's clips (`MOCAPD_CLIPS` filters them), and, with
+/// `MOCAPD_CONFIG_B=FILE` (TOML; keys before any table header are
+/// `[solve]`'s, and it has no `[solve]` table of its own), the same runs
+/// converted with that configuration too, paired. One run per
 /// clip moves by up to 0.3 % of height with the sensor noise's seed alone,
 /// so a change of a few hundredths on one run says nothing; this says how
 /// the mean moves against the spread of the paired differences.

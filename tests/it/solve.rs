@@ -542,10 +542,10 @@ fn real_clips_from_true_points() {
     }
 }
 
-/// Per-joint MPJPE of the default configuration on the real clips' true
-/// points, beside depth 0, and the effect of the options (seed's swivel
-/// fold, no trunk lean, occlusion-style evidence of 70 % and 90 %
-/// accuracy).
+/// Per-joint MPJPE of the default configuration (without the limb
+/// deadband) on the real clips' true points, beside depth 0, and the
+/// effect of the options (seed's swivel fold, no trunk lean,
+/// occlusion-style evidence of 70 % and 90 % accuracy).
 #[test]
 fn real_clips_per_joint_and_options() {
     use mocapd::skeleton::Joint;
@@ -557,7 +557,13 @@ fn real_clips_per_joint_and_options() {
         if takes.is_empty() {
             return;
         }
-        let default = SolveConfig::default();
+        // The true points are exact: the limb deadband, which is there for
+        // tracked bones that come out short, would only take true depth
+        // away, and it hides what the evidence options change.
+        let default = SolveConfig {
+            limb_deadband: 1.0,
+            ..SolveConfig::default()
+        };
         let zero = SolveConfig {
             depth_sign: DepthSignRule::Zero,
             ..default
