@@ -686,7 +686,8 @@ fn print_sweep(header: &str, rows: &[(String, Vec<f32>)]) {
 /// `solve.limb_deadband` on the `fit` tracker's points and on the true 2D
 /// points of the same frames (MPJPE, cm), beside depth 0 on the tracked
 /// points: how much of the end-to-end error is tracking, and what the
-/// deadband buys back. The default comes from this table:
+/// deadband buys back (one synth seed; the default, 0.98, comes from
+/// `seed_spread` over four):
 /// `cargo test --release --test it accuracy::deadband -- --ignored --nocapture`.
 #[test]
 #[ignore = "long measurement; prints the deadband sweep"]
