@@ -139,8 +139,13 @@ pub struct SolveConfig {
     /// (sqrt(l² − d²) as for the limbs, with l its initial image length
     /// times `TRUNK_LEAN_DEADBAND`):
     /// the trunk flexes forward 80° or more but extends only 20–30°, so a
-    /// shortened trunk leans forward. Off, the trunk stays at depth 0 (the
-    /// seed's rule).
+    /// shortened trunk leans forward. Off (the default), the trunk stays at
+    /// depth 0 (the seed's rule): over synth seeds 1–4 of the accuracy
+    /// table's 11 clips (44 runs) the lean made the `fit` takes' MPJPE
+    /// worse by 0.03 cm (standard error 0.011, better in 2 of 44): tracked
+    /// trunks come out short too (jumping jacks 2.43 → 2.65 cm), and the
+    /// one clip that bends forward (the scripted reaching) gained nothing
+    /// (6.14 → 6.12 cm).
     pub torso_lean: bool,
     /// Occlusion order as depth evidence: a hand drawn over the trunk or
     /// the face is in front of the body, so its upper arm points forward
@@ -201,7 +206,7 @@ impl Default for SolveConfig {
             filter: FilterConfig::OneEuro(DEFAULT_ONE_EURO),
             depth_filter: FilterConfig::OneEuro(DEFAULT_ONE_EURO),
             fold_swivel: false,
-            torso_lean: true,
+            torso_lean: false,
             hand_over_body_evidence: true,
             thickness_evidence: true,
             limb_deadband: 0.98,

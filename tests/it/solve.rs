@@ -544,7 +544,7 @@ fn real_clips_from_true_points() {
 
 /// Per-joint MPJPE of the default configuration (without the limb
 /// deadband) on the real clips' true points, beside depth 0, and the
-/// effect of the options (seed's swivel fold, no trunk lean,
+/// effect of the options (seed's swivel fold, the trunk lean,
 /// occlusion-style evidence of 70 % and 90 % accuracy).
 #[test]
 fn real_clips_per_joint_and_options() {
@@ -613,9 +613,9 @@ fn real_clips_per_joint_and_options() {
                 None,
             ),
             (
-                "torso_lean = false",
+                "torso_lean = true",
                 SolveConfig {
-                    torso_lean: false,
+                    torso_lean: true,
                     ..default
                 },
                 None,
