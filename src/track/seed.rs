@@ -113,11 +113,10 @@ pub struct SeedTracker {
     init_area_px: u64,
     body_height_px: f32,
     points: [Vec2; JOINT_COUNT],
-    /// Each hand's (left, right) last step between two frames in which it
-    /// sat on its own blob; zero otherwise.
-    hand_step: [Vec2; 2],
-    /// Whether each hand sat on its own blob in the last frame.
-    hand_on_blob: [bool; 2],
+    /// Per hand (left, right): `None` when it did not sit on its own blob in
+    /// the last frame, else its step onto it (zero when the frame before
+    /// was not on the blob).
+    hand_step: [Option<Vec2>; 2],
     gray: ImageGray8,
     prev_centroid: Vec2,
     prev_axis_deg: f32,
@@ -226,9 +225,8 @@ impl SeedTracker {
             init_area_px: init_seg.area_px,
             body_height_px: h,
             points,
-            hand_step: [Vec2::ZERO; 2],
             // The initial points are the user's: each hand starts on itself.
-            hand_on_blob: [true; 2],
+            hand_step: [Some(Vec2::ZERO); 2],
             gray,
             prev_centroid: centroid,
             prev_axis_deg: axis,
@@ -271,7 +269,7 @@ impl SeedTracker {
             return Ok(self.reacquire(centroid, axis_deg));
         }
         let mut conf = [1.0f32; JOINT_COUNT];
-        let before = self.points;
+        let hands_before = ARMS.map(|limb| self.points[limb.end.index()]);
 
         // Head/torso (Fig. 4): centroid shift, turn about the moved root.
         let shift = centroid - self.prev_centroid;
@@ -308,14 +306,13 @@ impl SeedTracker {
             .enumerate()
         {
             let q = self.points[limb.end.index()];
-            let stepped = before[limb.end.index()] + self.hand_step[k];
+            let stepped = hands_before[k] + self.hand_step[k].unwrap_or(Vec2::ZERO);
             let near = |c: &Vec2| c.distance(q) <= gate || c.distance(stepped) <= gate;
             let blob = hand_blob(seg, label).filter(near);
-            self.hand_step[k] = match blob {
-                Some(c) if self.hand_on_blob[k] => c - before[limb.end.index()],
-                _ => Vec2::ZERO,
-            };
-            self.hand_on_blob[k] = blob.is_some();
+            self.hand_step[k] = blob.map(|c| match self.hand_step[k] {
+                Some(_) => c - hands_before[k],
+                None => Vec2::ZERO,
+            });
             if let Some(c) = blob {
                 self.points[limb.end.index()] = c;
                 conf[limb.end.index()] = CONF_EVIDENCE;
@@ -397,8 +394,7 @@ impl SeedTracker {
     /// The person is back after a loss: the held pose follows the
     /// silhouette's centroid; flow restarts from this frame.
     fn reacquire(&mut self, centroid: Vec2, axis_deg: f32) -> TrackOutput {
-        self.hand_on_blob = [false; 2];
-        self.hand_step = [Vec2::ZERO; 2];
+        self.hand_step = [None; 2];
         let shift = centroid - self.prev_centroid;
         for p in &mut self.points {
             *p += shift;
