@@ -609,7 +609,7 @@ const DEFAULT_SKELETON_ORIGIN_PX: f32 = 1000.0;
 /// synthetic subject's rest pose, seen from the front at 1 px per cm and
 /// measured like any initial points.
 fn default_skeleton(height_cm: f32) -> Result<Skeleton, AppError> {
-    let canonical = crate::solve::eval::synthetic_skeleton().map_err(AppError::DefaultSkeleton)?;
+    let canonical = crate::skeleton::synthetic_skeleton().map_err(AppError::DefaultSkeleton)?;
     let points_in_image = canonical.rest_positions_cm().map(|p| {
         glam::Vec2::new(
             DEFAULT_SKELETON_ORIGIN_PX + p.x,
@@ -940,8 +940,8 @@ mod tests {
 
     #[test]
     fn default_skeleton_has_the_canonical_proportions_at_the_given_stature() {
-        let canonical = crate::solve::eval::synthetic_skeleton().expect("canonical");
-        let same = default_skeleton(crate::solve::eval::SYNTHETIC_HEIGHT_CM).expect("170 cm");
+        let canonical = crate::skeleton::synthetic_skeleton().expect("canonical");
+        let same = default_skeleton(crate::skeleton::SYNTHETIC_HEIGHT_CM).expect("170 cm");
         let short = default_skeleton(150.0).expect("150 cm");
         for joint in Joint::ALL.into_iter().filter(|j| j.parent().is_some()) {
             let want = canonical.bone_length_cm(joint);
@@ -951,7 +951,7 @@ mod tests {
                 "{joint:?}: {got} vs {want}"
             );
             let scaled = short.bone_length_cm(joint);
-            let ratio = 150.0 / crate::solve::eval::SYNTHETIC_HEIGHT_CM;
+            let ratio = 150.0 / crate::skeleton::SYNTHETIC_HEIGHT_CM;
             assert!(
                 (scaled - want * ratio).abs() < 1e-2 * want.max(1.0),
                 "{joint:?}: {scaled} vs {}",

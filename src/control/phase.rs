@@ -165,7 +165,7 @@ mod tests {
     use crate::skeleton::InitPoints;
 
     fn subject(frame: u64, origin: InitOrigin) -> Subject {
-        let skeleton = crate::solve::eval::synthetic_skeleton().expect("skeleton");
+        let skeleton = crate::skeleton::synthetic_skeleton().expect("skeleton");
         Subject {
             init: InitPoints {
                 frame,

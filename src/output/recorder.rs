@@ -134,7 +134,7 @@ mod tests {
     use glam::Quat;
 
     fn test_skeleton() -> Skeleton {
-        crate::solve::eval::synthetic_skeleton().expect("plausible skeleton")
+        crate::skeleton::synthetic_skeleton().expect("plausible skeleton")
     }
 
     fn frame(skeleton: &Skeleton, angle_deg: f32) -> MotionFrame {

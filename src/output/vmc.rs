@@ -621,7 +621,7 @@ mod tests {
     }
 
     fn test_skeleton() -> Skeleton {
-        crate::solve::eval::synthetic_skeleton().expect("synthetic skeleton")
+        crate::skeleton::synthetic_skeleton().expect("synthetic skeleton")
     }
 
     fn msg(pose: Pose, frame_time_s: f64) -> Msg<MotionFrame> {

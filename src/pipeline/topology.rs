@@ -992,7 +992,7 @@ mod tests {
                 frame: 0,
                 points_in_image: points,
             },
-            skeleton: crate::solve::eval::synthetic_skeleton().expect("skeleton"),
+            skeleton: crate::skeleton::synthetic_skeleton().expect("skeleton"),
             origin: InitOrigin::Api,
         };
         channels

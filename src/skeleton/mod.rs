@@ -1,5 +1,6 @@
 //! The 17-joint skeleton (DESIGN §2), initial points, bone lengths and
 //! forward kinematics.
+mod canonical;
 pub mod init;
 pub mod joint;
 mod model;
@@ -7,6 +8,7 @@ mod pose;
 #[cfg(test)]
 mod tests;
 
+pub use canonical::{synthetic_skeleton, SYNTHETIC_HEIGHT_CM};
 pub use init::{InitError, InitPoints};
 pub use joint::{Joint, JOINT_COUNT};
 pub use model::{

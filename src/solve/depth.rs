@@ -469,7 +469,7 @@ fn middle_on_circle(
 
 #[cfg(test)]
 mod tests {
-    use super::super::eval;
+
     use super::super::ik::Limb;
     use super::*;
 
@@ -536,7 +536,7 @@ mod tests {
     /// the plane; the whole-limb model keeps the leg in the plane.
     #[test]
     fn a_knee_sliding_along_a_straight_leg_is_not_depth() {
-        let skeleton = eval::synthetic_skeleton().expect("skeleton");
+        let skeleton = crate::skeleton::synthetic_skeleton().expect("skeleton");
         let rest = Limb::LeftLeg.rest(&skeleton);
         let (thigh_cm, shin_cm) = rest.lengths_cm();
         let hip = Vec2::new(10.0, 90.0);
@@ -565,7 +565,7 @@ mod tests {
     /// depths as the per-bone rule, with the knee where it was tracked.
     #[test]
     fn a_consistent_bent_leg_keeps_its_depths() {
-        let skeleton = eval::synthetic_skeleton().expect("skeleton");
+        let skeleton = crate::skeleton::synthetic_skeleton().expect("skeleton");
         let rest = Limb::LeftLeg.rest(&skeleton);
         let (thigh_cm, shin_cm) = rest.lengths_cm();
         let hip = Vec2::new(10.0, 90.0);
@@ -592,7 +592,7 @@ mod tests {
     /// front prior alone puts it in front).
     #[test]
     fn a_wide_forearm_is_in_front_a_narrow_one_behind() {
-        let skeleton = eval::synthetic_skeleton().expect("skeleton");
+        let skeleton = crate::skeleton::synthetic_skeleton().expect("skeleton");
         let rest = Limb::LeftArm.rest(&skeleton);
         let (upper_cm, lower_cm) = rest.lengths_cm();
         let shoulder = Vec2::new(20.0, 140.0);

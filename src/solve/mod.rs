@@ -42,7 +42,6 @@
 //! also beats depth 0 by 2× or more.
 
 pub mod depth;
-pub mod eval;
 pub mod filter;
 pub mod ik;
 #[cfg(test)]

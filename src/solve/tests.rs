@@ -3,14 +3,14 @@
 use glam::{Quat, Vec2, Vec3};
 use proptest::prelude::*;
 
-use super::eval::{self, MotionKind, Projection};
+use crate::eval::pose3d::{self as eval, MotionKind, Projection};
 use super::ik::{fold_swivel, solve_limb, swivel_from_middle, Limb};
 use super::*;
 use crate::skeleton::{InitPoints, Joint, Pose, Skeleton, JOINT_COUNT};
 use crate::test_support::property_config;
 
 fn skeleton() -> Skeleton {
-    eval::synthetic_skeleton().expect("synthetic skeleton")
+    crate::skeleton::synthetic_skeleton().expect("synthetic skeleton")
 }
 
 /// Smallest difference of two angles, radians.

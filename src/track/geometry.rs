@@ -7,30 +7,7 @@ use glam::Vec2;
 
 use crate::image::ImageGray8;
 
-/// Whether a mask pixel at `p` (pixel coordinates, centres at +0.5) is set;
-/// outside the image is unset.
-pub fn mask_at(mask: &ImageGray8, p: Vec2) -> bool {
-    if !(p.x >= 0.0 && p.y >= 0.0) {
-        return false;
-    }
-    let (x, y) = (p.x as u32, p.y as u32);
-    x < mask.width && y < mask.height && mask.get(x, y) != 0
-}
-
-/// Whole-pixel steps from `from` along `step` while the mask is set there:
-/// the first step off the mask, or `None` when every step below
-/// `max_steps` is on it (the walk ran out). Measures a limb's width from
-/// its bone out to the background.
-pub fn steps_on_mask(mask: &ImageGray8, from: Vec2, step: Vec2, max_steps: f32) -> Option<f32> {
-    let mut t = 0.0;
-    while t < max_steps {
-        if !mask_at(mask, from + step * t) {
-            return Some(t);
-        }
-        t += 1.0;
-    }
-    None
-}
+pub use crate::image::{mask_at, steps_on_mask};
 
 /// The difference `to - from` of two principal-axis angles in degrees,
 /// wrapped into (-90, 90]: the axis has no direction, so 89° → -89° is a

@@ -7,7 +7,6 @@
 
 mod config;
 pub mod draw;
-pub mod eval;
 pub mod fit;
 #[cfg(test)]
 mod fit_tests;

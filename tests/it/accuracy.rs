@@ -13,9 +13,9 @@ use std::path::{Path, PathBuf};
 use glam::{Vec2, Vec3};
 use mocapd::bvh::Bvh;
 use mocapd::skeleton::{Joint, JOINT_COUNT};
-use mocapd::solve::eval::mpjpe;
+use mocapd::eval::pose3d::mpjpe;
 use mocapd::synth::TruthLine;
-use mocapd::track::eval;
+use mocapd::eval::track2d as eval;
 
 use crate::util::{mocapd, shared_clip, stderr_of};
 
@@ -199,7 +199,7 @@ fn mean_track_pct(truth: &[TruthLine], track: &Path, body_height_px: f32) -> f32
 
 /// MPJPE of the take at `take` against the truth of the frames from the
 /// initial frame on.
-fn take_mpjpe(truth: &[TruthLine], init_frame: usize, take: &Path) -> mocapd::solve::eval::Mpjpe {
+fn take_mpjpe(truth: &[TruthLine], init_frame: usize, take: &Path) -> mocapd::eval::pose3d::Mpjpe {
     let take = Bvh::read_file(take).expect("take parses");
     let index: Vec<usize> = Joint::ALL
         .iter()

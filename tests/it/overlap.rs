@@ -8,7 +8,7 @@ use std::path::Path;
 
 use glam::Vec2;
 use mocapd::skeleton::Joint;
-use mocapd::track::eval;
+use mocapd::eval::track2d as eval;
 
 use crate::util::{mocapd, stderr_of};
 

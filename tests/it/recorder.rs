@@ -22,7 +22,7 @@ const CHILD_ENV: &str = "MOCAPD_IT_RECORDER_TAKE";
 const CHILD_FPS: f64 = 100.0;
 
 fn skeleton() -> Skeleton {
-    mocapd::solve::eval::synthetic_skeleton().expect("plausible skeleton")
+    mocapd::skeleton::synthetic_skeleton().expect("plausible skeleton")
 }
 
 /// Poses paced like a camera, forever, reporting progress on stdout.

@@ -5,7 +5,7 @@
 
 use glam::{Vec2, Vec3};
 use mocapd::skeleton::{InitPoints, Skeleton, JOINT_COUNT};
-use mocapd::solve::eval::{self, MotionKind, Projection};
+use mocapd::eval::pose3d::{self as eval, MotionKind, Projection};
 use mocapd::solve::{DepthSignRule, FilterConfig, Limb, SolveConfig, SolveInput, Solver};
 
 /// Video rate of the synthetic takes, Hz.
@@ -55,7 +55,7 @@ struct Take {
 }
 
 fn take(kind: MotionKind, seed: u64, projection: &Projection, noise_px: f32) -> Take {
-    let skeleton = eval::synthetic_skeleton().expect("synthetic skeleton");
+    let skeleton = mocapd::skeleton::synthetic_skeleton().expect("synthetic skeleton");
     let poses = eval::random_motion(&skeleton, kind, seed, FRAMES, FPS as f32);
     let truth: Vec<_> = poses
         .iter()

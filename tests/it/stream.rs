@@ -25,7 +25,7 @@ const FRAME_PAUSE: Duration = Duration::from_millis(1);
 
 /// The canonical synthetic T-pose subject (170 cm).
 fn skeleton() -> Skeleton {
-    mocapd::solve::eval::synthetic_skeleton().expect("synthetic skeleton")
+    mocapd::skeleton::synthetic_skeleton().expect("synthetic skeleton")
 }
 
 fn header() -> (Bvh, StreamHeader) {

@@ -21,7 +21,7 @@ const EPS: f32 = 1e-5;
 
 /// The canonical synthetic T-pose subject (170 cm).
 fn skeleton() -> Skeleton {
-    mocapd::solve::eval::synthetic_skeleton().expect("synthetic skeleton")
+    mocapd::skeleton::synthetic_skeleton().expect("synthetic skeleton")
 }
 
 fn receiver() -> (UdpSocket, SocketAddr) {

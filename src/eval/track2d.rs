@@ -11,7 +11,7 @@ use opencv::core::Mat;
 use opencv::prelude::*;
 use opencv::videoio::{VideoCapture, CAP_ANY};
 
-use super::{TrackConfig, TrackError, Tracker};
+use crate::track::{TrackConfig, TrackError, Tracker};
 use crate::image::ImageBgr8;
 use crate::segment::{SegmentConfig, SegmentError, Segmenter};
 use crate::skeleton::{InitError, InitPoints, Joint, ANKLE_HEIGHT_PER_STATURE, JOINT_COUNT};

@@ -1,0 +1,11 @@
+//! Evaluation against ground truth, shared by the tests, the benches and
+//! the measurement commands: kept out of the stage folders so that a stage
+//! never depends on the synthetic recordings it is scored on.
+//!
+//! - [`track2d`]: a tracker's 2D error on a `mocapd synth` recording, in %
+//!   of body height, beside holding the initial pose.
+//! - [`pose3d`]: 3D error of a take (MPJPE after one similarity alignment,
+//!   jitter) and synthetic 3D truth (random motion, projections).
+
+pub mod pose3d;
+pub mod track2d;
