@@ -24,9 +24,9 @@ use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
 use super::{
-    CommandSender, InitOrigin, RecordCommand, SegmentCommand, SendError, StatusBoard, Subject,
+    CameraReader, CommandSender, InitOrigin, RecordCommand, SegmentCommand, SendError, StatusBoard,
+    Subject,
 };
-use crate::capture::LiveCounters;
 use crate::pipeline::{DropCounts, NodeKind, StatsReader};
 use crate::skeleton::{InitPoints, Skeleton};
 
@@ -132,7 +132,7 @@ pub struct ApiContext {
     pub subject_height_cm: f32,
     /// A camera source's own counts (driver drops, timeouts, reconnects);
     /// `None` for a replayed file.
-    pub camera: Option<LiveCounters>,
+    pub camera: Option<CameraReader>,
 }
 
 /// A bound control API server.
@@ -498,14 +498,14 @@ pub fn status_json(ctx: &ApiContext, fps: Option<f64>) -> Value {
         sum
     });
     let stream = ctx.board.stream();
-    let camera = ctx.camera.as_ref().map(LiveCounters::snapshot);
+    let camera = ctx.camera.as_ref().map(|read| (read.0)());
     json!({
         "state": ctx.board.state().name(),
         "fps": fps,
         // Null until a line has reached a client: no latency measured yet.
         "latency_ms": stream.filter(|s| s.lines_sent > 0).map(|s| json!({
-            "p50": ms(s.write_latency_p50),
-            "p99": ms(s.write_latency_p99),
+            "p50": ms(s.latency_p50),
+            "p99": ms(s.latency_p99),
         })),
         "drops": {
             "queue_full": drops.queue_full,

@@ -5,26 +5,25 @@
 //! bounded channels that the stages poll without blocking
 //! ([`ControlChannels`]), and the stages publish what `/status` reports
 //! through atomics and short-held locks on the [`StatusBoard`]. The HTTP
-//! server itself is in [`api`]; its thread is created by the pipeline
-//! wiring (`pipeline::topology::spawn_api`).
+//! server itself is in [`api`]; its thread and the channels are created
+//! by the daemon's wiring. The board holds only its own plain types
+//! ([`StreamStatus`], [`CameraStatus`]): the wiring translates.
 
 pub mod api;
 pub mod phase;
-pub mod takes;
 
 use std::fmt;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, AtomicU8, Ordering};
-use std::sync::{Mutex, PoisonError};
+use std::sync::{Arc, Mutex, PoisonError};
+use std::time::Duration;
 
 use crossbeam_channel::{Receiver, Sender, TrySendError};
 
-use crate::output::StreamStats;
 use crate::skeleton::{InitPoints, Skeleton};
 
 pub use api::{ApiConfig, ApiContext, ApiError, ApiServer};
 pub use phase::{Phase, PhaseMachine, SegmentAction};
-pub use takes::{TakeAction, TakePolicy};
 
 /// What the daemon is doing (issue 6, item 3), in the order a session goes
 /// through them.
@@ -166,6 +165,12 @@ fn try_send<T>(tx: &Sender<T>, command: T) -> Result<(), SendError> {
 }
 
 impl CommandSender {
+    /// The API's ends of channels the wiring created (bounded: see
+    /// [`COMMAND_QUEUE_CAPACITY`]).
+    pub fn new(segment: Sender<SegmentCommand>, record: Sender<RecordCommand>) -> CommandSender {
+        CommandSender { segment, record }
+    }
+
     /// Queues a command for the segment stage without waiting.
     pub fn segment(&self, command: SegmentCommand) -> Result<(), SendError> {
         try_send(&self.segment, command)
@@ -177,8 +182,8 @@ impl CommandSender {
     }
 }
 
-/// The bounded command channels between the API and the stages, created
-/// by the wiring.
+/// The bounded command channels between the API and the stages; the
+/// daemon's wiring creates them (it alone creates channels).
 #[derive(Debug)]
 pub struct ControlChannels {
     pub sender: CommandSender,
@@ -186,31 +191,48 @@ pub struct ControlChannels {
     pub record: Receiver<RecordCommand>,
 }
 
-impl ControlChannels {
-    /// New channels of [`COMMAND_QUEUE_CAPACITY`] each.
-    pub fn new() -> ControlChannels {
-        let (segment_tx, segment) = crossbeam_channel::bounded(COMMAND_QUEUE_CAPACITY);
-        let (record_tx, record) = crossbeam_channel::bounded(COMMAND_QUEUE_CAPACITY);
-        ControlChannels {
-            sender: CommandSender {
-                segment: segment_tx,
-                record: record_tx,
-            },
-            segment,
-            record,
-        }
-    }
-}
-
-impl Default for ControlChannels {
-    fn default() -> Self {
-        ControlChannels::new()
-    }
-}
-
 /// Takes every command queued on `rx` now, without waiting.
 pub fn drain<T>(rx: Option<&Receiver<T>>) -> Vec<T> {
     rx.map(|rx| rx.try_iter().collect()).unwrap_or_default()
+}
+
+/// The live stream's counters as `/status` reports them.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct StreamStatus {
+    /// Clients connected now.
+    pub clients: usize,
+    /// Lines written to sockets, all clients together.
+    pub lines_sent: u64,
+    /// Lines dropped from full client buffers, all clients together.
+    pub lines_dropped: u64,
+    /// Median time from capture to a line written to a socket.
+    pub latency_p50: Duration,
+    /// 99th percentile of the same.
+    pub latency_p99: Duration,
+}
+
+/// A camera source's own counts as `/status` reports them.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct CameraStatus {
+    /// Frames the driver dropped before mocapd saw them.
+    pub driver_drops: u64,
+    /// Dequeues that timed out.
+    pub timeouts: u64,
+    /// Times the camera was reopened after being lost.
+    pub reconnects: u64,
+    /// Frames that could not be converted, skipped.
+    pub corrupt_frames: u64,
+}
+
+/// Reads a camera's counts when `/status` is asked (the camera source
+/// keeps them; the wiring gives the API this reader).
+#[derive(Clone)]
+pub struct CameraReader(pub Arc<dyn Fn() -> CameraStatus + Send + Sync>);
+
+impl fmt::Debug for CameraReader {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str("CameraReader")
+    }
 }
 
 /// What the stages publish for `/status`. Written by the stages (atomics,
@@ -223,7 +245,7 @@ pub struct StatusBoard {
     frame_height: AtomicU32,
     recording: AtomicBool,
     take: Mutex<Option<PathBuf>>,
-    stream: Mutex<Option<StreamStats>>,
+    stream: Mutex<Option<StreamStatus>>,
     last_error: Mutex<Option<String>>,
 }
 
@@ -338,12 +360,12 @@ impl StatusBoard {
     }
 
     /// The stream server's counters, published by the stream sink.
-    pub fn set_stream(&self, stats: StreamStats) {
+    pub fn set_stream(&self, stats: StreamStatus) {
         store(&self.stream, Some(stats));
     }
 
     /// The stream server's last published counters (`None`: no stream).
-    pub fn stream(&self) -> Option<StreamStats> {
+    pub fn stream(&self) -> Option<StreamStatus> {
         locked(&self.stream)
     }
 
@@ -395,19 +417,15 @@ mod tests {
 
     #[test]
     fn full_command_queue_is_busy_not_blocking() {
-        let channels = ControlChannels::new();
+        let (segment_tx, _segment) = crossbeam_channel::bounded(COMMAND_QUEUE_CAPACITY);
+        let (record_tx, record) = crossbeam_channel::bounded(COMMAND_QUEUE_CAPACITY);
+        let sender = CommandSender::new(segment_tx, record_tx);
         for _ in 0..COMMAND_QUEUE_CAPACITY {
-            channels.sender.record(RecordCommand::Stop).expect("room");
+            sender.record(RecordCommand::Stop).expect("room");
         }
-        assert_eq!(
-            channels.sender.record(RecordCommand::Stop),
-            Err(SendError::Busy)
-        );
-        assert_eq!(drain(Some(&channels.record)).len(), COMMAND_QUEUE_CAPACITY);
-        drop(channels.record);
-        assert_eq!(
-            channels.sender.record(RecordCommand::Start),
-            Err(SendError::Stopped)
-        );
+        assert_eq!(sender.record(RecordCommand::Stop), Err(SendError::Busy));
+        assert_eq!(drain(Some(&record)).len(), COMMAND_QUEUE_CAPACITY);
+        drop(record);
+        assert_eq!(sender.record(RecordCommand::Start), Err(SendError::Stopped));
     }
 }

@@ -435,7 +435,6 @@ pub fn random_motion(
         .collect()
 }
 
-
 /// Standard-normal sample (Box–Muller).
 fn gaussian(rng: &mut ChaCha8Rng) -> f32 {
     let u1: f32 = rng.random_range(f32::EPSILON..1.0);

@@ -11,11 +11,11 @@ use opencv::core::Mat;
 use opencv::prelude::*;
 use opencv::videoio::{VideoCapture, CAP_ANY};
 
-use crate::track::{TrackConfig, TrackError, Tracker};
 use crate::image::ImageBgr8;
 use crate::segment::{SegmentConfig, SegmentError, Segmenter};
 use crate::skeleton::{InitError, InitPoints, Joint, ANKLE_HEIGHT_PER_STATURE, JOINT_COUNT};
 use crate::synth::TruthLine;
+use crate::track::{TrackConfig, TrackError, Tracker};
 
 /// A point is "within tolerance" when its error is below this share of the
 /// body height (the 5 % criterion).

@@ -1,4 +1,4 @@
-//! The live BVH stream server (DESIGN §4, BVH stream; issue 6 item 4).
+//! The live BVH stream server (formats in the README, Live BVH stream).
 //!
 //! The pipeline's sink thread calls [`StreamServer::send_frame`] once per
 //! frame. The line is formatted once and pushed into every client's own
@@ -9,10 +9,16 @@
 //! push: when its buffer is full its oldest line is dropped (counted), and
 //! after [`StreamConfig::disconnect_after_overflows`] consecutive
 //! overflowing frames, or a write blocked longer than
-//! [`StreamConfig::write_timeout_ms`], it is disconnected. The threads (one accept loop, one writer per client)
+//! [`StreamConfig::write_timeout_ms`], it is disconnected.
+//!
+//! Threads: besides the pipeline runtime and the daemon's wiring, this
+//! server is the one place that starts threads (one accept loop, one
+//! writer per client), because they belong to the sockets: a client is
+//! accepted and given its writer long after the pipeline was wired. They
 //! exist only inside this server and are joined by [`StreamServer::close`].
 mod client;
 mod format;
+mod sink;
 
 use std::net::{SocketAddr, TcpListener, TcpStream};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -23,6 +29,7 @@ use std::time::{Duration, Instant};
 pub use client::LATENCY_WINDOW_LINES;
 use client::{ClientQueue, EndReason, Line, ServerCounters};
 pub use format::{StreamFormat, NEURON_AVATAR_INDEX, NEURON_FRAME_END};
+pub use sink::{StreamObserver, StreamSink};
 
 use crate::bvh::Bvh;
 

@@ -1,9 +1,14 @@
-//! The pipeline runtime (DESIGN §5): source → stages → fan-out to sinks,
-//! one thread per node, bounded edges with a full-queue policy each.
+//! The pipeline runtime: source → stages → fan-out to sinks, one thread
+//! per node, bounded edges with a full-queue policy each (block, or
+//! drop-oldest), per-node statistics and a drain with a deadline at
+//! shutdown.
 //!
-//! This module is the only place that creates threads and channels. Nodes
-//! are plain structs implementing [`Source`], [`Stage`] or [`Sink`]; the
-//! loops around them are written once, in `runtime.rs`.
+//! It knows nothing of motion capture: it names no other module of the
+//! crate (a test, `tests/it/layout.rs`, holds it to that). What runs on it
+//! is wired by the daemon module. Nodes are plain structs implementing
+//! [`Source`], [`Stage`] or [`Sink`]; the loops around them are written
+//! once, in `runtime.rs`, the only place besides the daemon's wiring that
+//! creates threads and channels.
 //!
 //! Error policy: a `StageError::Frame` skips that frame (logged, counted as
 //! a `stage_error` drop, the run goes on); a `StageError::Fatal` stops the
@@ -28,7 +33,6 @@ mod msg;
 mod runtime;
 mod stage;
 mod stats;
-pub mod topology;
 
 use std::sync::atomic::AtomicBool;
 use std::sync::Arc;
@@ -39,7 +43,7 @@ pub use runtime::{
     Pipeline, PipelineBuilder, PipelineError, PipelineHandle, RunOptions, RunReport, ShutdownError,
     StageFailure, StatsReader, StopReason, WithSinks, DEFAULT_SHUTDOWN_DEADLINE,
 };
-pub use stage::{BoxError, Sink, Source, Sourced, Stage, StageError};
+pub use stage::{map_sink, BoxError, MapSink, Sink, Source, Sourced, Stage, StageError};
 pub use stats::{DropCounts, NodeKind, StageStats, StatsTable, P99_WINDOW_FRAMES};
 
 /// Errors installing the signal handlers.

@@ -106,3 +106,53 @@ impl<S: Sink + ?Sized> Sink for Box<S> {
         (**self).finish()
     }
 }
+
+/// A sink fed through a conversion, for a fan-out where every sink gets
+/// the same wide message but each takes only its narrow part (see
+/// [`map_sink`]). The conversion runs on the sink's own thread, so its
+/// cost stays off the stages.
+pub struct MapSink<A, K, F> {
+    map: F,
+    sink: K,
+    _in: std::marker::PhantomData<fn(A)>,
+}
+
+/// `sink`, fed with `map` of each message; `map` may skip a frame or stop
+/// the run with a [`StageError`] like any sink.
+pub fn map_sink<A, K, F>(sink: K, map: F) -> MapSink<A, K, F>
+where
+    K: Sink,
+    F: FnMut(&Msg<A>) -> Result<K::In, StageError> + Send,
+{
+    MapSink {
+        map,
+        sink,
+        _in: std::marker::PhantomData,
+    }
+}
+
+impl<A, K: std::fmt::Debug, F> std::fmt::Debug for MapSink<A, K, F> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("MapSink")
+            .field("sink", &self.sink)
+            .finish_non_exhaustive()
+    }
+}
+
+impl<A, K, F> Sink for MapSink<A, K, F>
+where
+    A: Send + 'static,
+    K: Sink,
+    F: FnMut(&Msg<A>) -> Result<K::In, StageError> + Send,
+{
+    type In = A;
+
+    fn consume(&mut self, msg: Msg<A>) -> Result<(), StageError> {
+        let payload = (self.map)(&msg)?;
+        self.sink.consume(msg.with_payload(payload))
+    }
+
+    fn finish(&mut self) -> Result<(), StageError> {
+        self.sink.finish()
+    }
+}

@@ -39,3 +39,27 @@ pub fn synthetic_skeleton() -> Result<Skeleton, SkeletonError> {
     };
     Skeleton::from_init_points(&init, SYNTHETIC_HEIGHT_CM)
 }
+
+/// Offsets of the image points the default skeleton is measured from, px:
+/// keeps every projected point at positive coordinates.
+const DEFAULT_SKELETON_ORIGIN_PX: f32 = 1000.0;
+
+impl Skeleton {
+    /// A skeleton of default proportions at `height_cm`: the canonical
+    /// synthetic subject's rest pose, seen from the front at 1 px per cm
+    /// and measured like any initial points.
+    pub fn default_proportions(height_cm: f32) -> Result<Skeleton, SkeletonError> {
+        let canonical = synthetic_skeleton()?;
+        let points_in_image = canonical.rest_positions_cm().map(|p| {
+            Vec2::new(
+                DEFAULT_SKELETON_ORIGIN_PX + p.x,
+                DEFAULT_SKELETON_ORIGIN_PX - p.y,
+            )
+        });
+        let init = InitPoints {
+            frame: 0,
+            points_in_image,
+        };
+        Skeleton::from_init_points(&init, height_cm)
+    }
+}

@@ -3,9 +3,9 @@
 use glam::{Quat, Vec2, Vec3};
 use proptest::prelude::*;
 
-use crate::eval::pose3d::{self as eval, MotionKind, Projection};
 use super::ik::{fold_swivel, solve_limb, swivel_from_middle, Limb};
 use super::*;
+use crate::eval::pose3d::{self as eval, MotionKind, Projection};
 use crate::skeleton::{InitPoints, Joint, Pose, Skeleton, JOINT_COUNT};
 use crate::test_support::property_config;
 

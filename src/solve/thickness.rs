@@ -10,8 +10,8 @@
 use glam::Vec2;
 
 use crate::image::ImageGray8;
-use crate::skeleton::{InitPoints, Joint, JOINT_COUNT};
 use crate::image::{mask_at, steps_on_mask};
+use crate::skeleton::{InitPoints, Joint, JOINT_COUNT};
 
 /// Stations along a bone where its width is measured (fractions from the
 /// parent joint): away from the joints, whose silhouette bulges (elbow,

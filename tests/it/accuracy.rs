@@ -12,10 +12,10 @@ use std::path::{Path, PathBuf};
 
 use glam::{Vec2, Vec3};
 use mocapd::bvh::Bvh;
-use mocapd::skeleton::{Joint, JOINT_COUNT};
 use mocapd::eval::pose3d::mpjpe;
-use mocapd::synth::TruthLine;
 use mocapd::eval::track2d as eval;
+use mocapd::skeleton::{Joint, JOINT_COUNT};
+use mocapd::synth::TruthLine;
 
 use crate::util::{mocapd, shared_clip, stderr_of};
 

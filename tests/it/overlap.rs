@@ -7,8 +7,8 @@
 use std::path::Path;
 
 use glam::Vec2;
-use mocapd::skeleton::Joint;
 use mocapd::eval::track2d as eval;
+use mocapd::skeleton::Joint;
 
 use crate::util::{mocapd, stderr_of};
 

@@ -4,8 +4,8 @@
 //! without the temporal filter; prints the figures (`--nocapture`).
 
 use glam::{Vec2, Vec3};
-use mocapd::skeleton::{InitPoints, Skeleton, JOINT_COUNT};
 use mocapd::eval::pose3d::{self as eval, MotionKind, Projection};
+use mocapd::skeleton::{InitPoints, Skeleton, JOINT_COUNT};
 use mocapd::solve::{DepthSignRule, FilterConfig, Limb, SolveConfig, SolveInput, Solver};
 
 /// Video rate of the synthetic takes, Hz.

@@ -7,9 +7,9 @@
 
 use std::path::Path;
 
+use mocapd::eval::track2d::{evaluate_recording, EvalReport};
 use mocapd::segment::SegmentConfig;
 use mocapd::synth::{synthesize, SynthOptions};
-use mocapd::eval::track2d::{evaluate_recording, EvalReport};
 use mocapd::track::{TrackConfig, TrackerKind};
 
 use crate::util;

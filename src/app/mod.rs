@@ -1,10 +1,16 @@
 //! The commands behind the CLI. `main.rs` parses arguments and sets up
-//! logging; everything else happens here, with typed errors.
+//! logging; everything else happens here, with typed errors. The daemon
+//! itself is wired in `crate::daemon`; here are the commands around it.
+
+mod demo;
+mod summary;
+
+pub use demo::demo_recording;
+use summary::print_summary;
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
-use std::sync::{Arc, Mutex};
-use std::time::Duration;
+use std::sync::Arc;
 
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -15,19 +21,10 @@ use crate::cli::{
     SleevesArg, SynthArgs, TrackerArg,
 };
 use crate::config::{Config, ConfigError, PacingConfig};
-use crate::control::{
-    ApiConfig, ApiContext, ApiError, ApiServer, ControlChannels, InitOrigin, PhaseMachine,
-    StatusBoard, Subject,
-};
-use crate::output::{Recorder, StreamFormat, StreamHeader, StreamServer, VmcSender, VmcSink};
-use crate::pipeline::topology::{
-    spawn_api, DebugVideoSink, JsonLinesKind, JsonLinesSink, MasksSink, OutputError, RecordSink,
-    SegmentStage, SolveStage, StageControl, StreamSink, TakeReport, TakeSummary, TakesConfig,
-    TakesSink, TrackStage, VmcOut, API_STOP_DEADLINE,
-};
-use crate::pipeline::{
-    self, EdgeConfig, Pipeline, PipelineError, RunOptions, RunReport, ShutdownError, SignalError,
-};
+use crate::control::{InitOrigin, Subject};
+use crate::daemon::{estimate, DaemonError, Outputs, TakesOut};
+use crate::output::StreamFormat;
+use crate::pipeline::{self, EdgeConfig, SignalError};
 use crate::skeleton::{InitError, InitPoints, Skeleton, SkeletonError};
 use crate::synth::{self, Background, Sleeves, SynthError, SynthOptions, SynthReport};
 use crate::track::TrackerKind;
@@ -50,23 +47,11 @@ pub enum AppError {
     #[error(transparent)]
     Camera(#[from] CameraError),
     #[error(transparent)]
-    Pipeline(#[from] PipelineError),
-    #[error(transparent)]
-    Shutdown(#[from] ShutdownError),
+    Daemon(#[from] DaemonError),
     #[error(transparent)]
     Signal(#[from] SignalError),
     #[error("{0}")]
     Usage(String),
-    #[error(transparent)]
-    Output(#[from] OutputError),
-    #[error(transparent)]
-    Vmc(#[from] crate::output::VmcError),
-    #[error(transparent)]
-    Stream(#[from] crate::output::StreamError),
-    #[error(transparent)]
-    Api(#[from] ApiError),
-    #[error("default skeleton of subject.height_cm: {0}")]
-    DefaultSkeleton(SkeletonError),
     #[error("{path}: {source}")]
     Io {
         path: String,
@@ -128,7 +113,16 @@ fn convert(args: &ConvertArgs) -> Result<(), AppError> {
     };
     let edge = EdgeConfig::block(config.pipeline.queue_capacity);
     let stop = pipeline::install_signal_flag()?;
-    let result = estimate(source, Some(subject), &config, edge, stop, &outputs)?;
+    let progress = progress_bar(source.frame_count_hint().unwrap_or(0), "frames");
+    let result = estimate(
+        source,
+        Some(subject),
+        &config,
+        edge,
+        stop,
+        &outputs,
+        progress,
+    )?;
     print_summary(&result, &outputs);
     Ok(())
 }
@@ -208,7 +202,7 @@ fn run(args: &RunArgs) -> Result<(), AppError> {
         "running"
     );
     // A live source must not fall behind: the edge right after capture drops
-    // the oldest frame (counted) when the pipeline lags (DESIGN §5).
+    // the oldest frame (counted) when the pipeline lags, never later.
     let edge = if source.is_live() {
         EdgeConfig::drop_oldest(config.pipeline.queue_capacity)
     } else {
@@ -224,7 +218,8 @@ fn run(args: &RunArgs) -> Result<(), AppError> {
         vmc: config.vmc.enabled.then_some(config.vmc.target),
         stream: config.stream.enabled,
     };
-    let result = estimate(source, subject, &config, edge, stop, &outputs)?;
+    let progress = progress_bar(source.frame_count_hint().unwrap_or(0), "frames");
+    let result = estimate(source, subject, &config, edge, stop, &outputs, progress)?;
     print_summary(&result, &outputs);
     if let Some(counters) = live_counters {
         let c = counters.snapshot();
@@ -361,321 +356,6 @@ fn tracker_kind(arg: TrackerArg) -> TrackerKind {
     match arg {
         TrackerArg::Seed => TrackerKind::Seed,
         TrackerArg::Fit => TrackerKind::Fit,
-    }
-}
-
-/// Where the takes of a run go.
-#[derive(Debug)]
-enum TakesOut {
-    /// `convert --out`: one take, the whole recording from the initial
-    /// frame on.
-    File(PathBuf),
-    /// `run`: a take per tracking session in `record.dir` (`[record]`).
-    Dir,
-}
-
-/// Where a run's outputs go.
-#[derive(Debug)]
-struct Outputs {
-    takes: TakesOut,
-    /// Serve the control API with these settings.
-    api: Option<ApiConfig>,
-    track_out: Option<PathBuf>,
-    segments_out: Option<PathBuf>,
-    masks_out: Option<PathBuf>,
-    debug_video: Option<PathBuf>,
-    /// VMC target when VMC is on.
-    vmc: Option<std::net::SocketAddr>,
-    /// Serve the BVH stream of `config.stream`.
-    stream: bool,
-}
-
-/// What a finished estimation run reports.
-#[derive(Debug)]
-struct EstimateResult {
-    report: RunReport,
-    /// The closed takes, in the order they closed.
-    takes: Vec<TakeReport>,
-    fps: f64,
-    /// The BVH stream's final counters, when it ran.
-    stream: Option<crate::output::StreamStats>,
-}
-
-/// Runs capture → segment → track → solve → outputs until the end of the
-/// input or a stop, and closes every output. With `subject` (from `--init`)
-/// the background is learnt up to its frame and tracking starts there;
-/// without, the daemon learns `capture.background_s` of background and
-/// waits for `POST /init`.
-fn estimate(
-    source: Box<dyn FrameSource>,
-    subject: Option<Subject>,
-    config: &Config,
-    capture_edge: EdgeConfig,
-    stop: Arc<AtomicBool>,
-    outputs: &Outputs,
-) -> Result<EstimateResult, AppError> {
-    // First, so that a busy port fails before any file is created.
-    let api = match &outputs.api {
-        Some(cfg) => Some(ApiServer::bind(cfg)?),
-        None => None,
-    };
-    let fps = source.fps();
-    let frame_time_s = 1.0 / fps;
-    let camera_counters = source.live_counters();
-    let board = Arc::new(StatusBoard::new());
-    let channels = ControlChannels::new();
-    // The stream and VMC need a skeleton before any init exists: the one
-    // of `--init` when given, else default proportions at the configured
-    // stature. BVH rotations do not depend on the offsets, so the stream
-    // header stays fixed for the daemon's life; later inits only change
-    // the takes' headers.
-    let header_skeleton = match &subject {
-        Some(subject) => subject.skeleton.clone(),
-        None => default_skeleton(config.subject.height_cm)?,
-    };
-    let machine = match subject {
-        Some(subject) => PhaseMachine::from_file(subject, config.capture.background_s),
-        None => PhaseMachine::live(config.capture.background_s),
-    };
-    let progress = progress_bar(source.frame_count_hint().unwrap_or(0), "frames");
-    let stream_summary = Arc::new(Mutex::new(None));
-    let block = EdgeConfig::block(config.pipeline.queue_capacity);
-    let segment = SegmentStage::new(
-        &config.segment,
-        machine,
-        StageControl {
-            board: board.clone(),
-            commands: Some(channels.segment),
-        },
-    );
-    let camera = source
-        .camera_controls()
-        .filter(|_| config.capture.lock_controls);
-    let segment = segment.with_camera_controls(camera);
-    let graph = Pipeline::source("capture", source)
-        .stage("segment", segment, capture_edge)
-        .stage(
-            "track",
-            TrackStage::new(&config.track, board.clone()),
-            block,
-        )
-        .stage("solve", SolveStage::new(&config.solve), block);
-    let (mut graph, takes) = match &outputs.takes {
-        TakesOut::File(path) => {
-            let summary = Arc::new(Mutex::new(None));
-            let record = RecordSink {
-                recorder: Recorder::create(path, &header_skeleton, frame_time_s)?,
-                progress: Some(progress.clone()),
-                summary: summary.clone(),
-            };
-            (
-                graph.sink("recorder", record, block),
-                TakesHandle::File(path.clone(), summary),
-            )
-        }
-        TakesOut::Dir => {
-            let mut sink = TakesSink::new(
-                TakesConfig {
-                    dir: config.record.dir.clone(),
-                    frame_time_s,
-                    auto: config.record.auto,
-                    close_after_lost_s: config.record.close_after_lost_s,
-                },
-                StageControl {
-                    board: board.clone(),
-                    commands: Some(channels.record),
-                },
-            )?;
-            sink.progress = Some(progress.clone());
-            let takes = sink.takes.clone();
-            (graph.sink("recorder", sink, block), TakesHandle::Dir(takes))
-        }
-    };
-    if let Some(path) = &outputs.track_out {
-        let sink = JsonLinesSink::create(path, JsonLinesKind::Track)?;
-        graph = graph.sink("track-out", sink, block);
-    }
-    if let Some(path) = &outputs.segments_out {
-        let sink = JsonLinesSink::create(path, JsonLinesKind::Segments)?;
-        graph = graph.sink("segments-out", sink, block);
-    }
-    if let Some(dir) = &outputs.masks_out {
-        graph = graph.sink("masks-out", MasksSink::create(dir)?, block);
-    }
-    if let Some(path) = &outputs.debug_video {
-        graph = graph.sink("debug-video", DebugVideoSink::new(path, fps), block);
-    }
-    if outputs.stream {
-        let header = StreamHeader::from_bvh(&header_skeleton.to_bvh_hierarchy(frame_time_s))
-            .with_avatar_name(&config.stream.avatar_name);
-        let server = StreamServer::bind(
-            config.stream.addr,
-            config.stream.format,
-            header,
-            &config.stream.clients,
-        )?;
-        eprintln!(
-            "mocapd: BVH stream ({} format) on tcp://{} — connect your client there",
-            config.stream.format,
-            server.local_addr()
-        );
-        board.set_stream(server.stats());
-        let sink = StreamSink {
-            server: Some(server),
-            board: Some((board.clone(), None)),
-            summary: stream_summary.clone(),
-        };
-        graph = graph.sink("stream", sink, block);
-    }
-    if let Some(addr) = outputs.vmc {
-        let sender = VmcSender::new(addr, &config.vmc.sender)?;
-        eprintln!("mocapd: sending VMC (OSC/UDP) to {addr}");
-        graph = graph.sink("vmc", VmcOut(VmcSink::new(sender, header_skeleton)), block);
-    }
-    let handle = graph.spawn(RunOptions {
-        stop,
-        shutdown_deadline: Duration::from_secs_f64(config.pipeline.shutdown_deadline_s),
-    })?;
-    let api_thread = match api {
-        Some(server) => {
-            eprintln!(
-                "mocapd: control API on http://{} — GET /status, POST /init, /background, \
-                 /record/start, /record/stop",
-                server.local_addr()
-            );
-            let ctx = ApiContext {
-                board: board.clone(),
-                commands: channels.sender.clone(),
-                stats: handle.stats_reader(),
-                subject_height_cm: config.subject.height_cm,
-                camera: camera_counters,
-            };
-            match spawn_api(server, ctx) {
-                Ok(thread) => Some(thread),
-                Err(error) => {
-                    // The pipeline runs already: stop it and report.
-                    handle.stop();
-                    let _ = handle.wait();
-                    return Err(error.into());
-                }
-            }
-        }
-        None => None,
-    };
-    let report = handle.wait();
-    if let Some(thread) = api_thread {
-        thread.stop(API_STOP_DEADLINE);
-    }
-    progress.finish_and_clear();
-    let report = report?;
-    let stream = stream_summary.lock().ok().and_then(|s| *s);
-    Ok(EstimateResult {
-        report,
-        takes: takes.reports(),
-        fps,
-        stream,
-    })
-}
-
-/// Where the recorder sink leaves its closed takes.
-enum TakesHandle {
-    File(PathBuf, Arc<Mutex<Option<TakeSummary>>>),
-    Dir(Arc<Mutex<Vec<TakeReport>>>),
-}
-
-impl TakesHandle {
-    fn reports(&self) -> Vec<TakeReport> {
-        match self {
-            TakesHandle::File(path, summary) => summary
-                .lock()
-                .ok()
-                .and_then(|s| *s)
-                .map(|summary| TakeReport {
-                    path: path.clone(),
-                    summary,
-                })
-                .into_iter()
-                .collect(),
-            TakesHandle::Dir(takes) => takes.lock().map(|t| t.clone()).unwrap_or_default(),
-        }
-    }
-}
-
-/// Offsets of the image points the default skeleton is measured from, px:
-/// keeps every projected point at positive coordinates.
-const DEFAULT_SKELETON_ORIGIN_PX: f32 = 1000.0;
-
-/// A skeleton of default proportions at `height_cm`: the canonical
-/// synthetic subject's rest pose, seen from the front at 1 px per cm and
-/// measured like any initial points.
-fn default_skeleton(height_cm: f32) -> Result<Skeleton, AppError> {
-    let canonical = crate::skeleton::synthetic_skeleton().map_err(AppError::DefaultSkeleton)?;
-    let points_in_image = canonical.rest_positions_cm().map(|p| {
-        glam::Vec2::new(
-            DEFAULT_SKELETON_ORIGIN_PX + p.x,
-            DEFAULT_SKELETON_ORIGIN_PX - p.y,
-        )
-    });
-    let init = InitPoints {
-        frame: 0,
-        points_in_image,
-    };
-    Skeleton::from_init_points(&init, height_cm).map_err(AppError::DefaultSkeleton)
-}
-
-fn print_summary(result: &EstimateResult, outputs: &Outputs) {
-    let report = &result.report;
-    eprint!("{report}");
-    let elapsed_s = report.elapsed.as_secs_f64();
-    let captured = report.stages.first().map_or(0, |s| s.frames_out);
-    println!(
-        "{captured} frames in {elapsed_s:.2} s ({:.1} fps; source {:.2} fps)",
-        captured as f64 / elapsed_s.max(1e-9),
-        result.fps
-    );
-    for stage in &report.stages {
-        println!(
-            "  {:<13} {:>8.3} ms/frame mean, {:>8.3} p99",
-            stage.name,
-            stage.mean_process.as_secs_f64() * 1e3,
-            stage.p99_process.as_secs_f64() * 1e3
-        );
-    }
-    let dropped: u64 = report.stages.iter().map(|s| s.drops.total()).sum();
-    println!("{dropped} drops in the pipeline");
-    if result.takes.is_empty() {
-        println!("no take recorded (tracking never started)");
-    }
-    for take in &result.takes {
-        println!(
-            "take {}: {} frames ({} lost: pose held; {} repeated for dropped frames)",
-            take.path.display(),
-            take.summary.frames,
-            take.summary.lost,
-            take.summary.repeated
-        );
-    }
-    if let Some(stream) = &result.stream {
-        println!(
-            "stream: {} clients in all, {} lines sent, {} dropped, {} disconnected as slow; \
-             capture → socket p50 {:.1} ms, p99 {:.1} ms",
-            stream.connected_total,
-            stream.lines_sent,
-            stream.lines_dropped,
-            stream.disconnected_slow,
-            stream.write_latency_p50.as_secs_f64() * 1e3,
-            stream.write_latency_p99.as_secs_f64() * 1e3
-        );
-    }
-    for (what, path) in [
-        ("track", &outputs.track_out),
-        ("segments", &outputs.segments_out),
-        ("masks", &outputs.masks_out),
-        ("debug video", &outputs.debug_video),
-    ] {
-        if let Some(path) = path {
-            println!("{what}: {}", path.display());
-        }
     }
 }
 
@@ -881,58 +561,6 @@ fn repair(args: &RepairArgs) -> Result<(), AppError> {
     Ok(())
 }
 
-/// Bumped whenever the demo's look or motion changes, so that an old cached
-/// render is not reused.
-const DEMO_VERSION: &str = "demo-v1";
-const DEMO_COMPLETE_MARKER: &str = "complete.json";
-
-/// Renders the built-in demo motion once into the user's cache folder
-/// (`$MOCAPD_CACHE_DIR`, else `$XDG_CACHE_HOME/mocapd`, else
-/// `~/.cache/mocapd`) and returns its folder.
-pub fn demo_recording() -> Result<PathBuf, AppError> {
-    let dir = cache_dir().join(DEMO_VERSION);
-    let marker = dir.join(DEMO_COMPLETE_MARKER);
-    if marker.is_file() {
-        return Ok(dir);
-    }
-    eprintln!(
-        "mocapd: rendering the demo recording into {} (once)",
-        dir.display()
-    );
-    let bar = progress_bar(0, "frames");
-    let mut progress = |done: u64, total: u64| {
-        bar.set_length(total);
-        bar.set_position(done);
-    };
-    let report = synth::synthesize_bvh(
-        &synth::demo_motion(),
-        "built-in demo motion",
-        &dir,
-        &SynthOptions::default(),
-        &mut progress,
-    )?;
-    bar.finish_and_clear();
-    let text = serde_json::to_string_pretty(&report).unwrap_or_default();
-    std::fs::write(&marker, text).map_err(|source| AppError::Io {
-        path: marker.display().to_string(),
-        source,
-    })?;
-    Ok(dir)
-}
-
-fn cache_dir() -> PathBuf {
-    if let Some(dir) = std::env::var_os("MOCAPD_CACHE_DIR") {
-        return PathBuf::from(dir);
-    }
-    if let Some(dir) = std::env::var_os("XDG_CACHE_HOME") {
-        return PathBuf::from(dir).join("mocapd");
-    }
-    match std::env::var_os("HOME") {
-        Some(home) => PathBuf::from(home).join(".cache/mocapd"),
-        None => std::env::temp_dir().join("mocapd-cache"),
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -941,8 +569,9 @@ mod tests {
     #[test]
     fn default_skeleton_has_the_canonical_proportions_at_the_given_stature() {
         let canonical = crate::skeleton::synthetic_skeleton().expect("canonical");
-        let same = default_skeleton(crate::skeleton::SYNTHETIC_HEIGHT_CM).expect("170 cm");
-        let short = default_skeleton(150.0).expect("150 cm");
+        let same =
+            Skeleton::default_proportions(crate::skeleton::SYNTHETIC_HEIGHT_CM).expect("170 cm");
+        let short = Skeleton::default_proportions(150.0).expect("150 cm");
         for joint in Joint::ALL.into_iter().filter(|j| j.parent().is_some()) {
             let want = canonical.bone_length_cm(joint);
             let got = same.bone_length_cm(joint);

@@ -2,7 +2,14 @@
 //! tracking session, closed when the subject has been lost for a while or
 //! on `POST /record/stop`. A pure policy, unit-tested without files.
 
-use super::RecordCommand;
+/// A command for the take recorder.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TakeCommand {
+    /// Open a take now if a session is under way (`POST /record/start`).
+    Start,
+    /// Close the current take (`POST /record/stop`).
+    Stop,
+}
 
 /// What the recorder does before recording a frame.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -60,14 +67,14 @@ impl TakePolicy {
     /// Applies an API command; `Some(TakeAction::Close)` when the open take
     /// is to be closed now. `Start` opens the take at the next tracked
     /// frame.
-    pub fn command(&mut self, command: RecordCommand) -> Option<TakeAction> {
+    pub fn command(&mut self, command: TakeCommand) -> Option<TakeAction> {
         match command {
-            RecordCommand::Stop => {
+            TakeCommand::Stop => {
                 self.held = true;
                 self.start_requested = false;
                 self.open.take().map(|_| TakeAction::Close)
             }
-            RecordCommand::Start => {
+            TakeCommand::Start => {
                 self.held = false;
                 self.start_requested = self.open.is_none();
                 None
@@ -162,16 +169,16 @@ mod tests {
     fn stop_holds_automatic_takes_until_start_or_a_new_session() {
         let mut policy = TakePolicy::new(true, 1.0);
         assert_eq!(policy.frame(1, 0.0, false), TakeAction::Open);
-        assert_eq!(policy.command(RecordCommand::Stop), Some(TakeAction::Close));
-        assert_eq!(policy.command(RecordCommand::Stop), None);
+        assert_eq!(policy.command(TakeCommand::Stop), Some(TakeAction::Close));
+        assert_eq!(policy.command(TakeCommand::Stop), None);
         assert_eq!(policy.frame(1, 0.1, false), TakeAction::Keep);
         assert!(!policy.is_open());
-        assert_eq!(policy.command(RecordCommand::Start), None);
+        assert_eq!(policy.command(TakeCommand::Start), None);
         assert_eq!(policy.frame(1, 0.2, false), TakeAction::Open);
         // Start while a take is open changes nothing.
-        assert_eq!(policy.command(RecordCommand::Start), None);
+        assert_eq!(policy.command(TakeCommand::Start), None);
         assert_eq!(policy.frame(1, 0.3, false), TakeAction::Keep);
-        assert_eq!(policy.command(RecordCommand::Stop), Some(TakeAction::Close));
+        assert_eq!(policy.command(TakeCommand::Stop), Some(TakeAction::Close));
         assert_eq!(policy.frame(2, 0.4, false), TakeAction::Open);
         policy.end_session();
         assert!(!policy.is_open());
@@ -182,7 +189,7 @@ mod tests {
     fn without_auto_only_start_opens_and_waits_for_a_tracked_frame() {
         let mut policy = TakePolicy::new(false, 1.0);
         assert_eq!(policy.frame(1, 0.0, false), TakeAction::Keep);
-        policy.command(RecordCommand::Start);
+        policy.command(TakeCommand::Start);
         assert_eq!(policy.frame(1, 0.1, true), TakeAction::Keep);
         assert_eq!(policy.frame(1, 0.2, false), TakeAction::Open);
         assert_eq!(policy.frame(2, 0.3, false), TakeAction::Close);

@@ -1,0 +1,468 @@
+//! The stage adapters: each estimation stage is a plain struct in its own
+//! folder (`segment/`, `track/`, `solve/`); these give them the pipeline's
+//! [`Stage`] shape and handle what the daemon adds around them: the
+//! initial frame (the frames before it show the background only, the
+//! person holds the initial pose at it), the sessions, the commands of the
+//! control API and the states on the status board.
+
+use std::sync::Arc;
+
+use super::payload::{FrameResult, Segmented, StageControl, Tracked};
+use crate::capture::CameraControls;
+use crate::control::{
+    drain, DaemonState, InitOrigin, PhaseMachine, SegmentAction, SegmentCommand, Session,
+    StatusBoard, Subject,
+};
+use crate::image::ImageBgr8;
+use crate::output::MotionFrame;
+use crate::pipeline::{Msg, Stage, StageError};
+use crate::segment::{SegmentConfig, Segmenter};
+use crate::solve::thickness::ThicknessCue;
+use crate::solve::{SolveConfig, SolveInput, Solver};
+use crate::track::{TrackConfig, TrackOutput, Tracker};
+
+/// Segmentation: learns the background (the frames before a file init's
+/// frame, or the first `capture.background_s` seconds), waits for the
+/// subject and an init, learns the subject's colours at the initial frame,
+/// then segments every frame. Frames before a session starts are not
+/// passed on.
+#[derive(Debug)]
+pub struct SegmentStage {
+    cfg: SegmentConfig,
+    segmenter: Segmenter,
+    machine: PhaseMachine,
+    session: Option<Arc<Session>>,
+    sessions_started: u64,
+    control: StageControl<SegmentCommand>,
+    /// A camera's automatic controls: unlocked while the background is
+    /// learnt, locked from the first frame after it (background
+    /// subtraction breaks when the camera re-adjusts to the person).
+    camera: Option<CameraControls>,
+    learning_background: bool,
+}
+
+impl SegmentStage {
+    /// `machine` decides per frame (see [`PhaseMachine::from_file`] and
+    /// [`PhaseMachine::live`]).
+    pub fn new(
+        cfg: &SegmentConfig,
+        machine: PhaseMachine,
+        control: StageControl<SegmentCommand>,
+    ) -> SegmentStage {
+        SegmentStage {
+            cfg: cfg.clone(),
+            segmenter: Segmenter::new(cfg),
+            machine,
+            session: None,
+            sessions_started: 0,
+            control,
+            camera: None,
+            learning_background: false,
+        }
+    }
+
+    /// Locks `controls` once the background is learnt and unlocks them for
+    /// every relearn.
+    pub fn with_camera_controls(mut self, controls: Option<CameraControls>) -> SegmentStage {
+        self.camera = controls;
+        self
+    }
+
+    fn set_learning(&mut self, learning: bool) {
+        if learning != self.learning_background {
+            self.learning_background = learning;
+            if let Some(camera) = &self.camera {
+                if learning {
+                    camera.request_unlock();
+                } else {
+                    camera.request_lock();
+                }
+            }
+        }
+    }
+
+    /// Applies the queued commands. A relearn during a session makes
+    /// `frame` that session's last (segmented with the old background and
+    /// returned), so that the recorder closes its take now rather than
+    /// when the next session starts.
+    fn apply_commands(&mut self, frame: &mut Option<ImageBgr8>) -> Option<Segmented> {
+        let commands = drain(self.control.commands.as_ref());
+        let relearn = commands
+            .iter()
+            .any(|c| matches!(c, SegmentCommand::RelearnBackground));
+        let mut last = None;
+        if relearn {
+            if let (Some(session), Some(image)) = (self.session.take(), frame.take()) {
+                last = match self.segmenter.process(&image) {
+                    Ok(seg) => Some(Segmented {
+                        frame: Arc::new(image),
+                        seg: Arc::new(seg),
+                        session,
+                        starts: false,
+                        ends: true,
+                    }),
+                    // The frame cannot end the session: the take closes
+                    // when the next one starts.
+                    Err(error) => {
+                        tracing::warn!("last frame before relearning skipped: {error}");
+                        None
+                    }
+                };
+            }
+            self.segmenter = Segmenter::new(&self.cfg);
+            self.control
+                .board
+                .end_sessions(DaemonState::LearningBackground);
+            self.set_learning(true);
+        }
+        for command in commands {
+            self.machine.command(command);
+        }
+        last
+    }
+
+    /// Learns the subject at `frame`; `None` when an API init fails (the
+    /// failure is on the board and the daemon waits for another init).
+    fn start_session(
+        &mut self,
+        frame: &ImageBgr8,
+        subject: Subject,
+    ) -> Result<Option<Arc<Session>>, StageError> {
+        if let Err(error) = self.segmenter.set_initial(frame, &subject.init) {
+            return match subject.origin {
+                InitOrigin::File => Err(StageError::fatal(error)),
+                InitOrigin::Api => {
+                    self.control
+                        .board
+                        .set_last_error(format!("init not applied: {error}"));
+                    self.machine.session_failed();
+                    self.control.board.set_state(DaemonState::Initialising);
+                    Ok(None)
+                }
+            };
+        }
+        self.sessions_started += 1;
+        let session = Arc::new(Session {
+            id: self.sessions_started,
+            subject,
+        });
+        self.control.board.start_session(session.id);
+        self.session = Some(session.clone());
+        Ok(Some(session))
+    }
+}
+
+impl Stage for SegmentStage {
+    type In = ImageBgr8;
+    type Out = Segmented;
+
+    fn process(&mut self, msg: Msg<ImageBgr8>) -> Result<Option<Segmented>, StageError> {
+        let mut frame = Some(msg.payload);
+        if let Some(last) = self.apply_commands(&mut frame) {
+            return Ok(Some(last));
+        }
+        let Some(frame) = frame else {
+            return Ok(None);
+        };
+        self.control.board.set_frame_size(frame.width, frame.height);
+        let action = self
+            .machine
+            .next_action(msg.header.source_seq, msg.header.frame_time_s);
+        self.set_learning(matches!(action, SegmentAction::LearnBackground));
+        let (session, starts) = match action {
+            SegmentAction::LearnBackground => {
+                self.control
+                    .board
+                    .set_state(DaemonState::LearningBackground);
+                self.segmenter
+                    .learn_background(&frame)
+                    .map_err(StageError::fatal)?;
+                return Ok(None);
+            }
+            SegmentAction::LookForSubject => {
+                let seg = self.segmenter.process(&frame).map_err(StageError::frame)?;
+                self.machine.subject_seen(seg.area_px > 0);
+                if let Some(state) = self.machine.state() {
+                    self.control.board.set_state(state);
+                }
+                return Ok(None);
+            }
+            SegmentAction::StartSession(subject) => match self.start_session(&frame, *subject)? {
+                Some(session) => (session, true),
+                None => return Ok(None),
+            },
+            SegmentAction::Track => match &self.session {
+                Some(session) => (session.clone(), false),
+                None => return Ok(None),
+            },
+        };
+        let seg = self.segmenter.process(&frame).map_err(StageError::frame)?;
+        Ok(Some(Segmented {
+            frame: Arc::new(frame),
+            seg: Arc::new(seg),
+            session,
+            starts,
+            ends: false,
+        }))
+    }
+}
+
+/// Tracking: starts at a session's initial points on its first frame and
+/// reports tracking or lost for the daemon state.
+#[derive(Debug)]
+pub struct TrackStage {
+    cfg: TrackConfig,
+    /// The tracker and the session it tracks.
+    tracker: Option<(u64, Tracker)>,
+    board: Arc<StatusBoard>,
+}
+
+impl TrackStage {
+    pub fn new(cfg: &TrackConfig, board: Arc<StatusBoard>) -> TrackStage {
+        TrackStage {
+            cfg: cfg.clone(),
+            tracker: None,
+            board,
+        }
+    }
+}
+
+impl Stage for TrackStage {
+    type In = Segmented;
+    type Out = Tracked;
+
+    fn process(&mut self, msg: Msg<Segmented>) -> Result<Option<Tracked>, StageError> {
+        let Segmented {
+            frame,
+            seg,
+            session,
+            starts,
+            ends,
+        } = msg.payload;
+        let track = if starts {
+            let init = &session.subject.init;
+            match Tracker::new(&self.cfg, init, &frame, &seg) {
+                Ok(tracker) => self.tracker = Some((session.id, tracker)),
+                Err(error) => {
+                    self.tracker = None;
+                    return match session.subject.origin {
+                        InitOrigin::File => Err(StageError::fatal(error)),
+                        InitOrigin::Api => {
+                            self.board
+                                .set_last_error(format!("init not applied: {error}"));
+                            self.board.set_state(DaemonState::Initialising);
+                            Ok(None)
+                        }
+                    };
+                }
+            }
+            TrackOutput {
+                points_in_image: init.points_in_image,
+                confidence: [1.0; crate::skeleton::JOINT_COUNT],
+                lost: false,
+            }
+        } else {
+            match self.tracker.as_mut() {
+                Some((id, tracker)) if *id == session.id => {
+                    tracker.process(&frame, &seg).map_err(StageError::frame)?
+                }
+                // The session's start failed: nothing to track until the
+                // next init.
+                _ => return Ok(None),
+            }
+        };
+        self.board.report_tracking(session.id, track.lost);
+        Ok(Some(Tracked {
+            frame,
+            seg,
+            track,
+            session,
+            starts,
+            ends,
+        }))
+    }
+}
+
+/// Solve: 3D points, limb IK and root motion → a pose per frame, with a
+/// solver for each session's skeleton.
+#[derive(Debug)]
+pub struct SolveStage {
+    cfg: SolveConfig,
+    solver: Option<(u64, Solver, ThicknessCue)>,
+}
+
+impl SolveStage {
+    pub fn new(cfg: &SolveConfig) -> SolveStage {
+        SolveStage {
+            cfg: *cfg,
+            solver: None,
+        }
+    }
+}
+
+impl Stage for SolveStage {
+    type In = Tracked;
+    type Out = FrameResult;
+
+    fn process(&mut self, msg: Msg<Tracked>) -> Result<Option<FrameResult>, StageError> {
+        let Tracked {
+            frame,
+            seg,
+            track,
+            session,
+            starts,
+            ends,
+        } = msg.payload;
+        if starts {
+            let subject = &session.subject;
+            let solver = Solver::new(subject.skeleton.clone(), &subject.init, &self.cfg);
+            let cue = ThicknessCue::new(&subject.init);
+            self.solver = Some((session.id, solver, cue));
+        }
+        let (solver, cue) = match self.solver.as_mut() {
+            Some((id, solver, cue)) if *id == session.id => (solver, cue),
+            _ => return Ok(None),
+        };
+        let lower_middle_forward = if self.cfg.reads_thickness() && !track.lost {
+            cue.observe(&seg.silhouette, &track.points_in_image)
+        } else {
+            [None; 4]
+        };
+        let input = SolveInput {
+            time_s: msg.header.frame_time_s,
+            points_in_image: track.points_in_image,
+            confidence: track.confidence,
+            lost: track.lost,
+            centroid_in_image: seg.centroid_in_image,
+            axis_deg: seg.axis_deg,
+            depth_evidence: [None; crate::skeleton::JOINT_COUNT],
+            lower_middle_forward,
+        };
+        let out = solver.process(&input).map_err(StageError::frame)?;
+        let motion = MotionFrame {
+            pose: out.pose,
+            lost: track.lost || out.repeated,
+        };
+        Ok(Some(FrameResult {
+            frame,
+            seg,
+            track,
+            motion,
+            session,
+            ends,
+        }))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    //! The segment stage's states and commands, called frame by frame
+    //! without threads.
+    use super::*;
+    use crate::daemon::control_channels;
+    use crate::pipeline::Header;
+    use std::time::Instant;
+
+    const SIZE: (u32, u32) = (160, 120);
+    const DT_S: f64 = 1.0 / 30.0;
+
+    /// A grey wall with a little deterministic texture, and optionally a
+    /// dark blue block where a person would stand.
+    fn frame(person: bool) -> ImageBgr8 {
+        let (w, h) = SIZE;
+        let mut image = ImageBgr8::new(w, h);
+        for y in 0..h {
+            for x in 0..w {
+                let i = ((y * w + x) * 3) as usize;
+                let texture = ((x * 7 + y * 13) % 5) as u8;
+                let inside = person && (60..100).contains(&x) && (20..110).contains(&y);
+                let bgr = if inside {
+                    [150, 40, 30]
+                } else {
+                    [170 + texture, 175 + texture, 180 + texture]
+                };
+                image.data[i..i + 3].copy_from_slice(&bgr);
+            }
+        }
+        image
+    }
+
+    fn msg(index: u64, image: ImageBgr8) -> Msg<ImageBgr8> {
+        Msg {
+            header: Header {
+                seq: index,
+                source_seq: index,
+                capture_time: Instant::now(),
+                frame_time_s: index as f64 * DT_S,
+            },
+            payload: image,
+        }
+    }
+
+    #[test]
+    fn live_segment_stage_goes_through_the_states_and_relearns_on_command() {
+        let board = Arc::new(StatusBoard::new());
+        let channels = control_channels();
+        let stage = SegmentStage::new(
+            &SegmentConfig::default(),
+            PhaseMachine::live(0.1),
+            StageControl {
+                board: board.clone(),
+                commands: Some(channels.segment),
+            },
+        );
+        let camera = CameraControls::new();
+        let mut stage = stage.with_camera_controls(Some(camera.clone()));
+        let mut index = 0;
+        let mut feed = |stage: &mut SegmentStage, person: bool| {
+            let out = stage.process(msg(index, frame(person))).expect("frame");
+            index += 1;
+            out
+        };
+        use crate::capture::live::controls::ControlRequest;
+        for _ in 0..3 {
+            assert!(feed(&mut stage, false).is_none());
+            assert_eq!(board.state(), DaemonState::LearningBackground);
+        }
+        // The camera's automatic controls stay free while the background
+        // is learnt and lock on the first frame after it.
+        assert_eq!(camera.take_request(), Some(ControlRequest::Unlock));
+        assert!(feed(&mut stage, false).is_none());
+        assert_eq!(board.state(), DaemonState::WaitingForSubject);
+        assert_eq!(camera.take_request(), Some(ControlRequest::Lock));
+        assert_eq!(board.frame_size(), Some(SIZE));
+        assert!(feed(&mut stage, true).is_none());
+        assert_eq!(board.state(), DaemonState::Initialising);
+        assert!(feed(&mut stage, false).is_none());
+        assert_eq!(board.state(), DaemonState::WaitingForSubject);
+        // An API init that cannot be applied (nobody in view) is reported,
+        // not fatal, and starts no session.
+        let mut points = [glam::Vec2::new(80.0, 60.0); crate::skeleton::JOINT_COUNT];
+        points[crate::skeleton::Joint::Head.index()] = glam::Vec2::new(80.0, 20.0);
+        let subject = Subject {
+            init: crate::skeleton::InitPoints {
+                frame: 0,
+                points_in_image: points,
+            },
+            skeleton: crate::skeleton::synthetic_skeleton().expect("skeleton"),
+            origin: InitOrigin::Api,
+        };
+        channels
+            .sender
+            .segment(SegmentCommand::Init(Box::new(subject)))
+            .expect("queued");
+        assert!(feed(&mut stage, false).is_none());
+        assert_eq!(board.state(), DaemonState::Initialising);
+        assert_eq!(board.session(), 0);
+        let error = board.last_error().expect("reported");
+        assert!(error.contains("init not applied"), "{error}");
+        channels
+            .sender
+            .segment(SegmentCommand::RelearnBackground)
+            .expect("queued");
+        assert!(feed(&mut stage, false).is_none());
+        assert_eq!(board.state(), DaemonState::LearningBackground);
+        assert_eq!(board.session(), 0);
+        assert_eq!(camera.take_request(), Some(ControlRequest::Unlock));
+    }
+}

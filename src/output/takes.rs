@@ -1,0 +1,252 @@
+//! The take sinks: `convert`'s one take ([`RecordSink`]) and the daemon's
+//! take per tracking session in a folder ([`TakesSink`], by the
+//! [`TakePolicy`]).
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use crossbeam_channel::Receiver;
+
+use super::take_policy::{TakeAction, TakeCommand, TakePolicy};
+use super::{MotionFrame, OutputError, Recorder};
+use crate::pipeline::{Msg, Sink, StageError};
+use crate::skeleton::Skeleton;
+
+/// What the recorder reports when its take is closed.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct TakeSummary {
+    /// Motion lines in the closed take.
+    pub frames: u64,
+    /// Lines repeating the last pose for frames that never arrived.
+    pub repeated: u64,
+    /// Lines where the subject was lost (pose held).
+    pub lost: u64,
+}
+
+/// One take for the whole run (`convert --out`). `progress` is advanced
+/// per frame; `summary` is filled when the take is closed.
+#[derive(Debug)]
+pub struct RecordSink {
+    pub recorder: Recorder,
+    pub progress: Option<indicatif::ProgressBar>,
+    pub summary: Arc<std::sync::Mutex<Option<TakeSummary>>>,
+}
+
+impl Sink for RecordSink {
+    type In = MotionFrame;
+
+    fn consume(&mut self, msg: Msg<MotionFrame>) -> Result<(), StageError> {
+        let index = msg.header.source_seq;
+        self.recorder
+            .record(index, &msg.payload)
+            .map_err(StageError::fatal)?;
+        if let Some(progress) = &self.progress {
+            progress.set_position(index + 1);
+        }
+        Ok(())
+    }
+
+    fn finish(&mut self) -> Result<(), StageError> {
+        let summary = close_take(&mut self.recorder)?;
+        if let Ok(mut slot) = self.summary.lock() {
+            *slot = Some(summary);
+        }
+        Ok(())
+    }
+}
+
+/// Closes a take (exact `Frames:`) and says what it holds.
+fn close_take(recorder: &mut Recorder) -> Result<TakeSummary, StageError> {
+    let (repeated, lost) = (recorder.repeated_frames(), recorder.lost_frames());
+    let frames = recorder.close().map_err(StageError::fatal)?;
+    Ok(TakeSummary {
+        frames,
+        repeated,
+        lost,
+    })
+}
+
+/// A closed take and what it holds.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TakeReport {
+    pub path: PathBuf,
+    pub summary: TakeSummary,
+}
+
+/// Where a [`TakesSink`] puts takes and when it opens and closes them.
+#[derive(Debug, Clone)]
+pub struct TakesConfig {
+    /// Folder for the takes (created).
+    pub dir: PathBuf,
+    /// Seconds per motion line.
+    pub frame_time_s: f64,
+    /// Open a take whenever tracking starts.
+    pub auto: bool,
+    /// Close a take after the subject has been lost this long (media s).
+    pub close_after_lost_s: f64,
+}
+
+/// What [`TakesSink`] needs of a frame.
+#[derive(Debug, Clone)]
+pub struct TakeFrame {
+    /// The tracking session (1, 2, …): a new session opens a new take.
+    pub session: u64,
+    /// The session's skeleton, for a new take's header.
+    pub skeleton: Arc<Skeleton>,
+    pub motion: MotionFrame,
+    /// The session's last frame: its take closes after it.
+    pub ends: bool,
+}
+
+/// Told the path of the take being recorded, `None` when none is open.
+pub type TakeObserver = Box<dyn FnMut(Option<&Path>) + Send>;
+
+/// The daemon's recorder: a take per tracking session in a folder (see
+/// [`TakePolicy`]), each crash-safe through the [`Recorder`]; commands
+/// (`C`, anything that converts to a [`TakeCommand`]) from `/record/start`
+/// and `/record/stop`. The closed takes are listed in `takes` as they
+/// close.
+pub struct TakesSink<C = TakeCommand> {
+    cfg: TakesConfig,
+    policy: TakePolicy,
+    current: Option<(PathBuf, Recorder)>,
+    commands: Option<Receiver<C>>,
+    observer: Option<TakeObserver>,
+    pub progress: Option<indicatif::ProgressBar>,
+    pub takes: Arc<std::sync::Mutex<Vec<TakeReport>>>,
+}
+
+impl<C> fmt::Debug for TakesSink<C> {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.debug_struct("TakesSink")
+            .field("cfg", &self.cfg)
+            .field("policy", &self.policy)
+            .field("current", &self.current.as_ref().map(|(path, _)| path))
+            .finish_non_exhaustive()
+    }
+}
+
+impl<C> TakesSink<C> {
+    /// Creates the folder now, so that a bad `record.dir` fails at start.
+    /// `observer` hears of every take opened and closed.
+    pub fn new(
+        cfg: TakesConfig,
+        commands: Option<Receiver<C>>,
+        observer: Option<TakeObserver>,
+    ) -> Result<TakesSink<C>, OutputError> {
+        std::fs::create_dir_all(&cfg.dir).map_err(|source| OutputError {
+            path: cfg.dir.display().to_string(),
+            source,
+        })?;
+        Ok(TakesSink {
+            policy: TakePolicy::new(cfg.auto, cfg.close_after_lost_s),
+            cfg,
+            current: None,
+            commands,
+            observer,
+            progress: None,
+            takes: Arc::new(std::sync::Mutex::new(Vec::new())),
+        })
+    }
+
+    fn open(&mut self, skeleton: &Skeleton) -> Result<(), StageError> {
+        let path = new_take_path(&self.cfg.dir).map_err(StageError::fatal)?;
+        let recorder =
+            Recorder::create(&path, skeleton, self.cfg.frame_time_s).map_err(StageError::fatal)?;
+        tracing::info!(take = %path.display(), "take opened");
+        if let Some(observer) = self.observer.as_mut() {
+            observer(Some(&path));
+        }
+        self.current = Some((path, recorder));
+        Ok(())
+    }
+
+    fn close(&mut self) -> Result<(), StageError> {
+        let Some((path, mut recorder)) = self.current.take() else {
+            return Ok(());
+        };
+        if let Some(observer) = self.observer.as_mut() {
+            observer(None);
+        }
+        let summary = close_take(&mut recorder)?;
+        if let Ok(mut takes) = self.takes.lock() {
+            takes.push(TakeReport { path, summary });
+        }
+        Ok(())
+    }
+}
+
+impl<C: Into<TakeCommand> + Send + 'static> Sink for TakesSink<C> {
+    type In = TakeFrame;
+
+    fn consume(&mut self, msg: Msg<TakeFrame>) -> Result<(), StageError> {
+        // Never waits: the API's commands are taken as they come, between
+        // frames.
+        let commands: Vec<C> = match self.commands.as_ref() {
+            Some(rx) => rx.try_iter().collect(),
+            None => Vec::new(),
+        };
+        for command in commands {
+            if self.policy.command(command.into()) == Some(TakeAction::Close) {
+                self.close()?;
+            }
+        }
+        let index = msg.header.source_seq;
+        let result = &msg.payload;
+        let action = self
+            .policy
+            .frame(result.session, msg.header.frame_time_s, result.motion.lost);
+        match action {
+            TakeAction::Keep => {}
+            TakeAction::Open => self.open(&result.skeleton)?,
+            TakeAction::Close => self.close()?,
+            TakeAction::CloseAndOpen => {
+                self.close()?;
+                self.open(&result.skeleton)?;
+            }
+        }
+        if let Some((_, recorder)) = self.current.as_mut() {
+            recorder
+                .record(index, &result.motion)
+                .map_err(StageError::fatal)?;
+        }
+        if result.ends {
+            self.policy.end_session();
+            self.close()?;
+        }
+        if let Some(progress) = &self.progress {
+            progress.set_position(index + 1);
+        }
+        Ok(())
+    }
+
+    fn finish(&mut self) -> Result<(), StageError> {
+        self.close()
+    }
+}
+
+/// `DIR/take-YYYYmmdd-HHMMSS.bvh` (UTC), never overwriting an existing take.
+pub fn new_take_path(dir: &Path) -> Result<PathBuf, OutputError> {
+    std::fs::create_dir_all(dir).map_err(|source| OutputError {
+        path: dir.display().to_string(),
+        source,
+    })?;
+    let now = time::OffsetDateTime::now_utc();
+    let stamp = format!(
+        "{:04}{:02}{:02}-{:02}{:02}{:02}",
+        now.year(),
+        u8::from(now.month()),
+        now.day(),
+        now.hour(),
+        now.minute(),
+        now.second()
+    );
+    let mut path = dir.join(format!("take-{stamp}.bvh"));
+    let mut n = 1;
+    while path.exists() {
+        path = dir.join(format!("take-{stamp}-{n}.bvh"));
+        n += 1;
+    }
+    Ok(path)
+}
