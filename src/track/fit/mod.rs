@@ -11,6 +11,7 @@
 //! candidate costs only its moving parts' row spans.
 
 mod parts;
+mod search;
 
 use std::cell::RefCell;
 
@@ -18,30 +19,16 @@ use glam::Vec2;
 
 use super::flow::{self, FlowParams, PyramidFlow};
 use super::geometry::clamp_to_bones;
-use super::raster::{Layer, Shape, CLASS_COUNT, EVIDENCE_COUNT};
+use super::raster::{Layer, CLASS_COUNT, EVIDENCE_COUNT};
 use super::seed::{bone_lengths_px, TORSO_GROUP};
 use super::{TrackConfig, TrackError, TrackOutput};
 use crate::image::{ImageBgr8, ImageGray8};
 use crate::segment::{ExtremityLabel, Segmentation, SkinLabel};
 use crate::skeleton::{InitPoints, Joint, JOINT_COUNT};
 use parts::{measure_parts, FOOT_DROP_OF_HEIGHT, HAND_HALF_OF_HEIGHT, PARTS, PART_COUNT};
-
-/// Mismatch cost of a model class (rows: background, skin, upper, lower,
-/// shoes) against an evidence code (columns: background, skin, upper,
-/// lower, shoes, unknown). An unknown person pixel is half a mismatch for
-/// any person class: it is the person, of no learnt colour. Shoes over
-/// background cost little: dark shoes on their own shadow are often cut
-/// from the silhouette (seen on the synthetic recordings), and a foot
-/// pulled up into the shin by that gap is worse than one held in place.
-const COST_TENTHS: [[i32; EVIDENCE_COUNT]; CLASS_COUNT] = [
-    [0, 10, 10, 10, 10, 10],
-    [10, 0, 10, 10, 10, 5],
-    [10, 10, 0, 10, 10, 5],
-    [10, 10, 10, 0, 10, 5],
-    [2, 10, 10, 10, 0, 5],
-];
-/// [`COST_TENTHS`] is in tenths of a mismatch.
-const COST_UNIT: f32 = 0.1;
+use search::{
+    union, CostMemo, COARSE_LEVELS, COST_TENTHS, COST_UNIT, LAYER_MARGIN, MAX_MOVES_PER_STEP,
+};
 
 /// Share of the last frame's velocity kept in the prediction: a damped
 /// constant-velocity model (half: a wrong step is not repeated in full).
@@ -62,12 +49,6 @@ const FLOW_RESTART_OF_HEIGHT: f32 = 0.05;
 /// body height, for the grey rows the flow can read (a fast foot moves
 /// about 0.06 H per frame at 30 fps; four times that is kept).
 const FLOW_MOTION_OF_HEIGHT: f32 = 0.25;
-/// A foot's pull toward its optical-flow position (when the flow passed
-/// its check) is this many times the others' pull: the feet's label
-/// evidence is the weakest (dark shoes on their shadow drop out of the
-/// silhouette). At 8 the arm-raising recording still lost a foot to a gap
-/// in the silhouette; at 50 the flow holds it.
-const FOOT_PRIOR_FACTOR: f32 = 20.0;
 /// A foot extremity of L(s) is a candidate for a foot predicted within
 /// this distance (fraction of body height): a fast foot moves about 0.05 H
 /// per frame at 30 fps, and the other foot is usually farther.
@@ -99,14 +80,6 @@ const TORSO_SCALE_STEPS: [f32; 4] = [0.08, 0.04, 0.02, 0.01];
 /// width; leaning toward the camera shortens the torso less.
 const TORSO_SCALE_X_RANGE: (f32, f32) = (0.35, 1.1);
 const TORSO_SCALE_Y_RANGE: (f32, f32) = (0.6, 1.1);
-/// A search's static layer covers the moving parts grown by this many
-/// times the farthest its moves can take them: an end's moves drag its
-/// middle joint (and turn the hand about it) by about as much again.
-const LAYER_MARGIN: f32 = 2.0;
-/// The first search levels (largest steps) run on the coarse grid.
-/// Measured on the stages bench: the torso's 1/200 H level on the coarse
-/// grid too, or the torso starting at 1/100 H, was no faster.
-const COARSE_LEVELS: usize = 2;
 /// A limb end's second search (after its middle joint's) starts at this
 /// level (a step of 1/200 H): it has just been fitted with the larger
 /// steps, and the middle joint's search moves it only by its small
@@ -118,8 +91,6 @@ const REFIT_FIRST_LEVEL: usize = COARSE_LEVELS + 1;
 /// Measured on the accuracy table (the same elbows and knees starting
 /// there lost accuracy on the arm-swing recording).
 const HEAD_FIRST_LEVEL: usize = 1;
-/// Most moves per step size before going finer.
-const MAX_MOVES_PER_STEP: usize = 3;
 /// From this search level on (the last: a step of 1/400 H, half a fine
 /// sample at the default downscale) a joint's pattern polls the 4 axes
 /// only: the diagonals' half-sample moves rarely change which samples a
@@ -304,64 +275,6 @@ impl FitTracker {
             let l = self.torso_local[j.index()];
             points[j.index()] = t.root + rot.rotate(Vec2::new(l.x * t.scale_x, l.y * t.scale_y));
         }
-    }
-
-    /// Draws the parts of `shapes` that are not `moving` on the fine or
-    /// coarse grid over the moving parts' box grown by `grow_px`.
-    fn build_layer(
-        &self,
-        layer: &mut Layer,
-        coarse: bool,
-        shapes: &[Shape; PART_COUNT],
-        moving: &[bool; PART_COUNT],
-        grow_px: f32,
-    ) {
-        let (grid, f) = self.grid_of(coarse);
-        let moved: Vec<Shape> = shapes
-            .iter()
-            .zip(moving)
-            .filter(|(_, m)| **m)
-            .map(|(s, _)| *s)
-            .collect();
-        let [x0, y0, x1, y1] = union_bbox(&moved);
-        let bbox = [x0 - grow_px, y0 - grow_px, x1 + grow_px, y1 + grow_px];
-        layer.build(grid, f, bbox, shapes, moving, &COST_TENTHS);
-    }
-
-    /// The mismatches of the moving parts of `shapes` over `layer`, in
-    /// fine-grid samples (the coarse grid's count times the area ratio),
-    /// relative to the static layer alone: differences between candidates
-    /// are differences of the whole model's mismatches.
-    fn layer_cost(
-        &self,
-        layer: &mut Layer,
-        coarse: bool,
-        shapes: &[Shape; PART_COUNT],
-        moving: &[bool; PART_COUNT],
-    ) -> f32 {
-        let area_ratio = if coarse { 4.0 } else { 1.0 };
-        layer.moved_cost(shapes, moving) as f32 * COST_UNIT * area_ratio
-    }
-
-    /// The fine or coarse grid and its pixels per sample.
-    fn grid_of(&self, coarse: bool) -> (&ImageGray8, f32) {
-        if coarse {
-            (&self.coarse_grid, (2 * self.downscale) as f32)
-        } else {
-            (&self.grid, self.downscale as f32)
-        }
-    }
-
-    fn prior(&self, j: Joint, p: Vec2, pred: Vec2) -> f32 {
-        // In grid pixels: a joint 1/50 H off its prediction costs
-        // `prior_weight` mismatching grid pixels.
-        let scale = 0.02 * self.body_height_px;
-        let flow_held = FLOW_JOINTS
-            .iter()
-            .zip(self.flow_ok)
-            .any(|(f, ok)| *f == j && ok);
-        let w = if flow_held { FOOT_PRIOR_FACTOR } else { 1.0 };
-        w * self.prior_weight * (p - pred).length_squared() / (scale * scale)
     }
 
     /// Tracks one frame.
@@ -1007,31 +920,6 @@ impl FitTracker {
     }
 }
 
-/// Costs of the candidates already evaluated on one search layer, keyed
-/// by the exact bits of what the candidates vary (a pattern search
-/// revisits its previous point after every move). A linear list: a layer
-/// sees a few dozen candidates.
-#[derive(Default)]
-struct CostMemo<const N: usize> {
-    entries: Vec<([u64; N], f32)>,
-}
-
-impl<const N: usize> CostMemo<N> {
-    fn clear(&mut self) {
-        self.entries.clear();
-    }
-
-    fn get_or_insert(&mut self, key: [Vec2; N], cost: impl FnOnce() -> f32) -> f32 {
-        let bits = key.map(|v| (u64::from(v.x.to_bits()) << 32) | u64::from(v.y.to_bits()));
-        if let Some((_, c)) = self.entries.iter().find(|(k, _)| *k == bits) {
-            return *c;
-        }
-        let c = cost();
-        self.entries.push((bits, c));
-        c
-    }
-}
-
 /// Nearest-neighbour sampling of a label image at one pixel in `f`².
 fn sample_grid(labels: &ImageGray8, f: u32, grid: &mut ImageGray8) {
     let (gw, gh) = (labels.width / f, labels.height / f);
@@ -1105,25 +993,4 @@ fn limit_reach(q: Vec2, centre: Vec2, reach: f32) -> Vec2 {
     } else {
         q
     }
-}
-
-fn union(a: [f32; 4], b: [f32; 4]) -> [f32; 4] {
-    [
-        a[0].min(b[0]),
-        a[1].min(b[1]),
-        a[2].max(b[2]),
-        a[3].max(b[3]),
-    ]
-}
-
-fn union_bbox(shapes: &[Shape]) -> [f32; 4] {
-    shapes.iter().fold(
-        [
-            f32::INFINITY,
-            f32::INFINITY,
-            f32::NEG_INFINITY,
-            f32::NEG_INFINITY,
-        ],
-        |acc, s| union(acc, s.bbox()),
-    )
 }
