@@ -12,6 +12,7 @@
 
 mod parts;
 mod search;
+mod torso;
 
 use std::cell::RefCell;
 
@@ -29,6 +30,7 @@ use parts::{measure_parts, FOOT_DROP_OF_HEIGHT, HAND_HALF_OF_HEIGHT, PARTS, PART
 use search::{
     union, CostMemo, COARSE_LEVELS, COST_TENTHS, COST_UNIT, LAYER_MARGIN, MAX_MOVES_PER_STEP,
 };
+use torso::TorsoPose;
 
 /// Share of the last frame's velocity kept in the prediction: a damped
 /// constant-velocity model (half: a wrong step is not repeated in full).
@@ -72,14 +74,6 @@ const BONE_SLACK: f32 = 0.05;
 /// Pattern-search step sizes for a joint, as fractions of body height:
 /// from about a fast hand's per-frame motion (0.06 H) down to 1/400 H.
 const JOINT_STEPS_OF_HEIGHT: [f32; 5] = [0.04, 0.02, 0.01, 0.005, 0.0025];
-/// Torso steps: shift (fraction of height), turn (degrees), shrink.
-const TORSO_SHIFT_STEPS_OF_HEIGHT: [f32; 4] = [0.02, 0.01, 0.005, 0.0025];
-const TORSO_TURN_STEPS_DEG: [f32; 4] = [4.0, 2.0, 1.0, 0.5];
-const TORSO_SCALE_STEPS: [f32; 4] = [0.08, 0.04, 0.02, 0.01];
-/// Torso shrink limits: a full profile keeps about 0.4 of the frontal
-/// width; leaning toward the camera shortens the torso less.
-const TORSO_SCALE_X_RANGE: (f32, f32) = (0.35, 1.1);
-const TORSO_SCALE_Y_RANGE: (f32, f32) = (0.6, 1.1);
 /// A limb end's second search (after its middle joint's) starts at this
 /// level (a step of 1/200 H): it has just been fitted with the larger
 /// steps, and the middle joint's search moves it only by its small
@@ -126,16 +120,6 @@ impl SearchStart<'_> {
         cues: &[],
         first_level: 0,
     };
-}
-
-/// The torso's pose: root position, turn, and shrink along the body's own
-/// x (width) and y (height) axes relative to the initial frame.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct TorsoPose {
-    root: Vec2,
-    turn_rad: f32,
-    scale_x: f32,
-    scale_y: f32,
 }
 
 /// The model-fit tracker's state.
@@ -267,14 +251,6 @@ impl FitTracker {
         tracker.torso = fitted_torso;
         tracker.prev_torso = fitted_torso;
         Ok(tracker)
-    }
-
-    fn torso_points(&self, t: &TorsoPose, points: &mut [Vec2; JOINT_COUNT]) {
-        let rot = Vec2::from_angle(t.turn_rad);
-        for j in TORSO_GROUP {
-            let l = self.torso_local[j.index()];
-            points[j.index()] = t.root + rot.rotate(Vec2::new(l.x * t.scale_x, l.y * t.scale_y));
-        }
     }
 
     /// Tracks one frame.
@@ -519,153 +495,6 @@ impl FitTracker {
             points[end.index()],
             self.bone_px[lower.index()] * (1.0 + BONE_SLACK),
         )
-    }
-
-    /// Fits the torso's 5 parameters; the other joints move with it.
-    fn fit_torso(
-        &self,
-        start: TorsoPose,
-        points: &mut [Vec2; JOINT_COUNT],
-        pred: &[Vec2; JOINT_COUNT],
-    ) -> TorsoPose {
-        let h = self.body_height_px;
-        let carry = |t: &TorsoPose, base: &[Vec2; JOINT_COUNT]| {
-            let mut out = *base;
-            // The other joints stay at their prediction: carrying the arms
-            // along would let raised arms (the torso's colour) lift the
-            // torso.
-            self.torso_points(t, &mut out);
-            out
-        };
-        let prior = |pts: &[Vec2; JOINT_COUNT]| {
-            self.prior(
-                Joint::Hips,
-                pts[Joint::Hips.index()],
-                pred[Joint::Hips.index()],
-            ) + self.prior(
-                Joint::Neck,
-                pts[Joint::Neck.index()],
-                pred[Joint::Neck.index()],
-            )
-        };
-        // Parts that move with the torso: those with a torso-group joint.
-        let moves =
-            |i: usize| TORSO_GROUP.contains(&PARTS[i].a) || TORSO_GROUP.contains(&PARTS[i].b);
-        let moving: [bool; PART_COUNT] = std::array::from_fn(moves);
-        let mut layer = self.layer.borrow_mut();
-        let layer = &mut *layer;
-        // The current pose's cost on the current layer, once known.
-        let mut here_cost: Option<f32> = None;
-        // Poses already costed on the current layer (see fit_joint).
-        let mut seen = CostMemo::default();
-        let mut best = start;
-        for level in 0..TORSO_SHIFT_STEPS_OF_HEIGHT.len() {
-            let coarse = level < COARSE_LEVELS;
-            if level == 0 || level == COARSE_LEVELS {
-                // The static layer over all this phase's moves can reach:
-                // per move the shift plus the turn and shrink at the
-                // farthest torso joint.
-                let pts = carry(&best, points);
-                let reach = TORSO_GROUP
-                    .iter()
-                    .map(|j| pts[j.index()].distance(best.root))
-                    .fold(0.0f32, f32::max);
-                let phase = if coarse {
-                    0..COARSE_LEVELS
-                } else {
-                    COARSE_LEVELS..TORSO_SHIFT_STEPS_OF_HEIGHT.len()
-                };
-                let grow: f32 = phase
-                    .map(|l| {
-                        TORSO_SHIFT_STEPS_OF_HEIGHT[l] * h
-                            + (TORSO_TURN_STEPS_DEG[l].to_radians() + TORSO_SCALE_STEPS[l]) * reach
-                    })
-                    .sum::<f32>()
-                    * MAX_MOVES_PER_STEP as f32
-                    * LAYER_MARGIN;
-                self.build_layer(layer, coarse, &self.shapes(&pts, &best), &moving, grow);
-                here_cost = None;
-                seen.clear();
-            }
-            let s = TORSO_SHIFT_STEPS_OF_HEIGHT[level] * h;
-            let a = TORSO_TURN_STEPS_DEG[level].to_radians();
-            let k = TORSO_SCALE_STEPS[level];
-            for _ in 0..MAX_MOVES_PER_STEP {
-                let here = here_cost;
-                let b = best;
-                let candidates = [
-                    TorsoPose {
-                        root: b.root + Vec2::new(s, 0.0),
-                        ..b
-                    },
-                    TorsoPose {
-                        root: b.root - Vec2::new(s, 0.0),
-                        ..b
-                    },
-                    TorsoPose {
-                        root: b.root + Vec2::new(0.0, s),
-                        ..b
-                    },
-                    TorsoPose {
-                        root: b.root - Vec2::new(0.0, s),
-                        ..b
-                    },
-                    TorsoPose {
-                        turn_rad: b.turn_rad + a,
-                        ..b
-                    },
-                    TorsoPose {
-                        turn_rad: b.turn_rad - a,
-                        ..b
-                    },
-                    TorsoPose {
-                        scale_x: (b.scale_x + k).min(TORSO_SCALE_X_RANGE.1),
-                        ..b
-                    },
-                    TorsoPose {
-                        scale_x: (b.scale_x - k).max(TORSO_SCALE_X_RANGE.0),
-                        ..b
-                    },
-                    TorsoPose {
-                        scale_y: (b.scale_y + k).min(TORSO_SCALE_Y_RANGE.1),
-                        ..b
-                    },
-                    TorsoPose {
-                        scale_y: (b.scale_y - k).max(TORSO_SCALE_Y_RANGE.0),
-                        ..b
-                    },
-                ];
-                let mut cost_of = |t: &TorsoPose| {
-                    let key = [
-                        t.root,
-                        Vec2::new(t.turn_rad, 0.0),
-                        Vec2::new(t.scale_x, t.scale_y),
-                    ];
-                    seen.get_or_insert(key, || {
-                        let pts = carry(t, points);
-                        let shapes = self.moving_shapes(&pts, t, &moving);
-                        self.layer_cost(layer, coarse, &shapes, &moving) + prior(&pts)
-                    })
-                };
-                let here = here.unwrap_or_else(|| cost_of(&b));
-                let mut pick = (usize::MAX, here);
-                for (i, t) in candidates.iter().enumerate() {
-                    let c = cost_of(t);
-                    if c < pick.1 {
-                        pick = (i, c);
-                    }
-                }
-                match candidates.get(pick.0) {
-                    Some(t) => {
-                        best = *t;
-                        here_cost = Some(pick.1);
-                    }
-                    None => break,
-                }
-            }
-        }
-        *points = carry(&best, points);
-        best
     }
 
     /// Pattern search of one joint. `limb` is (root, other) for a limb's

@@ -4,7 +4,8 @@
 
 use glam::Vec2;
 
-use super::{FitTracker, TorsoPose};
+use super::torso::TorsoPose;
+use super::FitTracker;
 use crate::image::ImageGray8;
 use crate::segment::{PartClass, Segmentation};
 use crate::skeleton::{Joint, JOINT_COUNT};
