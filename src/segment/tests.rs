@@ -10,7 +10,7 @@ use rand_chacha::ChaCha8Rng;
 
 use super::cv::gray_view_mut;
 use super::*;
-use crate::skeleton::JOINT_COUNT;
+use crate::skeleton::{InitPoints, Joint, JOINT_COUNT};
 
 const W: u32 = 640;
 const H: u32 = 480;
