@@ -10,7 +10,9 @@ use crate::image::ImageGray8;
 pub struct ShapeMoments {
     /// Number of set pixels.
     pub area_px: u64,
-    /// Mean of the pixel centres, `(x + 0.5, y + 0.5)` per DESIGN §3.
+    /// Mean of the pixel centres, `(x + 0.5, y + 0.5)`: image coordinates
+    /// have their origin at the top-left pixel's corner, as in init.json
+    /// (README, File formats).
     pub centroid_in_image: Vec2,
     /// Angle of the major axis from the image's up direction, in degrees,
     /// in (-90, 90]; positive when the axis's upper end leans to image +x.

@@ -72,7 +72,8 @@ pub struct TrackOutput {
 }
 
 impl TrackOutput {
-    /// One line of the 2D track file (DESIGN §3), without the newline:
+    /// One line of the 2D track file (README, File formats), without the
+    /// newline:
     /// `{"frame": N, "time_s": t, "state": "tracking"|"lost", "points": {...}}`.
     pub fn to_track_line(&self, frame: u64, time_s: f64) -> String {
         let mut points = serde_json::Map::new();
