@@ -1,4 +1,4 @@
-//! The command line (clap). Script authors rely on these names (DESIGN §5).
+//! The command line (clap). Script authors rely on these names (README, Commands).
 
 use std::path::PathBuf;
 
@@ -47,7 +47,7 @@ pub struct RunArgs {
     /// in builds with the `nokhwa` feature).
     #[arg(long, value_name = "SOURCE")]
     pub source: Option<String>,
-    /// Initial points of the person (init.json, DESIGN §3).
+    /// Initial points of the person (init.json: README, File formats).
     #[arg(long, value_name = "FILE")]
     pub init: Option<PathBuf>,
     /// Folder for recorded takes (overrides record.dir).
@@ -87,7 +87,7 @@ pub struct RunArgs {
 pub struct ConvertArgs {
     /// Input video file or folder of numbered images.
     pub input: PathBuf,
-    /// Initial points of the person (init.json, DESIGN §3).
+    /// Initial points of the person (init.json: README, File formats).
     #[arg(long, value_name = "FILE")]
     pub init: PathBuf,
     /// The BVH take to write.

@@ -41,7 +41,7 @@ pub struct Config {
     pub api: crate::control::ApiConfig,
 }
 
-/// The live BVH stream server of `mocapd run` (DESIGN §4).
+/// The live BVH stream server of `mocapd run` (README, File formats: Live BVH stream).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct StreamSection {
@@ -99,7 +99,7 @@ impl Default for VmcSection {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SubjectConfig {
-    /// Stature in cm; converts pixels to cm (DESIGN §3).
+    /// Stature in cm; converts pixels to cm (README, File formats: init.json).
     pub height_cm: f32,
 }
 
@@ -181,7 +181,8 @@ pub struct RecordConfig {
 
 impl Default for SubjectConfig {
     fn default() -> Self {
-        // DESIGN §3: "pixels scaled by the configured subject height, default 170 cm".
+        // The BVH convention (README, File formats): pixels scaled by the
+        // configured subject height, default 170 cm.
         SubjectConfig { height_cm: 170.0 }
     }
 }

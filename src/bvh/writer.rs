@@ -1,5 +1,5 @@
 //! Streaming take writer: a BVH file written one motion line per frame, safe
-//! against being killed (DESIGN §4, Recorder).
+//! against being killed (README, File formats: BVH, crash safety).
 
 use std::fmt::Write as _;
 use std::fs::File;
@@ -11,11 +11,11 @@ use super::text::write_hierarchy;
 use super::{Bvh, BvhError};
 
 /// Longest time written frames stay in our buffer before they are handed to
-/// the OS: half the "at most about one second lost" of DESIGN §4, so a
+/// the OS: half the "at most about one second lost" the README promises (File formats: BVH), so a
 /// killed process loses at most ~0.5 s plus the line being written.
 pub const FLUSH_INTERVAL: Duration = Duration::from_millis(500);
 
-/// Longest time between `fsync`s, for the power-cut half of DESIGN §4's
+/// Longest time between `fsync`s, for the power-cut half of that promise's
 /// one-second bound.
 pub const SYNC_INTERVAL: Duration = Duration::from_secs(1);
 

@@ -23,7 +23,7 @@ pub trait FrameSource: Source<Out = ImageBgr8> {
 
     /// Whether frames arrive on their own clock (a camera, a realtime
     /// replay): the edge after capture must then drop the oldest frame
-    /// rather than block (DESIGN §5).
+    /// rather than block (README, Pipeline).
     fn is_live(&self) -> bool;
 
     /// A camera's counts (driver drops, timeouts, reconnects).

@@ -8,7 +8,7 @@ use super::{DaemonState, SegmentCommand, Subject};
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Phase {
     /// `--init FILE`: every frame before the file's initial frame is
-    /// background (DESIGN §1), as `mocapd convert` has always done.
+    /// background (the seed paper's input conditions), as `mocapd convert` has always done.
     LearningUntilFrame(u64),
     /// No init yet: the first `background_s` seconds of frames are
     /// background; `since_s` is the first such frame's time.

@@ -1,5 +1,5 @@
 //! The take recorder: a pipeline sink writing one BVH motion line per source
-//! frame (DESIGN §3), crash-safe through [`TakeWriter`].
+//! frame (README, File formats: BVH), crash-safe through [`TakeWriter`].
 
 use std::path::Path;
 

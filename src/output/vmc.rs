@@ -1,4 +1,4 @@
-//! The VMC sender (DESIGN §4): each pose as OSC messages over UDP in the
+//! The VMC sender (README, File formats: VMC): each pose as OSC messages over UDP in the
 //! Virtual Motion Capture protocol, so that VSeeFace, Warudo, VMC4B or
 //! EVMC4U drive a VRM character live.
 //!
@@ -15,7 +15,7 @@
 //! # Frames
 //!
 //! Ours is right-handed, Y up, cm, the subject facing +Z with its left arm
-//! along +X (DESIGN §3). Unity is left-handed, Y up, m, and a VRM avatar
+//! along +X (README, File formats: init.json). Unity is left-handed, Y up, m, and a VRM avatar
 //! faces +Z with its left arm along −X (X is Unity's "right"). Mirroring X
 //! maps one onto the other: `p_unity = (−x, y, z) / 100`. A rotation
 //! conjugated by that mirror keeps its angle and its axis, a pseudovector,
@@ -49,7 +49,7 @@ use super::recorder::MotionFrame;
 use crate::pipeline::{Msg, Sink, StageError};
 use crate::skeleton::{Joint, Pose, Skeleton};
 
-/// DESIGN §4: the default VMC target, the port VMC receivers (VSeeFace,
+/// The default VMC target, the port VMC receivers (VSeeFace,
 /// EVMC4U, VMC4B) listen on by default.
 pub const DEFAULT_VMC_TARGET: SocketAddr =
     SocketAddr::V4(SocketAddrV4::new(Ipv4Addr::LOCALHOST, 39539));

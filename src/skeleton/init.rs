@@ -1,4 +1,4 @@
-//! `init.json`: the 17 initial points a user marks on the person (DESIGN §3).
+//! `init.json`: the 17 initial points a user marks on the person (README, File formats: init.json).
 
 use std::path::Path;
 
@@ -106,7 +106,7 @@ impl InitPoints {
         }
     }
 
-    /// The DESIGN §3 JSON text.
+    /// The JSON text of README, File formats: init.json.
     pub fn to_json(&self) -> String {
         let mut points = serde_json::Map::new();
         for j in Joint::ALL {

@@ -1,4 +1,5 @@
-//! The 17 joints of DESIGN §2, named after Unity's HumanBodyBones.
+//! The 17 joints (README, File formats: Joints), named after Unity's
+//! HumanBodyBones.
 
 use serde::{Deserialize, Serialize};
 

@@ -1,4 +1,4 @@
-//! The 17-joint skeleton (DESIGN §2), initial points, bone lengths and
+//! The 17-joint skeleton (README, File formats: Joints), initial points, bone lengths and
 //! forward kinematics.
 mod canonical;
 pub mod init;

@@ -71,7 +71,7 @@ pub enum SkeletonError {
     NonFiniteValue { index: usize, value: f32 },
 }
 
-/// The 17-joint skeleton in its rest pose (DESIGN §3): all rotations zero is
+/// The 17-joint skeleton in its rest pose (README, File formats: BVH): all rotations zero is
 /// a T-pose with arms along ±X (the subject's left along +X), legs straight
 /// down, spine and neck straight up, Y up, facing +Z, units cm.
 #[derive(Debug, Clone, PartialEq)]

@@ -1,4 +1,4 @@
-//! Depth of the limb points (DESIGN §1 step 2e): a bone of length l whose
+//! Depth of the limb points (the seed paper's step 2e): a bone of length l whose
 //! image is d long has a depth difference sqrt(l² − d²) between its ends
 //! (orthographic projection), clamped to 0 when d > l. The seed leaves the
 //! sign open; the rules here pick it.

@@ -217,7 +217,7 @@ fn twist_about(axis: Vec3, from: Vec3, to: Vec3) -> Quat {
     Quat::from_axis_angle(axis, angle)
 }
 
-/// The seed's swivel rule (DESIGN §1 step 3) from a tracked middle joint,
+/// The seed's swivel rule (the seed paper's step 3) from a tracked middle joint,
 /// all relative to the root joint in the root's parent frame:
 /// 1. V = the component of the middle joint perpendicular to root→end;
 /// 2. θ = the signed angle from the swivel-zero direction to V (about the

@@ -1,4 +1,4 @@
-//! The solve stage (DESIGN §1 steps 2e and 3): tracked 2D points → 3D
+//! The solve stage (the seed paper's steps 2e and 3): tracked 2D points → 3D
 //! points → a [`Pose`] of the mocapd skeleton (BVH motion).
 //!
 //! Per frame:
@@ -300,7 +300,7 @@ impl SolveConfig {
 pub struct SolveInput {
     /// Capture time of the frame, s (drives the filter).
     pub time_s: f64,
-    /// Tracked 2D points, pixels (DESIGN §3 coordinates).
+    /// Tracked 2D points, pixels (init.json's coordinates).
     pub points_in_image: [Vec2; JOINT_COUNT],
     /// Tracking confidence per point in [0, 1] (carried; not used yet).
     pub confidence: [f32; JOINT_COUNT],

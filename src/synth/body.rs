@@ -21,7 +21,7 @@ pub const RIGHT: usize = 1;
 /// Every point the body is drawn from (one pose), in one frame (cm).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BodyPoints {
-    /// The 17 joints of DESIGN §2, indexed by [`Joint::index`].
+    /// The 17 joints (README, File formats: Joints), indexed by [`Joint::index`].
     pub joints: [Vec3; JOINT_COUNT],
     /// Top of the head (vertex).
     pub head_top: Vec3,

@@ -1,4 +1,4 @@
-//! Built-in motions on a simple 17-joint skeleton (DESIGN §2 names, T-pose
+//! Built-in motions on a simple 17-joint skeleton (the README's joint names, T-pose
 //! rest): the demo (stands with the arms down, raises the right arm, waves,
 //! and lowers it again, with a little sway; 5.5 s at 30 fps), the seed
 //! paper's failure cases D and E, and three scripted whole-body motions
@@ -50,7 +50,7 @@ fn ramp(t: f32, t0: f32, t1: f32) -> f32 {
     s * s * (3.0 - 2.0 * s)
 }
 
-/// The skeleton of the built-in motions: DESIGN §2 names, T-pose rest, cm,
+/// The skeleton of the built-in motions: the README's joint names, T-pose rest, cm,
 /// Y up, facing +Z; proportions after Drillis & Contini for 170 cm.
 fn hierarchy() -> Vec<BvhJoint> {
     // Indices follow push order; parents precede children.

@@ -1,6 +1,6 @@
 //! Synthetic webcam recordings of real motion capture (`mocapd synth`).
 //!
-//! A BVH clip is retargeted to the 17 joints of DESIGN §2, scaled to the
+//! A BVH clip is retargeted to the 17 joints (README, File formats: Joints), scaled to the
 //! subject's height, turned to face the camera, pinned in depth and
 //! resampled to the video rate; it is then drawn as shaded capsules in front
 //! of a static room and filmed by a pinhole camera with optics blur, sensor
@@ -12,7 +12,7 @@
 //! - `video.mp4`: the recording (H.264 when OpenCV's FFmpeg has it, else
 //!   MPEG-4 part 2);
 //! - `init.json`: the true initial points at the first frame the person is
-//!   present (DESIGN §3);
+//!   present (README, File formats: init.json);
 //! - `truth.jsonl`: one line per video frame, see [`TruthLine`];
 //! - `masks/NNNNN.png`: the person's silhouette (255 = person) per frame,
 //!   without the shadow;

@@ -1,5 +1,5 @@
-//! Retargeting: find the 17 joints of DESIGN §2 (plus head top, hand tips and
-//! toe tips) in an arbitrary mocap skeleton, by joint-name patterns for the
+//! Retargeting: find the 17 joints (README, File formats: Joints), plus
+//! head top, hand tips and toe tips, in an arbitrary mocap skeleton, by joint-name patterns for the
 //! wrists, ankles, head and neck and by the tree structure for the rest.
 //!
 //! Anthropometric fractions of stature H are from Drillis & Contini (1966),
@@ -13,15 +13,18 @@ use crate::bvh::Bvh;
 use crate::skeleton::{Joint, JOINT_COUNT};
 
 /// Wrist names, tried in order (case-insensitive): CMU 131 has both
-/// `LeftWrist` and a `lhand` below it, so the wrist goes first.
-const WRIST_NAMES: [[&str; 4]; 2] = [
-    ["LeftWrist", "LeftHand", "Hand_L", "L_Hand"],
-    ["RightWrist", "RightHand", "Hand_R", "R_Hand"],
+/// `LeftWrist` and a `lhand` below it, so the wrist goes first; the Daz
+/// conversion of CMU names it `lHand` (and the elbow `lForeArm`, the
+/// shoulder `lShldr`, found through the tree).
+const WRIST_NAMES: [[&str; 5]; 2] = [
+    ["LeftWrist", "LeftHand", "Hand_L", "L_Hand", "lHand"],
+    ["RightWrist", "RightHand", "Hand_R", "R_Hand", "rHand"],
 ];
-/// Ankle names (CMU both schemes, Bandai, ACCAD, mocapd's own skeleton).
-const ANKLE_NAMES: [[&str; 4]; 2] = [
-    ["LeftAnkle", "LeftFoot", "Foot_L", "L_Foot"],
-    ["RightAnkle", "RightFoot", "Foot_R", "R_Foot"],
+/// Ankle names (CMU both schemes, Bandai, ACCAD, mocapd's own skeleton,
+/// the Daz conversion of CMU: `lFoot` below `lShin` below `lThigh`).
+const ANKLE_NAMES: [[&str; 5]; 2] = [
+    ["LeftAnkle", "LeftFoot", "Foot_L", "L_Foot", "lFoot"],
+    ["RightAnkle", "RightFoot", "Foot_R", "R_Foot", "rFoot"],
 ];
 /// The head joint: in mocap skeletons it sits at the base of the skull.
 const HEAD_NAMES: [&str; 1] = ["Head"];
@@ -65,7 +68,7 @@ pub struct SourceSkeleton {
 /// Why a skeleton cannot be retargeted: our joints that matched nothing.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Unmatched {
-    /// Names of our joints (DESIGN §2) not found.
+    /// Names of our joints (README, File formats: Joints) not found.
     pub joints: Vec<&'static str>,
 }
 

@@ -31,8 +31,30 @@ fn shared_clips() -> Option<Vec<std::path::PathBuf>> {
 #[test]
 fn every_shared_clip_parses_and_round_trips() {
     let Some(clips) = shared_clips() else { return };
-    // 4 CMU, 10 Bandai and 7 ACCAD clips.
-    assert_eq!(clips.len(), 21, "{clips:?}");
+    // 4 CMU, 23 Bandai, 7 ACCAD and 6 CMU (Daz conversion) clips: a clip
+    // added to the data folder must be counted here, so that a folder that
+    // went missing cannot pass unseen.
+    let per_folder = |folder: &str| {
+        clips
+            .iter()
+            .filter(|p| {
+                p.parent()
+                    .and_then(|d| d.file_name())
+                    .is_some_and(|d| d == folder)
+            })
+            .count()
+    };
+    assert_eq!(
+        [
+            per_folder("cmu"),
+            per_folder("bandai"),
+            per_folder("accad"),
+            per_folder("cmu-daz")
+        ],
+        [4, 23, 7, 6],
+        "{clips:?}"
+    );
+    assert_eq!(clips.len(), 40, "{clips:?}");
     for path in &clips {
         let bvh = Bvh::read_file(path).unwrap_or_else(|e| panic!("{e}"));
         assert!(

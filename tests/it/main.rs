@@ -8,6 +8,7 @@ mod bvh;
 mod capture;
 mod cli;
 mod daemon;
+mod layout;
 mod overlap;
 mod pipeline;
 mod recorder;

@@ -1,4 +1,4 @@
-//! Integration tests of the live BVH stream server (DESIGN §4, issue 6
+//! Integration tests of the live BVH stream server (README, File formats: Live BVH stream; issue 6
 //! item 4), on loopback with port 0 only. Every socket read has a timeout
 //! and every wait loop a deadline, so no test can hang.
 

@@ -1,4 +1,4 @@
-//! Integration tests of the VMC sender (DESIGN §4), loopback only: a UDP
+//! Integration tests of the VMC sender (README, File formats: VMC), loopback only: a UDP
 //! receiver on 127.0.0.1:0 decodes what `VmcSender` sends with rosc.
 //! Every receive has a timeout, so no test hangs.
 

@@ -1,5 +1,5 @@
 //! What goes on the wire: the `bvh` greeting and the per-frame lines of
-//! both formats (DESIGN §4, BVH stream).
+//! both formats (README, File formats: Live BVH stream).
 
 use std::fmt::Write as _;
 
