@@ -320,19 +320,84 @@ fn print_table(tracker: &str, scores: &[ClipScore]) {
     per_joint("MPJPE per joint, cm", &|s| s.per_joint_cm);
 }
 
-/// A quick end-to-end check on one arm clip: the pipeline's output is near
-/// the truth (generous bounds; the table below gives the figures).
+/// Measured on this clip (3 s, plain background) over synth seeds 1 to 6
+/// (`--seed`; the test renders seed 1), printed by [`quick_baselines`]:
+///
+/// | tracker | 2D error, % height | hold initial pose | ratio | MPJPE cm | depth 0 cm | depth 0 − MPJPE |
+/// |---|---|---|---|---|---|---|
+/// | `fit` (default), seed 1 | 0.39 | 4.25 | 0.092 | 4.50 | 5.12 | 0.63 |
+/// | `fit`, seeds 1–6 | 0.33–0.39 | 4.25 | 0.077–0.092 | 4.28–4.50 | 4.83–5.12 | 0.36–0.63 |
+/// | `seed`, seed 1 | 2.73 | 4.25 | 0.643 | 5.20 | 5.27 | 0.07 |
+/// | `seed`, seeds 1–6 | 2.62–2.73 | 4.25 | 0.618–0.643 | 4.66–5.20 | 5.08–5.27 | 0.05–0.53 |
+///
+/// "Hold initial pose" is the 2D error of a tracker that never moves from
+/// the initial frame's true points; "depth 0" is the same track solved with
+/// every limb in the image plane (`depth_sign = "zero"`), computed here on
+/// the same render. The bounds below sit between the measured figures and
+/// those baselines, so a tracker that stops following the arm, or a depth
+/// rule no better than depth 0, fails.
+const QUICK_CLIP: &str = "bandai/dataset-2_wave-right-hand_normal_018.bvh";
+
+/// `fit`'s 2D error must stay below this share of holding the initial pose
+/// (measured at most 0.092: room for a 2× regression, none for a tracker
+/// that follows the arm only half the way).
+const QUICK_FIT_MAX_HOLD_RATIO: f32 = 0.2;
+/// `fit`'s take must beat its depth-0 baseline by at least this (cm;
+/// measured margin 0.36 to 0.63 cm, 0.63 on the rendered seed).
+const QUICK_FIT_MIN_DEPTH0_GAIN_CM: f32 = 0.2;
+/// `seed`'s 2D error must stay below this share of holding the initial
+/// pose (measured at most 0.643).
+const QUICK_SEED_MAX_HOLD_RATIO: f32 = 0.8;
+
+/// A quick end-to-end check on one arm clip, for the default tracker
+/// (`fit`) and the seed tracker: each 2D track is clearly better than
+/// holding the initial pose, and each take's MPJPE is no worse than the
+/// same track solved at depth 0 (figures and margins above).
 #[test]
 fn quick() {
-    let Some(clip) = shared_clip("bandai/dataset-2_wave-right-hand_normal_018.bvh") else {
+    let Some(clip) = shared_clip(QUICK_CLIP) else {
         return;
     };
     let dir = tempfile::tempdir().expect("tempdir");
     render(&clip, dir.path(), 3.0, "plain");
-    let s = score("wave right hand", dir.path(), "seed");
-    print_table("seed", std::slice::from_ref(&s));
-    assert!(s.track_pct < 5.0, "2D error {:.2} % of height", s.track_pct);
-    assert!(s.mpjpe_cm[0] < 15.0, "MPJPE {:.2} cm", s.mpjpe_cm[0]);
+    assert_eq!(
+        mocapd::track::TrackerKind::default(),
+        mocapd::track::TrackerKind::Fit,
+        "quick checks `fit` as the default tracker"
+    );
+
+    let fit = score("wave right hand", dir.path(), "fit");
+    print_table("fit", std::slice::from_ref(&fit));
+    assert!(fit.frames > 60, "fit tracked {} frames", fit.frames);
+    assert!(
+        fit.track_pct < QUICK_FIT_MAX_HOLD_RATIO * fit.hold_pct,
+        "fit: 2D error {:.2} % of height vs holding the initial pose {:.2} %",
+        fit.track_pct,
+        fit.hold_pct
+    );
+    assert!(
+        fit.mpjpe_cm[0] < fit.mpjpe_cm[1] - QUICK_FIT_MIN_DEPTH0_GAIN_CM,
+        "fit: MPJPE {:.2} cm vs depth 0 {:.2} cm",
+        fit.mpjpe_cm[0],
+        fit.mpjpe_cm[1]
+    );
+
+    let seed = score("wave right hand", dir.path(), "seed");
+    print_table("seed", std::slice::from_ref(&seed));
+    assert!(
+        seed.track_pct < QUICK_SEED_MAX_HOLD_RATIO * seed.hold_pct,
+        "seed: 2D error {:.2} % of height vs holding the initial pose {:.2} %",
+        seed.track_pct,
+        seed.hold_pct
+    );
+    // Measured 5.20 vs 5.27 cm on this render (no margin to spare: the
+    // seed tracker's take only just beats depth 0 here).
+    assert!(
+        seed.mpjpe_cm[0] < seed.mpjpe_cm[1],
+        "seed: MPJPE {:.2} cm vs depth 0 {:.2} cm",
+        seed.mpjpe_cm[0],
+        seed.mpjpe_cm[1]
+    );
 }
 
 /// The accuracy table's clips: (clip under `../shared/data/mocap`, or
@@ -768,4 +833,32 @@ fn depth_model_sweep() {
         &format!("MPJPE cm: per_bone, then legs limb with middle_fit {MIDDLE_FITS:?}: (fit points, true points) each; then depth 0 and toward camera on fit points"),
         &rows,
     );
+}
+
+/// The figures behind [`quick`]'s bounds: its clip over synth seeds 1 to 6,
+/// both trackers, against holding the initial pose and depth 0:
+/// `cargo test --release --test it accuracy::quick_baselines -- --ignored --nocapture`.
+#[test]
+#[ignore = "measurement; prints the figures behind quick's bounds"]
+fn quick_baselines() {
+    let Some(clip) = shared_clip(QUICK_CLIP) else {
+        return;
+    };
+    for seed in 1..=6 {
+        let dir = tempfile::tempdir().expect("tempdir");
+        render_seeded(&clip, dir.path(), 3.0, "plain", seed);
+        for tracker in ["fit", "seed"] {
+            let s = score("wave right hand", dir.path(), tracker);
+            println!(
+                "synth seed {seed}, {tracker}: 2D {:.3} %, hold {:.3} %, ratio {:.3}; \
+                 MPJPE {:.3} cm, depth 0 {:.3} cm, toward camera {:.3} cm",
+                s.track_pct,
+                s.hold_pct,
+                s.track_pct / s.hold_pct,
+                s.mpjpe_cm[0],
+                s.mpjpe_cm[1],
+                s.mpjpe_cm[2]
+            );
+        }
+    }
 }
