@@ -188,13 +188,27 @@ fn count_labels(found: &ImageGray8, truth: &ImageGray8, s: &mut Scores) {
     }
 }
 
-fn rate((hits, trials): (usize, usize)) -> f32 {
-    if trials == 0 {
-        1.0
-    } else {
-        hits as f32 / trials as f32
-    }
+/// Hit rate of `(hits, trials)`; zero trials is a failure, not a rate of
+/// 1: a check with nothing to check must not pass.
+fn rate(what: &str, (hits, trials): (usize, usize)) -> f32 {
+    assert!(trials > 0, "{what}: no trials, so no rate to check");
+    hits as f32 / trials as f32
 }
+
+/// `hits / trials` for the log only (0 when there were no trials).
+fn share((hits, trials): (usize, usize)) -> f32 {
+    hits as f32 / trials.max(1) as f32
+}
+
+/// Least trials per face or hand blob, as a share of the frames scored.
+/// Measured (`check`'s log): every frame on the demo and the Bandai and
+/// ACCAD clips; least 65 of 116 frames (0.56), the CMU walk's left hand,
+/// which passes behind the trunk on each stride.
+const MIN_BLOB_TRIALS_OF_FRAMES: f32 = 0.5;
+/// Least tip trials (hand and foot tips together) per frame scored.
+/// Measured: least 156 over 116 frames (1.34, the CMU walk, feet only: no
+/// hand tip leaves the trunk there), 2 to 2.8 on the others.
+const MIN_TIP_TRIALS_PER_FRAME: f32 = 1.0;
 
 /// Runs the stage over a recording: background from every frame before
 /// the initial one, the subject learnt at it, then every frame scored.
@@ -350,11 +364,11 @@ fn check(name: &str, s: &Scores) {
         s.frames,
         s.mean_iou,
         s.min_iou,
-        rate(s.blobs[0]),
-        rate(s.blobs[1]),
-        rate(s.blobs[2]),
+        share(s.blobs[0]),
+        share(s.blobs[1]),
+        share(s.blobs[2]),
         s.blobs,
-        rate(s.tips),
+        share(s.tips),
         s.tips,
         s.hand_tips,
         s.foot_tips,
@@ -365,12 +379,28 @@ fn check(name: &str, s: &Scores) {
     assert!(s.min_iou >= 0.93, "{name}: min IoU {}", s.min_iou);
     for (k, target) in ["face", "left hand", "right hand"].iter().enumerate() {
         assert!(
-            rate(s.blobs[k]) >= 0.95,
+            s.blobs[k].1 as f32 >= MIN_BLOB_TRIALS_OF_FRAMES * s.frames as f32,
+            "{name}: {target} blob checked on {} of {} frames only",
+            s.blobs[k].1,
+            s.frames
+        );
+        assert!(
+            rate(&format!("{name}: {target} blob"), s.blobs[k]) >= 0.95,
             "{name}: {target} blob rate {:?}",
             s.blobs[k]
         );
     }
-    assert!(rate(s.tips) >= 0.90, "{name}: tip rate {:?}", s.tips);
+    assert!(
+        s.tips.1 as f32 >= MIN_TIP_TRIALS_PER_FRAME * s.frames as f32,
+        "{name}: {} tip trials over {} frames",
+        s.tips.1,
+        s.frames
+    );
+    assert!(
+        rate(&format!("{name}: tips"), s.tips) >= 0.90,
+        "{name}: tip rate {:?}",
+        s.tips
+    );
     assert!(
         s.label_accuracy() >= MIN_LABEL_ACCURACY,
         "{name}: label accuracy {} ({per_class:?})",
