@@ -188,7 +188,8 @@ fn takes(
 
 /// Short run (a few takes): the defended rule beats depth 0 and "toward the
 /// camera" on arm and whole-body motion through a pinhole camera with
-/// noisy points, and the true sign beats everything.
+/// noisy points, and the true sign beats every rule, with the One Euro
+/// filter and without.
 #[test]
 fn plausible_sign_beats_depth_zero_and_toward_camera() {
     for (label, kind) in [
@@ -197,7 +198,7 @@ fn plausible_sign_beats_depth_zero_and_toward_camera() {
     ] {
         let takes = takes(kind, 0..4, &pinhole(), NOISE_PX);
         let scores = table(&format!("{label}, pinhole, {NOISE_PX} px noise"), &takes);
-        let (truth, zero, toward, plausible) = (scores[0].1, scores[1].1, scores[2].1, scores[3].1);
+        let (zero, toward, plausible) = (scores[1].1, scores[2].1, scores[3].1);
         assert!(
             plausible.mpjpe_cm < zero.mpjpe_cm,
             "{label}: {plausible:?} vs depth 0 {zero:?}"
@@ -211,10 +212,24 @@ fn plausible_sign_beats_depth_zero_and_toward_camera() {
                 "{label}: {plausible:?} vs toward {toward:?}"
             );
         }
-        assert!(
-            truth.mpjpe_cm <= plausible.mpjpe_cm + 0.5,
-            "{label}: true sign {truth:?}"
-        );
+        // The true sign beats every rule, strictly, filtered and not.
+        // Measured (One Euro / no filter, cm): arms true 3.15 / 3.14,
+        // plausible 3.28 / 3.31, toward 3.31 / 3.36, depth 0 7.70 / 7.74;
+        // whole body true 4.93 / 4.55, plausible 6.24 / 5.87, toward
+        // 8.86 / 8.84, depth 0 12.99 / 13.01. The closest call is arms,
+        // 0.13 cm (filtered) and 0.17 cm (no filter) ahead of plausible.
+        let by_filter: [(&str, fn(&(Score, Score)) -> Score); 2] =
+            [("One Euro", |s| s.1), ("no filter", |s| s.0)];
+        for (filter, pick) in by_filter {
+            let truth = pick(&scores[0]);
+            for (k, name) in [(1, "depth 0"), (2, "toward camera"), (3, "plausible")] {
+                let other = pick(&scores[k]);
+                assert!(
+                    truth.mpjpe_cm < other.mpjpe_cm,
+                    "{label}, {filter}: true sign {truth:?} vs {name} {other:?}"
+                );
+            }
+        }
     }
 }
 
