@@ -316,8 +316,14 @@ fn a_hundred_vanishing_clients_leave_the_server_healthy() {
     assert_eq!(seen, (start..index).collect::<Vec<_>>());
 }
 
-/// One frame of Axis Neuron's string BVH broadcast, parsed from its
-/// description: `<avatar index> <avatar name> <values…> ||` then CRLF.
+/// One frame of Axis Neuron's string BVH broadcast, decoded by this test's
+/// own parser ([`parse_neuron_frame`]), not by Axis Neuron, MotionBuilder or
+/// any other real receiver: none is run here. The parser is written from
+/// the published format, `<avatar index> <avatar name> v1 … vN ||` then
+/// CRLF, and shares no code with the server (`mocapd` has only the encoder,
+/// `output::stream::format`), so it checks the bytes on the wire against
+/// the format as documented, not the encoder against itself. That a real
+/// client accepts them is not tested.
 #[derive(Debug, PartialEq)]
 struct NeuronFrame {
     avatar_index: u32,
@@ -363,7 +369,7 @@ fn parse_neuron_frame(line: &str) -> Result<NeuronFrame, String> {
 }
 
 #[test]
-fn neuron_frames_parse_with_an_axis_neuron_receiver() {
+fn neuron_frames_decode_with_the_tests_own_parser_of_the_published_format() {
     let (_, header) = header();
     let skeleton = skeleton();
     let mut server = bind(
@@ -401,7 +407,7 @@ fn neuron_frames_parse_with_an_axis_neuron_receiver() {
 }
 
 #[test]
-fn the_receiver_rejects_malformed_neuron_frames() {
+fn the_tests_neuron_parser_rejects_malformed_frames() {
     assert!(parse_neuron_frame("0 a 1 2 ||\r\n").is_ok());
     assert!(parse_neuron_frame("0 a 1 2\r\n").is_err());
     assert!(parse_neuron_frame("0 a 1 2 ||\n").is_err());
