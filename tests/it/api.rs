@@ -190,6 +190,119 @@ fn status_shows_tracking_and_record_stop_and_start_split_the_take() {
     assert_eq!(closed_frames(&first), first_frames);
 }
 
+/// `fps` and `latency_ms` of one `/status` answer are present and
+/// plausible: `fps` null (no full window yet) or a finite rate ≥ 0;
+/// `latency_ms` null or `{p50, p99}` with 0 < p50 ≤ p99. Returns whether
+/// the latency was measured.
+fn check_timing_fields(status: &Value) -> bool {
+    let fields = status.as_object().expect("/status is an object");
+    assert!(fields.contains_key("fps"), "no fps: {status}");
+    assert!(fields.contains_key("latency_ms"), "no latency_ms: {status}");
+    let fps = &status["fps"];
+    assert!(
+        fps.is_null() || fps.as_f64().is_some_and(|f| f.is_finite() && f >= 0.0),
+        "fps {fps}"
+    );
+    let latency = &status["latency_ms"];
+    if latency.is_null() {
+        return false;
+    }
+    let (p50, p99) = (
+        latency["p50"].as_f64().expect("latency_ms.p50 is a number"),
+        latency["p99"].as_f64().expect("latency_ms.p99 is a number"),
+    );
+    assert!(p50 > 0.0 && p50 <= p99 && p99.is_finite(), "{latency}");
+    true
+}
+
+/// Every `/status` answer during a run has the README's `fps` and
+/// `latency_ms: {p50, p99} or null`: null before any line reached a stream
+/// client, then measured (0 < p50 ≤ p99) and never null again while the
+/// client stays, with `fps` > 0 by then; `frames` never goes back.
+///
+/// It also prints how long the 200-odd answers took (median, p99), the
+/// README's "`GET /status` during a run" figure; nothing asserts on those
+/// times (they are the machine's, not the daemon's).
+#[test]
+fn status_timing_fields_are_present_and_plausible_on_every_answer() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    // 10 s in real time: polling needs about 3 s of tracking.
+    let rec = recording_with(dir.path(), 300, &[]);
+    let takes = dir.path().join("takes");
+    let init = init_arg(&rec);
+    let mut child = spawn_daemon(&rec, &takes, &["--init", &init, "--api", "127.0.0.1:0"]);
+    let ports = announced(&mut child);
+    let port = ports.api;
+
+    // Before a stream client: no line sent, so no latency.
+    let first = get(port, "/status");
+    assert_eq!(first.status, 200, "{:?}", first.json);
+    assert!(
+        !check_timing_fields(&first.json),
+        "latency before any client: {}",
+        first.json
+    );
+    let mut client = TcpStream::connect(("127.0.0.1", ports.stream)).expect("stream");
+    let reader = std::thread::spawn(move || {
+        let mut sink = Vec::new();
+        let _ = client.read_to_end(&mut sink);
+        sink.len()
+    });
+
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let mut times = Vec::new();
+    let (mut measured_polls, mut last_frames) = (0usize, 0u64);
+    let mut measured_status = Value::Null;
+    while times.len() < 200 || measured_polls < 20 {
+        assert!(
+            Instant::now() < deadline,
+            "{} answers, {measured_polls} with a latency",
+            times.len()
+        );
+        let asked = Instant::now();
+        let answer = get(port, "/status");
+        times.push(asked.elapsed());
+        assert_eq!(answer.status, 200, "{:?}", answer.json);
+        let status = answer.json;
+        let frames = status["frames"].as_u64().expect("frames");
+        assert!(frames >= last_frames, "frames {frames} after {last_frames}");
+        last_frames = frames;
+        if check_timing_fields(&status) {
+            measured_polls += 1;
+            measured_status = status;
+        } else {
+            assert_eq!(
+                measured_polls, 0,
+                "latency null again after it was measured: {status}"
+            );
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    // By the time lines reach the client the input rate is measured too.
+    assert!(
+        measured_status["fps"].as_f64().is_some_and(|f| f > 0.0),
+        "{measured_status}"
+    );
+    assert!(
+        measured_status["frames"].as_u64() > Some(0),
+        "{measured_status}"
+    );
+    assert_eq!(measured_status["stream_clients"], 1, "{measured_status}");
+    times.sort();
+    let at = |q: f64| times[((times.len() - 1) as f64 * q).round() as usize];
+    println!(
+        "GET /status during a run: {} requests, median {:.2} ms, p99 {:.2} ms (last: {measured_status})",
+        times.len(),
+        at(0.5).as_secs_f64() * 1e3,
+        at(0.99).as_secs_f64() * 1e3
+    );
+    finish(&mut child);
+    assert!(
+        reader.join().expect("reader") > 0,
+        "the client got the stream"
+    );
+}
+
 #[test]
 fn without_init_the_daemon_waits_and_post_init_starts_tracking() {
     let dir = tempfile::tempdir().expect("tempdir");
@@ -205,6 +318,11 @@ fn without_init_the_daemon_waits_and_post_init_starts_tracking() {
         let status = get(port, "/status").json;
         let state = state_of(&status).to_string();
         assert!(status["take"].is_null(), "no take before an init: {status}");
+        // No client and no frame solved: nothing measured yet.
+        assert!(
+            !check_timing_fields(&status),
+            "latency before an init: {status}"
+        );
         if states.last() != Some(&state) {
             states.push(state.clone());
         }
