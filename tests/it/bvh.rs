@@ -7,10 +7,7 @@ use crate::util::{shared_clip, shared_mocap_dir};
 
 /// Every `.bvh` under `../shared/data/mocap/*/`, sorted.
 fn shared_clips() -> Option<Vec<std::path::PathBuf>> {
-    let Some(dir) = shared_mocap_dir() else {
-        eprintln!("SKIPPED: ../shared/data/mocap is absent");
-        return None;
-    };
+    let dir = shared_mocap_dir()?;
     let mut clips = Vec::new();
     for folder in std::fs::read_dir(&dir).expect("mocap dir lists") {
         let folder = folder.expect("dir entry").path();

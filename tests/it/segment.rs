@@ -18,19 +18,10 @@ use opencv::videoio::{VideoCapture, CAP_ANY};
 
 use crate::util;
 
-/// A shared clip (`../shared/data/mocap`, or `MOCAPD_MOCAP_DIR`), or `None`
-/// after saying why the test is skipped.
+/// A shared clip (see [`util::shared_clip`]), or `None` after saying why
+/// the test is skipped (a failure when `MOCAPD_REQUIRE_DATA` is set).
 fn clip(relative: &str) -> Option<PathBuf> {
-    let dir = util::shared_mocap_dir().or_else(|| {
-        std::env::var_os("MOCAPD_MOCAP_DIR")
-            .map(PathBuf::from)
-            .filter(|d| d.is_dir())
-    });
-    let path = dir.map(|d| d.join(relative)).filter(|p| p.is_file());
-    if path.is_none() {
-        eprintln!("SKIPPED: ../shared/data/mocap/{relative} is absent");
-    }
-    path
+    util::shared_clip(relative)
 }
 
 /// One decoded recording with its truth.

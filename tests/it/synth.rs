@@ -13,25 +13,10 @@ use opencv::videoio::{VideoCapture, CAP_ANY};
 
 use crate::util;
 
-/// The shared mocap clips: `../shared/data/mocap` (see `util`), or the
-/// directory in `MOCAPD_MOCAP_DIR` when testing from a checkout elsewhere.
-fn mocap_dir() -> Option<PathBuf> {
-    util::shared_mocap_dir().or_else(|| {
-        std::env::var_os("MOCAPD_MOCAP_DIR")
-            .map(PathBuf::from)
-            .filter(|d| d.is_dir())
-    })
-}
-
-/// One shared clip, or `None` after saying why the test is skipped.
+/// One shared clip (see [`util::shared_clip`]), or `None` after saying why
+/// the test is skipped (a failure when `MOCAPD_REQUIRE_DATA` is set).
 fn clip(relative: &str) -> Option<PathBuf> {
-    let path = mocap_dir()
-        .map(|d| d.join(relative))
-        .filter(|p| p.is_file());
-    if path.is_none() {
-        eprintln!("SKIPPED: ../shared/data/mocap/{relative} is absent");
-    }
-    path
+    util::shared_clip(relative)
 }
 
 fn small(duration_s: f64) -> SynthOptions {
@@ -300,10 +285,7 @@ const MIN_IOU: f64 = 0.85;
 
 /// Every `.bvh` under the shared mocap folders, sorted.
 fn shared_clips() -> Option<Vec<PathBuf>> {
-    let Some(dir) = mocap_dir() else {
-        eprintln!("SKIPPED: ../shared/data/mocap is absent");
-        return None;
-    };
+    let dir = util::shared_mocap_dir()?;
     let mut clips: Vec<PathBuf> = std::fs::read_dir(&dir)
         .expect("mocap dir")
         .flatten()
