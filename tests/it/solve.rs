@@ -218,9 +218,8 @@ fn plausible_sign_beats_depth_zero_and_toward_camera() {
         // whole body true 4.93 / 4.55, plausible 6.24 / 5.87, toward
         // 8.86 / 8.84, depth 0 12.99 / 13.01. The closest call is arms,
         // 0.13 cm (filtered) and 0.17 cm (no filter) ahead of plausible.
-        let by_filter: [(&str, fn(&(Score, Score)) -> Score); 2] =
-            [("One Euro", |s| s.1), ("no filter", |s| s.0)];
-        for (filter, pick) in by_filter {
+        for (filter, filtered) in [("One Euro", true), ("no filter", false)] {
+            let pick = |s: &(Score, Score)| if filtered { s.1 } else { s.0 };
             let truth = pick(&scores[0]);
             for (k, name) in [(1, "depth 0"), (2, "toward camera"), (3, "plausible")] {
                 let other = pick(&scores[k]);
