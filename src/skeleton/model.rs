@@ -217,7 +217,15 @@ impl Skeleton {
                 BvhJoint {
                     name: joint.name().to_owned(),
                     parent: joint.parent().map(Joint::index),
-                    offset: self.rest_offsets_cm[joint.index()],
+                    // The root's position channels carry the absolute hips
+                    // position, so its OFFSET is zero: three.js's
+                    // BVHLoader adds a root OFFSET to them, Blender's
+                    // importer does not, and with zero both agree.
+                    offset: if joint.parent().is_none() {
+                        Vec3::ZERO
+                    } else {
+                        self.rest_offsets_cm[joint.index()]
+                    },
                     channels,
                     end_site: self.end_sites_cm[joint.index()],
                 }

@@ -264,4 +264,11 @@ fn hierarchy_has_the_design_channels() {
         ["Head", "LeftHand", "RightHand", "LeftFoot", "RightFoot"]
     );
     assert_eq!(bvh.channel_count(), BVH_VALUE_COUNT);
+    // The root OFFSET is zero and the position channels carry where the
+    // hips are: at rest, standing height above the floor.
+    assert_eq!(bvh.joints[0].offset, glam::Vec3::ZERO);
+    let rest = Pose::rest(&skeleton()).to_bvh_values();
+    let hips_height_cm = skeleton().rest_offsets_cm[Joint::Hips.index()].y;
+    assert!(hips_height_cm > 50.0, "{hips_height_cm}");
+    assert_eq!(rest[..3], [0.0, hips_height_cm, 0.0]);
 }

@@ -5,7 +5,7 @@
 //! the same take solved with depth 0 and with every limb toward the camera.
 //!
 //! `accuracy::quick` runs in the suite; `accuracy::table` (ignored) prints
-//! the README's table:
+//! the table in MEASUREMENTS.md (beside this file):
 //! `cargo test --release --test it accuracy::table -- --ignored --nocapture`.
 
 use std::path::{Path, PathBuf};
@@ -462,7 +462,7 @@ fn render_table_clip(i: usize, seed: u64, dir: &Path) -> bool {
 }
 
 #[test]
-#[ignore = "long measurement; prints the README's accuracy table"]
+#[ignore = "long measurement; prints the accuracy table of MEASUREMENTS.md"]
 fn table() {
     let trackers = std::env::var("MOCAPD_TRACKERS").unwrap_or_else(|_| "seed,fit".into());
     let seeds = seeds_from_env();

@@ -221,7 +221,7 @@ fn check_timing_fields(status: &Value) -> bool {
 /// client stays, with `fps` > 0 by then; `frames` never goes back.
 ///
 /// It also prints how long the 200-odd answers took (median, p99), the
-/// README's "`GET /status` during a run" figure; nothing asserts on those
+/// "`GET /status` during a run" figure of MEASUREMENTS.md; nothing asserts on those
 /// times (they are the machine's, not the daemon's).
 #[test]
 fn status_timing_fields_are_present_and_plausible_on_every_answer() {

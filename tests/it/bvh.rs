@@ -251,6 +251,11 @@ fn blender_import(specs: &[(&std::path::Path, &[usize])]) -> Option<Vec<serde_js
     let output = match command.output() {
         Ok(output) => output,
         Err(e) => {
+            assert!(
+                !crate::util::blender_required(),
+                "blender cannot run ({e}) and {} is set",
+                crate::util::REQUIRE_BLENDER_VAR
+            );
             eprintln!("SKIPPED: blender cannot run: {e}");
             return None;
         }

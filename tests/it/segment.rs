@@ -529,7 +529,7 @@ fn mog2_and_knn_find_the_person_and_shadow_aware_is_best() {
 /// The side-by-side IoU table of the three background methods on the
 /// recordings of the tests above (slow: `--ignored --nocapture`).
 #[test]
-#[ignore = "slow table for the README: cargo test --release --test it segment::background_methods_table -- --ignored --nocapture"]
+#[ignore = "slow table for MEASUREMENTS.md: cargo test --release --test it segment::background_methods_table -- --ignored --nocapture"]
 fn background_methods_table() {
     let mut recordings: Vec<(&str, tempfile::TempDir)> = Vec::new();
     let demo = |name: &'static str, opts: SynthOptions| {

@@ -2,7 +2,7 @@
 //! real clips in `../shared/data/mocap`, scored against their truth.
 //!
 //! `cargo test --test it track::` runs the assertions; the figures for the
-//! README come from the ignored `track::report_`* tests:
+//! measurement record (MEASUREMENTS.md) come from the ignored `track::report_`* tests:
 //! `cargo test --release --test it track::report -- --ignored --nocapture`.
 
 use std::path::Path;
@@ -96,7 +96,7 @@ fn fit_follows_arm_raising() {
 }
 
 #[test]
-#[ignore = "slow: renders and scores several clips; prints the README table"]
+#[ignore = "slow: renders and scores several clips; prints the table of MEASUREMENTS.md"]
 fn report_per_clip_and_tracker() {
     // MOCAPD_TRACK_CLIPS=raise,hop limits the table to those names.
     let only = std::env::var("MOCAPD_TRACK_CLIPS").ok();

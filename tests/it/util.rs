@@ -19,6 +19,15 @@ pub const REQUIRE_DATA_VAR: &str = "MOCAPD_REQUIRE_DATA";
 /// exist to try the skip / the failure.
 pub const MOCAP_DIR_VAR: &str = "MOCAPD_MOCAP_DIR";
 
+/// Set to `1` by `.ci/run`, which installs Blender: the import tests then
+/// fail when `blender` cannot run, instead of skipping.
+pub const REQUIRE_BLENDER_VAR: &str = "MOCAPD_REQUIRE_BLENDER";
+
+/// Whether [`REQUIRE_BLENDER_VAR`] is set (to anything but empty or `0`).
+pub fn blender_required() -> bool {
+    std::env::var_os(REQUIRE_BLENDER_VAR).is_some_and(|v| !v.is_empty() && v != "0")
+}
+
 /// Whether [`REQUIRE_DATA_VAR`] is set (to anything but empty or `0`).
 pub fn data_required() -> bool {
     std::env::var_os(REQUIRE_DATA_VAR).is_some_and(|v| !v.is_empty() && v != "0")
