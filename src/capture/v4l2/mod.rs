@@ -1,6 +1,10 @@
 //! V4L2 cameras through the v4l crate (Linux): mmap streaming with
 //! [`V4L2_BUFFERS`] buffers and a dequeue timeout, format and rate setting,
 //! the lockable controls, and the listing behind `mocapd devices`.
+//! Streams are stopped here, never by the v4l crate's `Drop` alone, which
+//! panics on a failed stop (see `stop.rs`).
+
+mod stop;
 
 use std::path::{Path, PathBuf};
 use std::time::Duration;
@@ -16,6 +20,7 @@ use v4l::video::capture::Parameters;
 use v4l::video::Capture;
 use v4l::{Device, Format, Fraction};
 
+use self::stop::stop_stream;
 use super::live::{
     fourcc_text, CameraError, CaptureFormat, DeviceOpener, FormatOffer, Interval, PixelFormat,
     RawFrame, VideoDevice, LOCK_STEPS,
@@ -42,8 +47,8 @@ const STEPWISE_FPS: [u32; 4] = [15, 25, 30, 60];
 /// A V4L2 capture device.
 pub struct V4l2Device {
     name: String,
-    /// Declared before `device` so that streaming stops before the file
-    /// is closed.
+    /// Stopped by [`V4l2Device::stop_streaming`] (on a format change and
+    /// in `Drop`, before `device` closes the file).
     stream: Option<Stream<'static>>,
     device: Device,
 }
@@ -116,8 +121,24 @@ impl V4l2Device {
         })
     }
 
+    /// Stops and releases the stream, if any, through [`stop_stream`]: a
+    /// failure is logged, never a panic.
+    fn stop_streaming(&mut self) {
+        if let Some(stream) = self.stream.take() {
+            stop_stream(stream, &self.name);
+        }
+    }
+
     fn io_error(&self, op: &'static str) -> impl FnOnce(std::io::Error) -> CameraError + '_ {
         move |e| CameraError::from_io(&self.name, op, e)
+    }
+}
+
+impl Drop for V4l2Device {
+    /// Every way a device ends (normal close, reconnect after an unplug,
+    /// an error, shutdown) stops its stream here first.
+    fn drop(&mut self) {
+        self.stop_streaming();
     }
 }
 
@@ -206,7 +227,7 @@ impl VideoDevice for V4l2Device {
 
     fn set_format(&mut self, wanted: &CaptureFormat) -> Result<CaptureFormat, CameraError> {
         // The format cannot change while buffers are mapped.
-        self.stream = None;
+        self.stop_streaming();
         let format = Format::new(wanted.width, wanted.height, FourCC::new(&wanted.fourcc));
         let got = self
             .device
