@@ -221,6 +221,28 @@ pub struct SynthArgs {
     /// Camera-to-subject distance in cm.
     #[arg(long, default_value_t = 350.0)]
     pub camera_distance_cm: f32,
+    /// Stand in a standard pose for the hold time (`--hold-s`), facing the
+    /// camera, then blend into the clip's first frame over 0.5 s: `t`
+    /// (arms straight out sideways, horizontal), `a` (arms straight, 45°
+    /// below horizontal), `down` (arms along the body, 8° off it), `crouch`
+    /// (knees bent, arms down: a start automatic initialisation must
+    /// refuse). The truth and init.json describe the pose exactly. Default:
+    /// hold the clip's first frame.
+    #[arg(long, value_enum)]
+    pub start_pose: Option<StartPoseArg>,
+    /// Sideways offset of the subject from the camera's optical axis, cm
+    /// (positive: image right).
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    pub subject_x_cm: f32,
+}
+
+/// `--start-pose`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum StartPoseArg {
+    T,
+    A,
+    Down,
+    Crouch,
 }
 
 /// `--sleeves`.

@@ -480,6 +480,17 @@ fn synth_options(args: &SynthArgs) -> SynthOptions {
         seed: args.seed,
         subject_height_cm: args.height_cm,
         camera_distance_cm: args.camera_distance_cm,
+        start_pose: args.start_pose.map(|p| {
+            use crate::cli::StartPoseArg;
+            use synth::StartPose;
+            match p {
+                StartPoseArg::T => StartPose::T,
+                StartPoseArg::A => StartPose::A,
+                StartPoseArg::Down => StartPose::Down,
+                StartPoseArg::Crouch => StartPose::Crouch,
+            }
+        }),
+        subject_x_cm: args.subject_x_cm,
     }
 }
 

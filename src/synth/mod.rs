@@ -8,6 +8,21 @@
 //! input conditions: background only first, then the person appears and
 //! holds the initial pose, then moves.
 //!
+//! The initial pose is the clip's first frame, held for `hold_s`, unless a
+//! start pose is asked for (`start_pose`, `mocapd synth --start-pose
+//! t|a|down|crouch`, see [`StartPose`]): then the subject stands upright
+//! facing the camera in that pose (T: arms straight out sideways,
+//! horizontal; A: arms straight, 45° below horizontal; down: arms along the
+//! body, 8° off it; crouch: knees bent, a pose automatic initialisation must
+//! refuse), legs straight below the hip joints, for `hold_s`, then blends
+//! into the clip's first frame over [`start::TRANSITION_S`] (each bone's
+//! rotation slerped, the root position interpolated), then the clip plays.
+//! The pose is built on the retargeted 17-joint body with the clip's bone
+//! lengths; `truth.jsonl` and `init.json` describe it exactly, so automatic
+//! initialisation can be scored against them. `subject_x_cm`
+//! (`--subject-x-cm`) moves the subject sideways off the optical axis
+//! (positive: image right); with a start pose the hips stand exactly there.
+//!
 //! Outputs in the output directory:
 //! - `video.mp4`: the recording (H.264 when OpenCV's FFmpeg has it, else
 //!   MPEG-4 part 2);
@@ -36,6 +51,7 @@ pub mod raycast;
 pub mod retarget;
 pub mod scene;
 mod sensor;
+pub mod start;
 mod writer;
 
 use std::path::{Path, PathBuf};
@@ -50,6 +66,7 @@ pub use demo::{
     side_twist_motion,
 };
 pub use scene::Background;
+pub use start::StartPose;
 
 use crate::bvh::{Bvh, BvhError};
 use crate::skeleton::{InitPoints, Joint, JOINT_COUNT};
@@ -120,6 +137,12 @@ pub struct SynthOptions {
     pub subject_height_cm: f32,
     /// Distance from the camera to the subject in cm (default 350).
     pub camera_distance_cm: f32,
+    /// Standard pose held before the clip, blending into its first frame
+    /// (default `None`: the clip's first frame is held).
+    pub start_pose: Option<StartPose>,
+    /// Sideways offset of the subject from the optical axis, cm (positive:
+    /// image right; default 0).
+    pub subject_x_cm: f32,
 }
 
 impl Default for SynthOptions {
@@ -145,6 +168,8 @@ impl Default for SynthOptions {
             seed: 1,
             subject_height_cm: 170.0,
             camera_distance_cm: 350.0,
+            start_pose: None,
+            subject_x_cm: 0.0,
         }
     }
 }
@@ -224,8 +249,16 @@ pub struct SynthReport {
     pub frames: u64,
     /// First frame with the person (the init.json frame).
     pub init_frame: u64,
-    /// First frame where the person moves.
+    /// First frame where the person moves (with a start pose, the start
+    /// of the blend into the clip).
     pub motion_start_frame: u64,
+    /// First frame showing the clip's first frame (after the blend from
+    /// the start pose; `motion_start_frame` without one).
+    pub clip_start_frame: u64,
+    /// The start pose held, if any.
+    pub start_pose: Option<StartPose>,
+    /// Sideways offset of the subject from the optical axis (cm).
+    pub subject_x_cm: f32,
     pub fps: f64,
     pub width: u32,
     pub height: u32,
@@ -267,6 +300,11 @@ pub struct TruthLine {
     /// Pixel positions of `HeadTop`, `LeftHandTip`, `RightHandTip`,
     /// `LeftToeTip`, `RightToeTip`.
     pub tips: serde_json::Map<String, serde_json::Value>,
+    /// With a start pose only: its weight in the drawn pose, 1 while held
+    /// (and before the person appears), falling to 0 over the blend, 0 in
+    /// the clip. `source_frame` is then the clip frame blended into.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start_pose_weight: Option<f64>,
 }
 
 /// Renders the BVH file `motion` into `out_dir` (created if needed).
@@ -325,6 +363,21 @@ pub fn synthesize_bvh(
         opts.duration_s,
         opts.subject_height_cm,
     );
+    let mut video_motion = video_motion;
+    if opts.subject_x_cm != 0.0 {
+        let shift = Vec3::new(opts.subject_x_cm, 0.0, 0.0);
+        for pose in &mut video_motion.poses {
+            *pose = pose.map(|p| p + shift);
+        }
+    }
+    let start_pose = opts.start_pose.map(|s| {
+        start::start_pose_points(
+            &video_motion.poses[0],
+            s,
+            opts.subject_x_cm,
+            opts.subject_height_cm,
+        )
+    });
     let timeline = Timeline::new(opts, video_motion.poses.len() as u64);
 
     let h = opts.subject_height_cm;
@@ -353,7 +406,19 @@ pub fn synthesize_bvh(
     for frame in 0..timeline.total {
         let present = frame >= timeline.init_frame;
         let k = timeline.motion_index(frame);
-        let pose = &video_motion.poses[k];
+        let (blended, start_pose_weight) = match (&start_pose, timeline.transition_index(frame)) {
+            (None, _) => (None, None),
+            (Some(s), None) if frame < timeline.motion_start_frame => (Some(*s), Some(1.0)),
+            (Some(_), None) => (None, Some(0.0)),
+            (Some(s), Some(t)) => {
+                let w = start::transition_weight(t, timeline.transition_frames);
+                (
+                    Some(start::blend(s, &video_motion.poses[0], w)),
+                    Some(1.0 - w as f64),
+                )
+            }
+        };
+        let pose = blended.as_ref().unwrap_or(&video_motion.poses[k]);
         let pose_in_camera = pose.map(|p| camera.camera_from_world(p));
         let render_started = Instant::now();
         let posed = present.then(|| PosedParts {
@@ -385,6 +450,7 @@ pub fn synthesize_bvh(
             present,
             video_motion.source_frames[k],
             &pose_in_camera,
+            start_pose_weight,
         );
         out.write_truth(&line)?;
         if frame == timeline.init_frame {
@@ -404,6 +470,9 @@ pub fn synthesize_bvh(
         frames: timeline.total,
         init_frame: timeline.init_frame,
         motion_start_frame: timeline.motion_start_frame,
+        clip_start_frame: timeline.clip_start_frame,
+        start_pose: opts.start_pose,
+        subject_x_cm: opts.subject_x_cm,
         fps: opts.fps,
         width: opts.width,
         height: opts.height,
@@ -430,12 +499,17 @@ pub fn synthesize_bvh(
     Ok(report)
 }
 
-/// Frame layout of the video: background only, then the held initial pose,
-/// then the motion.
+/// Frame layout of the video: background only, then the held initial pose
+/// (with a start pose, then the blend into the clip's first frame), then the
+/// motion.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 struct Timeline {
     init_frame: u64,
     motion_start_frame: u64,
+    /// Frames of the blend from the start pose (0 without one).
+    transition_frames: u64,
+    /// `motion_start_frame + transition_frames`: the clip's first frame.
+    clip_start_frame: u64,
     total: u64,
 }
 
@@ -443,17 +517,32 @@ impl Timeline {
     fn new(opts: &SynthOptions, motion_frames: u64) -> Timeline {
         let init_frame = (opts.background_s * opts.fps).round() as u64;
         let motion_start_frame = init_frame + (opts.hold_s * opts.fps).round() as u64;
-        let total = motion_start_frame + motion_frames.saturating_sub(1) + 1;
+        let transition_frames = if opts.start_pose.is_some() {
+            (start::TRANSITION_S * opts.fps).round() as u64
+        } else {
+            0
+        };
+        let clip_start_frame = motion_start_frame + transition_frames;
+        let total = clip_start_frame + motion_frames.saturating_sub(1) + 1;
         Timeline {
             init_frame,
             motion_start_frame,
+            transition_frames,
+            clip_start_frame,
             total: opts.max_frames.map_or(total, |m| total.min(m)),
         }
     }
 
     /// Index into the resampled motion for a video frame.
     fn motion_index(&self, frame: u64) -> usize {
-        frame.saturating_sub(self.motion_start_frame) as usize
+        frame.saturating_sub(self.clip_start_frame) as usize
+    }
+
+    /// Index into the blend from the start pose, for its frames.
+    fn transition_index(&self, frame: u64) -> Option<u64> {
+        (self.motion_start_frame..self.clip_start_frame)
+            .contains(&frame)
+            .then(|| frame - self.motion_start_frame)
     }
 }
 
@@ -518,6 +607,12 @@ fn validate(opts: &SynthOptions) -> Result<(), SynthError> {
             ),
         );
     }
+    if !(opts.subject_x_cm.is_finite() && opts.subject_x_cm.abs() <= 1000.0) {
+        return bad(
+            "subject_x_cm",
+            format!("{} must be -1000..=1000 cm", opts.subject_x_cm),
+        );
+    }
     if !(opts.noise_sigma.is_finite() && (0.0..=50.0).contains(&opts.noise_sigma)) {
         return bad(
             "noise_sigma",
@@ -543,6 +638,7 @@ fn truth_line(
     present: bool,
     source_frame: f64,
     pose_in_camera: &BodyPoints,
+    start_pose_weight: Option<f64>,
 ) -> TruthLine {
     let pixel = |p: Vec3| match camera.project(p) {
         Some(q) => serde_json::json!([q.x, q.y]),
@@ -574,5 +670,6 @@ fn truth_line(
         points,
         points_3d_cm,
         tips,
+        start_pose_weight,
     }
 }
