@@ -4,8 +4,8 @@ use std::path::{Path, PathBuf};
 
 use mocapd::skeleton::{InitPoints, Joint};
 use mocapd::synth::{
-    demo_motion, synthesize, synthesize_bvh, Background, Sleeves, SynthError, SynthOptions,
-    SynthReport, TruthLine,
+    demo_motion, start, synthesize, synthesize_bvh, Background, Sleeves, StartPose, SynthError,
+    SynthOptions, SynthReport, TruthLine,
 };
 use opencv::core::{Mat, MatTraitConst};
 use opencv::prelude::{MatTraitConstManual, VideoCaptureTrait};
@@ -664,4 +664,217 @@ fn label_images_agree_with_masks_and_name_each_part() {
         assert_eq!(at("LeftLowerLeg"), codes.lower, "frame {}", line.frame);
         assert_eq!(at("Head"), codes.skin, "frame {}", line.frame);
     }
+}
+
+/// The 3D truth of joint `j` (camera frame, cm).
+fn p3(line: &TruthLine, j: Joint) -> [f64; 3] {
+    let a = line.points_3d_cm[j.name()].as_array().expect("xyz");
+    [0, 1, 2].map(|i| a[i].as_f64().expect("number"))
+}
+
+/// Angle of the upper arm's image direction (shoulder to elbow) below the
+/// image horizontal, degrees (negative: above).
+fn upper_arm_below_horizontal_deg(line: &TruthLine, shoulder: Joint, elbow: Joint) -> f64 {
+    let [su, sv] = xy(&line.points[shoulder.name()]);
+    let [eu, ev] = xy(&line.points[elbow.name()]);
+    (ev - sv).atan2((eu - su).abs()).to_degrees()
+}
+
+fn render_demo(opts: &SynthOptions) -> (tempfile::TempDir, SynthReport) {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let report =
+        synthesize_bvh(&demo_motion(), "demo", dir.path(), opts, &mut |_, _| {}).expect("renders");
+    (dir, report)
+}
+
+/// Blend frames move no joint more than this many pixels per frame at
+/// 320x240 (the 0.5 s blend of a T-pose into the demo's arms-down first
+/// frame moves the hands about 6 px per frame).
+const MAX_BLEND_STEP_PX: f64 = 15.0;
+
+#[test]
+fn start_poses_are_held_with_their_arm_angles_then_blend_into_the_clip() {
+    let plain_opts = SynthOptions {
+        shadow: false,
+        ..small(0.5)
+    };
+    let (plain_dir, plain) = render_demo(&plain_opts);
+    let plain_truth = read_truth(plain_dir.path());
+    // (pose, lowest and highest accepted angle below horizontal).
+    for (pose, lo, hi) in [
+        (StartPose::T, -10.0, 10.0),
+        (StartPose::A, 35.0, 55.0),
+        (StartPose::Down, 70.0, 90.0),
+    ] {
+        let opts = SynthOptions {
+            start_pose: Some(pose),
+            ..plain_opts.clone()
+        };
+        let (dir, report) = render_demo(&opts);
+        let truth = check_recording(dir.path(), &report);
+        let blend_frames = (start::TRANSITION_S * opts.fps).round() as u64;
+        assert_eq!(
+            (
+                report.init_frame,
+                report.motion_start_frame,
+                report.clip_start_frame
+            ),
+            (15, 45, 45 + blend_frames),
+            "{pose:?}"
+        );
+        assert_eq!(report.frames, plain.frames + blend_frames, "{pose:?}");
+        let held = &truth[report.init_frame as usize..report.motion_start_frame as usize];
+        for line in held {
+            assert_eq!(line.points, held[0].points, "{pose:?} frame {}", line.frame);
+            assert_eq!(line.points_3d_cm, held[0].points_3d_cm, "{pose:?}");
+            assert_eq!(line.start_pose_weight, Some(1.0), "{pose:?}");
+        }
+        for (shoulder, elbow) in [
+            (Joint::LeftUpperArm, Joint::LeftLowerArm),
+            (Joint::RightUpperArm, Joint::RightLowerArm),
+        ] {
+            let below = upper_arm_below_horizontal_deg(&held[0], shoulder, elbow);
+            eprintln!(
+                "{pose:?} {}: {below:.1} deg below horizontal",
+                shoulder.name()
+            );
+            assert!(
+                (lo..=hi).contains(&below),
+                "{pose:?} {}: {below}",
+                shoulder.name()
+            );
+        }
+        // Upright, legs straight: the hips above the knees above the ankles
+        // on one image column each (within 3 px).
+        for leg in [
+            [Joint::LeftUpperLeg, Joint::LeftLowerLeg, Joint::LeftFoot],
+            [Joint::RightUpperLeg, Joint::RightLowerLeg, Joint::RightFoot],
+        ] {
+            let [h, k, a] = leg.map(|j| xy(&held[0].points[j.name()]));
+            assert!(
+                (h[0] - a[0]).abs() < 3.0 && (k[0] - a[0]).abs() < 3.0,
+                "{pose:?}"
+            );
+            assert!(h[1] < k[1] && k[1] < a[1], "{pose:?}");
+        }
+        // The blend is smooth and ends exactly at the clip, which then plays
+        // as without a start pose.
+        for w in truth[report.motion_start_frame as usize - 1..=report.clip_start_frame as usize]
+            .windows(2)
+        {
+            for j in Joint::ALL {
+                let ([u0, v0], [u1, v1]) = (xy(&w[0].points[j.name()]), xy(&w[1].points[j.name()]));
+                let step = (u1 - u0).hypot(v1 - v0);
+                assert!(
+                    step < MAX_BLEND_STEP_PX,
+                    "{pose:?} frame {}: {} moves {step:.1} px",
+                    w[1].frame,
+                    j.name()
+                );
+            }
+        }
+        for (k, line) in truth[report.clip_start_frame as usize..].iter().enumerate() {
+            let same = &plain_truth[plain.motion_start_frame as usize + k];
+            assert_eq!(line.points, same.points, "{pose:?} clip frame {k}");
+            assert_eq!(line.start_pose_weight, Some(0.0));
+        }
+        let iou = video_mask_iou(dir.path(), &report);
+        eprintln!("{pose:?} IoU {iou:.3}");
+        assert!(iou > MIN_IOU, "{pose:?} IoU {iou}");
+    }
+}
+
+#[test]
+fn without_a_start_pose_the_clip_s_first_frame_is_held_as_before() {
+    let (dir, report) = render_demo(&SynthOptions {
+        shadow: false,
+        ..small(0.5)
+    });
+    assert_eq!(report.start_pose, None);
+    assert_eq!(report.clip_start_frame, report.motion_start_frame);
+    let text = std::fs::read_to_string(dir.path().join("truth.jsonl")).expect("truth");
+    assert!(
+        !text.contains("start_pose_weight"),
+        "new field in the old truth"
+    );
+    let truth = read_truth(dir.path());
+    let first = &truth[report.motion_start_frame as usize];
+    assert_eq!(first.source_frame, 0.0);
+    for line in &truth[..report.motion_start_frame as usize] {
+        assert_eq!(line.points, first.points, "frame {}", line.frame);
+        assert_eq!(line.source_frame, 0.0);
+    }
+}
+
+#[test]
+fn subject_x_moves_the_subject_off_the_optical_axis() {
+    const X_CM: f64 = 60.0;
+    let (dir, report) = render_demo(&SynthOptions {
+        shadow: false,
+        start_pose: Some(StartPose::Down),
+        subject_x_cm: X_CM as f32,
+        ..small(0.3)
+    });
+    let truth = read_truth(dir.path());
+    let init = &truth[report.init_frame as usize];
+    // The camera sits on the room's centre line, unturned: the hips' camera
+    // x is the offset.
+    let hips = p3(init, Joint::Hips);
+    assert!((hips[0] - X_CM).abs() < 1e-3, "{hips:?}");
+    // The drawn person's centre column is right of the image centre by the
+    // pinhole offset.
+    let mask = mask_bytes(dir.path(), report.init_frame);
+    let w = report.width as usize;
+    let (sum, n) = mask
+        .iter()
+        .enumerate()
+        .filter(|(_, &m)| m == 255)
+        .fold((0.0, 0.0), |(s, n), (i, _)| {
+            (s + (i % w) as f64 + 0.5, n + 1.0)
+        });
+    let expected =
+        report.camera.principal_point_px[0] as f64 + report.camera.focal_px as f64 * X_CM / hips[2];
+    assert!(
+        ((sum / n) - expected).abs() < 4.0,
+        "{} vs {expected}",
+        sum / n
+    );
+    // Other joints in the mask, init.json, and so on, hold as centred.
+    let video_iou = video_mask_iou(dir.path(), &report);
+    assert!(video_iou > MIN_IOU, "{video_iou}");
+}
+
+#[test]
+fn a_crouching_start_bends_the_knees_and_lowers_the_hips() {
+    let base = SynthOptions {
+        shadow: false,
+        ..small(0.3)
+    };
+    let held = |pose| {
+        let (dir, report) = render_demo(&SynthOptions {
+            start_pose: Some(pose),
+            ..base.clone()
+        });
+        read_truth(dir.path())[report.init_frame as usize].clone()
+    };
+    let (down, crouch) = (held(StartPose::Down), held(StartPose::Crouch));
+    // Camera y is down: lower hips have a larger y.
+    let drop = p3(&crouch, Joint::Hips)[1] - p3(&down, Joint::Hips)[1];
+    assert!(drop > 0.1 * SUBJECT_HEIGHT_CM, "hips drop {drop} cm");
+    let angle = |a: [f64; 3], b: [f64; 3], c: [f64; 3]| {
+        let u = [0, 1, 2].map(|i| a[i] - b[i]);
+        let v = [0, 1, 2].map(|i| c[i] - b[i]);
+        let dot: f64 = (0..3).map(|i| u[i] * v[i]).sum();
+        let n = |x: [f64; 3]| x.iter().map(|e| e * e).sum::<f64>().sqrt();
+        (dot / (n(u) * n(v))).acos().to_degrees()
+    };
+    let knee = |l: &TruthLine| {
+        angle(
+            p3(l, Joint::LeftUpperLeg),
+            p3(l, Joint::LeftLowerLeg),
+            p3(l, Joint::LeftFoot),
+        )
+    };
+    assert!(knee(&down) > 175.0, "{}", knee(&down));
+    assert!(knee(&crouch) < 120.0, "{}", knee(&crouch));
 }
