@@ -234,6 +234,11 @@ pub struct SynthArgs {
     /// (positive: image right).
     #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     pub subject_x_cm: f32,
+    /// After the clip, blend back into the held pose, move sideways out of
+    /// the frame (towards the nearer side), stay out for 2 s (truth
+    /// `present: false`), come back and hold the pose again.
+    #[arg(long)]
+    pub leave_and_return: bool,
 }
 
 /// `--start-pose`.

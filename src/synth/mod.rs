@@ -22,6 +22,10 @@
 //! initialisation can be scored against them. `subject_x_cm`
 //! (`--subject-x-cm`) moves the subject sideways off the optical axis
 //! (positive: image right); with a start pose the hips stand exactly there.
+//! `leave_and_return` (`--leave-and-return`) appends, after the clip, a
+//! blend back into the held pose, a sideways exit out of the frame, about
+//! [`leave::ABSENT_S`] out of it (`present: false` in the truth, empty
+//! masks), the way back, and the hold again (see [`leave`]).
 //!
 //! Outputs in the output directory:
 //! - `video.mp4`: the recording (H.264 when OpenCV's FFmpeg has it, else
@@ -46,6 +50,7 @@
 pub mod body;
 pub mod camera;
 mod demo;
+pub mod leave;
 pub mod motion;
 pub mod raycast;
 pub mod retarget;
@@ -143,6 +148,10 @@ pub struct SynthOptions {
     /// Sideways offset of the subject from the optical axis, cm (positive:
     /// image right; default 0).
     pub subject_x_cm: f32,
+    /// After the clip, leave the frame sideways, stay out for
+    /// [`leave::ABSENT_S`], come back and hold the initial pose again
+    /// (default off).
+    pub leave_and_return: bool,
 }
 
 impl Default for SynthOptions {
@@ -170,6 +179,7 @@ impl Default for SynthOptions {
             camera_distance_cm: 350.0,
             start_pose: None,
             subject_x_cm: 0.0,
+            leave_and_return: false,
         }
     }
 }
@@ -259,6 +269,11 @@ pub struct SynthReport {
     pub start_pose: Option<StartPose>,
     /// Sideways offset of the subject from the optical axis (cm).
     pub subject_x_cm: f32,
+    /// With `leave_and_return`: the first frame without the person after
+    /// leaving, the first frame with the person again, and the first frame
+    /// of the renewed hold.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub leave_and_return: Option<LeaveReport>,
     pub fps: f64,
     pub width: u32,
     pub height: u32,
@@ -278,6 +293,14 @@ pub struct SynthReport {
     pub render_ms_per_frame: f64,
     /// Mean wall time per frame including encoding and writing masks.
     pub total_ms_per_frame: f64,
+}
+
+/// Frames of the leaving and coming back (see [`SynthReport`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct LeaveReport {
+    pub absent_from_frame: u64,
+    pub back_from_frame: u64,
+    pub hold_again_from_frame: u64,
 }
 
 /// One line of `truth.jsonl`.
@@ -378,8 +401,6 @@ pub fn synthesize_bvh(
             opts.subject_height_cm,
         )
     });
-    let timeline = Timeline::new(opts, video_motion.poses.len() as u64);
-
     let h = opts.subject_height_cm;
     let camera = Camera::looking_at(
         opts.width,
@@ -387,6 +408,23 @@ pub fn synthesize_bvh(
         VERTICAL_FOV_DEG,
         Vec3::new(0.0, CAMERA_HEIGHT_H * h, opts.camera_distance_cm),
         Vec3::new(0.0, AIM_HEIGHT_H * h, 0.0),
+    );
+    let leave_plan = opts.leave_and_return.then(|| {
+        let poses = &video_motion.poses;
+        leave::LeaveAndReturn::new(
+            poses[poses.len() - 1],
+            start_pose.unwrap_or(poses[0]),
+            &camera,
+            opts.fps,
+            opts.hold_s,
+            h,
+            opts.subject_x_cm >= 0.0,
+        )
+    });
+    let timeline = Timeline::new(
+        opts,
+        video_motion.poses.len() as u64,
+        leave_plan.as_ref().map_or(0, |l| l.frames()),
     );
     let room = build_room(&camera, opts.background, opts.seed);
     let palette = Palette {
@@ -404,8 +442,9 @@ pub fn synthesize_bvh(
     let mut render_s = 0.0;
     let mut init = None;
     for frame in 0..timeline.total {
-        let present = frame >= timeline.init_frame;
+        let mut present = frame >= timeline.init_frame;
         let k = timeline.motion_index(frame);
+        let after_clip = frame.checked_sub(timeline.clip_end_frame);
         let (blended, start_pose_weight) = match (&start_pose, timeline.transition_index(frame)) {
             (None, _) => (None, None),
             (Some(s), None) if frame < timeline.motion_start_frame => (Some(*s), Some(1.0)),
@@ -417,6 +456,17 @@ pub fn synthesize_bvh(
                     Some(1.0 - w as f64),
                 )
             }
+        };
+        let (blended, start_pose_weight) = match (&leave_plan, after_clip) {
+            (Some(plan), Some(i)) => {
+                let step = plan.step(i);
+                present = step.present;
+                (
+                    Some(step.pose),
+                    start_pose.map(|_| f64::from(step.hold_weight)),
+                )
+            }
+            _ => (blended, start_pose_weight),
         };
         let pose = blended.as_ref().unwrap_or(&video_motion.poses[k]);
         let pose_in_camera = pose.map(|p| camera.camera_from_world(p));
@@ -473,6 +523,11 @@ pub fn synthesize_bvh(
         clip_start_frame: timeline.clip_start_frame,
         start_pose: opts.start_pose,
         subject_x_cm: opts.subject_x_cm,
+        leave_and_return: leave_plan.as_ref().map(|l| LeaveReport {
+            absent_from_frame: timeline.clip_end_frame + l.absent_from(),
+            back_from_frame: timeline.clip_end_frame + l.absent_from() + l.absent_frames,
+            hold_again_from_frame: timeline.clip_end_frame + l.hold_again_from(),
+        }),
         fps: opts.fps,
         width: opts.width,
         height: opts.height,
@@ -510,11 +565,14 @@ struct Timeline {
     transition_frames: u64,
     /// `motion_start_frame + transition_frames`: the clip's first frame.
     clip_start_frame: u64,
+    /// The first frame after the clip's last.
+    clip_end_frame: u64,
     total: u64,
 }
 
 impl Timeline {
-    fn new(opts: &SynthOptions, motion_frames: u64) -> Timeline {
+    /// `after_frames`: frames after the clip (leaving and coming back).
+    fn new(opts: &SynthOptions, motion_frames: u64, after_frames: u64) -> Timeline {
         let init_frame = (opts.background_s * opts.fps).round() as u64;
         let motion_start_frame = init_frame + (opts.hold_s * opts.fps).round() as u64;
         let transition_frames = if opts.start_pose.is_some() {
@@ -523,19 +581,22 @@ impl Timeline {
             0
         };
         let clip_start_frame = motion_start_frame + transition_frames;
-        let total = clip_start_frame + motion_frames.saturating_sub(1) + 1;
+        let clip_end_frame = clip_start_frame + motion_frames.saturating_sub(1) + 1;
+        let total = clip_end_frame + after_frames;
         Timeline {
             init_frame,
             motion_start_frame,
             transition_frames,
             clip_start_frame,
+            clip_end_frame,
             total: opts.max_frames.map_or(total, |m| total.min(m)),
         }
     }
 
-    /// Index into the resampled motion for a video frame.
+    /// Index into the resampled motion for a video frame (the last pose
+    /// after the clip).
     fn motion_index(&self, frame: u64) -> usize {
-        frame.saturating_sub(self.clip_start_frame) as usize
+        (frame.min(self.clip_end_frame - 1)).saturating_sub(self.clip_start_frame) as usize
     }
 
     /// Index into the blend from the start pose, for its frames.

@@ -4,8 +4,8 @@ use std::path::{Path, PathBuf};
 
 use mocapd::skeleton::{InitPoints, Joint};
 use mocapd::synth::{
-    demo_motion, start, synthesize, synthesize_bvh, Background, Sleeves, StartPose, SynthError,
-    SynthOptions, SynthReport, TruthLine,
+    demo_motion, leave, start, synthesize, synthesize_bvh, Background, Sleeves, StartPose,
+    SynthError, SynthOptions, SynthReport, TruthLine,
 };
 use opencv::core::{Mat, MatTraitConst};
 use opencv::prelude::{MatTraitConstManual, VideoCaptureTrait};
@@ -877,4 +877,65 @@ fn a_crouching_start_bends_the_knees_and_lowers_the_hips() {
     };
     assert!(knee(&down) > 175.0, "{}", knee(&down));
     assert!(knee(&crouch) < 120.0, "{}", knee(&crouch));
+}
+
+#[test]
+fn leave_and_return_empties_the_frame_for_two_seconds_then_holds_the_start_pose_again() {
+    let opts = SynthOptions {
+        shadow: false,
+        start_pose: Some(StartPose::A),
+        leave_and_return: true,
+        ..small(0.3)
+    };
+    let (dir, report) = render_demo(&opts);
+    let l = report.leave_and_return.expect("leave report");
+    let truth = read_truth(dir.path());
+    assert_eq!(truth.len() as u64, report.frames);
+    let absent = l.absent_from_frame..l.back_from_frame;
+    assert!(
+        absent.end - absent.start >= (leave::ABSENT_S * opts.fps).round() as u64,
+        "{absent:?}"
+    );
+    assert!(report.clip_start_frame < l.absent_from_frame);
+    assert!(l.back_from_frame < l.hold_again_from_frame && l.hold_again_from_frame < report.frames);
+    let first_hold = &truth[report.init_frame as usize];
+    for line in &truth {
+        let expected = line.frame >= report.init_frame && !absent.contains(&line.frame);
+        assert_eq!(line.present, expected, "frame {}", line.frame);
+        let mask = mask_bytes(dir.path(), line.frame);
+        let area = mask.iter().filter(|&&m| m == 255).count();
+        if !line.present {
+            assert_eq!(area, 0, "frame {}: drawn while absent", line.frame);
+        }
+        for j in Joint::ALL {
+            let [u, v] = xy(&line.points[j.name()]);
+            let inside =
+                u >= 0.0 && v >= 0.0 && u < report.width as f64 && v < report.height as f64;
+            if line.present && inside {
+                let i = v as usize * report.width as usize + u as usize;
+                assert_eq!(
+                    mask[i],
+                    255,
+                    "frame {}: {} outside the mask",
+                    line.frame,
+                    j.name()
+                );
+            }
+        }
+        if line.frame >= l.hold_again_from_frame {
+            // Holding the start pose again, where it stood at first.
+            assert_eq!(line.points, first_hold.points, "frame {}", line.frame);
+            assert_eq!(line.start_pose_weight, Some(1.0));
+            assert!(area > 500, "frame {}: area {area}", line.frame);
+        }
+    }
+    // Just before leaving the frame, every joint is out of the image.
+    let gone = &truth[l.absent_from_frame as usize];
+    assert!(Joint::ALL
+        .iter()
+        .all(|j| xy(&gone.points[j.name()])[0] > report.width as f64));
+    let init = InitPoints::read_file(&dir.path().join("init.json")).expect("init.json");
+    assert_eq!(init.frame, report.init_frame);
+    let iou = video_mask_iou(dir.path(), &report);
+    assert!(iou > MIN_IOU, "{iou}");
 }
