@@ -239,6 +239,11 @@ pub struct SynthArgs {
     /// `present: false`), come back and hold the pose again.
     #[arg(long)]
     pub leave_and_return: bool,
+    /// Add a second person in other clothes, standing still near the image
+    /// side away from the subject through the whole recording; not in the
+    /// masks, labels or truth.
+    #[arg(long)]
+    pub second_person: bool,
 }
 
 /// `--start-pose`.

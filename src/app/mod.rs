@@ -492,6 +492,7 @@ fn synth_options(args: &SynthArgs) -> SynthOptions {
         }),
         subject_x_cm: args.subject_x_cm,
         leave_and_return: args.leave_and_return,
+        second_person: args.second_person,
     }
 }
 

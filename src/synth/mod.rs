@@ -26,6 +26,12 @@
 //! blend back into the held pose, a sideways exit out of the frame, about
 //! [`leave::ABSENT_S`] out of it (`present: false` in the truth, empty
 //! masks), the way back, and the hold again (see [`leave`]).
+//! `second_person` (`--second-person`) adds a bystander in other clothes
+//! (green short-sleeved top, khaki trousers, brown shoes, darker skin),
+//! standing still in the "down" pose near the image side away from the
+//! subject, [`BYSTANDER_BEHIND_CM`] behind, in every frame (the
+//! background-only ones too); the bystander casts a shadow but is in neither
+//! the masks, the labels nor the truth.
 //!
 //! Outputs in the output directory:
 //! - `video.mp4`: the recording (H.264 when OpenCV's FFmpeg has it, else
@@ -93,6 +99,20 @@ const CAMERA_HEIGHT_H: f32 = 0.72;
 /// about 1.25 H) more than feet leave the floor.
 const AIM_HEIGHT_H: f32 = 0.56;
 
+/// Depth of the bystander (`second_person`) behind the subject, cm.
+pub const BYSTANDER_BEHIND_CM: f32 = 60.0;
+/// Margin between the bystander's hips and the image side, as a fraction
+/// of stature (the arms-down body is about 0.13 H wide each side).
+const BYSTANDER_SIDE_MARGIN_H: f32 = 0.22;
+/// The bystander's colours.
+const BYSTANDER_PALETTE: Palette = Palette {
+    skin: [150, 100, 70],
+    upper: [60, 130, 60],
+    lower: [150, 130, 90],
+    shoes: [90, 55, 30],
+    hair: [20, 15, 10],
+};
+
 /// Options of `mocapd synth`; every field has a default.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -152,6 +172,9 @@ pub struct SynthOptions {
     /// [`leave::ABSENT_S`], come back and hold the initial pose again
     /// (default off).
     pub leave_and_return: bool,
+    /// A second, still person in other clothes at the image side, not in
+    /// the truth (default off).
+    pub second_person: bool,
 }
 
 impl Default for SynthOptions {
@@ -180,6 +203,7 @@ impl Default for SynthOptions {
             start_pose: None,
             subject_x_cm: 0.0,
             leave_and_return: false,
+            second_person: false,
         }
     }
 }
@@ -434,6 +458,19 @@ pub fn synthesize_bvh(
         shoes: opts.shoes_rgb,
         hair: HAIR_RGB,
     };
+    let bystander = opts.second_person.then(|| {
+        let side = if opts.subject_x_cm >= 0.0 { -1.0 } else { 1.0 };
+        let depth = camera.eye_in_world.z + BYSTANDER_BEHIND_CM;
+        let half_width = depth * 0.5 * opts.width as f32 / camera.focal_px;
+        let x = side * (half_width - BYSTANDER_SIDE_MARGIN_H * h);
+        let pose = start::start_pose_points(&video_motion.poses[0], StartPose::Down, x, h)
+            .map(|p| p - Vec3::Z * BYSTANDER_BEHIND_CM);
+        let in_camera = pose.map(|p| camera.camera_from_world(p));
+        PosedParts {
+            parts_in_world: body_parts(&pose, h, Sleeves::Short),
+            parts_in_camera: body_parts(&in_camera, h, Sleeves::Short),
+        }
+    });
     let mut renderer = FrameRenderer::new(&camera);
     let mut sensor = sensor::Sensor::new(&camera, opts.noise_sigma, opts.flicker, opts.seed);
     let mut out = writer::Outputs::create(out_dir, opts.width, opts.height, opts.fps)?;
@@ -481,6 +518,7 @@ pub fn synthesize_bvh(
             &room,
             posed.as_ref(),
             &palette,
+            bystander.as_ref().map(|b| (b, &BYSTANDER_PALETTE)),
             opts.shadow,
             &mut blur,
         );

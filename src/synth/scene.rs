@@ -325,34 +325,59 @@ impl FrameRenderer {
         room: &Room,
         person: Option<&PosedParts>,
         palette: &Palette,
+        bystander: Option<(&PosedParts, &Palette)>,
         cast_shadow: bool,
         shadow_blur: &mut dyn FnMut(&mut [u8]),
     ) -> RenderedFrame {
         let n = camera.width as usize * camera.height as usize;
         let mut mask = vec![0u8; n];
         self.shadow.fill(0);
-        if let Some(person) = person {
-            let capsules: Vec<Capsule> = person.parts_in_camera.iter().map(|p| p.capsule).collect();
+        // The subject's parts first, then the bystander's: part indices
+        // below `subject_parts` are the subject's (the mask and labels).
+        let subject_parts = person.map_or(0, |p| p.parts_in_camera.len());
+        let all_parts: Vec<(&Part, &Palette, bool)> = person
+            .iter()
+            .flat_map(|p| p.parts_in_camera.iter().map(|q| (q, palette, true)))
+            .chain(
+                bystander
+                    .iter()
+                    .flat_map(|(b, pal)| b.parts_in_camera.iter().map(move |q| (q, *pal, false))),
+            )
+            .collect();
+        if !all_parts.is_empty() {
+            let capsules: Vec<Capsule> = all_parts.iter().map(|p| p.0.capsule).collect();
             cast_capsules(camera, &capsules, &mut self.hits);
             for (m, &part) in mask.iter_mut().zip(&self.hits.part) {
-                if part != NO_PART {
+                if part != NO_PART && (part as usize) < subject_parts {
                     *m = 255;
                 }
             }
             if cast_shadow {
-                self.cast_shadow(camera, room, &person.parts_in_world, &mask);
+                // Shadows fall on the room, not on either body.
+                let bodies: Vec<u8> = if bystander.is_some() {
+                    self.hits
+                        .part
+                        .iter()
+                        .map(|&p| if p != NO_PART { 255 } else { 0 })
+                        .collect()
+                } else {
+                    mask.clone()
+                };
+                for p in person.iter().chain(bystander.iter().map(|b| &b.0)) {
+                    self.cast_shadow(camera, room, &p.parts_in_world, &bodies);
+                }
             }
         }
         let hard_shadow = self.shadow.clone();
-        if person.is_some() && cast_shadow {
+        if !all_parts.is_empty() && cast_shadow {
             shadow_blur(&mut self.shadow);
         }
         let light_in_camera = camera.camera_from_world_direction(light_direction_in_world());
         let mut bgr = vec![0u8; n * 3];
         let mut labels = vec![PartClass::Background.code(); n];
         for i in 0..n {
-            let drawn = person.and_then(|p| p.parts_in_camera.get(self.hits.part[i] as usize));
-            let colour = if let Some(part) = drawn {
+            let drawn = all_parts.get(self.hits.part[i] as usize);
+            let colour = if let Some(&(part, palette, is_subject)) = drawn {
                 let (x, y) = (
                     (i % camera.width as usize) as u32,
                     (i / camera.width as usize) as u32,
@@ -361,7 +386,9 @@ impl FrameRenderer {
                 let normal = part.capsule.normal_at(hit);
                 let shade = AMBIENT + (1.0 - AMBIENT) * normal.dot(light_in_camera).max(0.0);
                 let surface = Surface::of(part.material, normal);
-                labels[i] = surface.class_code();
+                if is_subject {
+                    labels[i] = surface.class_code();
+                }
                 let rgb = palette.rgb(surface);
                 [
                     rgb[2] as f32 * shade,

@@ -939,3 +939,51 @@ fn leave_and_return_empties_the_frame_for_two_seconds_then_holds_the_start_pose_
     let iou = video_mask_iou(dir.path(), &report);
     assert!(iou > MIN_IOU, "{iou}");
 }
+
+#[test]
+fn a_second_person_is_drawn_but_kept_out_of_the_masks_labels_and_truth() {
+    let base = SynthOptions {
+        start_pose: Some(StartPose::Down),
+        ..small(0.3)
+    };
+    let (alone_dir, alone) = render_demo(&base);
+    let (dir, report) = render_demo(&SynthOptions {
+        second_person: true,
+        ..base.clone()
+    });
+    assert_eq!(report.frames, alone.frames);
+    assert_eq!(read_truth(dir.path()), read_truth(alone_dir.path()));
+    for frame in [0, report.init_frame, report.frames - 1] {
+        assert_eq!(
+            mask_bytes(dir.path(), frame),
+            mask_bytes(alone_dir.path(), frame),
+            "frame {frame}"
+        );
+        assert_eq!(
+            read_labels(dir.path(), frame),
+            read_labels(alone_dir.path(), frame),
+            "frame {frame}"
+        );
+    }
+    // The bystander is in the video from the first (background-only) frame,
+    // on the image's left (the subject is centred, x >= 0).
+    let (with, without) = (decode(dir.path()), decode(alone_dir.path()));
+    let w = report.width as usize;
+    let changed_columns: Vec<usize> = (0..with[0].len() / 3)
+        .filter(|&p| {
+            (0..3).any(|c| {
+                (with[0][3 * p + c] as f32 - without[0][3 * p + c] as f32).abs() > DIFF_THRESHOLD
+            })
+        })
+        .map(|p| p % w)
+        .collect();
+    assert!(
+        changed_columns.len() > 500,
+        "{} changed pixels",
+        changed_columns.len()
+    );
+    assert!(
+        changed_columns.iter().all(|&x| x < w / 3),
+        "bystander not at the left side"
+    );
+}
