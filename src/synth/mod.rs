@@ -516,8 +516,7 @@ pub fn synthesize_bvh(
         let mut rendered = renderer.render(
             &camera,
             &room,
-            posed.as_ref(),
-            &palette,
+            posed.as_ref().map(|p| (p, &palette)),
             bystander.as_ref().map(|b| (b, &BYSTANDER_PALETTE)),
             opts.shadow,
             &mut blur,

@@ -317,14 +317,14 @@ impl FrameRenderer {
     }
 
     /// Draws the room, and the person with their shadow when `person` is
-    /// given. `shadow_blur` softens the shadow (a box blur; see
-    /// [`penumbra_px`]).
+    /// given (parts and colours), and a bystander likewise, who is left out
+    /// of the mask and labels. `shadow_blur` softens the shadow (a box blur;
+    /// see [`penumbra_px`]).
     pub fn render(
         &mut self,
         camera: &Camera,
         room: &Room,
-        person: Option<&PosedParts>,
-        palette: &Palette,
+        person: Option<(&PosedParts, &Palette)>,
         bystander: Option<(&PosedParts, &Palette)>,
         cast_shadow: bool,
         shadow_blur: &mut dyn FnMut(&mut [u8]),
@@ -334,10 +334,10 @@ impl FrameRenderer {
         self.shadow.fill(0);
         // The subject's parts first, then the bystander's: part indices
         // below `subject_parts` are the subject's (the mask and labels).
-        let subject_parts = person.map_or(0, |p| p.parts_in_camera.len());
+        let subject_parts = person.map_or(0, |p| p.0.parts_in_camera.len());
         let all_parts: Vec<(&Part, &Palette, bool)> = person
             .iter()
-            .flat_map(|p| p.parts_in_camera.iter().map(|q| (q, palette, true)))
+            .flat_map(|(p, pal)| p.parts_in_camera.iter().map(move |q| (q, *pal, true)))
             .chain(
                 bystander
                     .iter()
@@ -363,7 +363,7 @@ impl FrameRenderer {
                 } else {
                     mask.clone()
                 };
-                for p in person.iter().chain(bystander.iter().map(|b| &b.0)) {
+                for p in person.iter().chain(bystander.iter()).map(|b| b.0) {
                     self.cast_shadow(camera, room, &p.parts_in_world, &bodies);
                 }
             }
