@@ -8,6 +8,31 @@
 //! input conditions: background only first, then the person appears and
 //! holds the initial pose, then moves.
 //!
+//! The initial pose is the clip's first frame, held for `hold_s`, unless a
+//! start pose is asked for (`start_pose`, `mocapd synth --start-pose
+//! t|a|down|crouch`, see [`StartPose`]): then the subject stands upright
+//! facing the camera in that pose (T: arms straight out sideways,
+//! horizontal; A: arms straight, 45° below horizontal; down: arms along the
+//! body, 8° off it; crouch: knees bent, a pose automatic initialisation must
+//! refuse), legs straight below the hip joints, for `hold_s`, then blends
+//! into the clip's first frame over [`start::TRANSITION_S`] (each bone's
+//! rotation slerped, the root position interpolated), then the clip plays.
+//! The pose is built on the retargeted 17-joint body with the clip's bone
+//! lengths; `truth.jsonl` and `init.json` describe it exactly, so automatic
+//! initialisation can be scored against them. `subject_x_cm`
+//! (`--subject-x-cm`) moves the subject sideways off the optical axis
+//! (positive: image right); with a start pose the hips stand exactly there.
+//! `leave_and_return` (`--leave-and-return`) appends, after the clip, a
+//! blend back into the held pose, a sideways exit out of the frame, about
+//! [`leave::ABSENT_S`] out of it (`present: false` in the truth, empty
+//! masks), the way back, and the hold again (see [`leave`]).
+//! `second_person` (`--second-person`) adds a bystander in other clothes
+//! (green short-sleeved top, khaki trousers, brown shoes, darker skin),
+//! standing still in the "down" pose near the image side away from the
+//! subject, [`BYSTANDER_BEHIND_CM`] behind, in every frame (the
+//! background-only ones too); the bystander casts a shadow but is in neither
+//! the masks, the labels nor the truth.
+//!
 //! Outputs in the output directory:
 //! - `video.mp4`: the recording (H.264 when OpenCV's FFmpeg has it, else
 //!   MPEG-4 part 2);
@@ -31,11 +56,13 @@
 pub mod body;
 pub mod camera;
 mod demo;
+pub mod leave;
 pub mod motion;
 pub mod raycast;
 pub mod retarget;
 pub mod scene;
 mod sensor;
+pub mod start;
 mod writer;
 
 use std::path::{Path, PathBuf};
@@ -50,6 +77,7 @@ pub use demo::{
     side_twist_motion,
 };
 pub use scene::Background;
+pub use start::StartPose;
 
 use crate::bvh::{Bvh, BvhError};
 use crate::skeleton::{InitPoints, Joint, JOINT_COUNT};
@@ -70,6 +98,20 @@ const CAMERA_HEIGHT_H: f32 = 0.72;
 /// little above the body's middle, since hands rise above the head (to
 /// about 1.25 H) more than feet leave the floor.
 const AIM_HEIGHT_H: f32 = 0.56;
+
+/// Depth of the bystander (`second_person`) behind the subject, cm.
+pub const BYSTANDER_BEHIND_CM: f32 = 60.0;
+/// Margin between the bystander's hips and the image side, as a fraction
+/// of stature (the arms-down body is about 0.13 H wide each side).
+const BYSTANDER_SIDE_MARGIN_H: f32 = 0.22;
+/// The bystander's colours.
+const BYSTANDER_PALETTE: Palette = Palette {
+    skin: [150, 100, 70],
+    upper: [60, 130, 60],
+    lower: [150, 130, 90],
+    shoes: [90, 55, 30],
+    hair: [20, 15, 10],
+};
 
 /// Options of `mocapd synth`; every field has a default.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -120,6 +162,19 @@ pub struct SynthOptions {
     pub subject_height_cm: f32,
     /// Distance from the camera to the subject in cm (default 350).
     pub camera_distance_cm: f32,
+    /// Standard pose held before the clip, blending into its first frame
+    /// (default `None`: the clip's first frame is held).
+    pub start_pose: Option<StartPose>,
+    /// Sideways offset of the subject from the optical axis, cm (positive:
+    /// image right; default 0).
+    pub subject_x_cm: f32,
+    /// After the clip, leave the frame sideways, stay out for
+    /// [`leave::ABSENT_S`], come back and hold the initial pose again
+    /// (default off).
+    pub leave_and_return: bool,
+    /// A second, still person in other clothes at the image side, not in
+    /// the truth (default off).
+    pub second_person: bool,
 }
 
 impl Default for SynthOptions {
@@ -145,6 +200,10 @@ impl Default for SynthOptions {
             seed: 1,
             subject_height_cm: 170.0,
             camera_distance_cm: 350.0,
+            start_pose: None,
+            subject_x_cm: 0.0,
+            leave_and_return: false,
+            second_person: false,
         }
     }
 }
@@ -224,8 +283,21 @@ pub struct SynthReport {
     pub frames: u64,
     /// First frame with the person (the init.json frame).
     pub init_frame: u64,
-    /// First frame where the person moves.
+    /// First frame where the person moves (with a start pose, the start
+    /// of the blend into the clip).
     pub motion_start_frame: u64,
+    /// First frame showing the clip's first frame (after the blend from
+    /// the start pose; `motion_start_frame` without one).
+    pub clip_start_frame: u64,
+    /// The start pose held, if any.
+    pub start_pose: Option<StartPose>,
+    /// Sideways offset of the subject from the optical axis (cm).
+    pub subject_x_cm: f32,
+    /// With `leave_and_return`: the first frame without the person after
+    /// leaving, the first frame with the person again, and the first frame
+    /// of the renewed hold.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub leave_and_return: Option<LeaveReport>,
     pub fps: f64,
     pub width: u32,
     pub height: u32,
@@ -245,6 +317,14 @@ pub struct SynthReport {
     pub render_ms_per_frame: f64,
     /// Mean wall time per frame including encoding and writing masks.
     pub total_ms_per_frame: f64,
+}
+
+/// Frames of the leaving and coming back (see [`SynthReport`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct LeaveReport {
+    pub absent_from_frame: u64,
+    pub back_from_frame: u64,
+    pub hold_again_from_frame: u64,
 }
 
 /// One line of `truth.jsonl`.
@@ -267,6 +347,11 @@ pub struct TruthLine {
     /// Pixel positions of `HeadTop`, `LeftHandTip`, `RightHandTip`,
     /// `LeftToeTip`, `RightToeTip`.
     pub tips: serde_json::Map<String, serde_json::Value>,
+    /// With a start pose only: its weight in the drawn pose, 1 while held
+    /// (and before the person appears), falling to 0 over the blend, 0 in
+    /// the clip. `source_frame` is then the clip frame blended into.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start_pose_weight: Option<f64>,
 }
 
 /// Renders the BVH file `motion` into `out_dir` (created if needed).
@@ -325,8 +410,21 @@ pub fn synthesize_bvh(
         opts.duration_s,
         opts.subject_height_cm,
     );
-    let timeline = Timeline::new(opts, video_motion.poses.len() as u64);
-
+    let mut video_motion = video_motion;
+    if opts.subject_x_cm != 0.0 {
+        let shift = Vec3::new(opts.subject_x_cm, 0.0, 0.0);
+        for pose in &mut video_motion.poses {
+            *pose = pose.map(|p| p + shift);
+        }
+    }
+    let start_pose = opts.start_pose.map(|s| {
+        start::start_pose_points(
+            &video_motion.poses[0],
+            s,
+            opts.subject_x_cm,
+            opts.subject_height_cm,
+        )
+    });
     let h = opts.subject_height_cm;
     let camera = Camera::looking_at(
         opts.width,
@@ -334,6 +432,23 @@ pub fn synthesize_bvh(
         VERTICAL_FOV_DEG,
         Vec3::new(0.0, CAMERA_HEIGHT_H * h, opts.camera_distance_cm),
         Vec3::new(0.0, AIM_HEIGHT_H * h, 0.0),
+    );
+    let leave_plan = opts.leave_and_return.then(|| {
+        let poses = &video_motion.poses;
+        leave::LeaveAndReturn::new(
+            poses[poses.len() - 1],
+            start_pose.unwrap_or(poses[0]),
+            &camera,
+            opts.fps,
+            opts.hold_s,
+            h,
+            opts.subject_x_cm >= 0.0,
+        )
+    });
+    let timeline = Timeline::new(
+        opts,
+        video_motion.poses.len() as u64,
+        leave_plan.as_ref().map_or(0, |l| l.frames()),
     );
     let room = build_room(&camera, opts.background, opts.seed);
     let palette = Palette {
@@ -343,6 +458,19 @@ pub fn synthesize_bvh(
         shoes: opts.shoes_rgb,
         hair: HAIR_RGB,
     };
+    let bystander = opts.second_person.then(|| {
+        let side = if opts.subject_x_cm >= 0.0 { -1.0 } else { 1.0 };
+        let depth = camera.eye_in_world.z + BYSTANDER_BEHIND_CM;
+        let half_width = depth * 0.5 * opts.width as f32 / camera.focal_px;
+        let x = side * (half_width - BYSTANDER_SIDE_MARGIN_H * h);
+        let pose = start::start_pose_points(&video_motion.poses[0], StartPose::Down, x, h)
+            .map(|p| p - Vec3::Z * BYSTANDER_BEHIND_CM);
+        let in_camera = pose.map(|p| camera.camera_from_world(p));
+        PosedParts {
+            parts_in_world: body_parts(&pose, h, Sleeves::Short),
+            parts_in_camera: body_parts(&in_camera, h, Sleeves::Short),
+        }
+    });
     let mut renderer = FrameRenderer::new(&camera);
     let mut sensor = sensor::Sensor::new(&camera, opts.noise_sigma, opts.flicker, opts.seed);
     let mut out = writer::Outputs::create(out_dir, opts.width, opts.height, opts.fps)?;
@@ -351,9 +479,33 @@ pub fn synthesize_bvh(
     let mut render_s = 0.0;
     let mut init = None;
     for frame in 0..timeline.total {
-        let present = frame >= timeline.init_frame;
+        let mut present = frame >= timeline.init_frame;
         let k = timeline.motion_index(frame);
-        let pose = &video_motion.poses[k];
+        let after_clip = frame.checked_sub(timeline.clip_end_frame);
+        let (blended, start_pose_weight) = match (&start_pose, timeline.transition_index(frame)) {
+            (None, _) => (None, None),
+            (Some(s), None) if frame < timeline.motion_start_frame => (Some(*s), Some(1.0)),
+            (Some(_), None) => (None, Some(0.0)),
+            (Some(s), Some(t)) => {
+                let w = start::transition_weight(t, timeline.transition_frames);
+                (
+                    Some(start::blend(s, &video_motion.poses[0], w)),
+                    Some(1.0 - w as f64),
+                )
+            }
+        };
+        let (blended, start_pose_weight) = match (&leave_plan, after_clip) {
+            (Some(plan), Some(i)) => {
+                let step = plan.step(i);
+                present = step.present;
+                (
+                    Some(step.pose),
+                    start_pose.map(|_| f64::from(step.hold_weight)),
+                )
+            }
+            _ => (blended, start_pose_weight),
+        };
+        let pose = blended.as_ref().unwrap_or(&video_motion.poses[k]);
         let pose_in_camera = pose.map(|p| camera.camera_from_world(p));
         let render_started = Instant::now();
         let posed = present.then(|| PosedParts {
@@ -364,8 +516,8 @@ pub fn synthesize_bvh(
         let mut rendered = renderer.render(
             &camera,
             &room,
-            posed.as_ref(),
-            &palette,
+            posed.as_ref().map(|p| (p, &palette)),
+            bystander.as_ref().map(|b| (b, &BYSTANDER_PALETTE)),
             opts.shadow,
             &mut blur,
         );
@@ -385,6 +537,7 @@ pub fn synthesize_bvh(
             present,
             video_motion.source_frames[k],
             &pose_in_camera,
+            start_pose_weight,
         );
         out.write_truth(&line)?;
         if frame == timeline.init_frame {
@@ -404,6 +557,14 @@ pub fn synthesize_bvh(
         frames: timeline.total,
         init_frame: timeline.init_frame,
         motion_start_frame: timeline.motion_start_frame,
+        clip_start_frame: timeline.clip_start_frame,
+        start_pose: opts.start_pose,
+        subject_x_cm: opts.subject_x_cm,
+        leave_and_return: leave_plan.as_ref().map(|l| LeaveReport {
+            absent_from_frame: timeline.clip_end_frame + l.absent_from(),
+            back_from_frame: timeline.clip_end_frame + l.absent_from() + l.absent_frames,
+            hold_again_from_frame: timeline.clip_end_frame + l.hold_again_from(),
+        }),
         fps: opts.fps,
         width: opts.width,
         height: opts.height,
@@ -430,30 +591,56 @@ pub fn synthesize_bvh(
     Ok(report)
 }
 
-/// Frame layout of the video: background only, then the held initial pose,
-/// then the motion.
+/// Frame layout of the video: background only, then the held initial pose
+/// (with a start pose, then the blend into the clip's first frame), then the
+/// motion.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 struct Timeline {
     init_frame: u64,
     motion_start_frame: u64,
+    /// Frames of the blend from the start pose (0 without one).
+    transition_frames: u64,
+    /// `motion_start_frame + transition_frames`: the clip's first frame.
+    clip_start_frame: u64,
+    /// The first frame after the clip's last.
+    clip_end_frame: u64,
     total: u64,
 }
 
 impl Timeline {
-    fn new(opts: &SynthOptions, motion_frames: u64) -> Timeline {
+    /// `after_frames`: frames after the clip (leaving and coming back).
+    fn new(opts: &SynthOptions, motion_frames: u64, after_frames: u64) -> Timeline {
         let init_frame = (opts.background_s * opts.fps).round() as u64;
         let motion_start_frame = init_frame + (opts.hold_s * opts.fps).round() as u64;
-        let total = motion_start_frame + motion_frames.saturating_sub(1) + 1;
+        let transition_frames = if opts.start_pose.is_some() {
+            (start::TRANSITION_S * opts.fps).round() as u64
+        } else {
+            0
+        };
+        let clip_start_frame = motion_start_frame + transition_frames;
+        let clip_end_frame = clip_start_frame + motion_frames.saturating_sub(1) + 1;
+        let total = clip_end_frame + after_frames;
         Timeline {
             init_frame,
             motion_start_frame,
+            transition_frames,
+            clip_start_frame,
+            clip_end_frame,
             total: opts.max_frames.map_or(total, |m| total.min(m)),
         }
     }
 
-    /// Index into the resampled motion for a video frame.
+    /// Index into the resampled motion for a video frame (the last pose
+    /// after the clip).
     fn motion_index(&self, frame: u64) -> usize {
-        frame.saturating_sub(self.motion_start_frame) as usize
+        (frame.min(self.clip_end_frame - 1)).saturating_sub(self.clip_start_frame) as usize
+    }
+
+    /// Index into the blend from the start pose, for its frames.
+    fn transition_index(&self, frame: u64) -> Option<u64> {
+        (self.motion_start_frame..self.clip_start_frame)
+            .contains(&frame)
+            .then(|| frame - self.motion_start_frame)
     }
 }
 
@@ -518,6 +705,12 @@ fn validate(opts: &SynthOptions) -> Result<(), SynthError> {
             ),
         );
     }
+    if !(opts.subject_x_cm.is_finite() && opts.subject_x_cm.abs() <= 1000.0) {
+        return bad(
+            "subject_x_cm",
+            format!("{} must be -1000..=1000 cm", opts.subject_x_cm),
+        );
+    }
     if !(opts.noise_sigma.is_finite() && (0.0..=50.0).contains(&opts.noise_sigma)) {
         return bad(
             "noise_sigma",
@@ -543,6 +736,7 @@ fn truth_line(
     present: bool,
     source_frame: f64,
     pose_in_camera: &BodyPoints,
+    start_pose_weight: Option<f64>,
 ) -> TruthLine {
     let pixel = |p: Vec3| match camera.project(p) {
         Some(q) => serde_json::json!([q.x, q.y]),
@@ -574,5 +768,6 @@ fn truth_line(
         points,
         points_3d_cm,
         tips,
+        start_pose_weight,
     }
 }
