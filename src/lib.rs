@@ -19,6 +19,7 @@
 //!   API thread; [`config`], [`cli`], [`app`] on top.
 
 pub mod app;
+pub mod autoinit;
 pub mod bvh;
 pub mod capture;
 pub mod cli;

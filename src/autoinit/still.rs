@@ -1,0 +1,140 @@
+//! Whether the subject has held still long enough to place the initial
+//! points: the silhouette's change between consecutive frames, and against
+//! the first frame of the still run (slow drift), stays small for
+//! [`StillnessConfig::still_s`].
+
+use crate::image::ImageGray8;
+
+use super::Refusal;
+
+/// The detector's thresholds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StillnessConfig {
+    /// Seconds the subject must hold still: about 0.5 s (15 frames at
+    /// 30 fps) is long enough for a deliberate hold, short enough to wait.
+    pub still_s: f64,
+    /// Largest symmetric difference between consecutive silhouettes, as a
+    /// share of the silhouette's area: sensor noise and the edge jitter of
+    /// a still person change about 1 % of the pixels (a one-pixel rim on a
+    /// 15 000 px silhouette is about 3 %, but only a fraction flickers);
+    /// a limb moving 0.01 H per frame changes more than 3 %.
+    pub max_step_change: f32,
+    /// Largest symmetric difference against the run's first silhouette:
+    /// catches slow motions that stay under the step threshold.
+    pub max_drift_change: f32,
+}
+
+/// Default hold (s), see [`StillnessConfig::still_s`].
+pub const DEFAULT_STILL_S: f64 = 0.5;
+/// Default step change, see [`StillnessConfig::max_step_change`].
+pub const DEFAULT_MAX_STEP_CHANGE: f32 = 0.03;
+/// Default drift change, see [`StillnessConfig::max_drift_change`]: twice
+/// the step threshold, so a still person's two independent noisy rims
+/// never exceed it.
+pub const DEFAULT_MAX_DRIFT_CHANGE: f32 = 0.06;
+/// Silhouettes smaller than this many pixels are no person (the
+/// segmenter's own minimum is a share of the frame; this guards the ratio).
+const MIN_AREA_PX: u64 = 200;
+
+impl Default for StillnessConfig {
+    fn default() -> Self {
+        StillnessConfig {
+            still_s: DEFAULT_STILL_S,
+            max_step_change: DEFAULT_MAX_STEP_CHANGE,
+            max_drift_change: DEFAULT_MAX_DRIFT_CHANGE,
+        }
+    }
+}
+
+/// Fed one silhouette per frame; says whether the subject is still.
+#[derive(Debug, Clone)]
+pub struct StillnessDetector {
+    cfg: StillnessConfig,
+    previous: Option<ImageGray8>,
+    anchor: Option<ImageGray8>,
+    /// Media time the current still run began.
+    since_s: Option<f64>,
+}
+
+/// Pixels set in `a` or `b` but not both, and pixels set in `b`.
+pub fn symmetric_difference(a: &ImageGray8, b: &ImageGray8) -> (u64, u64) {
+    let mut diff = 0u64;
+    let mut area = 0u64;
+    for (x, y) in a.data.iter().zip(&b.data) {
+        diff += u64::from((x ^ y) >> 7);
+        area += u64::from(y >> 7);
+    }
+    (diff, area)
+}
+
+impl StillnessDetector {
+    pub fn new(cfg: StillnessConfig) -> StillnessDetector {
+        StillnessDetector {
+            cfg,
+            previous: None,
+            anchor: None,
+            since_s: None,
+        }
+    }
+
+    /// Forgets the history (after a seek or a camera change).
+    pub fn reset(&mut self) {
+        self.previous = None;
+        self.anchor = None;
+        self.since_s = None;
+    }
+
+    /// Seconds the subject has been still at the last fed frame.
+    pub fn held_s(&self, time_s: f64) -> f64 {
+        self.since_s.map_or(0.0, |t| (time_s - t).max(0.0))
+    }
+
+    /// One frame's silhouette (255 = person) at media time `time_s`: `Ok`
+    /// once the subject has held still for `still_s`, else the reason.
+    pub fn feed(&mut self, silhouette: &ImageGray8, time_s: f64) -> Result<(), Refusal> {
+        let same_size = |o: &Option<ImageGray8>| {
+            o.as_ref()
+                .is_some_and(|p| p.width == silhouette.width && p.height == silhouette.height)
+        };
+        if !same_size(&self.previous) || !same_size(&self.anchor) {
+            self.previous = None;
+            self.anchor = None;
+            self.since_s = None;
+        }
+        let step = self
+            .previous
+            .as_ref()
+            .map(|p| symmetric_difference(p, silhouette));
+        let area = step.map_or_else(|| symmetric_difference(silhouette, silhouette).1, |s| s.1);
+        if area < MIN_AREA_PX {
+            self.reset();
+            return Err(Refusal::NoPerson);
+        }
+        let step_ok = step.is_some_and(|(d, a)| (d as f32) <= self.cfg.max_step_change * a as f32);
+        let drift_ok = self.anchor.as_ref().is_some_and(|anchor| {
+            let (d, a) = symmetric_difference(anchor, silhouette);
+            (d as f32) <= self.cfg.max_drift_change * a as f32
+        });
+        match &mut self.previous {
+            Some(p) => p.data.copy_from_slice(&silhouette.data),
+            None => self.previous = Some(silhouette.clone()),
+        }
+        if !(step_ok && drift_ok) {
+            // A new run starts at this frame.
+            match &mut self.anchor {
+                Some(a) => a.data.copy_from_slice(&silhouette.data),
+                None => self.anchor = Some(silhouette.clone()),
+            }
+            self.since_s = Some(time_s);
+        }
+        let held = self.held_s(time_s);
+        if held + 1e-9 >= self.cfg.still_s {
+            Ok(())
+        } else {
+            Err(Refusal::NotStill {
+                held_s: held as f32,
+                needed_s: self.cfg.still_s as f32,
+            })
+        }
+    }
+}

@@ -1,0 +1,273 @@
+//! Integration tests: autoinit (automatic initial points) on synthetic
+//! recordings, compared with their true init.json.
+//!
+//! Tuning set (thresholds and fractions were chosen on these only): four
+//! bandai clips. Report set: accad, cmu-daz (T-poses) and cmu clips.
+
+use std::path::Path;
+
+use glam::Vec2;
+use mocapd::autoinit::{place, AutoInitConfig, Refusal, StartPose};
+use mocapd::eval::track2d::{read_truth, read_video, truth_points};
+use mocapd::segment::{SegmentConfig, Segmenter};
+use mocapd::skeleton::{InitPoints, Joint, ANKLE_HEIGHT_PER_STATURE, JOINT_COUNT};
+
+use crate::util;
+
+/// The tuning clips.
+const TUNING: [&str; 4] = [
+    "bandai/dataset-1_bye_normal_001.bvh",
+    "bandai/dataset-1_byebye_normal_001.bvh",
+    "bandai/dataset-1_walk_normal_001.bvh",
+    "bandai/dataset-2_wave-both-hands_normal_012.bvh",
+];
+
+/// The report clips (other performers and skeletons).
+const REPORT: [&str; 12] = [
+    "accad/Male1_A1_Stand.bvh",
+    "accad/Male1_A2_Sway.bvh",
+    "accad/Male1_A3_SwingArms.bvh",
+    "accad/Male1_B3_Walk.bvh",
+    "cmu-daz/10_01.bvh",
+    "cmu-daz/12_01.bvh",
+    "cmu-daz/14_04.bvh",
+    "cmu-daz/14_07.bvh",
+    "cmu-daz/14_12.bvh",
+    "cmu-daz/14_17.bvh",
+    "cmu/02_01_leeds.bvh",
+    "cmu/131_03_3dsmax.bvh",
+];
+
+/// The outcome on one recording.
+#[derive(Debug)]
+struct Outcome {
+    result: Result<(StartPose, [f32; JOINT_COUNT]), Refusal>,
+    place_ms: f64,
+}
+
+/// Renders `clip` (a few frames) with `extra` options into a temporary
+/// folder and runs `place` at its init frame: per-joint errors in % of the
+/// body height.
+fn run_clip(clip: &Path, extra: &[&str]) -> Outcome {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("rec");
+    let clip_s = clip.to_string_lossy().into_owned();
+    let out_s = out.to_string_lossy().into_owned();
+    let mut args = vec![
+        "synth",
+        &clip_s,
+        "--out",
+        &out_s,
+        "--max-frames",
+        "17",
+        "-q",
+    ];
+    args.extend_from_slice(extra);
+    let o = util::mocapd(&args);
+    assert!(
+        o.status.success(),
+        "synth {clip_s}: {}",
+        util::stderr_of(&o)
+    );
+    let init = InitPoints::read_file(&out.join("init.json")).expect("init.json");
+    let truth = read_truth(&out.join("truth.jsonl")).expect("truth");
+    let frames = read_video(&out.join("video.mp4")).expect("video");
+    let f = init.frame as usize;
+    let line = truth.iter().find(|l| l.frame == init.frame).expect("line");
+    let pts = truth_points(line).expect("points");
+    let tip = line
+        .tips
+        .get("HeadTop")
+        .and_then(|v| v.as_array())
+        .expect("HeadTop");
+    let head_top = Vec2::new(
+        tip[0].as_f64().expect("x") as f32,
+        tip[1].as_f64().expect("y") as f32,
+    );
+    let ankles = pts[Joint::LeftFoot.index()].lerp(pts[Joint::RightFoot.index()], 0.5);
+    let height = head_top.distance(ankles) / (1.0 - ANKLE_HEIGHT_PER_STATURE);
+    let mut seg = Segmenter::new(&SegmentConfig::default());
+    for fr in &frames[..f] {
+        seg.learn_background(fr).expect("learn");
+    }
+    let s = seg.process(&frames[f]).expect("process");
+    let t0 = std::time::Instant::now();
+    let placed = place(&s, &frames[f], &AutoInitConfig::default());
+    let place_ms = t0.elapsed().as_secs_f64() * 1000.0;
+    let result = placed.map(|a| {
+        let mut e = [0.0f32; JOINT_COUNT];
+        for j in Joint::ALL {
+            e[j.index()] =
+                100.0 * a.points[j.index()].distance(init.points_in_image[j.index()]) / height;
+        }
+        (a.pose, e)
+    });
+    Outcome { result, place_ms }
+}
+
+fn summary(name: &str, o: &Outcome) -> String {
+    match &o.result {
+        Ok((pose, e)) => {
+            let mean = e.iter().sum::<f32>() / JOINT_COUNT as f32;
+            let (worst, max) = Joint::ALL
+                .iter()
+                .map(|j| (j.name(), e[j.index()]))
+                .fold(("", 0.0f32), |a, b| if b.1 > a.1 { b } else { a });
+            format!(
+                "{name:<48} {pose:?}  mean {mean:5.2} %  max {max:5.2} % ({worst})  place {:.2} ms",
+                o.place_ms
+            )
+        }
+        Err(r) => format!("{name:<48} REFUSED: {r}"),
+    }
+}
+
+/// One tuning clip, default render: arms down recognised, mean ≤ 3 %, no
+/// joint worse than 6 %.
+#[test]
+fn places_an_arms_down_start_within_the_targets() {
+    let Some(clip) = util::shared_clip(TUNING[0]) else {
+        return;
+    };
+    let o = run_clip(&clip, &[]);
+    eprintln!("{}", summary(TUNING[0], &o));
+    let (pose, e) = o.result.expect("placed");
+    assert_eq!(pose, StartPose::Down);
+    let mean = e.iter().sum::<f32>() / JOINT_COUNT as f32;
+    assert!(mean <= 3.0, "mean {mean:.2} %");
+    assert!(e.iter().all(|&v| v <= 6.0), "{e:?}");
+}
+
+/// One report clip starting in a T-pose (cmu-daz).
+#[test]
+fn places_a_t_pose_start() {
+    let Some(clip) = util::shared_clip(REPORT[5]) else {
+        return;
+    };
+    let o = run_clip(&clip, &[]);
+    eprintln!("{}", summary(REPORT[5], &o));
+    let (pose, e) = o.result.expect("placed");
+    assert_eq!(pose, StartPose::T);
+    assert!(e.iter().all(|&v| v <= 6.0), "{e:?}");
+}
+
+/// The table over both sets and a few statures, distances and backgrounds:
+/// `cargo test --release --test it autoinit::table -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn table() {
+    let variants: [&[&str]; 3] = [
+        &[],
+        &[
+            "--height-cm",
+            "155",
+            "--camera-distance-cm",
+            "300",
+            "--background",
+            "wood",
+        ],
+        &[
+            "--height-cm",
+            "190",
+            "--camera-distance-cm",
+            "420",
+            "--background",
+            "cluttered",
+        ],
+    ];
+    for (set, clips) in [("tuning", &TUNING[..]), ("report", &REPORT[..])] {
+        println!("== {set} set");
+        let mut per_joint = [0.0f32; JOINT_COUNT];
+        let mut worst = [0.0f32; JOINT_COUNT];
+        let (mut n, mut refused) = (0usize, 0usize);
+        for c in clips {
+            let Some(clip) = util::shared_clip(c) else {
+                return;
+            };
+            for v in variants {
+                let o = run_clip(&clip, v);
+                println!("{}  {}", summary(c, &o), v.join(" "));
+                match &o.result {
+                    Ok((_, e)) => {
+                        n += 1;
+                        for j in 0..JOINT_COUNT {
+                            per_joint[j] += e[j];
+                            worst[j] = worst[j].max(e[j]);
+                        }
+                    }
+                    Err(_) => refused += 1,
+                }
+            }
+        }
+        println!("{set}: placed {n}, refused {refused}");
+        for j in Joint::ALL {
+            println!(
+                "{:>14} mean {:5.2} %  max {:5.2} %",
+                j.name(),
+                per_joint[j.index()] / n.max(1) as f32,
+                worst[j.index()]
+            );
+        }
+        let all = per_joint.iter().sum::<f32>() / (n.max(1) * JOINT_COUNT) as f32;
+        println!("{:>14} mean {all:5.2} %", "all");
+    }
+}
+
+/// Signed mean offsets (placed − true, % of height) per joint on the
+/// tuning set, for choosing the fractions:
+/// `cargo test --release --test it autoinit::offsets -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn offsets() {
+    for c in TUNING {
+        let Some(clip) = util::shared_clip(c) else {
+            return;
+        };
+        let o = run_clip_signed(&clip);
+        println!("{c}");
+        for (j, d) in o {
+            println!("{j:>14} {:6.2} {:6.2}", d.x, d.y);
+        }
+    }
+}
+
+fn run_clip_signed(clip: &Path) -> Vec<(&'static str, Vec2)> {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("rec");
+    let clip_s = clip.to_string_lossy().into_owned();
+    let out_s = out.to_string_lossy().into_owned();
+    let o = util::mocapd(&[
+        "synth",
+        &clip_s,
+        "--out",
+        &out_s,
+        "--max-frames",
+        "17",
+        "-q",
+    ]);
+    assert!(o.status.success());
+    let init = InitPoints::read_file(&out.join("init.json")).expect("init.json");
+    let frames = read_video(&out.join("video.mp4")).expect("video");
+    let f = init.frame as usize;
+    let mut seg = Segmenter::new(&SegmentConfig::default());
+    for fr in &frames[..f] {
+        seg.learn_background(fr).expect("learn");
+    }
+    let s = seg.process(&frames[f]).expect("process");
+    let h = s.body_height_px;
+    match place(&s, &frames[f], &AutoInitConfig::default()) {
+        Ok(a) => Joint::ALL
+            .iter()
+            .map(|j| {
+                (
+                    j.name(),
+                    100.0 * (a.points[j.index()] - init.points_in_image[j.index()]) / h,
+                )
+            })
+            .collect(),
+        Err(r) => {
+            println!("refused: {r}");
+            Vec::new()
+        }
+    }
+}
