@@ -77,6 +77,8 @@ pub enum Refusal {
     FeetOutsideFrame,
     #[error("head outside the frame")]
     HeadOutsideFrame,
+    #[error("head not found above the face")]
+    HeadNotFound,
     #[error("face not visible: face the camera")]
     FaceNotVisible,
     #[error("two people in view")]
@@ -201,6 +203,10 @@ const CONF_PROPORTION: f32 = 0.5;
 /// person's hips are about 0.2 H wide, with hanging hands 0.35 H.
 const MAX_HIP_ROW_WIDTH_OF_HEIGHT: f32 = 0.45;
 
+/// The face's centre lies at least this far (share of H) below the head's
+/// top: the head centre is 0.065 H below it (half the head's 0.13 H,
+/// Drillis & Contini); less than 0.03 H means the top was lost.
+const MIN_FACE_BELOW_TOP_OF_HEIGHT: f32 = 0.03;
 /// A silhouette shorter than this (pixels) is too small to place 17
 /// points on (a joint would be a pixel from the next).
 const MIN_HEIGHT_PX: f32 = 40.0;
@@ -281,6 +287,21 @@ fn leg_centres(sil: &ImageGray8, y: f32, x0: u32, x1: u32, split_x: f32) -> Opti
             ])
         }
     }
+}
+
+/// The top (pixel edge y) of the silhouette's run up the column through
+/// `p`, over three columns (the highest).
+fn column_top(sil: &ImageGray8, p: Vec2) -> f32 {
+    let xc = p.x.max(0.0) as u32;
+    let mut top = p.y;
+    for x in xc.saturating_sub(1)..(xc + 2).min(sil.width) {
+        let mut y = (p.y.max(0.0) as u32).min(sil.height.saturating_sub(1));
+        while y > 0 && sil.get(x, y - 1) >= 128 {
+            y -= 1;
+        }
+        top = top.min(y as f32);
+    }
+    top
 }
 
 /// The two ankles, image-left first: the legs are told apart at the shin
@@ -489,12 +510,19 @@ pub fn place(
     // A first stature, head top to the silhouette's bottom; the ankles;
     // then the stature from the head top to the floor under the ankles
     // (as the tables measure it).
-    let top_y = head_top.y - 0.5;
-    let rough_h = bbox[3] + 0.5 - top_y;
+    let rough_h = bbox[3] + 0.5 - (head_top.y - 0.5);
     if rough_h < MIN_HEIGHT_PX {
         return Err(Refusal::NoPerson);
     }
     let face = face_blob(&seg.skin_blobs, head_top, rough_h).ok_or(Refusal::FaceNotVisible)?;
+    // The head's top straight above the face: the contour's head top may
+    // sit on a shoulder or a raised hand when the hair blends with the
+    // background; the face must lie well below the top.
+    let top_y = column_top(sil, face.center_in_image);
+    if face.center_in_image.y - top_y < MIN_FACE_BELOW_TOP_OF_HEIGHT * rough_h {
+        return Err(Refusal::HeadNotFound);
+    }
+    let rough_h = bbox[3] + 0.5 - top_y;
     let head = face.center_in_image - Vec2::Y * FACE_BELOW_HEAD_CENTRE_OF_HEIGHT * rough_h;
     let (x0, x1) = (bbox[0].max(0.0) as u32, (bbox[2] + 1.0) as u32);
     let ankles = ankles(sil, bbox[3], rough_h, x0, x1, head.x).ok_or(Refusal::FeetOutsideFrame)?;
@@ -544,9 +572,14 @@ pub fn place(
             return Err(Refusal::Crouching("knees bent"));
         }
     }
+    // The pelvis's run (with any hands touching it; arms held apart are
+    // runs of their own).
     let hip_row = row_runs(sil, hip_y.round().max(0.0) as u32, x0, x1);
-    if let (Some(a), Some(b)) = (hip_row.first(), hip_row.last()) {
-        if (b.1 - a.0) as f32 > MAX_HIP_ROW_WIDTH_OF_HEIGHT * height_px {
+    let pelvis = hip_row
+        .iter()
+        .find(|r| (r.0 as f32) <= hips.x && hips.x <= r.1 as f32);
+    if let Some(r) = pelvis {
+        if (r.1 - r.0) as f32 > MAX_HIP_ROW_WIDTH_OF_HEIGHT * height_px {
             return Err(Refusal::Crouching("silhouette too wide for its height"));
         }
     }

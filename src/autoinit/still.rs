@@ -32,9 +32,9 @@ pub const DEFAULT_MAX_STEP_CHANGE: f32 = 0.03;
 /// the step threshold, so a still person's two independent noisy rims
 /// never exceed it.
 pub const DEFAULT_MAX_DRIFT_CHANGE: f32 = 0.06;
-/// Silhouettes smaller than this many pixels are no person (the
+/// Silhouettes with fewer than this many pixels on the rows read are no person (the
 /// segmenter's own minimum is a share of the frame; this guards the ratio).
-const MIN_AREA_PX: u64 = 200;
+const MIN_AREA_PX: u64 = 100;
 
 impl Default for StillnessConfig {
     fn default() -> Self {
@@ -56,13 +56,31 @@ pub struct StillnessDetector {
     since_s: Option<f64>,
 }
 
-/// Pixels set in `a` or `b` but not both, and pixels set in `b`.
-pub fn symmetric_difference(a: &ImageGray8, b: &ImageGray8) -> (u64, u64) {
-    let mut diff = 0u64;
-    let mut area = 0u64;
-    for (x, y) in a.data.iter().zip(&b.data) {
-        diff += u64::from((x ^ y) >> 7);
-        area += u64::from(y >> 7);
+/// The detector reads every `ROW_STEP`-th row: the changed share of a
+/// silhouette tens of rows tall is the same on half its rows, at half the
+/// cost (0.3 ms budget per 640x480 frame).
+const ROW_STEP: usize = 2;
+
+/// Pixels set in `a` or `b` but not both, and pixels set in `b`, over
+/// every `row_step`-th row (images of the same size).
+pub fn symmetric_difference(a: &ImageGray8, b: &ImageGray8, row_step: usize) -> (u64, u64) {
+    let (mut diff, mut area) = (0u64, 0u64);
+    let w = (a.width as usize).max(1);
+    let rows = a
+        .data
+        .chunks(w)
+        .zip(b.data.chunks(w))
+        .step_by(row_step.max(1));
+    // Counted in u8 lanes over chunks of 255 bytes (no lane overflows),
+    // which the compiler vectorises.
+    for (ca, cb) in rows.flat_map(|(ra, rb)| ra.chunks(255).zip(rb.chunks(255))) {
+        let (mut d, mut n) = ([0u8; 255], [0u8; 255]);
+        for (k, (x, y)) in ca.iter().zip(cb).enumerate() {
+            d[k] = (x ^ y) >> 7;
+            n[k] = y >> 7;
+        }
+        diff += d.iter().map(|&v| u64::from(v)).sum::<u64>();
+        area += n.iter().map(|&v| u64::from(v)).sum::<u64>();
     }
     (diff, area)
 }
@@ -104,15 +122,18 @@ impl StillnessDetector {
         let step = self
             .previous
             .as_ref()
-            .map(|p| symmetric_difference(p, silhouette));
-        let area = step.map_or_else(|| symmetric_difference(silhouette, silhouette).1, |s| s.1);
+            .map(|p| symmetric_difference(p, silhouette, ROW_STEP));
+        let area = step.map_or_else(
+            || symmetric_difference(silhouette, silhouette, ROW_STEP).1,
+            |s| s.1,
+        );
         if area < MIN_AREA_PX {
             self.reset();
             return Err(Refusal::NoPerson);
         }
         let step_ok = step.is_some_and(|(d, a)| (d as f32) <= self.cfg.max_step_change * a as f32);
         let drift_ok = self.anchor.as_ref().is_some_and(|anchor| {
-            let (d, a) = symmetric_difference(anchor, silhouette);
+            let (d, a) = symmetric_difference(anchor, silhouette, ROW_STEP);
             (d as f32) <= self.cfg.max_drift_change * a as f32
         });
         match &mut self.previous {

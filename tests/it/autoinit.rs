@@ -219,11 +219,19 @@ fn table() {
 #[test]
 #[ignore]
 fn offsets() {
-    for c in TUNING {
+    // MOCAPD_AUTOINIT_CLIP / MOCAPD_AUTOINIT_ARGS: one clip and its synth
+    // options instead of the tuning set.
+    let one = std::env::var("MOCAPD_AUTOINIT_CLIP").ok();
+    let extra = std::env::var("MOCAPD_AUTOINIT_ARGS").unwrap_or_default();
+    let extra: Vec<&str> = extra.split_whitespace().collect();
+    let clips: Vec<&str> = one.as_deref().map_or(TUNING.to_vec(), |c| vec![c]);
+    for c in clips {
         let Some(clip) = util::shared_clip(c) else {
             return;
         };
-        let o = run_clip_signed(&clip);
+        let full = run_clip(&clip, &extra);
+        println!("{}", summary(c, &full));
+        let o = run_clip_signed(&clip, &extra);
         println!("{c}");
         for (j, d) in o {
             println!("{j:>14} {:6.2} {:6.2}", d.x, d.y);
@@ -231,12 +239,12 @@ fn offsets() {
     }
 }
 
-fn run_clip_signed(clip: &Path) -> Vec<(&'static str, Vec2)> {
+fn run_clip_signed(clip: &Path, extra: &[&str]) -> Vec<(&'static str, Vec2)> {
     let dir = tempfile::tempdir().expect("tempdir");
     let out = dir.path().join("rec");
     let clip_s = clip.to_string_lossy().into_owned();
     let out_s = out.to_string_lossy().into_owned();
-    let o = util::mocapd(&[
+    let mut args = vec![
         "synth",
         &clip_s,
         "--out",
@@ -244,7 +252,9 @@ fn run_clip_signed(clip: &Path) -> Vec<(&'static str, Vec2)> {
         "--max-frames",
         "17",
         "-q",
-    ]);
+    ];
+    args.extend_from_slice(extra);
+    let o = util::mocapd(&args);
     assert!(o.status.success());
     let init = InitPoints::read_file(&out.join("init.json")).expect("init.json");
     let frames = read_video(&out.join("video.mp4")).expect("video");
