@@ -207,6 +207,20 @@ const MAX_HIP_ROW_WIDTH_OF_HEIGHT: f32 = 0.45;
 /// top: the head centre is 0.065 H below it (half the head's 0.13 H,
 /// Drillis & Contini); less than 0.03 H means the top was lost.
 const MIN_FACE_BELOW_TOP_OF_HEIGHT: f32 = 0.03;
+/// The shoulders' tops are looked for in the columns this far (share of
+/// H) to each side of the body's line: outside the head (half width
+/// 0.05 H), over the shoulder joints (0.065 H out).
+const SHOULDER_PROBE_OF_HEIGHT: f32 = 0.08;
+/// The upper arm's radius (share of H): its breadth is about 0.055 H
+/// (Drillis & Contini's circumference 0.17 H over pi); the joint lies
+/// this far inside the shoulder's top and outer edge.
+const ARM_RADIUS_OF_HEIGHT: f32 = 0.028;
+/// A shoulder found in the silhouette is used only within this share of
+/// H of where the proportions put it.
+const SHOULDER_AGREEMENT_OF_HEIGHT: f32 = 0.08;
+/// The hanging arms' outer edges are read this far (share of H) below
+/// the shoulder joints: past the deltoid's round top.
+const SHOULDER_EDGE_BELOW_OF_HEIGHT: f32 = 0.06;
 /// A silhouette shorter than this (pixels) is too small to place 17
 /// points on (a joint would be a pixel from the next).
 const MIN_HEIGHT_PX: f32 = 40.0;
@@ -302,6 +316,26 @@ fn column_top(sil: &ImageGray8, p: Vec2) -> f32 {
         top = top.min(y as f32);
     }
     top
+}
+
+/// The first silhouette pixel's top (y) down the column `x` below the
+/// head: from `from_y`, past the head's pixels if the column crosses it,
+/// to the first pixel after a gap, before `to_y`.
+fn shoulder_top(sil: &ImageGray8, x: f32, from_y: f32, to_y: f32) -> Option<f32> {
+    if x < 0.0 || x >= sil.width as f32 {
+        return None;
+    }
+    let xi = x as u32;
+    let mut seen_gap = false;
+    for y in (from_y.max(0.0) as u32)..(to_y.min(sil.height as f32) as u32) {
+        let on = sil.get(xi, y) >= 128;
+        if !on {
+            seen_gap = true;
+        } else if seen_gap {
+            return Some(y as f32);
+        }
+    }
+    None
 }
 
 /// The two ankles, image-left first: the legs are told apart at the shin
@@ -585,12 +619,22 @@ pub fn place(
     }
 
     // Shoulders and neck.
-    let sh_y = at(SHOULDER_OF_HEIGHT);
+    let sh_prop = at(SHOULDER_OF_HEIGHT);
+    let sh_tops = [-1.0f32, 1.0].map(|side| {
+        let x = line_x(sh_prop) + side * SHOULDER_PROBE_OF_HEIGHT * height_px;
+        shoulder_top(sil, x, head.y, at(HIP_OF_HEIGHT))
+            .map(|t| t + ARM_RADIUS_OF_HEIGHT * height_px)
+            .filter(|y| (y - sh_prop).abs() <= SHOULDER_AGREEMENT_OF_HEIGHT * height_px)
+    });
+    // The pose is told with the shoulders where the proportions put them
+    // (the shoulders' tops are the arms' tops in a T, not the joints).
+    let sh_y = sh_prop;
+    let mut sh_conf = CONF_PROPORTION;
     let sh_x = line_x(sh_y);
     let sh_half = SHOULDER_HALF_OF_HEIGHT * height_px;
-    let sh_r = Vec2::new(sh_x - sh_half, sh_y);
-    let sh_l = Vec2::new(sh_x + sh_half, sh_y);
-    let neck = Vec2::new(sh_x, sh_y - NECK_ABOVE_SHOULDER_OF_HEIGHT * height_px);
+    let mut sh_r = Vec2::new(sh_x - sh_half, sh_y);
+    let mut sh_l = Vec2::new(sh_x + sh_half, sh_y);
+    let mut neck = Vec2::new(sh_x, sh_y - NECK_ABOVE_SHOULDER_OF_HEIGHT * height_px);
 
     // Hands, and the pose from the arms' angles.
     let max_hand_y = at(KNEE_OF_HEIGHT + 0.1);
@@ -652,6 +696,31 @@ pub fn place(
         }
     };
 
+    // Arms down: the shoulders' tops give their height, and their outer
+    // edges below give their spacing (the arms hang there), when they
+    // agree with the proportions.
+    if pose == StartPose::Down {
+        if let [Some(a), Some(b)] = sh_tops {
+            let y = 0.5 * (a + b);
+            sh_r.y = y;
+            sh_l.y = y;
+            neck.y = y - NECK_ABOVE_SHOULDER_OF_HEIGHT * height_px;
+            sh_conf = CONF_BETWEEN;
+        }
+        let row = (sh_r.y + SHOULDER_EDGE_BELOW_OF_HEIGHT * height_px)
+            .round()
+            .max(0.0) as u32;
+        let runs = row_runs(sil, row, x0, x1);
+        let r = ARM_RADIUS_OF_HEIGHT * height_px;
+        if let (Some(a), Some(b)) = (runs.first(), runs.last()) {
+            let (xr, xl) = (a.0 as f32 + r, b.1 as f32 - r);
+            let ok = |x: f32, p: f32| (x - p).abs() <= SHOULDER_AGREEMENT_OF_HEIGHT * height_px;
+            if ok(xr, sh_r.x) && ok(xl, sh_l.x) {
+                sh_r.x = xr;
+                sh_l.x = xl;
+            }
+        }
+    }
     let mut points = [Vec2::ZERO; JOINT_COUNT];
     let mut conf = [CONF_PROPORTION; JOINT_COUNT];
     let mut put = |j: Joint, p: Vec2, c: f32| {
@@ -663,8 +732,8 @@ pub fn place(
     put(Joint::Spine, hips.lerp(neck, SPINE_FRACTION), CONF_BETWEEN);
     put(Joint::Chest, hips.lerp(neck, CHEST_FRACTION), CONF_BETWEEN);
     put(Joint::Head, head, CONF_EVIDENCE);
-    put(Joint::RightUpperArm, sh_r, CONF_PROPORTION);
-    put(Joint::LeftUpperArm, sh_l, CONF_PROPORTION);
+    put(Joint::RightUpperArm, sh_r, sh_conf);
+    put(Joint::LeftUpperArm, sh_l, sh_conf);
     put(Joint::RightHand, hand_r.0, hand_r.1);
     put(Joint::LeftHand, hand_l.0, hand_l.1);
     put(
