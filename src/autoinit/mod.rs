@@ -81,6 +81,9 @@ pub enum Refusal {
     HeadNotFound,
     #[error("face not visible: face the camera")]
     FaceNotVisible,
+    /// Not produced by [`place`]: the segmenter keeps only the largest
+    /// region, so a second person apart from the first is not in a
+    /// [`Segmentation`]; the caller may report it from the raw foreground.
     #[error("two people in view")]
     TwoPeople,
     #[error("not upright: body axis {axis_deg:.0} degrees from vertical")]
