@@ -47,9 +47,12 @@ pub struct RunArgs {
     /// in builds with the `nokhwa` feature).
     #[arg(long, value_name = "SOURCE")]
     pub source: Option<String>,
-    /// Initial points of the person (init.json: README, File formats).
-    #[arg(long, value_name = "FILE")]
-    pub init: Option<PathBuf>,
+    /// Where the initial points come from: `auto` (the default: placed
+    /// automatically when the subject stands still in a T-pose, A-pose or
+    /// with the arms down), `api` (wait for `POST /init`), or an init.json
+    /// FILE (README, File formats; `./auto` for a file of that name).
+    #[arg(long, value_name = "auto|api|FILE")]
+    pub init: Option<InitArg>,
     /// Folder for recorded takes (overrides record.dir).
     #[arg(long, value_name = "DIR")]
     pub record: Option<PathBuf>,
@@ -78,18 +81,40 @@ pub struct RunArgs {
     /// 127.0.0.1:8080; port 0 picks a free port, printed at start).
     #[arg(long, value_name = "ADDR")]
     pub api: Option<std::net::SocketAddr>,
-    /// Do not serve the control API (then --init is required).
+    /// Do not serve the control API (then `--init api` cannot work).
     #[arg(long, conflicts_with = "api")]
     pub no_api: bool,
+}
+
+/// `--init`: automatic, from the API, or a file.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum InitArg {
+    Auto,
+    Api,
+    File(PathBuf),
+}
+
+impl std::str::FromStr for InitArg {
+    type Err = std::convert::Infallible;
+
+    fn from_str(s: &str) -> Result<InitArg, Self::Err> {
+        Ok(match s {
+            "auto" => InitArg::Auto,
+            "api" => InitArg::Api,
+            path => InitArg::File(PathBuf::from(path)),
+        })
+    }
 }
 
 #[derive(Debug, Args)]
 pub struct ConvertArgs {
     /// Input video file or folder of numbered images.
     pub input: PathBuf,
-    /// Initial points of the person (init.json: README, File formats).
-    #[arg(long, value_name = "FILE")]
-    pub init: PathBuf,
+    /// Where the initial points come from: `auto` (the default: the first
+    /// frame where the subject stands still in a T-pose, A-pose or with the
+    /// arms down) or an init.json FILE (README, File formats).
+    #[arg(long, value_name = "auto|FILE")]
+    pub init: Option<InitArg>,
     /// The BVH take to write.
     #[arg(long, value_name = "TAKE.bvh")]
     pub out: PathBuf,

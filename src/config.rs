@@ -39,6 +39,121 @@ pub struct Config {
     pub stream: StreamSection,
     pub vmc: VmcSection,
     pub api: crate::control::ApiConfig,
+    pub autoinit: AutoInitSection,
+}
+
+/// `[autoinit]`: when a subject counts as still and which starting poses
+/// are accepted (`--init auto`). The defaults are the `autoinit` module's,
+/// chosen on its tuning clips (see `tests/it/autoinit.rs`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AutoInitSection {
+    /// Seconds the subject must hold still before the points are placed.
+    pub still_s: f64,
+    /// Largest change between consecutive silhouettes (share of its area).
+    pub max_step_change: f32,
+    /// Largest change against the first silhouette of the still run.
+    pub max_drift_change: f32,
+    /// Largest tilt of the body's axis from vertical, degrees.
+    pub max_tilt_deg: f32,
+    /// Pixels the silhouette must keep from the frame's edges.
+    pub edge_margin_px: u32,
+    /// Straight arms: shoulder-to-hand distance over the arm's length.
+    pub min_arm_straightness: f32,
+    /// Arm angle below horizontal separating T from A, degrees ...
+    pub t_max_deg: f32,
+    /// ... and A from arms down.
+    pub a_max_deg: f32,
+    /// Largest difference of the two arms' angles, degrees.
+    pub max_arm_asymmetry_deg: f32,
+    /// A knee farther than this share of the stature from its hip–ankle
+    /// line is bent (crouching is refused).
+    pub max_knee_offset_of_height: f32,
+}
+
+impl Default for AutoInitSection {
+    fn default() -> Self {
+        let still = crate::autoinit::StillnessConfig::default();
+        let place = crate::autoinit::AutoInitConfig::default();
+        AutoInitSection {
+            still_s: still.still_s,
+            max_step_change: still.max_step_change,
+            max_drift_change: still.max_drift_change,
+            max_tilt_deg: place.max_tilt_deg,
+            edge_margin_px: place.edge_margin_px,
+            min_arm_straightness: place.min_arm_straightness,
+            t_max_deg: place.t_max_deg,
+            a_max_deg: place.a_max_deg,
+            max_arm_asymmetry_deg: place.max_arm_asymmetry_deg,
+            max_knee_offset_of_height: place.max_knee_offset_of_height,
+        }
+    }
+}
+
+impl AutoInitSection {
+    /// The stillness detector's thresholds.
+    pub fn stillness(&self) -> crate::autoinit::StillnessConfig {
+        crate::autoinit::StillnessConfig {
+            still_s: self.still_s,
+            max_step_change: self.max_step_change,
+            max_drift_change: self.max_drift_change,
+        }
+    }
+
+    /// The placement's thresholds.
+    pub fn placement(&self) -> crate::autoinit::AutoInitConfig {
+        crate::autoinit::AutoInitConfig {
+            max_tilt_deg: self.max_tilt_deg,
+            edge_margin_px: self.edge_margin_px,
+            min_arm_straightness: self.min_arm_straightness,
+            t_max_deg: self.t_max_deg,
+            a_max_deg: self.a_max_deg,
+            max_arm_asymmetry_deg: self.max_arm_asymmetry_deg,
+            max_knee_offset_of_height: self.max_knee_offset_of_height,
+        }
+    }
+
+    /// Every out-of-range value, named.
+    fn problems(&self) -> Vec<String> {
+        let mut problems = Vec::new();
+        let mut check = |ok: bool, what: String| {
+            if !ok {
+                problems.push(what);
+            }
+        };
+        check(
+            self.still_s.is_finite() && (0.0..=10.0).contains(&self.still_s),
+            format!("autoinit.still_s = {}: must be 0–10 s", self.still_s),
+        );
+        for (key, v) in [
+            ("max_step_change", self.max_step_change),
+            ("max_drift_change", self.max_drift_change),
+            ("min_arm_straightness", self.min_arm_straightness),
+            ("max_knee_offset_of_height", self.max_knee_offset_of_height),
+        ] {
+            check(
+                v.is_finite() && v > 0.0 && v <= 1.0,
+                format!("autoinit.{key} = {v}: must be in (0, 1]"),
+            );
+        }
+        for (key, v) in [
+            ("max_tilt_deg", self.max_tilt_deg),
+            ("max_arm_asymmetry_deg", self.max_arm_asymmetry_deg),
+        ] {
+            check(
+                v.is_finite() && v > 0.0 && v < 90.0,
+                format!("autoinit.{key} = {v}: must be in (0, 90) degrees"),
+            );
+        }
+        check(
+            self.t_max_deg > 0.0 && self.t_max_deg < self.a_max_deg && self.a_max_deg < 90.0,
+            format!(
+                "autoinit.t_max_deg = {}, a_max_deg = {}: need 0 < t_max_deg < a_max_deg < 90",
+                self.t_max_deg, self.a_max_deg
+            ),
+        );
+        problems
+    }
 }
 
 /// The live BVH stream server of `mocapd run` (README, File formats: Live BVH stream).
@@ -313,6 +428,7 @@ impl Config {
             problems.push(format!("record.close_after_lost_s = {c}: must be >= 0"));
         }
         problems.extend(self.api.problems());
+        problems.extend(self.autoinit.problems());
         if self.record.dir.as_os_str().is_empty() {
             problems.push("record.dir: must not be empty".to_string());
         }

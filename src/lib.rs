@@ -11,8 +11,9 @@
 //! modules and on `pipeline` naming any other):
 //! - [`image`], [`bvh`], [`skeleton`]: plain types and formats;
 //! - [`pipeline`]: the runtime (nodes, edges, stats, shutdown), domain-free;
-//! - the stages [`capture`], [`segment`], [`track`], [`solve`]; the sinks
-//!   [`output`]; [`control`] (states, status board, HTTP API);
+//! - the stages [`capture`], [`segment`], [`track`], [`solve`], and
+//!   [`autoinit`] (the initial points placed from a segmentation); the
+//!   sinks [`output`]; [`control`] (states, status board, HTTP API);
 //! - [`synth`] (synthetic recordings with truth) and [`eval`] (scoring
 //!   against that truth), for the tests and the measurement commands;
 //! - [`daemon`]: the one module that wires the stages, the sinks and the

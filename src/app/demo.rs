@@ -3,11 +3,14 @@
 use std::path::PathBuf;
 
 use super::{progress_bar, AppError};
-use crate::synth::{self, SynthOptions};
+use crate::synth::{self, StartPose, SynthOptions};
 
 /// Bumped whenever the demo's look or motion changes, so that an old cached
 /// render is not reused.
-const DEMO_VERSION: &str = "demo-v1";
+const DEMO_VERSION: &str = "demo-v2";
+/// The demo's empty room lasts longer than `capture.background_s` (1 s),
+/// so that the background is learnt before the person steps in.
+const DEMO_BACKGROUND_S: f64 = 1.5;
 const DEMO_COMPLETE_MARKER: &str = "complete.json";
 
 /// Renders the built-in demo motion once into the user's cache folder
@@ -32,7 +35,13 @@ pub fn demo_recording() -> Result<PathBuf, AppError> {
         &synth::demo_motion(),
         "built-in demo motion",
         &dir,
-        &SynthOptions::default(),
+        // The person steps in, holds a T-pose, then moves: the daemon
+        // initialises automatically, as it would for a user.
+        &SynthOptions {
+            background_s: DEMO_BACKGROUND_S,
+            start_pose: Some(StartPose::T),
+            ..SynthOptions::default()
+        },
         &mut progress,
     )?;
     bar.finish_and_clear();

@@ -17,12 +17,12 @@ use indicatif::{ProgressBar, ProgressStyle};
 use crate::bvh::{self, BvhError};
 use crate::capture::{self, CameraError, CaptureError, FrameSource, Pacing, ReplayOptions};
 use crate::cli::{
-    BackgroundArg, BuiltinMotion, Cli, Command, ConvertArgs, FormatArg, RepairArgs, RunArgs,
-    SleevesArg, SynthArgs, TrackerArg,
+    BackgroundArg, BuiltinMotion, Cli, Command, ConvertArgs, FormatArg, InitArg, RepairArgs,
+    RunArgs, SleevesArg, SynthArgs, TrackerArg,
 };
 use crate::config::{Config, ConfigError, PacingConfig};
 use crate::control::{InitOrigin, Subject};
-use crate::daemon::{estimate, DaemonError, Outputs, TakesOut};
+use crate::daemon::{estimate, DaemonError, Init, Outputs, TakesOut};
 use crate::output::StreamFormat;
 use crate::pipeline::{self, EdgeConfig, SignalError};
 use crate::skeleton::{InitError, InitPoints, Skeleton, SkeletonError};
@@ -93,12 +93,23 @@ fn convert(args: &ConvertArgs) -> Result<(), AppError> {
         loop_playback: false,
     };
     let source = capture::open_replay(&args.input, &options)?;
-    let subject = load_init(&args.init, &source, &config)?;
+    let init = match &args.init {
+        Some(InitArg::File(path)) => Init::File(Box::new(load_init(path, &source, &config)?)),
+        Some(InitArg::Auto) | None => Init::Auto {
+            reinit_on_leave: false,
+        },
+        Some(InitArg::Api) => {
+            return Err(AppError::Usage(
+                "convert has no control API: --init is auto or an init.json FILE".to_string(),
+            ))
+        }
+    };
+    let auto = matches!(init, Init::Auto { .. });
     let source: Box<dyn FrameSource> = Box::new(source);
     tracing::info!(
         input = %args.input.display(),
         fps = source.fps(),
-        init_frame = subject.init.frame,
+        init = ?init_frame(&init),
         "converting"
     );
     let outputs = Outputs {
@@ -114,17 +125,29 @@ fn convert(args: &ConvertArgs) -> Result<(), AppError> {
     let edge = EdgeConfig::block(config.pipeline.queue_capacity);
     let stop = pipeline::install_signal_flag()?;
     let progress = progress_bar(source.frame_count_hint().unwrap_or(0), "frames");
-    let result = estimate(
-        source,
-        Some(subject),
-        &config,
-        edge,
-        stop,
-        &outputs,
-        progress,
-    )?;
+    let result = estimate(source, init, &config, edge, stop, &outputs, progress)?;
     print_summary(&result, &outputs);
+    if auto && result.takes.is_empty() {
+        let why = match (&result.init.pose_refusal, &result.init.refusal) {
+            (Some(pose), _) => format!("a still subject's pose was refused: {pose}"),
+            (None, Some(last)) => format!("last refusal: {last}"),
+            (None, None) => "nobody was found in view".to_string(),
+        };
+        return Err(AppError::Usage(format!(
+            "{}: no frame showed a subject standing still in a T-pose, A-pose or with the arms \
+             down, so nothing was tracked ({why}); give --init init.json",
+            args.input.display()
+        )));
+    }
     Ok(())
+}
+
+/// The initial frame of a file init, for the log.
+fn init_frame(init: &Init) -> Option<u64> {
+    match init {
+        Init::File(subject) => Some(subject.init.frame),
+        Init::Auto { .. } | Init::Api => None,
+    }
 }
 
 fn run(args: &RunArgs) -> Result<(), AppError> {
@@ -174,31 +197,29 @@ fn run(args: &RunArgs) -> Result<(), AppError> {
         }
         Some(spec) => parse_source(spec)?,
     };
-    let init_path = match (&args.init, &spec) {
-        (Some(path), _) => Some(path.clone()),
-        (None, SourceSpec::Demo(dir)) => Some(dir.join("init.json")),
-        (None, _) => None,
-    };
-    if init_path.is_none() && !config.api.enabled {
-        return Err(AppError::Usage(match spec {
-            SourceSpec::File(_) => "without --init FILE the initial points come from the control \
-                 API (POST /init); drop --no-api (or set api.enabled = true) or give --init"
+    let init_arg = args.init.clone().unwrap_or(InitArg::Auto);
+    if init_arg == InitArg::Api && !config.api.enabled {
+        return Err(AppError::Usage(
+            "--init api waits for POST /init, but the control API is off: drop --no-api (or \
+             set api.enabled = true), or use --init auto or --init FILE"
                 .to_string(),
-            _ => format!("{CAMERA_NEEDS_INIT}; or keep the control API on and POST /init"),
-        }));
+        ));
     }
     // Installed before a camera opens: its reconnect wait watches the flag.
     let stop = pipeline::install_signal_flag()?;
     let source = open_source(&spec, &config, stop.clone())?;
     let live_counters = source.live_counters();
-    let subject = match &init_path {
-        Some(path) => Some(load_init(path, source.as_ref(), &config)?),
-        None => None,
+    let init = match &init_arg {
+        InitArg::File(path) => Init::File(Box::new(load_init(path, source.as_ref(), &config)?)),
+        InitArg::Auto => Init::Auto {
+            reinit_on_leave: true,
+        },
+        InitArg::Api => Init::Api,
     };
     tracing::info!(
         source = %source.describe(),
         fps = source.fps(),
-        init_frame = subject.as_ref().map(|s| s.init.frame),
+        init = ?init_frame(&init),
         "running"
     );
     // A live source must not fall behind: the edge right after capture drops
@@ -219,7 +240,7 @@ fn run(args: &RunArgs) -> Result<(), AppError> {
         stream: config.stream.enabled,
     };
     let progress = progress_bar(source.frame_count_hint().unwrap_or(0), "frames");
-    let result = estimate(source, subject, &config, edge, stop, &outputs, progress)?;
+    let result = estimate(source, init, &config, edge, stop, &outputs, progress)?;
     print_summary(&result, &outputs);
     if let Some(counters) = live_counters {
         let c = counters.snapshot();
@@ -231,13 +252,6 @@ fn run(args: &RunArgs) -> Result<(), AppError> {
     }
     Ok(())
 }
-
-/// Why a camera run needs `--init`, and what its `frame` means there.
-const CAMERA_NEEDS_INIT: &str = "--init FILE is required with a camera source (automatic \
-     initialisation is not implemented yet). Its \"frame\" is the camera frame at which \
-     tracking starts: the frames before it are learnt as the background, so stay out of view \
-     until then (at 30 fps, \"frame\": 60 is 2 s after start), and its points are where you \
-     will stand.";
 
 /// Opens the source of `mocapd run`: a replayed file or a camera.
 fn open_source(

@@ -20,6 +20,20 @@ pub fn print_summary(result: &EstimateResult, outputs: &Outputs) {
             stage.p99_process.as_secs_f64() * 1e3
         );
     }
+    if let Some(accepted) = &result.init.accepted {
+        println!(
+            "initialised automatically at frame {}: the subject stood still in {} \
+             (confidence {:.2})",
+            accepted.frame,
+            pose_words(&accepted.pose),
+            accepted.confidence
+        );
+    } else if let Some(refusal) = &result.init.refusal {
+        println!("automatic initialisation never accepted a frame; last refusal: {refusal}");
+        if let Some(pose) = &result.init.pose_refusal {
+            println!("  the last time the subject stood still, the pose was refused: {pose}");
+        }
+    }
     let dropped: u64 = report.stages.iter().map(|s| s.drops.total()).sum();
     println!("{dropped} drops in the pipeline");
     if result.takes.is_empty() {
@@ -55,5 +69,15 @@ pub fn print_summary(result: &EstimateResult, outputs: &Outputs) {
         if let Some(path) = path {
             println!("{what}: {}", path.display());
         }
+    }
+}
+
+/// A recognised pose's name in a sentence.
+fn pose_words(pose: &str) -> &str {
+    match pose {
+        "t" => "a T-pose",
+        "a" => "an A-pose",
+        "down" => "an arms-down pose",
+        other => other,
     }
 }

@@ -153,14 +153,19 @@ const ANKLE_OF_HEIGHT: f32 = 0.039;
 const SHOULDER_HALF_OF_HEIGHT: f32 = 0.065;
 /// Half the distance between the hip joints: the hip breadth 0.191 H
 /// (Drillis & Contini) less the trochanters' soft tissue gives joint
-/// centres about 0.1 H apart.
-const HIP_HALF_OF_HEIGHT: f32 = 0.05;
+/// centres about 0.1 H apart; on the tuning set's start poses (T and arms
+/// down, four bandai clips) the hip joints sat 0.0085 H nearer the middle
+/// than that on every clip, so 0.0415.
+const HIP_HALF_OF_HEIGHT: f32 = 0.0415;
 /// Shoulder joint to hand centre of a straight arm: upper arm 0.186 H +
 /// forearm 0.146 H + half the hand 0.054 H (Drillis & Contini).
 const ARM_REACH_OF_HEIGHT: f32 = 0.186 + 0.146 + 0.054;
 /// The elbow's share of the way from the shoulder to the hand centre:
-/// 0.186 / 0.386 (same segments).
-const ELBOW_FRACTION: f32 = 0.186 / ARM_REACH_OF_HEIGHT;
+/// 0.186 / 0.386 = 0.48 by the same segments, but on the tuning set's
+/// start poses (T and arms down, four bandai clips) the elbow sat 1.5–1.8 %
+/// of H nearer the shoulder than that on every clip (a longer forearm and
+/// hand than the tables'), so 0.44.
+const ELBOW_FRACTION: f32 = 0.44;
 /// The base of the neck stands above the shoulder joints' centres by
 /// about 0.025 H: the suprasternal notch is level with the acromion
 /// (0.818 H, Drillis & Contini), the joints' centres 0.02 H lower, and

@@ -24,8 +24,8 @@ use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
 use super::{
-    CameraReader, CommandSender, InitOrigin, RecordCommand, SegmentCommand, SendError, StatusBoard,
-    Subject,
+    CameraReader, CommandSender, InitOrigin, InitStatus, RecordCommand, SegmentCommand, SendError,
+    StatusBoard, Subject,
 };
 use crate::pipeline::{DropCounts, NodeKind, StatsReader};
 use crate::skeleton::{InitPoints, Skeleton};
@@ -396,6 +396,10 @@ pub fn dispatch(route: Route, body: &[u8], ctx: &ApiContext) -> Reply {
             ctx.commands.segment(SegmentCommand::RelearnBackground),
             json!({ "accepted": "relearning the background: keep the scene empty" }),
         ),
+        Route::Init if wants_auto(body) => sent(
+            ctx.commands.segment(SegmentCommand::AutoInit),
+            json!({ "accepted": "automatic initialisation: stand still in a T-pose, A-pose or with the arms down" }),
+        ),
         Route::Init => match parse_init(body, ctx) {
             Ok(subject) => sent(
                 ctx.commands
@@ -440,6 +444,15 @@ fn sent(result: Result<(), SendError>, body: Value) -> Reply {
     }
 }
 
+/// `{"auto": true}`: the body asks for automatic placement instead of
+/// giving the points.
+fn wants_auto(body: &[u8]) -> bool {
+    serde_json::from_slice::<Value>(body)
+        .ok()
+        .and_then(|v| v.get("auto").and_then(Value::as_bool))
+        == Some(true)
+}
+
 /// The origin named in init errors.
 const INIT_ORIGIN: &str = "POST /init body";
 
@@ -481,6 +494,19 @@ fn captured_frames(stats: &StatsReader) -> u64 {
 
 fn ms(d: Duration) -> f64 {
     d.as_secs_f64() * 1e3
+}
+
+fn init_json(init: &InitStatus) -> Value {
+    json!({
+        "auto": init.auto,
+        "refusal": init.refusal,
+        "pose_refusal": init.pose_refusal,
+        "accepted": init.accepted.as_ref().map(|a| json!({
+            "frame": a.frame,
+            "pose": a.pose,
+            "confidence": a.confidence,
+        })),
+    })
 }
 
 /// The `/status` body.
@@ -528,6 +554,7 @@ pub fn status_json(ctx: &ApiContext, fps: Option<f64>) -> Value {
         "take": ctx.board.take().map(|p| p.display().to_string()),
         "recording": ctx.board.recording(),
         "last_error": ctx.board.last_error(),
+        "init": init_json(&ctx.board.init()),
     })
 }
 

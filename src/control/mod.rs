@@ -101,6 +101,9 @@ pub enum InitOrigin {
     /// `POST /init`: applied to the next frame; a failure is reported on
     /// the board and the daemon keeps waiting for another init.
     Api,
+    /// Placed automatically from a still subject in an initial pose;
+    /// applied to the next frame, a failure reported like an API init's.
+    Auto,
 }
 
 /// The initial points of the person and the skeleton measured from them.
@@ -126,6 +129,10 @@ pub enum SegmentCommand {
     RelearnBackground,
     /// `POST /init`: start a (new) session at the next frame.
     Init(Box<Subject>),
+    /// `POST /init` with `{"auto": true}`: place the initial points
+    /// automatically now (as soon as the subject stands still in an
+    /// initial pose), also during a session.
+    AutoInit,
 }
 
 /// A command for the take recorder.
@@ -211,6 +218,33 @@ pub struct StreamStatus {
     pub latency_p99: Duration,
 }
 
+/// Automatic initialisation as `/status` reports it.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct InitStatus {
+    /// Automatic placement is on (`--init auto`, or a `{"auto": true}`
+    /// request not yet served).
+    pub auto: bool,
+    /// Why the current frame was not accepted ("not still", "arms not
+    /// visible", …); `None` while nothing is refused.
+    pub refusal: Option<String>,
+    /// The last reason the pose of a subject who stood still was refused
+    /// (what to correct: "arms not visible", "crouching", …).
+    pub pose_refusal: Option<String>,
+    /// The last accepted automatic init: its frame, pose and confidence.
+    pub accepted: Option<AcceptedInit>,
+}
+
+/// An automatic init that was accepted.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AcceptedInit {
+    /// Input frame index the points were placed on.
+    pub frame: u64,
+    /// The recognised pose (`t`, `a`, `down`).
+    pub pose: String,
+    /// Overall confidence, 0–1.
+    pub confidence: f32,
+}
+
 /// A camera source's own counts as `/status` reports them.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct CameraStatus {
@@ -246,6 +280,7 @@ pub struct StatusBoard {
     recording: AtomicBool,
     take: Mutex<Option<PathBuf>>,
     stream: Mutex<Option<StreamStatus>>,
+    init: Mutex<InitStatus>,
     last_error: Mutex<Option<String>>,
 }
 
@@ -367,6 +402,24 @@ impl StatusBoard {
     /// The stream server's last published counters (`None`: no stream).
     pub fn stream(&self) -> Option<StreamStatus> {
         locked(&self.stream)
+    }
+
+    /// What automatic initialisation is doing, for `/status` (the refusal
+    /// is logged when it changes).
+    pub fn set_init(&self, status: InitStatus) {
+        let changed = locked(&self.init).refusal != status.refusal;
+        if changed {
+            match &status.refusal {
+                Some(reason) => tracing::info!(%reason, "automatic initialisation waits"),
+                None => tracing::debug!("automatic initialisation: no refusal"),
+            }
+        }
+        store(&self.init, status);
+    }
+
+    /// The last [`InitStatus`] published.
+    pub fn init(&self) -> InitStatus {
+        locked(&self.init)
     }
 
     /// The last problem a command met inside the pipeline (an init that

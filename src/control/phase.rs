@@ -43,6 +43,11 @@ pub struct PhaseMachine {
     phase: Phase,
     background_s: f64,
     pending: Option<Box<Subject>>,
+    /// `--init auto`: initialise automatically whenever someone is in view
+    /// and no session runs.
+    auto: bool,
+    /// A `{"auto": true}` request not yet served.
+    auto_requested: bool,
 }
 
 impl PhaseMachine {
@@ -53,16 +58,54 @@ impl PhaseMachine {
             phase: Phase::LearningUntilFrame(subject.init.frame),
             background_s,
             pending: Some(Box::new(subject)),
+            auto: false,
+            auto_requested: false,
         }
     }
 
     /// No init yet: learn the background for `background_s` seconds of
-    /// frames, then wait for the subject and an init.
-    pub fn live(background_s: f64) -> PhaseMachine {
+    /// frames, then wait for the subject and an init: from the API, or with
+    /// `auto` placed automatically (see [`PhaseMachine::wants_auto_init`]).
+    pub fn live(background_s: f64, auto: bool) -> PhaseMachine {
         PhaseMachine {
             phase: Phase::Learning { since_s: None },
             background_s,
             pending: None,
+            auto,
+            auto_requested: false,
+        }
+    }
+
+    /// Whether automatic initialisation is on for the daemon's life.
+    pub fn auto(&self) -> bool {
+        self.auto
+    }
+
+    /// Whether the segment stage should try to place the initial points on
+    /// this frame: someone is in view with no session and `auto` is on, or
+    /// a `{"auto": true}` request waits (also during a session), and no
+    /// init is pending already.
+    pub fn wants_auto_init(&self) -> bool {
+        self.pending.is_none()
+            && match self.phase {
+                Phase::Initialising => self.auto || self.auto_requested,
+                Phase::Tracking => self.auto_requested,
+                _ => false,
+            }
+    }
+
+    /// The points were placed automatically: the session starts at the
+    /// next frame, as for an API init.
+    pub fn auto_placed(&mut self, subject: Subject) {
+        self.auto_requested = false;
+        self.pending = Some(Box::new(subject));
+    }
+
+    /// With `auto` on, the subject left during a session: end it and wait
+    /// for someone to step in again (who is then initialised afresh).
+    pub fn subject_left(&mut self) {
+        if self.phase == Phase::Tracking {
+            self.phase = Phase::Waiting;
         }
     }
 
@@ -93,6 +136,7 @@ impl PhaseMachine {
                 self.pending = None;
             }
             SegmentCommand::Init(subject) => self.pending = Some(subject),
+            SegmentCommand::AutoInit => self.auto_requested = true,
         }
     }
 
@@ -216,7 +260,7 @@ mod tests {
     #[test]
     fn live_learns_for_background_s_then_waits_then_initialises() {
         let background_s = 0.5;
-        let mut machine = PhaseMachine::live(background_s);
+        let mut machine = PhaseMachine::live(background_s, false);
         let mut learnt = 0;
         let mut i = 0;
         // Media time starts wherever the source starts, not at 0.
@@ -255,7 +299,7 @@ mod tests {
 
     #[test]
     fn init_during_learning_waits_for_the_background() {
-        let mut machine = PhaseMachine::live(0.1);
+        let mut machine = PhaseMachine::live(0.1, false);
         machine.command(SegmentCommand::Init(Box::new(subject(0, InitOrigin::Api))));
         assert!(matches!(
             machine.next_action(0, 0.0),
@@ -298,7 +342,7 @@ mod tests {
 
     #[test]
     fn a_failed_session_waits_for_another_init() {
-        let mut machine = PhaseMachine::live(0.0);
+        let mut machine = PhaseMachine::live(0.0, false);
         machine.command(SegmentCommand::Init(Box::new(subject(0, InitOrigin::Api))));
         assert!(matches!(
             machine.next_action(0, 0.0),
@@ -310,5 +354,52 @@ mod tests {
             machine.next_action(1, 0.03),
             SegmentAction::LookForSubject
         ));
+    }
+
+    #[test]
+    fn auto_mode_wants_a_placement_only_with_someone_in_view_and_no_session() {
+        let mut machine = PhaseMachine::live(0.0, true);
+        assert!(matches!(
+            machine.next_action(0, 0.0),
+            SegmentAction::LookForSubject
+        ));
+        assert!(!machine.wants_auto_init(), "nobody in view yet");
+        machine.subject_seen(true);
+        assert!(machine.wants_auto_init());
+        machine.auto_placed(subject(1, InitOrigin::Auto));
+        assert!(!machine.wants_auto_init(), "an init is pending");
+        assert!(matches!(
+            machine.next_action(1, 0.1),
+            SegmentAction::StartSession(_)
+        ));
+        assert!(!machine.wants_auto_init(), "tracking, nothing requested");
+        machine.subject_left();
+        assert_eq!(machine.state(), Some(DaemonState::WaitingForSubject));
+        machine.subject_seen(true);
+        assert!(machine.wants_auto_init(), "back in view: initialised again");
+    }
+
+    #[test]
+    fn an_auto_request_is_served_once_also_during_a_session() {
+        let mut machine = PhaseMachine::live(0.0, false);
+        machine.next_action(0, 0.0);
+        machine.subject_seen(true);
+        assert!(
+            !machine.wants_auto_init(),
+            "manual mode waits for POST /init"
+        );
+        machine.command(SegmentCommand::Init(Box::new(subject(0, InitOrigin::Api))));
+        assert!(matches!(
+            machine.next_action(1, 0.1),
+            SegmentAction::StartSession(_)
+        ));
+        machine.command(SegmentCommand::AutoInit);
+        assert!(machine.wants_auto_init(), "requested while tracking");
+        machine.auto_placed(subject(2, InitOrigin::Auto));
+        assert!(matches!(
+            machine.next_action(2, 0.2),
+            SegmentAction::StartSession(_)
+        ));
+        assert!(!machine.wants_auto_init(), "served");
     }
 }

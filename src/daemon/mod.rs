@@ -11,6 +11,7 @@
 //! converted on the sink's own thread ([`map_sink`]).
 
 mod api_thread;
+pub mod auto_init;
 pub mod payload;
 pub mod stages;
 
@@ -25,16 +26,18 @@ pub use api_thread::{control_channels, spawn_api, ApiThread, API_STOP_DEADLINE};
 pub use payload::{FrameResult, Segmented, StageControl, Tracked};
 pub use stages::{SegmentStage, SolveStage, TrackStage};
 
+use auto_init::AutoPlacer;
+
 use crate::capture::{FrameSource, LiveCounters};
 use crate::config::Config;
 use crate::control::{
-    ApiConfig, ApiContext, ApiError, ApiServer, CameraReader, CameraStatus, PhaseMachine,
-    RecordCommand, StatusBoard, StreamStatus, Subject,
+    ApiConfig, ApiContext, ApiError, ApiServer, CameraReader, CameraStatus, InitStatus,
+    PhaseMachine, RecordCommand, StatusBoard, StreamStatus, Subject,
 };
 use crate::output::{
-    DebugVideoSink, JsonLinesSink, MasksSink, MotionFrame, OutputError, RecordSink, Recorder,
-    StreamError, StreamHeader, StreamServer, StreamSink, StreamStats, TakeCommand, TakeFrame,
-    TakeReport, TakeSummary, TakesConfig, TakesSink, VmcError, VmcSender, VmcSink,
+    DebugVideoSink, JsonLinesSink, MasksSink, MotionFrame, OutputError, RecordSink, StreamError,
+    StreamHeader, StreamServer, StreamSink, StreamStats, TakeCommand, TakeFrame, TakeReport,
+    TakeSummary, TakesConfig, TakesSink, VmcError, VmcSender, VmcSink,
 };
 use crate::pipeline::{
     map_sink, EdgeConfig, Msg, Pipeline, PipelineError, RunOptions, RunReport, ShutdownError,
@@ -63,6 +66,22 @@ pub enum DaemonError {
     Shutdown(#[from] ShutdownError),
     #[error("default skeleton of subject.height_cm: {0}")]
     DefaultSkeleton(SkeletonError),
+}
+
+/// Where the initial points come from.
+#[derive(Debug)]
+pub enum Init {
+    /// `--init FILE`: the background is every frame before the file's
+    /// `frame`, tracking starts there.
+    File(Box<Subject>),
+    /// `--init auto`: after `capture.background_s` of background, placed
+    /// automatically on a subject standing still in an initial pose. With
+    /// `reinit_on_leave` (live), a subject who leaves ends the session and
+    /// the next one is initialised afresh; without (`convert`), the first
+    /// session lasts to the end.
+    Auto { reinit_on_leave: bool },
+    /// `--init api`: after the background, wait for `POST /init`.
+    Api,
 }
 
 /// Where the takes of a run go.
@@ -100,6 +119,28 @@ pub struct EstimateResult {
     pub fps: f64,
     /// The BVH stream's final counters, when it ran.
     pub stream: Option<StreamStats>,
+    /// What automatic initialisation did (the frame it chose and why, or
+    /// its last refusal).
+    pub init: InitStatus,
+}
+
+/// A take opened only at the first frame: fail now, not after the whole
+/// input, when its file cannot be written (the probe file is removed).
+fn check_writable(path: &Path) -> Result<(), OutputError> {
+    let error = |source| OutputError {
+        path: path.display().to_string(),
+        source,
+    };
+    let existed = path.exists();
+    std::fs::OpenOptions::new()
+        .append(true)
+        .create(true)
+        .open(path)
+        .map_err(error)?;
+    if !existed {
+        std::fs::remove_file(path).map_err(error)?;
+    }
+    Ok(())
 }
 
 impl From<RecordCommand> for TakeCommand {
@@ -174,13 +215,13 @@ fn debug_frame(msg: &Msg<FrameResult>) -> Result<crate::image::ImageBgr8, StageE
 }
 
 /// Runs capture → segment → track → solve → outputs until the end of the
-/// input or a stop, and closes every output. With `subject` (from `--init`)
-/// the background is learnt up to its frame and tracking starts there;
-/// without, the daemon learns `capture.background_s` of background and
-/// waits for `POST /init`.
+/// input or a stop, and closes every output. With a file init the
+/// background is learnt up to its frame and tracking starts there;
+/// otherwise the daemon learns `capture.background_s` of background and
+/// initialises automatically or waits for `POST /init` (see [`Init`]).
 pub fn estimate(
     source: Box<dyn FrameSource>,
-    subject: Option<Subject>,
+    init: Init,
     config: &Config,
     capture_edge: EdgeConfig,
     stop: Arc<AtomicBool>,
@@ -202,16 +243,31 @@ pub fn estimate(
     // stature. BVH rotations do not depend on the offsets, so the stream
     // header stays fixed for the daemon's life; later inits only change
     // the takes' headers.
-    let header_skeleton = match &subject {
-        Some(subject) => subject.skeleton.clone(),
-        None => Skeleton::default_proportions(config.subject.height_cm)
+    let header_skeleton = match &init {
+        Init::File(subject) => subject.skeleton.clone(),
+        Init::Auto { .. } | Init::Api => Skeleton::default_proportions(config.subject.height_cm)
             .map_err(DaemonError::DefaultSkeleton)?,
     };
-    let machine = match subject {
-        Some(subject) => PhaseMachine::from_file(subject, config.capture.background_s),
-        None => PhaseMachine::live(config.capture.background_s),
+    let (machine, reinit_on_leave) = match init {
+        Init::File(subject) => (
+            PhaseMachine::from_file(*subject, config.capture.background_s),
+            false,
+        ),
+        Init::Auto { reinit_on_leave } => (
+            PhaseMachine::live(config.capture.background_s, true),
+            reinit_on_leave,
+        ),
+        Init::Api => (
+            PhaseMachine::live(config.capture.background_s, false),
+            false,
+        ),
     };
+    board.set_init(InitStatus {
+        auto: machine.auto(),
+        ..InitStatus::default()
+    });
     let block = EdgeConfig::block(config.pipeline.queue_capacity);
+    let auto_take = machine.auto();
     let segment = SegmentStage::new(
         &config.segment,
         machine,
@@ -223,7 +279,10 @@ pub fn estimate(
     let camera = source
         .camera_controls()
         .filter(|_| config.capture.lock_controls);
-    let segment = segment.with_camera_controls(camera);
+    let placer = AutoPlacer::new(&config.autoinit, config.subject.height_cm, reinit_on_leave);
+    let segment = segment
+        .with_camera_controls(camera)
+        .with_auto_placer(placer);
     let graph = Pipeline::source("capture", source)
         .stage("segment", segment, capture_edge)
         .stage(
@@ -234,14 +293,16 @@ pub fn estimate(
         .stage("solve", SolveStage::new(&config.solve), block);
     let (mut graph, takes) = match &outputs.takes {
         TakesOut::File(path) => {
-            let summary = Arc::new(Mutex::new(None));
-            let record = RecordSink {
-                recorder: Recorder::create(path, &header_skeleton, frame_time_s)?,
-                progress: Some(progress.clone()),
-                summary: summary.clone(),
+            let mut record = if auto_take {
+                check_writable(path)?;
+                RecordSink::lazy(path, frame_time_s)
+            } else {
+                RecordSink::create(path, &header_skeleton, frame_time_s)?
             };
+            record.progress = Some(progress.clone());
+            let summary = record.summary.clone();
             (
-                graph.sink("recorder", map_sink(record, motion), block),
+                graph.sink("recorder", map_sink(record, take_frames()), block),
                 TakesHandle::File(path.clone(), summary),
             )
         }
@@ -368,6 +429,7 @@ pub fn estimate(
         takes: takes.reports(),
         fps,
         stream,
+        init: board.init(),
     })
 }
 

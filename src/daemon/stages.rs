@@ -7,6 +7,7 @@
 
 use std::sync::Arc;
 
+use super::auto_init::{AutoPlacer, Refused};
 use super::payload::{FrameResult, Segmented, StageControl, Tracked};
 use crate::capture::CameraControls;
 use crate::control::{
@@ -16,7 +17,7 @@ use crate::control::{
 use crate::image::ImageBgr8;
 use crate::output::MotionFrame;
 use crate::pipeline::{Msg, Stage, StageError};
-use crate::segment::{SegmentConfig, Segmenter};
+use crate::segment::{SegmentConfig, Segmentation, Segmenter};
 use crate::solve::thickness::ThicknessCue;
 use crate::solve::{SolveConfig, SolveInput, Solver};
 use crate::track::{TrackConfig, TrackOutput, Tracker};
@@ -39,6 +40,8 @@ pub struct SegmentStage {
     /// subtraction breaks when the camera re-adjusts to the person).
     camera: Option<CameraControls>,
     learning_background: bool,
+    /// Automatic initialisation (`--init auto`, `{"auto": true}`).
+    auto: Option<AutoPlacer>,
 }
 
 impl SegmentStage {
@@ -58,7 +61,50 @@ impl SegmentStage {
             control,
             camera: None,
             learning_background: false,
+            auto: None,
         }
+    }
+
+    /// Places the initial points automatically when the machine wants it
+    /// (see [`PhaseMachine::wants_auto_init`]).
+    pub fn with_auto_placer(mut self, auto: AutoPlacer) -> SegmentStage {
+        self.auto = Some(auto);
+        self
+    }
+
+    /// Feeds the stillness test and, when the machine wants it, tries the
+    /// automatic placement on this frame; an accepted one starts a session
+    /// at the next frame.
+    fn auto_init(&mut self, index: u64, time_s: f64, frame: &ImageBgr8, seg: &Segmentation) {
+        let Some(auto) = self.auto.as_mut() else {
+            return;
+        };
+        auto.observe(seg, time_s);
+        if !self.machine.wants_auto_init() {
+            return;
+        }
+        let mut status = self.control.board.init();
+        status.auto = true;
+        match auto.try_place(index, seg, frame) {
+            Ok((subject, accepted)) => {
+                tracing::info!(
+                    frame = accepted.frame,
+                    pose = %accepted.pose,
+                    confidence = accepted.confidence,
+                    "initialised automatically"
+                );
+                status.refusal = None;
+                status.accepted = Some(accepted);
+                self.machine.auto_placed(subject);
+            }
+            Err(Refused::NotYet(reason)) => status.refusal = Some(reason),
+            Err(Refused::Pose(reason)) => {
+                status.refusal = Some(reason.clone());
+                status.pose_refusal = Some(reason);
+            }
+        }
+        status.auto = self.machine.auto() || self.machine.wants_auto_init();
+        self.control.board.set_init(status);
     }
 
     /// Locks `controls` once the background is learnt and unlocks them for
@@ -131,7 +177,7 @@ impl SegmentStage {
         if let Err(error) = self.segmenter.set_initial(frame, &subject.init) {
             return match subject.origin {
                 InitOrigin::File => Err(StageError::fatal(error)),
-                InitOrigin::Api => {
+                InitOrigin::Api | InitOrigin::Auto => {
                     self.control
                         .board
                         .set_last_error(format!("init not applied: {error}"));
@@ -185,6 +231,7 @@ impl Stage for SegmentStage {
                 if let Some(state) = self.machine.state() {
                     self.control.board.set_state(state);
                 }
+                self.auto_init(msg.header.source_seq, msg.header.frame_time_s, &frame, &seg);
                 return Ok(None);
             }
             SegmentAction::StartSession(subject) => match self.start_session(&frame, *subject)? {
@@ -197,12 +244,29 @@ impl Stage for SegmentStage {
             },
         };
         let seg = self.segmenter.process(&frame).map_err(StageError::frame)?;
+        let time_s = msg.header.frame_time_s;
+        let left = self
+            .auto
+            .as_mut()
+            .is_some_and(|auto| auto.subject_left(&seg, time_s));
+        if left {
+            // The subject walked away: this frame ends the session (its
+            // take closes), and whoever steps in next is initialised anew.
+            tracing::info!("the subject left: waiting for someone to step in");
+            self.machine.subject_left();
+            self.session = None;
+            self.control
+                .board
+                .end_sessions(DaemonState::WaitingForSubject);
+        } else {
+            self.auto_init(msg.header.source_seq, time_s, &frame, &seg);
+        }
         Ok(Some(Segmented {
             frame: Arc::new(frame),
             seg: Arc::new(seg),
             session,
             starts,
-            ends: false,
+            ends: left,
         }))
     }
 }
@@ -247,7 +311,7 @@ impl Stage for TrackStage {
                     self.tracker = None;
                     return match session.subject.origin {
                         InitOrigin::File => Err(StageError::fatal(error)),
-                        InitOrigin::Api => {
+                        InitOrigin::Api | InitOrigin::Auto => {
                             self.board
                                 .set_last_error(format!("init not applied: {error}"));
                             self.board.set_state(DaemonState::Initialising);
@@ -405,7 +469,7 @@ mod tests {
         let channels = control_channels();
         let stage = SegmentStage::new(
             &SegmentConfig::default(),
-            PhaseMachine::live(0.1),
+            PhaseMachine::live(0.1, false),
             StageControl {
                 board: board.clone(),
                 commands: Some(channels.segment),

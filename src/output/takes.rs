@@ -28,18 +28,55 @@ pub struct TakeSummary {
 /// per frame; `summary` is filled when the take is closed.
 #[derive(Debug)]
 pub struct RecordSink {
-    pub recorder: Recorder,
+    path: PathBuf,
+    frame_time_s: f64,
+    recorder: Option<Recorder>,
     pub progress: Option<indicatif::ProgressBar>,
     pub summary: Arc<std::sync::Mutex<Option<TakeSummary>>>,
 }
 
-impl Sink for RecordSink {
-    type In = MotionFrame;
+impl RecordSink {
+    /// The take at `path` for `skeleton`, created now (a bad path fails
+    /// before any frame is read).
+    pub fn create(
+        path: &Path,
+        skeleton: &Skeleton,
+        frame_time_s: f64,
+    ) -> Result<RecordSink, crate::bvh::BvhError> {
+        let recorder = Recorder::create(path, skeleton, frame_time_s)?;
+        Ok(RecordSink {
+            recorder: Some(recorder),
+            ..RecordSink::lazy(path, frame_time_s)
+        })
+    }
 
-    fn consume(&mut self, msg: Msg<MotionFrame>) -> Result<(), StageError> {
+    /// The take at `path`, created at the first frame with that frame's
+    /// skeleton (an automatic init: the skeleton is measured only then).
+    pub fn lazy(path: &Path, frame_time_s: f64) -> RecordSink {
+        RecordSink {
+            path: path.to_path_buf(),
+            frame_time_s,
+            recorder: None,
+            progress: None,
+            summary: Arc::new(std::sync::Mutex::new(None)),
+        }
+    }
+}
+
+impl Sink for RecordSink {
+    type In = TakeFrame;
+
+    fn consume(&mut self, msg: Msg<TakeFrame>) -> Result<(), StageError> {
         let index = msg.header.source_seq;
-        self.recorder
-            .record(index, &msg.payload)
+        let recorder = match self.recorder.as_mut() {
+            Some(recorder) => recorder,
+            None => self.recorder.insert(
+                Recorder::create(&self.path, &msg.payload.skeleton, self.frame_time_s)
+                    .map_err(StageError::fatal)?,
+            ),
+        };
+        recorder
+            .record(index, &msg.payload.motion)
             .map_err(StageError::fatal)?;
         if let Some(progress) = &self.progress {
             progress.set_position(index + 1);
@@ -48,9 +85,11 @@ impl Sink for RecordSink {
     }
 
     fn finish(&mut self) -> Result<(), StageError> {
-        let summary = close_take(&mut self.recorder)?;
-        if let Ok(mut slot) = self.summary.lock() {
-            *slot = Some(summary);
+        if let Some(recorder) = self.recorder.as_mut() {
+            let summary = close_take(recorder)?;
+            if let Ok(mut slot) = self.summary.lock() {
+                *slot = Some(summary);
+            }
         }
         Ok(())
     }

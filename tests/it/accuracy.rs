@@ -151,7 +151,7 @@ fn point(map: &serde_json::Map<String, serde_json::Value>, name: &str) -> Vec<f3
 }
 
 /// Joint `j`'s point (pixels) in a line of a `--track-out` file.
-fn tracked_point(line: &serde_json::Value, j: Joint) -> Vec2 {
+pub(crate) fn tracked_point(line: &serde_json::Value, j: Joint) -> Vec2 {
     let e = line["points"][j.name()].as_array().expect("point");
     Vec2::new(
         e[0].as_f64().expect("x") as f32,
@@ -159,13 +159,13 @@ fn tracked_point(line: &serde_json::Value, j: Joint) -> Vec2 {
     )
 }
 
-fn read_truth(dir: &Path) -> Vec<TruthLine> {
+pub(crate) fn read_truth(dir: &Path) -> Vec<TruthLine> {
     eval::read_truth(&dir.join("truth.jsonl")).expect("truth")
 }
 
 /// The initial frame of a rendered recording and the body's height in it
 /// (head top to the lower toe tip, pixels).
-fn initial_frame_and_height(dir: &Path, truth: &[TruthLine]) -> (usize, f32) {
+pub(crate) fn initial_frame_and_height(dir: &Path, truth: &[TruthLine]) -> (usize, f32) {
     let init_frame = serde_json::from_str::<serde_json::Value>(
         &std::fs::read_to_string(dir.join("init.json")).expect("init"),
     )
@@ -199,7 +199,11 @@ fn mean_track_pct(truth: &[TruthLine], track: &Path, body_height_px: f32) -> f32
 
 /// MPJPE of the take at `take` against the truth of the frames from the
 /// initial frame on.
-fn take_mpjpe(truth: &[TruthLine], init_frame: usize, take: &Path) -> mocapd::eval::pose3d::Mpjpe {
+pub(crate) fn take_mpjpe(
+    truth: &[TruthLine],
+    init_frame: usize,
+    take: &Path,
+) -> mocapd::eval::pose3d::Mpjpe {
     let take = Bvh::read_file(take).expect("take parses");
     let index: Vec<usize> = Joint::ALL
         .iter()

@@ -309,7 +309,7 @@ fn without_init_the_daemon_waits_and_post_init_starts_tracking() {
     // 2 s of empty room: the 1 s of capture.background_s, then waiting.
     let rec = recording_with(dir.path(), 210, &["--background-s", "2.0"]);
     let takes = dir.path().join("takes");
-    let mut child = spawn_daemon(&rec, &takes, &["--api", "127.0.0.1:0"]);
+    let mut child = spawn_daemon(&rec, &takes, &["--init", "api", "--api", "127.0.0.1:0"]);
     let port = announced(&mut child).api;
 
     let mut states: Vec<String> = Vec::new();
@@ -570,10 +570,14 @@ fn busy_api_port_and_open_address_without_token_are_clear_errors() {
         "{err}"
     );
 
-    // Without --init and without the API nothing could start tracking.
-    let out = mocapd(&["run", "--source", &source, "--no-api"]);
+    // `--init api` without the API: nothing could start tracking.
+    let out = mocapd(&["run", "--source", &source, "--init", "api", "--no-api"]);
     assert!(!out.status.success());
-    assert!(stderr_of(&out).contains("--init"), "{}", stderr_of(&out));
+    assert!(
+        stderr_of(&out).contains("--init api"),
+        "{}",
+        stderr_of(&out)
+    );
 }
 
 #[test]
@@ -688,4 +692,97 @@ fn the_subject_leaving_shows_lost_closes_the_take_and_a_return_opens_another() {
     assert!(a > 0 && b > 0, "{a} {b}");
     // The gap's frames past close_after_lost_s are in neither take.
     assert!(a + b < total - init_frame(&rec), "{a} + {b} of {total}");
+}
+
+/// Live on a replayed recording, with no request to the API: the daemon
+/// learns the room, sees the person, initialises by itself once they hold
+/// a T-pose, and tracks; the person walks out (the session ends, its take
+/// closes) and comes back to hold the pose again: tracking again, in a new
+/// session, with no request.
+#[test]
+fn auto_init_starts_tracking_by_itself_and_again_when_the_subject_returns() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let rec = recording_with(
+        dir.path(),
+        420,
+        &[
+            "--start-pose",
+            "t",
+            "--background-s",
+            "1.5",
+            "--duration",
+            "1",
+            "--leave-and-return",
+        ],
+    );
+    let synth: Value =
+        serde_json::from_str(&std::fs::read_to_string(rec.join("synth.json")).expect("synth.json"))
+            .expect("json");
+    let takes = dir.path().join("takes");
+    let mut child = spawn_daemon(&rec, &takes, &["--api", "127.0.0.1:0"]);
+    let port = announced(&mut child).api;
+    let mut states: Vec<String> = Vec::new();
+    let mut sessions = std::collections::BTreeSet::new();
+    let mut first_tracking_frames = None;
+    let deadline = Instant::now() + Duration::from_secs(40);
+    while Instant::now() < deadline {
+        let Ok(mut stream) = TcpStream::connect(("127.0.0.1", port)) else {
+            break; // the run ended
+        };
+        let _ = stream.write_all(b"GET /status HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n");
+        let mut text = String::new();
+        let _ = stream.read_to_string(&mut text);
+        let Some((_, body)) = text.split_once("\r\n\r\n") else {
+            break;
+        };
+        let Ok(status) = serde_json::from_str::<Value>(body) else {
+            break;
+        };
+        let state = state_of(&status).to_string();
+        if state == "tracking" {
+            sessions.insert(status["session"].as_u64().unwrap_or(0));
+            first_tracking_frames.get_or_insert(status["frames"].as_u64().unwrap_or(0));
+            assert!(
+                status["init"]["accepted"]["pose"] == "t",
+                "accepted as a T-pose: {status}"
+            );
+        }
+        if states.last() != Some(&state) {
+            states.push(state);
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let exit = wait_with_deadline(&mut child, Duration::from_secs(20));
+    assert!(exit.success(), "{exit:?}");
+    assert_eq!(
+        states[..4],
+        [
+            "learning_background",
+            "waiting_for_subject",
+            "initialising",
+            "tracking"
+        ],
+        "{states:?}"
+    );
+    // Tracking within 1 s of standing still: the person stands still from
+    // the frame they appear (1.5 s) and must hold 0.5 s (autoinit.still_s).
+    let appears = synth["init_frame"].as_u64().expect("init_frame");
+    let frames = first_tracking_frames.expect("tracked");
+    assert!(
+        frames <= appears + 30 + 30,
+        "tracking at frame {frames}, the person stood still from frame {appears}"
+    );
+    assert!(
+        sessions.len() >= 2,
+        "a second session after the subject came back: {sessions:?}, states {states:?}"
+    );
+    assert!(
+        states
+            .iter()
+            .filter(|s| *s == "waiting_for_subject")
+            .count()
+            >= 2,
+        "waiting again while the subject was away: {states:?}"
+    );
+    assert!(takes_in(&takes).len() >= 2, "a take per session");
 }

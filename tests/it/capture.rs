@@ -514,17 +514,23 @@ fn a_missing_camera_is_an_error_naming_it() {
 }
 
 #[test]
-fn a_camera_without_init_and_an_unknown_scheme_are_usage_errors() {
-    // Without --init the points come from the control API; with the API
-    // off there is no way to start tracking.
-    let out = crate::util::mocapd(&["run", "--source", "v4l2:/dev/video0", "--no-api"]);
+fn init_api_without_the_api_and_an_unknown_scheme_are_usage_errors() {
+    // `--init api` waits for POST /init: with the API off there is no way
+    // to start tracking (checked before the camera is opened).
+    let out = crate::util::mocapd(&[
+        "run",
+        "--source",
+        "v4l2:/dev/video0",
+        "--init",
+        "api",
+        "--no-api",
+    ]);
     assert!(!out.status.success());
     let err = crate::util::stderr_of(&out);
     assert!(
-        err.contains("--init FILE is required with a camera") && err.contains("POST /init"),
+        err.contains("--init api") && err.contains("POST /init") && err.contains("--no-api"),
         "{err}"
     );
-    assert!(err.contains("\"frame\""), "{err}");
 
     let out = crate::util::mocapd(&["run", "--source", "rtsp://cam/stream"]);
     assert!(!out.status.success());

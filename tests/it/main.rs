@@ -4,6 +4,7 @@ mod util;
 
 mod accuracy;
 mod api;
+mod auto_start;
 mod autoinit;
 mod bvh;
 mod capture;
