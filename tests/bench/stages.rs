@@ -9,6 +9,7 @@
 use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use mocapd::autoinit::{place, AutoInitConfig, StillnessConfig, StillnessDetector};
 use mocapd::capture::{open_replay, ReplayOptions};
 use mocapd::image::ImageBgr8;
 use mocapd::segment::{SegmentConfig, Segmentation, Segmenter};
@@ -97,6 +98,25 @@ fn stages(c: &mut Criterion) {
                 .collect();
         }
     }
+
+    // Automatic initialisation: the stillness test runs on every frame
+    // while someone is in view and no session runs; the placement once.
+    group.bench_function("autoinit_stillness", |b| {
+        b.iter_custom(|iters| {
+            timed_run(
+                iters,
+                segs.len(),
+                || StillnessDetector::new(StillnessConfig::default()),
+                |d, i| {
+                    let _ = d.feed(&segs[i].silhouette, i as f64 / 30.0);
+                },
+            )
+        })
+    });
+    group.bench_function("autoinit_place", |b| {
+        let cfg = AutoInitConfig::default();
+        b.iter(|| place(&segs[0], &moving[0], &cfg))
+    });
 
     let skeleton = Skeleton::from_init_points(&rec.init, 170.0).expect("skeleton");
     let make_solver = || Solver::new(skeleton.clone(), &rec.init, &SolveConfig::default());
