@@ -50,8 +50,13 @@ impl Default for StillnessConfig {
 #[derive(Debug, Clone)]
 pub struct StillnessDetector {
     cfg: StillnessConfig,
-    previous: Option<ImageGray8>,
-    anchor: Option<ImageGray8>,
+    /// The sampled rows ([`ROW_STEP`]) of this frame, the previous frame
+    /// and the still run's first frame, packed; with the image size they
+    /// came from.
+    current: Vec<u8>,
+    previous: Option<Vec<u8>>,
+    anchor: Option<Vec<u8>>,
+    size: (u32, u32),
     /// Media time the current still run began.
     since_s: Option<f64>,
 }
@@ -61,36 +66,44 @@ pub struct StillnessDetector {
 /// cost (0.3 ms budget per 640x480 frame).
 const ROW_STEP: usize = 2;
 
+/// Every `row_step`-th row of `image`, packed into `out`.
+fn sample_rows(image: &ImageGray8, row_step: usize, out: &mut Vec<u8>) {
+    out.clear();
+    let w = (image.width as usize).max(1);
+    for row in image.data.chunks(w).step_by(row_step.max(1)) {
+        out.extend_from_slice(row);
+    }
+}
+
+/// Pixels set (high bit) in `a` or `b` but not both, and pixels set in `b`.
+fn count_changes(a: &[u8], b: &[u8]) -> (u64, u64) {
+    // Plain u32 sums over u8 lanes: the compiler vectorises this loop, and
+    // 2^32 pixels is far beyond any frame.
+    let (mut diff, mut area) = (0u32, 0u32);
+    for (&x, &y) in a.iter().zip(b) {
+        diff += u32::from((x ^ y) >> 7);
+        area += u32::from(y >> 7);
+    }
+    (u64::from(diff), u64::from(area))
+}
+
 /// Pixels set in `a` or `b` but not both, and pixels set in `b`, over
 /// every `row_step`-th row (images of the same size).
 pub fn symmetric_difference(a: &ImageGray8, b: &ImageGray8, row_step: usize) -> (u64, u64) {
-    let (mut diff, mut area) = (0u64, 0u64);
-    let w = (a.width as usize).max(1);
-    let rows = a
-        .data
-        .chunks(w)
-        .zip(b.data.chunks(w))
-        .step_by(row_step.max(1));
-    // Counted in u8 lanes over chunks of 255 bytes (no lane overflows),
-    // which the compiler vectorises.
-    for (ca, cb) in rows.flat_map(|(ra, rb)| ra.chunks(255).zip(rb.chunks(255))) {
-        let (mut d, mut n) = ([0u8; 255], [0u8; 255]);
-        for (k, (x, y)) in ca.iter().zip(cb).enumerate() {
-            d[k] = (x ^ y) >> 7;
-            n[k] = y >> 7;
-        }
-        diff += d.iter().map(|&v| u64::from(v)).sum::<u64>();
-        area += n.iter().map(|&v| u64::from(v)).sum::<u64>();
-    }
-    (diff, area)
+    let (mut sa, mut sb) = (Vec::new(), Vec::new());
+    sample_rows(a, row_step, &mut sa);
+    sample_rows(b, row_step, &mut sb);
+    count_changes(&sa, &sb)
 }
 
 impl StillnessDetector {
     pub fn new(cfg: StillnessConfig) -> StillnessDetector {
         StillnessDetector {
             cfg,
+            current: Vec::new(),
             previous: None,
             anchor: None,
+            size: (0, 0),
             since_s: None,
         }
     }
@@ -110,44 +123,35 @@ impl StillnessDetector {
     /// One frame's silhouette (255 = person) at media time `time_s`: `Ok`
     /// once the subject has held still for `still_s`, else the reason.
     pub fn feed(&mut self, silhouette: &ImageGray8, time_s: f64) -> Result<(), Refusal> {
-        let same_size = |o: &Option<ImageGray8>| {
-            o.as_ref()
-                .is_some_and(|p| p.width == silhouette.width && p.height == silhouette.height)
-        };
-        if !same_size(&self.previous) || !same_size(&self.anchor) {
-            self.previous = None;
-            self.anchor = None;
-            self.since_s = None;
+        let size = (silhouette.width, silhouette.height);
+        if size != self.size {
+            self.reset();
+            self.size = size;
         }
-        let step = self
-            .previous
-            .as_ref()
-            .map(|p| symmetric_difference(p, silhouette, ROW_STEP));
-        let area = step.map_or_else(
-            || symmetric_difference(silhouette, silhouette, ROW_STEP).1,
-            |s| s.1,
-        );
+        sample_rows(silhouette, ROW_STEP, &mut self.current);
+        let current = &self.current;
+        let step = self.previous.as_ref().map(|p| count_changes(p, current));
+        let area = step.map_or_else(|| count_changes(current, current).1, |s| s.1);
         if area < MIN_AREA_PX {
             self.reset();
             return Err(Refusal::NoPerson);
         }
         let step_ok = step.is_some_and(|(d, a)| (d as f32) <= self.cfg.max_step_change * a as f32);
         let drift_ok = self.anchor.as_ref().is_some_and(|anchor| {
-            let (d, a) = symmetric_difference(anchor, silhouette, ROW_STEP);
+            let (d, a) = count_changes(anchor, current);
             (d as f32) <= self.cfg.max_drift_change * a as f32
         });
-        match &mut self.previous {
-            Some(p) => p.data.copy_from_slice(&silhouette.data),
-            None => self.previous = Some(silhouette.clone()),
-        }
         if !(step_ok && drift_ok) {
             // A new run starts at this frame.
-            match &mut self.anchor {
-                Some(a) => a.data.copy_from_slice(&silhouette.data),
-                None => self.anchor = Some(silhouette.clone()),
-            }
+            let anchor = self.anchor.get_or_insert_with(Vec::new);
+            anchor.clear();
+            anchor.extend_from_slice(current);
             self.since_s = Some(time_s);
         }
+        // The current rows become the previous ones; the old buffer is
+        // reused for the next frame.
+        let previous = self.previous.get_or_insert_with(Vec::new);
+        std::mem::swap(previous, &mut self.current);
         let held = self.held_s(time_s);
         if held + 1e-9 >= self.cfg.still_s {
             Ok(())
