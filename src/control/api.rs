@@ -228,6 +228,29 @@ impl RateMeter {
     }
 }
 
+/// The rates `/status` reports, sampled on every turn of the API loop.
+#[derive(Debug, Default)]
+pub struct Meters {
+    /// Frames captured.
+    pub frames: RateMeter,
+    /// The process's CPU time, ns.
+    pub cpu_ns: RateMeter,
+}
+
+impl Meters {
+    /// CPU time per wall time over the window, in percent of one core.
+    pub fn cpu_percent(&self) -> Option<f64> {
+        self.cpu_ns.rate().map(|ns_per_s| ns_per_s / 1e7)
+    }
+}
+
+/// The whole process's CPU time (user + system, every thread), ns; `None`
+/// where the clock cannot be read.
+fn process_cpu_ns() -> Option<u64> {
+    let time = cpu_time::ProcessTime::try_now().ok()?;
+    u64::try_from(time.as_duration().as_nanos()).ok()
+}
+
 impl ApiServer {
     /// Listens on `cfg.addr` (checked with [`ApiConfig::problems`] first).
     pub fn bind(cfg: &ApiConfig) -> Result<ApiServer, ApiError> {
@@ -257,9 +280,13 @@ impl ApiServer {
 
     /// Answers requests until `done` is raised. Runs on the API thread.
     pub fn serve(&self, ctx: &ApiContext, done: &AtomicBool) {
-        let mut meter = RateMeter::default();
+        let mut meter = Meters::default();
         while !done.load(Ordering::SeqCst) {
-            meter.sample(Instant::now(), captured_frames(&ctx.stats));
+            let now = Instant::now();
+            meter.frames.sample(now, captured_frames(&ctx.stats));
+            if let Some(cpu) = process_cpu_ns() {
+                meter.cpu_ns.sample(now, cpu);
+            }
             match self.http.recv_timeout(API_POLL) {
                 Ok(Some(request)) => self.answer(request, ctx, &meter),
                 Ok(None) => {}
@@ -271,7 +298,7 @@ impl ApiServer {
         }
     }
 
-    fn answer(&self, mut request: tiny_http::Request, ctx: &ApiContext, meter: &RateMeter) {
+    fn answer(&self, mut request: tiny_http::Request, ctx: &ApiContext, meter: &Meters) {
         let reply = self.reply(&mut request, ctx, meter);
         if reply.status >= 400 {
             tracing::info!(
@@ -302,12 +329,7 @@ impl ApiServer {
         }
     }
 
-    fn reply(
-        &self,
-        request: &mut tiny_http::Request,
-        ctx: &ApiContext,
-        meter: &RateMeter,
-    ) -> Reply {
+    fn reply(&self, request: &mut tiny_http::Request, ctx: &ApiContext, meter: &Meters) -> Reply {
         if let Some(token) = &self.token {
             let authorization = request
                 .headers()
@@ -337,7 +359,10 @@ impl ApiServer {
             );
         }
         if route == Route::Status {
-            return Reply::ok(200, status_json(ctx, meter.rate()));
+            return Reply::ok(
+                200,
+                status_json(ctx, meter.frames.rate(), meter.cpu_percent()),
+            );
         }
         let body = match read_body(request, self.max_body_bytes) {
             Ok(body) => body,
@@ -391,7 +416,7 @@ fn read_body(request: &mut tiny_http::Request, max_bytes: usize) -> Result<Vec<u
 /// Answers a POST whose body has been read (within the limit).
 pub fn dispatch(route: Route, body: &[u8], ctx: &ApiContext) -> Reply {
     match route {
-        Route::Status => Reply::ok(200, status_json(ctx, None)),
+        Route::Status => Reply::ok(200, status_json(ctx, None, None)),
         Route::Background => sent(
             ctx.commands.segment(SegmentCommand::RelearnBackground),
             json!({ "accepted": "relearning the background: keep the scene empty" }),
@@ -510,7 +535,7 @@ fn init_json(init: &InitStatus) -> Value {
 }
 
 /// The `/status` body.
-pub fn status_json(ctx: &ApiContext, fps: Option<f64>) -> Value {
+pub fn status_json(ctx: &ApiContext, fps: Option<f64>, cpu_percent: Option<f64>) -> Value {
     let stages = ctx.stats.snapshot();
     let frames = stages
         .iter()
@@ -528,6 +553,9 @@ pub fn status_json(ctx: &ApiContext, fps: Option<f64>) -> Value {
     json!({
         "state": ctx.board.state().name(),
         "fps": fps,
+        // The whole process's CPU time per wall second over the last
+        // seconds, in percent of one core (200 = two cores busy).
+        "cpu_percent": cpu_percent,
         // Null until a line has reached a client: no latency measured yet.
         "latency_ms": stream.filter(|s| s.lines_sent > 0).map(|s| json!({
             "p50": ms(s.latency_p50),
@@ -592,6 +620,28 @@ mod tests {
         assert_eq!(Route::find("/status?x=1"), Some((Route::Status, false)));
         assert_eq!(Route::find("/record/stop"), Some((Route::RecordStop, true)));
         assert_eq!(Route::find("/record"), None);
+    }
+
+    #[test]
+    fn cpu_percent_is_cpu_time_per_wall_time_of_one_core() {
+        let mut meters = Meters::default();
+        let t0 = Instant::now();
+        for i in 0..=20u64 {
+            // 50 ms of CPU per 100 ms of wall time: half a core.
+            meters
+                .cpu_ns
+                .sample(t0 + Duration::from_millis(100 * i), 50_000_000 * i);
+        }
+        let cpu = meters.cpu_percent().expect("measured");
+        assert!((cpu - 50.0).abs() < 1e-6, "{cpu}");
+        // The process's own clock moves forward with work done.
+        let before = process_cpu_ns().expect("the clock reads here");
+        let mut x = 0u64;
+        for i in 0..20_000_000u64 {
+            x = x.wrapping_mul(31).wrapping_add(i);
+        }
+        std::hint::black_box(x);
+        assert!(process_cpu_ns().expect("reads") > before);
     }
 
     #[test]

@@ -203,6 +203,12 @@ fn check_timing_fields(status: &Value) -> bool {
         fps.is_null() || fps.as_f64().is_some_and(|f| f.is_finite() && f >= 0.0),
         "fps {fps}"
     );
+    let cpu = &status["cpu_percent"];
+    assert!(
+        fields.contains_key("cpu_percent")
+            && (cpu.is_null() || cpu.as_f64().is_some_and(|c| c.is_finite() && c >= 0.0)),
+        "cpu_percent {cpu}"
+    );
     let latency = &status["latency_ms"];
     if latency.is_null() {
         return false;
@@ -285,6 +291,14 @@ fn status_timing_fields_are_present_and_plausible_on_every_answer() {
     );
     assert!(
         measured_status["frames"].as_u64() > Some(0),
+        "{measured_status}"
+    );
+    // A pipeline segmenting and tracking frames uses the CPU; this machine
+    // has at most a few cores (the figure is per one core).
+    assert!(
+        measured_status["cpu_percent"]
+            .as_f64()
+            .is_some_and(|c| c > 0.0 && c < 100.0 * 64.0),
         "{measured_status}"
     );
     assert_eq!(measured_status["stream_clients"], 1, "{measured_status}");
