@@ -96,9 +96,11 @@ pub enum Refusal {
     ArmsInNoStartPose { right_deg: f32, left_deg: f32 },
 }
 
-/// Thresholds of [`place`]. The defaults were chosen on the tuning set
-/// (bandai clips, see `tests/it/autoinit.rs`).
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Thresholds of [`place`] and, in `still`, of the [`StillnessDetector`]:
+/// the `[autoinit]` section of the configuration. The defaults were chosen
+/// on the tuning set (bandai clips, see `tests/it/autoinit.rs`).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct AutoInitConfig {
     /// Largest tilt of the principal axis from vertical, degrees: a person
     /// standing upright with the arms symmetric tilts less than 5; 15
@@ -119,6 +121,8 @@ pub struct AutoInitConfig {
     /// A knee farther than this share of the stature from its hip–ankle
     /// line is bent.
     pub max_knee_offset_of_height: f32,
+    /// When the subject counts as still (`[autoinit.still]`).
+    pub still: StillnessConfig,
 }
 
 impl Default for AutoInitConfig {
@@ -131,7 +135,55 @@ impl Default for AutoInitConfig {
             a_max_deg: 65.0,
             max_arm_asymmetry_deg: 25.0,
             max_knee_offset_of_height: 0.04,
+            still: StillnessConfig::default(),
         }
+    }
+}
+
+impl AutoInitConfig {
+    /// Every out-of-range value, named.
+    pub fn problems(&self) -> Vec<String> {
+        let mut problems = Vec::new();
+        let mut check = |ok: bool, what: String| {
+            if !ok {
+                problems.push(what);
+            }
+        };
+        check(
+            self.still.still_s.is_finite() && (0.0..=10.0).contains(&self.still.still_s),
+            format!(
+                "autoinit.still.still_s = {}: must be 0–10 s",
+                self.still.still_s
+            ),
+        );
+        for (key, v) in [
+            ("still.max_step_change", self.still.max_step_change),
+            ("still.max_drift_change", self.still.max_drift_change),
+            ("min_arm_straightness", self.min_arm_straightness),
+            ("max_knee_offset_of_height", self.max_knee_offset_of_height),
+        ] {
+            check(
+                v.is_finite() && v > 0.0 && v <= 1.0,
+                format!("autoinit.{key} = {v}: must be in (0, 1]"),
+            );
+        }
+        for (key, v) in [
+            ("max_tilt_deg", self.max_tilt_deg),
+            ("max_arm_asymmetry_deg", self.max_arm_asymmetry_deg),
+        ] {
+            check(
+                v.is_finite() && v > 0.0 && v < 90.0,
+                format!("autoinit.{key} = {v}: must be in (0, 90) degrees"),
+            );
+        }
+        check(
+            self.t_max_deg > 0.0 && self.t_max_deg < self.a_max_deg && self.a_max_deg < 90.0,
+            format!(
+                "autoinit.t_max_deg = {}, a_max_deg = {}: need 0 < t_max_deg < a_max_deg < 90",
+                self.t_max_deg, self.a_max_deg
+            ),
+        );
+        problems
     }
 }
 

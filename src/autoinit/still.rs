@@ -8,7 +8,8 @@ use crate::image::ImageGray8;
 use super::Refusal;
 
 /// The detector's thresholds.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
 pub struct StillnessConfig {
     /// Seconds the subject must hold still: about 0.5 s (15 frames at
     /// 30 fps) is long enough for a deliberate hold, short enough to wait.

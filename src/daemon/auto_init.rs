@@ -4,7 +4,6 @@
 //! would be.
 
 use crate::autoinit::{place, AutoInitConfig, StartPose, StillnessConfig, StillnessDetector};
-use crate::config::AutoInitSection;
 use crate::control::{AcceptedInit, InitOrigin, Subject};
 use crate::image::ImageBgr8;
 use crate::segment::Segmentation;
@@ -44,10 +43,10 @@ pub struct AutoPlacer {
 
 impl AutoPlacer {
     /// Placements measured at `height_cm` (the skeleton's scale).
-    pub fn new(cfg: &AutoInitSection, height_cm: f32, reinit_on_leave: bool) -> AutoPlacer {
-        let still_cfg = cfg.stillness();
+    pub fn new(cfg: &AutoInitConfig, height_cm: f32, reinit_on_leave: bool) -> AutoPlacer {
+        let still_cfg = cfg.still;
         AutoPlacer {
-            cfg: cfg.placement(),
+            cfg: *cfg,
             still_cfg,
             still: StillnessDetector::new(still_cfg),
             still_now: Err("no frame yet".to_string()),
