@@ -175,17 +175,9 @@ impl SegmentStage {
         subject: Subject,
     ) -> Result<Option<Arc<Session>>, StageError> {
         if let Err(error) = self.segmenter.set_initial(frame, &subject.init) {
-            return match subject.origin {
-                InitOrigin::File => Err(StageError::fatal(error)),
-                InitOrigin::Api | InitOrigin::Auto => {
-                    self.control
-                        .board
-                        .set_last_error(format!("init not applied: {error}"));
-                    self.machine.session_failed();
-                    self.control.board.set_state(DaemonState::Initialising);
-                    Ok(None)
-                }
-            };
+            init_failed(&self.control.board, subject.origin, error)?;
+            self.machine.session_failed();
+            return Ok(None);
         }
         self.sessions_started += 1;
         let session = Arc::new(Session {
@@ -271,6 +263,23 @@ impl Stage for SegmentStage {
     }
 }
 
+/// An init that could not start tracking: fatal for `--init FILE` (as it
+/// always was); from the API or the automatic placement it is reported on
+/// the board and the daemon waits for another init.
+fn init_failed<E>(board: &StatusBoard, origin: InitOrigin, error: E) -> Result<(), StageError>
+where
+    E: std::error::Error + Send + Sync + 'static,
+{
+    match origin {
+        InitOrigin::File => Err(StageError::fatal(error)),
+        InitOrigin::Api | InitOrigin::Auto => {
+            board.set_last_error(format!("init not applied: {error}"));
+            board.set_state(DaemonState::Initialising);
+            Ok(())
+        }
+    }
+}
+
 /// Tracking: starts at a session's initial points on its first frame and
 /// reports tracking or lost for the daemon state.
 #[derive(Debug)]
@@ -309,15 +318,8 @@ impl Stage for TrackStage {
                 Ok(tracker) => self.tracker = Some((session.id, tracker)),
                 Err(error) => {
                     self.tracker = None;
-                    return match session.subject.origin {
-                        InitOrigin::File => Err(StageError::fatal(error)),
-                        InitOrigin::Api | InitOrigin::Auto => {
-                            self.board
-                                .set_last_error(format!("init not applied: {error}"));
-                            self.board.set_state(DaemonState::Initialising);
-                            Ok(None)
-                        }
-                    };
+                    init_failed(&self.board, session.subject.origin, error)?;
+                    return Ok(None);
                 }
             }
             TrackOutput {

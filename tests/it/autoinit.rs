@@ -45,10 +45,19 @@ struct Outcome {
     place_ms: f64,
 }
 
+/// A recording rendered for the placement, segmented at its init frame.
+struct Rendered {
+    _dir: tempfile::TempDir,
+    out: std::path::PathBuf,
+    init: InitPoints,
+    frame: mocapd::image::ImageBgr8,
+    seg: mocapd::segment::Segmentation,
+}
+
 /// Renders `clip` (a few frames) with `extra` options into a temporary
-/// folder and runs `place` at its init frame: per-joint errors in % of the
-/// body height.
-fn run_clip(clip: &Path, extra: &[&str]) -> Outcome {
+/// folder, learns the background on the frames before its init frame and
+/// segments that frame.
+fn render_and_segment(clip: &Path, extra: &[&str]) -> Rendered {
     let dir = tempfile::tempdir().expect("tempdir");
     let out = dir.path().join("rec");
     let clip_s = clip.to_string_lossy().into_owned();
@@ -70,9 +79,28 @@ fn run_clip(clip: &Path, extra: &[&str]) -> Outcome {
         util::stderr_of(&o)
     );
     let init = InitPoints::read_file(&out.join("init.json")).expect("init.json");
-    let truth = read_truth(&out.join("truth.jsonl")).expect("truth");
-    let frames = read_video(&out.join("video.mp4")).expect("video");
+    let mut frames = read_video(&out.join("video.mp4")).expect("video");
     let f = init.frame as usize;
+    let mut segmenter = Segmenter::new(&SegmentConfig::default());
+    for fr in &frames[..f] {
+        segmenter.learn_background(fr).expect("learn");
+    }
+    let seg = segmenter.process(&frames[f]).expect("process");
+    Rendered {
+        _dir: dir,
+        out,
+        init,
+        frame: frames.swap_remove(f),
+        seg,
+    }
+}
+
+/// [`render_and_segment`], then `place` at the init frame: per-joint
+/// errors in % of the true body height.
+fn run_clip(clip: &Path, extra: &[&str]) -> Outcome {
+    let r = render_and_segment(clip, extra);
+    let init = &r.init;
+    let truth = read_truth(&r.out.join("truth.jsonl")).expect("truth");
     let line = truth.iter().find(|l| l.frame == init.frame).expect("line");
     let pts = truth_points(line).expect("points");
     let tip = line
@@ -86,13 +114,8 @@ fn run_clip(clip: &Path, extra: &[&str]) -> Outcome {
     );
     let ankles = pts[Joint::LeftFoot.index()].lerp(pts[Joint::RightFoot.index()], 0.5);
     let height = head_top.distance(ankles) / (1.0 - ANKLE_HEIGHT_PER_STATURE);
-    let mut seg = Segmenter::new(&SegmentConfig::default());
-    for fr in &frames[..f] {
-        seg.learn_background(fr).expect("learn");
-    }
-    let s = seg.process(&frames[f]).expect("process");
     let t0 = std::time::Instant::now();
-    let placed = place(&s, &frames[f], &AutoInitConfig::default());
+    let placed = place(&r.seg, &r.frame, &AutoInitConfig::default());
     let place_ms = t0.elapsed().as_secs_f64() * 1000.0;
     let result = placed.map(|a| {
         let mut e = [0.0f32; JOINT_COUNT];
@@ -240,32 +263,10 @@ fn offsets() {
 }
 
 fn run_clip_signed(clip: &Path, extra: &[&str]) -> Vec<(&'static str, Vec2)> {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let out = dir.path().join("rec");
-    let clip_s = clip.to_string_lossy().into_owned();
-    let out_s = out.to_string_lossy().into_owned();
-    let mut args = vec![
-        "synth",
-        &clip_s,
-        "--out",
-        &out_s,
-        "--max-frames",
-        "17",
-        "-q",
-    ];
-    args.extend_from_slice(extra);
-    let o = util::mocapd(&args);
-    assert!(o.status.success());
-    let init = InitPoints::read_file(&out.join("init.json")).expect("init.json");
-    let frames = read_video(&out.join("video.mp4")).expect("video");
-    let f = init.frame as usize;
-    let mut seg = Segmenter::new(&SegmentConfig::default());
-    for fr in &frames[..f] {
-        seg.learn_background(fr).expect("learn");
-    }
-    let s = seg.process(&frames[f]).expect("process");
+    let r = render_and_segment(clip, extra);
+    let (init, s) = (&r.init, &r.seg);
     let h = s.body_height_px;
-    match place(&s, &frames[f], &AutoInitConfig::default()) {
+    match place(s, &r.frame, &AutoInitConfig::default()) {
         Ok(a) => Joint::ALL
             .iter()
             .map(|j| {
