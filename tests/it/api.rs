@@ -779,7 +779,7 @@ fn auto_init_starts_tracking_by_itself_and_again_when_the_subject_returns() {
         "{states:?}"
     );
     // Tracking within 1 s of standing still: the person stands still from
-    // the frame they appear (1.5 s) and must hold 0.5 s (autoinit.still_s).
+    // the frame they appear (1.5 s) and must hold 0.5 s (autoinit.still.still_s).
     let appears = synth["init_frame"].as_u64().expect("init_frame");
     let frames = first_tracking_frames.expect("tracked");
     assert!(
