@@ -39,6 +39,8 @@ pub struct Config {
     pub stream: StreamSection,
     pub vmc: VmcSection,
     pub api: crate::control::ApiConfig,
+    /// The studio page's live view (served on the API address).
+    pub studio: crate::output::PreviewConfig,
     pub autoinit: crate::autoinit::AutoInitConfig,
 }
 
@@ -314,6 +316,7 @@ impl Config {
             problems.push(format!("record.close_after_lost_s = {c}: must be >= 0"));
         }
         problems.extend(self.api.problems());
+        problems.extend(self.studio.problems());
         problems.extend(self.autoinit.problems());
         if self.record.dir.as_os_str().is_empty() {
             problems.push("record.dir: must not be empty".to_string());

@@ -1,34 +1,42 @@
-//! The control API (issue 6, item 7): HTTP/JSON with `tiny_http`, served by
-//! one thread (created by the wiring) that never blocks the pipeline.
+//! The control API's endpoints (issue 6, item 7; issue 17): what each
+//! request does, as plain functions over the [`ApiContext`]. The HTTP
+//! server that calls them, serves the studio page and its live WebSocket
+//! is in [`super::server`].
 //!
 //! | request | answer |
 //! | --- | --- |
 //! | `GET /status` | 200, the daemon's state and counters |
 //! | `POST /background` | 202, the background is learnt again |
-//! | `POST /init` (init.json) | 202; 400 not JSON, 422 bad points, 409 no frame yet |
+//! | `POST /init` (init.json, or `{"auto": true}`) | 202; 400 not JSON, 422 bad points, 409 no frame yet |
+//! | `GET /init/suggest` | 200, 17 points to start a manual placement from |
+//! | `POST /correct` (`{"joint", "point"}`) | 202, the joint re-seeded from the next frame; 409 when not tracking, 422 bad joint or point |
 //! | `POST /record/start` | 202; 409 when not tracking |
 //! | `POST /record/stop` | 202 |
+//! | `GET /takes`, `GET /takes/NAME` | the takes in `record.dir`; one take's file |
 //!
 //! Every error is `{"error": "..."}`: 401 without the configured bearer
-//! token, 404 unknown path, 405 wrong method, 413 body over
-//! `api.max_body_bytes`, 503 when the pipeline's command queue is full.
+//! token, 404 unknown path, 405 wrong method, 408 a body not sent in
+//! time, 413 body over `api.max_body_bytes`, 503 when the pipeline's
+//! command queue is full.
 
 use std::collections::VecDeque;
-use std::io::Read;
 use std::net::{IpAddr, SocketAddr};
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
+use glam::Vec2;
+
+use super::live::LiveHub;
 use super::{
-    CameraReader, CommandSender, InitOrigin, InitStatus, RecordCommand, SegmentCommand, SendError,
-    StatusBoard, Subject,
+    CameraReader, CommandSender, DaemonState, InitOrigin, InitStatus, RecordCommand,
+    SegmentCommand, SendError, StatusBoard, Subject, TrackCommand,
 };
 use crate::pipeline::{DropCounts, NodeKind, StatsReader};
-use crate::skeleton::{InitPoints, Skeleton};
+use crate::skeleton::{InitPoints, Joint, Skeleton, JOINT_COUNT};
 
 /// The `[api]` section of the configuration.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -109,11 +117,13 @@ pub enum ApiError {
          (or mocapd) may be using it: pick another address or pass --no-api"
     )]
     Bind { addr: SocketAddr, message: String },
+    #[error("control API: cannot run its server: {0}")]
+    Runtime(String),
 }
 
-/// How often the API thread wakes to look at the stop flag and to sample
-/// the input rate when no request comes.
-const API_POLL: Duration = Duration::from_millis(100);
+/// How often the API thread samples the input rate and the CPU clock and
+/// looks at the stop flag.
+pub const API_POLL: Duration = Duration::from_millis(100);
 
 /// The input rate is measured over this much recent time: long enough to
 /// smooth a webcam's jitter, short enough to show a stall within seconds.
@@ -133,24 +143,16 @@ pub struct ApiContext {
     /// A camera source's own counts (driver drops, timeouts, reconnects);
     /// `None` for a replayed file.
     pub camera: Option<CameraReader>,
-}
-
-/// A bound control API server.
-pub struct ApiServer {
-    http: tiny_http::Server,
-    addr: SocketAddr,
-    token: Option<String>,
-    max_body_bytes: usize,
-}
-
-impl std::fmt::Debug for ApiServer {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("ApiServer")
-            .field("addr", &self.addr)
-            .field("token", &self.token.as_ref().map(|_| "(set)"))
-            .field("max_body_bytes", &self.max_body_bytes)
-            .finish()
-    }
+    /// The studio page's live frames and their clients.
+    pub live: Arc<LiveHub>,
+    /// The skeleton the page's character is built on (the stream
+    /// header's, fixed for the daemon's life), as the page's `hello`
+    /// message gives it.
+    pub skeleton_json: Value,
+    /// Where the takes go (`GET /takes`); `None` for `convert`.
+    pub takes_dir: Option<PathBuf>,
+    /// Where the BVH stream and VMC go, for `/status` (`outputs`).
+    pub outputs_json: Value,
 }
 
 /// One answer: status code and JSON body.
@@ -161,11 +163,11 @@ pub struct Reply {
 }
 
 impl Reply {
-    fn ok(status: u16, body: Value) -> Reply {
+    pub fn ok(status: u16, body: Value) -> Reply {
         Reply { status, body }
     }
 
-    fn error(status: u16, message: impl Into<String>) -> Reply {
+    pub fn error(status: u16, message: impl Into<String>) -> Reply {
         Reply {
             status,
             body: json!({ "error": message.into() }),
@@ -179,8 +181,11 @@ pub enum Route {
     Status,
     Background,
     Init,
+    InitSuggest,
+    Correct,
     RecordStart,
     RecordStop,
+    Takes,
 }
 
 impl Route {
@@ -192,6 +197,9 @@ impl Route {
             "/status" => Some((Route::Status, false)),
             "/background" => Some((Route::Background, true)),
             "/init" => Some((Route::Init, true)),
+            "/init/suggest" => Some((Route::InitSuggest, false)),
+            "/correct" => Some((Route::Correct, true)),
+            "/takes" => Some((Route::Takes, false)),
             "/record/start" => Some((Route::RecordStart, true)),
             "/record/stop" => Some((Route::RecordStop, true)),
             _ => None,
@@ -246,135 +254,14 @@ impl Meters {
 
 /// The whole process's CPU time (user + system, every thread), ns; `None`
 /// where the clock cannot be read.
-fn process_cpu_ns() -> Option<u64> {
+pub(crate) fn process_cpu_ns() -> Option<u64> {
     let time = cpu_time::ProcessTime::try_now().ok()?;
     u64::try_from(time.as_duration().as_nanos()).ok()
 }
 
-impl ApiServer {
-    /// Listens on `cfg.addr` (checked with [`ApiConfig::problems`] first).
-    pub fn bind(cfg: &ApiConfig) -> Result<ApiServer, ApiError> {
-        // A body over 1 KiB is read from the socket in the API thread, and
-        // tiny_http has no timeout for it: a client stalling mid-body holds
-        // the API (never the pipeline) until it disconnects. A read timeout
-        // set on the listener would also make tiny_http's accept loop give
-        // up after that time without a connection, so there is none; at
-        // exit the API thread is left behind after `API_STOP_DEADLINE`.
-        let http = tiny_http::Server::http(cfg.addr).map_err(|e| ApiError::Bind {
-            addr: cfg.addr,
-            message: e.to_string(),
-        })?;
-        let addr = http.server_addr().to_ip().unwrap_or(cfg.addr);
-        Ok(ApiServer {
-            http,
-            addr,
-            token: (!cfg.token.is_empty()).then(|| cfg.token.clone()),
-            max_body_bytes: cfg.max_body_bytes,
-        })
-    }
-
-    /// The address actually bound (the real port when asked for port 0).
-    pub fn local_addr(&self) -> SocketAddr {
-        self.addr
-    }
-
-    /// Answers requests until `done` is raised. Runs on the API thread.
-    pub fn serve(&self, ctx: &ApiContext, done: &AtomicBool) {
-        let mut meter = Meters::default();
-        while !done.load(Ordering::SeqCst) {
-            let now = Instant::now();
-            meter.frames.sample(now, captured_frames(&ctx.stats));
-            if let Some(cpu) = process_cpu_ns() {
-                meter.cpu_ns.sample(now, cpu);
-            }
-            match self.http.recv_timeout(API_POLL) {
-                Ok(Some(request)) => self.answer(request, ctx, &meter),
-                Ok(None) => {}
-                Err(error) => {
-                    tracing::warn!("control API: {error}");
-                    std::thread::sleep(API_POLL);
-                }
-            }
-        }
-    }
-
-    fn answer(&self, mut request: tiny_http::Request, ctx: &ApiContext, meter: &Meters) {
-        let reply = self.reply(&mut request, ctx, meter);
-        if reply.status >= 400 {
-            tracing::info!(
-                method = %request.method(),
-                url = request.url(),
-                status = reply.status,
-                "control API: refused: {}",
-                reply.body
-            );
-        }
-        let mut response =
-            tiny_http::Response::from_string(reply.body.to_string()).with_status_code(reply.status);
-        let mut headers = vec![("Content-Type", "application/json")];
-        if reply.status == 401 {
-            headers.push(("WWW-Authenticate", "Bearer"));
-        }
-        if reply.status == 405 {
-            let post = Route::find(request.url()).is_some_and(|(_, post)| post);
-            headers.push(("Allow", if post { "POST" } else { "GET" }));
-        }
-        for (name, value) in headers {
-            if let Ok(header) = tiny_http::Header::from_bytes(name.as_bytes(), value.as_bytes()) {
-                response.add_header(header);
-            }
-        }
-        if let Err(error) = request.respond(response) {
-            tracing::debug!("control API: client went away: {error}");
-        }
-    }
-
-    fn reply(&self, request: &mut tiny_http::Request, ctx: &ApiContext, meter: &Meters) -> Reply {
-        if let Some(token) = &self.token {
-            let authorization = request
-                .headers()
-                .iter()
-                .find(|h| h.field.equiv("Authorization"))
-                .map(|h| h.value.as_str().to_string());
-            if !bearer_matches(authorization.as_deref(), token) {
-                return Reply::error(
-                    401,
-                    "missing or wrong bearer token (send \"Authorization: Bearer TOKEN\" with api.token)",
-                );
-            }
-        }
-        let Some((route, post)) = Route::find(request.url()) else {
-            return Reply::error(404, format!("no such endpoint: {}", request.url()));
-        };
-        let method_ok = match request.method() {
-            tiny_http::Method::Post => post,
-            tiny_http::Method::Get => !post,
-            _ => false,
-        };
-        if !method_ok {
-            let want = if post { "POST" } else { "GET" };
-            return Reply::error(
-                405,
-                format!("{} {}: use {want}", request.method(), request.url()),
-            );
-        }
-        if route == Route::Status {
-            return Reply::ok(
-                200,
-                status_json(ctx, meter.frames.rate(), meter.cpu_percent()),
-            );
-        }
-        let body = match read_body(request, self.max_body_bytes) {
-            Ok(body) => body,
-            Err(reply) => return reply,
-        };
-        dispatch(route, &body, ctx)
-    }
-}
-
 /// `Authorization: Bearer TOKEN`, compared without an early exit so the
 /// time taken does not tell how much of a guess was right.
-fn bearer_matches(header: Option<&str>, token: &str) -> bool {
+pub(crate) fn bearer_matches(header: Option<&str>, token: &str) -> bool {
     let Some(given) = header.and_then(|h| h.strip_prefix("Bearer ")) else {
         return false;
     };
@@ -388,35 +275,26 @@ fn bearer_matches(header: Option<&str>, token: &str) -> bool {
             == 0
 }
 
-fn read_body(request: &mut tiny_http::Request, max_bytes: usize) -> Result<Vec<u8>, Reply> {
-    let too_large = || {
-        Reply::error(
-            413,
-            format!("request body over api.max_body_bytes = {max_bytes} bytes"),
-        )
-    };
-    if request.body_length().is_some_and(|n| n > max_bytes) {
-        return Err(too_large());
-    }
-    let mut body = Vec::new();
-    let limit = u64::try_from(max_bytes)
-        .unwrap_or(u64::MAX)
-        .saturating_add(1);
-    request
-        .as_reader()
-        .take(limit)
-        .read_to_end(&mut body)
-        .map_err(|e| Reply::error(400, format!("cannot read the request body: {e}")))?;
-    if body.len() > max_bytes {
-        return Err(too_large());
-    }
-    Ok(body)
-}
-
-/// Answers a POST whose body has been read (within the limit).
+/// Answers a request whose body (for a POST) has been read within the
+/// limit.
 pub fn dispatch(route: Route, body: &[u8], ctx: &ApiContext) -> Reply {
     match route {
         Route::Status => Reply::ok(200, status_json(ctx, None, None)),
+        Route::InitSuggest => Reply::ok(200, suggest_json(ctx)),
+        Route::Takes => match &ctx.takes_dir {
+            Some(dir) => match list_takes(dir, ctx.board.take().as_deref()) {
+                Ok(takes) => Reply::ok(200, json!({ "takes": takes })),
+                Err(message) => Reply::error(500, message),
+            },
+            None => Reply::ok(200, json!({ "takes": [] })),
+        },
+        Route::Correct => match parse_correction(body, ctx) {
+            Ok(command) => sent(
+                ctx.commands.track(command),
+                json!({ "accepted": "the joint continues from the given point from the next frame on" }),
+            ),
+            Err(reply) => reply,
+        },
         Route::Background => sent(
             ctx.commands.segment(SegmentCommand::RelearnBackground),
             json!({ "accepted": "relearning the background: keep the scene empty" }),
@@ -469,6 +347,216 @@ fn sent(result: Result<(), SendError>, body: Value) -> Reply {
     }
 }
 
+/// The origin named in correction errors.
+const CORRECT_ORIGIN: &str = "POST /correct body";
+
+/// A posted correction: `{"joint": "RightHand", "point": [x, y]}` in input
+/// pixels; 409 unless tracking, 400 not JSON, 422 an unknown joint, a
+/// point that is not two numbers or lies outside the image.
+pub fn parse_correction(body: &[u8], ctx: &ApiContext) -> Result<TrackCommand, Reply> {
+    #[derive(Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct Correction {
+        joint: String,
+        point: Value,
+    }
+    let correction: Correction = serde_json::from_slice(body).map_err(|e| {
+        Reply::error(
+            if e.is_data() { 422 } else { 400 },
+            format!(
+                "{CORRECT_ORIGIN}: {e} (expected {{\"joint\": \"RightHand\", \"point\": [x, y]}})"
+            ),
+        )
+    })?;
+    let joint = Joint::from_name(&correction.joint).ok_or_else(|| {
+        Reply::error(
+            422,
+            format!(
+                "{CORRECT_ORIGIN}: unknown joint \"{}\" (one of {})",
+                correction.joint,
+                Joint::ALL.map(Joint::name).join(", ")
+            ),
+        )
+    })?;
+    let xy = correction
+        .point
+        .as_array()
+        .filter(|a| a.len() == 2)
+        .and_then(|a| Some(Vec2::new(a[0].as_f64()? as f32, a[1].as_f64()? as f32)))
+        .filter(|p| p.is_finite())
+        .ok_or_else(|| {
+            Reply::error(
+                422,
+                format!("{CORRECT_ORIGIN}: point: must be [x, y], two numbers (pixels)"),
+            )
+        })?;
+    let (width, height) = ctx
+        .board
+        .frame_size()
+        .ok_or_else(|| Reply::error(409, "no frame has arrived yet"))?;
+    if !(0.0..width as f32).contains(&xy.x) || !(0.0..height as f32).contains(&xy.y) {
+        return Err(Reply::error(
+            422,
+            format!(
+                "{CORRECT_ORIGIN}: point [{}, {}] of {} is outside the {width}x{height} image",
+                xy.x,
+                xy.y,
+                joint.name()
+            ),
+        ));
+    }
+    let state = ctx.board.state();
+    if state != DaemonState::Tracking {
+        return Err(Reply::error(
+            409,
+            format!("not tracking (state {state}): a joint can only be corrected while tracking"),
+        ));
+    }
+    Ok(TrackCommand::Correct {
+        session: ctx.board.session(),
+        joint,
+        point_in_image: xy,
+    })
+}
+
+/// Body height as a fraction of the image height assumed for the
+/// proportions prefill when no silhouette is known: a subject framed
+/// head to foot with a little margin.
+const SUGGEST_BODY_OF_IMAGE: f32 = 0.8;
+
+/// 17 points to start a manual placement from: the tracked points while a
+/// session runs, else a T-pose of default proportions standing on the
+/// silhouette (its head top and height) or in the middle of the frame.
+pub fn suggest_json(ctx: &ApiContext) -> Value {
+    let frame = ctx.live.latest_frame();
+    if ctx.board.state().in_session() {
+        if let Some((frame, points)) = ctx.live.latest_points() {
+            return suggestion(frame, &points, "tracked");
+        }
+    }
+    let (width, height) = ctx.board.frame_size().unwrap_or((640, 480));
+    let subject = ctx.live.latest_subject();
+    let (head_top, body_px) = match subject {
+        Some(s) if s.body_height_px > 0.0 => (s.head_top_in_image, s.body_height_px),
+        _ => {
+            let body = SUGGEST_BODY_OF_IMAGE * height as f32;
+            (
+                Vec2::new(0.5 * width as f32, 0.5 * (height as f32 - body)),
+                body,
+            )
+        }
+    };
+    let points = proportions_points(ctx.subject_height_cm, head_top, body_px)
+        .map(|p| p.clamp(Vec2::ZERO, Vec2::new(width as f32 - 1.0, height as f32 - 1.0)));
+    suggestion(frame, &points, "proportions")
+}
+
+fn suggestion(frame: u64, points: &[Vec2; JOINT_COUNT], origin: &str) -> Value {
+    let mut map = serde_json::Map::new();
+    for j in Joint::ALL {
+        let p = points[j.index()];
+        map.insert(j.name().to_owned(), json!([p.x, p.y]));
+    }
+    json!({ "frame": frame, "points": map, "origin": origin })
+}
+
+/// Default proportions' T-pose in the image: the head top at `head_top`,
+/// the whole body `body_px` tall, facing the camera (the subject's left on
+/// the image's right).
+fn proportions_points(height_cm: f32, head_top: Vec2, body_px: f32) -> [Vec2; JOINT_COUNT] {
+    let rest = Skeleton::default_proportions(height_cm)
+        .map(|s| s.rest_positions_cm())
+        .unwrap_or([glam::Vec3::ZERO; JOINT_COUNT]);
+    let px_per_cm = body_px / height_cm.max(1.0);
+    rest.map(|p| {
+        Vec2::new(
+            head_top.x + p.x * px_per_cm,
+            head_top.y + (height_cm - p.y) * px_per_cm,
+        )
+    })
+}
+
+/// Takes in `dir`: name, size, frame count (from the header's `Frames:`
+/// line, which a take being written patches only at its close), time,
+/// and whether it is the one being recorded; newest first.
+pub fn list_takes(dir: &Path, recording: Option<&Path>) -> Result<Vec<Value>, String> {
+    let entries = match std::fs::read_dir(dir) {
+        Ok(entries) => entries,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => return Err(format!("cannot list the takes in {}: {e}", dir.display())),
+    };
+    let mut takes = Vec::new();
+    for entry in entries.flatten() {
+        let path = entry.path();
+        if path.extension().and_then(|e| e.to_str()) != Some("bvh") {
+            continue;
+        }
+        let Some(name) = path.file_name().and_then(|n| n.to_str()).map(str::to_owned) else {
+            continue;
+        };
+        let meta = entry.metadata().ok();
+        let modified = meta
+            .as_ref()
+            .and_then(|m| m.modified().ok())
+            .and_then(|t| t.duration_since(std::time::UNIX_EPOCH).ok())
+            .map_or(0.0, |d| d.as_secs_f64());
+        let is_recording = recording.is_some_and(|r| r.file_name() == path.file_name());
+        takes.push(json!({
+            "name": name,
+            "bytes": meta.map_or(0, |m| m.len()),
+            "frames": if is_recording { None } else { header_frames(&path) },
+            "modified_unix_s": modified,
+            "recording": is_recording,
+        }));
+    }
+    takes.sort_by(|a, b| {
+        b["modified_unix_s"]
+            .as_f64()
+            .partial_cmp(&a["modified_unix_s"].as_f64())
+            .unwrap_or(std::cmp::Ordering::Equal)
+            .then_with(|| b["name"].as_str().cmp(&a["name"].as_str()))
+    });
+    Ok(takes)
+}
+
+/// The `Frames:` count of a BVH file's header (read from its first
+/// 64 KiB, where the header of a 17-joint take is).
+fn header_frames(path: &Path) -> Option<u64> {
+    use std::io::Read;
+    let mut head = Vec::new();
+    std::fs::File::open(path)
+        .ok()?
+        .take(64 * 1024)
+        .read_to_end(&mut head)
+        .ok()?;
+    let text = String::from_utf8_lossy(&head);
+    text.lines()
+        .find_map(|l| l.trim().strip_prefix("Frames:"))
+        .and_then(|n| n.trim().parse().ok())
+}
+
+/// The take `name` in `dir`, when `name` is a plain `.bvh` file name
+/// (no path, so a request cannot reach outside the folder).
+pub fn take_path(dir: &Path, name: &str) -> Result<PathBuf, Reply> {
+    let plain = !name.is_empty()
+        && name.ends_with(".bvh")
+        && !name.starts_with('.')
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'));
+    if !plain {
+        return Err(Reply::error(
+            404,
+            format!("no such take: {name} (a take is a .bvh file name from GET /takes)"),
+        ));
+    }
+    let path = dir.join(name);
+    if !path.is_file() {
+        return Err(Reply::error(404, format!("no such take: {name}")));
+    }
+    Ok(path)
+}
+
 /// `{"auto": true}`: the body asks for automatic placement instead of
 /// giving the points.
 fn wants_auto(body: &[u8]) -> bool {
@@ -509,7 +597,7 @@ pub fn parse_init(body: &[u8], ctx: &ApiContext) -> Result<Subject, Reply> {
     })
 }
 
-fn captured_frames(stats: &StatsReader) -> u64 {
+pub(crate) fn captured_frames(stats: &StatsReader) -> u64 {
     stats
         .snapshot()
         .iter()
@@ -550,8 +638,13 @@ pub fn status_json(ctx: &ApiContext, fps: Option<f64>, cpu_percent: Option<f64>)
     });
     let stream = ctx.board.stream();
     let camera = ctx.camera.as_ref().map(|read| (read.0)());
+    let state = ctx.board.state();
+    let init = ctx.board.init();
+    let live = ctx.live.stats();
     json!({
-        "state": ctx.board.state().name(),
+        "state": state.name(),
+        // Why the daemon is in this state, in words for the page and log.
+        "reason": state_reason(state, &init),
         "fps": fps,
         // The whole process's CPU time per wall second over the last
         // seconds, in percent of one core (200 = two cores busy).
@@ -580,10 +673,39 @@ pub fn status_json(ctx: &ApiContext, fps: Option<f64>, cpu_percent: Option<f64>)
         "stream_clients": stream.map_or(0, |s| s.clients),
         "session": ctx.board.session(),
         "take": ctx.board.take().map(|p| p.display().to_string()),
+        "take_length_s": ctx.board.take_length().map(|d| d.as_secs_f64()),
         "recording": ctx.board.recording(),
         "last_error": ctx.board.last_error(),
-        "init": init_json(&ctx.board.init()),
+        "init": init_json(&init),
+        // The studio page's live view: connected pages, frames sent and
+        // frames a slow page lost (its oldest, never the pipeline's).
+        "live": {
+            "clients": live.clients,
+            "frames_sent": live.published,
+            "frames_dropped": live.dropped,
+        },
+        "outputs": ctx.outputs_json,
     })
+}
+
+/// Why the daemon is in `state`, in words.
+fn state_reason(state: DaemonState, init: &InitStatus) -> String {
+    match state {
+        DaemonState::LearningBackground => {
+            "learning the empty scene: keep out of view".to_string()
+        }
+        DaemonState::WaitingForSubject => "nobody in view: step in".to_string(),
+        DaemonState::Initialising => match (&init.refusal, &init.pose_refusal) {
+            (Some(refusal), _) => refusal.clone(),
+            (None, Some(pose)) => pose.clone(),
+            (None, None) if init.auto => {
+                "stand still in a T-pose, an A-pose or with the arms down".to_string()
+            }
+            (None, None) => "waiting for the initial points (POST /init)".to_string(),
+        },
+        DaemonState::Tracking => "tracking".to_string(),
+        DaemonState::Lost => "the subject is out of view: the last pose is held".to_string(),
+    }
 }
 
 #[cfg(test)]

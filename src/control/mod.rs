@@ -10,7 +10,10 @@
 //! ([`StreamStatus`], [`CameraStatus`]): the wiring translates.
 
 pub mod api;
+pub mod live;
 pub mod phase;
+pub mod server;
+mod studio;
 
 use std::fmt;
 use std::path::PathBuf;
@@ -22,7 +25,9 @@ use crossbeam_channel::{Receiver, Sender, TrySendError};
 
 use crate::skeleton::{InitPoints, Skeleton};
 
-pub use api::{ApiConfig, ApiContext, ApiError, ApiServer};
+pub use api::{ApiConfig, ApiContext, ApiError};
+pub use live::{LatestView, LiveHub, LiveStats, SubjectExtent, LIVE_QUEUE_MESSAGES};
+pub use server::ApiServer;
 pub use phase::{Phase, PhaseMachine, SegmentAction};
 
 /// What the daemon is doing (issue 6, item 3), in the order a session goes
@@ -135,6 +140,18 @@ pub enum SegmentCommand {
     AutoInit,
 }
 
+/// A command for the tracking stage.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum TrackCommand {
+    /// `POST /correct`: from the next frame of `session` on, `joint`
+    /// continues from `point_in_image` (input pixels).
+    Correct {
+        session: u64,
+        joint: crate::skeleton::Joint,
+        point_in_image: glam::Vec2,
+    },
+}
+
 /// A command for the take recorder.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum RecordCommand {
@@ -152,6 +169,7 @@ pub const COMMAND_QUEUE_CAPACITY: usize = 8;
 #[derive(Debug, Clone)]
 pub struct CommandSender {
     segment: Sender<SegmentCommand>,
+    track: Sender<TrackCommand>,
     record: Sender<RecordCommand>,
 }
 
@@ -174,8 +192,21 @@ fn try_send<T>(tx: &Sender<T>, command: T) -> Result<(), SendError> {
 impl CommandSender {
     /// The API's ends of channels the wiring created (bounded: see
     /// [`COMMAND_QUEUE_CAPACITY`]).
-    pub fn new(segment: Sender<SegmentCommand>, record: Sender<RecordCommand>) -> CommandSender {
-        CommandSender { segment, record }
+    pub fn new(
+        segment: Sender<SegmentCommand>,
+        track: Sender<TrackCommand>,
+        record: Sender<RecordCommand>,
+    ) -> CommandSender {
+        CommandSender {
+            segment,
+            track,
+            record,
+        }
+    }
+
+    /// Queues a command for the tracking stage without waiting.
+    pub fn track(&self, command: TrackCommand) -> Result<(), SendError> {
+        try_send(&self.track, command)
     }
 
     /// Queues a command for the segment stage without waiting.
@@ -195,6 +226,7 @@ impl CommandSender {
 pub struct ControlChannels {
     pub sender: CommandSender,
     pub segment: Receiver<SegmentCommand>,
+    pub track: Receiver<TrackCommand>,
     pub record: Receiver<RecordCommand>,
 }
 
@@ -279,6 +311,7 @@ pub struct StatusBoard {
     frame_height: AtomicU32,
     recording: AtomicBool,
     take: Mutex<Option<PathBuf>>,
+    take_started: Mutex<Option<std::time::Instant>>,
     stream: Mutex<Option<StreamStatus>>,
     init: Mutex<InitStatus>,
     last_error: Mutex<Option<String>>,
@@ -380,8 +413,20 @@ impl StatusBoard {
 
     /// The take being written now, if any.
     pub fn set_take(&self, take: Option<PathBuf>) {
+        let changed = locked(&self.take) != take;
         self.recording.store(take.is_some(), Ordering::SeqCst);
+        if changed {
+            store(
+                &self.take_started,
+                take.as_ref().map(|_| std::time::Instant::now()),
+            );
+        }
         store(&self.take, take);
+    }
+
+    /// How long the take being written has been open (wall time).
+    pub fn take_length(&self) -> Option<Duration> {
+        locked(&self.take_started).map(|t| t.elapsed())
     }
 
     /// The take being written now.

@@ -8,7 +8,8 @@ use std::time::Duration;
 use crossbeam_channel::Receiver;
 
 use crate::control::{
-    ApiContext, ApiServer, CommandSender, ControlChannels, COMMAND_QUEUE_CAPACITY,
+    ApiContext, ApiServer, CommandSender, ControlChannels, LiveHub, COMMAND_QUEUE_CAPACITY,
+    LIVE_QUEUE_MESSAGES,
 };
 use crate::pipeline::PipelineError;
 
@@ -16,18 +17,27 @@ use crate::pipeline::PipelineError;
 /// [`COMMAND_QUEUE_CAPACITY`] each.
 pub fn control_channels() -> ControlChannels {
     let (segment_tx, segment) = crossbeam_channel::bounded(COMMAND_QUEUE_CAPACITY);
+    let (track_tx, track) = crossbeam_channel::bounded(COMMAND_QUEUE_CAPACITY);
     let (record_tx, record) = crossbeam_channel::bounded(COMMAND_QUEUE_CAPACITY);
     ControlChannels {
-        sender: CommandSender::new(segment_tx, record_tx),
+        sender: CommandSender::new(segment_tx, track_tx, record_tx),
         segment,
+        track,
         record,
     }
 }
 
-/// How long the end of a run waits for the API thread to finish the
-/// request in hand: a request is answered in well under a millisecond, so
-/// only a client stalling mid-body (which tiny_http reads without a
-/// timeout) holds it up; the daemon then exits without it.
+/// The studio page's live hub, over a broadcast channel whose every
+/// receiver (one per page) keeps [`LIVE_QUEUE_MESSAGES`] and drops its
+/// oldest beyond.
+pub fn live_hub() -> Arc<LiveHub> {
+    let (tx, _) = tokio::sync::broadcast::channel(LIVE_QUEUE_MESSAGES);
+    Arc::new(LiveHub::new(tx))
+}
+
+/// How long the end of a run waits for the API thread: it finishes the
+/// requests in hand within its own grace period (a stalled client holds
+/// only its own connection, which is dropped), so this is a safety net.
 pub const API_STOP_DEADLINE: Duration = Duration::from_secs(2);
 
 /// The running control API thread.
@@ -76,7 +86,9 @@ pub fn spawn_api(server: ApiServer, ctx: ApiContext) -> Result<ApiThread, Pipeli
         .name("api".to_string())
         .spawn(move || {
             let _exit = ExitSignal(exit_tx);
-            server.serve(&ctx, &flag);
+            if let Err(error) = server.serve(ctx, flag) {
+                tracing::error!("{error}");
+            }
         })
         .map_err(|source| PipelineError::Spawn {
             stage: "api".to_string(),

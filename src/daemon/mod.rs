@@ -13,6 +13,7 @@
 mod api_thread;
 pub mod auto_init;
 pub mod payload;
+pub mod preview;
 pub mod stages;
 
 use std::path::{Path, PathBuf};
@@ -22,11 +23,12 @@ use std::time::Duration;
 
 use indicatif::ProgressBar;
 
-pub use api_thread::{control_channels, spawn_api, ApiThread, API_STOP_DEADLINE};
+pub use api_thread::{control_channels, live_hub, spawn_api, ApiThread, API_STOP_DEADLINE};
 pub use payload::{FrameResult, Segmented, StageControl, Tracked};
 pub use stages::{SegmentStage, SolveStage, TrackStage};
 
 use auto_init::AutoPlacer;
+use preview::{spawn_preview, PreviewTapSink};
 
 use crate::capture::{FrameSource, LiveCounters};
 use crate::config::Config;
@@ -238,6 +240,13 @@ pub fn estimate(
     let camera_counters = source.live_counters();
     let board = Arc::new(StatusBoard::new());
     let channels = control_channels();
+    // The studio page's live view, served with the API.
+    let live = live_hub();
+    let preview = match &api {
+        Some(_) => Some(spawn_preview(&config.studio, live.clone(), board.clone())?),
+        None => None,
+    };
+    let (preview_tap, preview_thread) = preview.unzip();
     // The stream and VMC need a skeleton before any init exists: the one
     // of `--init` when given, else default proportions at the configured
     // stature. BVH rotations do not depend on the offsets, so the stream
@@ -282,12 +291,19 @@ pub fn estimate(
     let placer = AutoPlacer::new(&config.autoinit, config.subject.height_cm, reinit_on_leave);
     let segment = segment
         .with_camera_controls(camera)
-        .with_auto_placer(placer);
+        .with_auto_placer(placer)
+        .with_preview(preview_tap.clone());
     let graph = Pipeline::source("capture", source)
         .stage("segment", segment, capture_edge)
         .stage(
             "track",
-            TrackStage::new(&config.track, board.clone()),
+            TrackStage::new(
+                &config.track,
+                StageControl {
+                    board: board.clone(),
+                    commands: Some(channels.track),
+                },
+            ),
             block,
         )
         .stage("solve", SolveStage::new(&config.solve), block);
@@ -384,19 +400,29 @@ pub fn estimate(
     if let Some(addr) = outputs.vmc {
         let sender = VmcSender::new(addr, &config.vmc.sender)?;
         eprintln!("mocapd: sending VMC (OSC/UDP) to {addr}");
-        let sink = map_sink(VmcSink::new(sender, header_skeleton), motion);
+        let sink = map_sink(VmcSink::new(sender, header_skeleton.clone()), motion);
         graph = graph.sink("vmc", sink, block);
     }
+    if let Some(tap) = &preview_tap {
+        graph = graph.sink("preview", PreviewTapSink(tap.clone()), block);
+    }
+    // Only the stages' copies remain: the encoder ends with them.
+    drop(preview_tap);
     let handle = graph.spawn(RunOptions {
         stop,
         shutdown_deadline: Duration::from_secs_f64(config.pipeline.shutdown_deadline_s),
     })?;
     let api_thread = match api {
         Some(server) => {
+            let token = outputs
+                .api
+                .as_ref()
+                .map(|a| a.token.as_str())
+                .filter(|t| !t.is_empty());
             eprintln!(
-                "mocapd: control API on http://{} — GET /status, POST /init, /background, \
-                 /record/start, /record/stop",
-                server.local_addr()
+                "mocapd: studio page and control API on http://{}/{} — open it in a browser",
+                server.local_addr(),
+                token.map(|t| format!("?token={t}")).unwrap_or_default()
             );
             let ctx = ApiContext {
                 board: board.clone(),
@@ -404,6 +430,16 @@ pub fn estimate(
                 stats: handle.stats_reader(),
                 subject_height_cm: config.subject.height_cm,
                 camera: camera_counters.map(camera_reader),
+                live: live.clone(),
+                skeleton_json: skeleton_json(&header_skeleton, frame_time_s),
+                takes_dir: matches!(outputs.takes, TakesOut::Dir).then(|| config.record.dir.clone()),
+                outputs_json: serde_json::json!({
+                    "bvh_stream": outputs.stream.then(|| config.stream.addr.to_string()),
+                    "bvh_stream_format": config.stream.format.to_string(),
+                    "vmc": outputs.vmc.map(|a| a.to_string()),
+                    "takes_dir": matches!(outputs.takes, TakesOut::Dir)
+                        .then(|| config.record.dir.display().to_string()),
+                }),
             };
             match spawn_api(server, ctx) {
                 Ok(thread) => Some(thread),
@@ -418,6 +454,9 @@ pub fn estimate(
         None => None,
     };
     let report = handle.wait();
+    if let Some(thread) = preview_thread {
+        thread.join();
+    }
     if let Some(thread) = api_thread {
         thread.stop(API_STOP_DEADLINE);
     }
@@ -431,6 +470,32 @@ pub fn estimate(
         stream,
         init: board.init(),
     })
+}
+
+/// The skeleton as the studio page's `hello` gives it: the BVH
+/// HIERARCHY's joints in order (root OFFSET zero), each End Site as a
+/// joint of its own named `<joint>_end`.
+fn skeleton_json(skeleton: &Skeleton, frame_time_s: f64) -> serde_json::Value {
+    let bvh = skeleton.to_bvh_hierarchy(frame_time_s);
+    let mut joints = Vec::new();
+    for joint in &bvh.joints {
+        let parent = joint.parent.and_then(|p| bvh.joints.get(p)).map(|p| p.name.clone());
+        joints.push(serde_json::json!({
+            "name": joint.name,
+            "parent": parent,
+            "offset_cm": joint.offset.to_array(),
+        }));
+    }
+    for joint in &bvh.joints {
+        if let Some(end) = joint.end_site {
+            joints.push(serde_json::json!({
+                "name": format!("{}_end", joint.name),
+                "parent": joint.name,
+                "offset_cm": end.to_array(),
+            }));
+        }
+    }
+    serde_json::Value::Array(joints)
 }
 
 /// Where the recorder sink leaves its closed takes.

@@ -9,10 +9,11 @@ use std::sync::Arc;
 
 use super::auto_init::{AutoPlacer, Refused};
 use super::payload::{FrameResult, Segmented, StageControl, Tracked};
+use super::preview::PreviewTap;
 use crate::capture::CameraControls;
 use crate::control::{
     drain, DaemonState, InitOrigin, PhaseMachine, SegmentAction, SegmentCommand, Session,
-    StatusBoard, Subject,
+    StatusBoard, Subject, TrackCommand,
 };
 use crate::image::ImageBgr8;
 use crate::output::MotionFrame;
@@ -42,6 +43,8 @@ pub struct SegmentStage {
     learning_background: bool,
     /// Automatic initialisation (`--init auto`, `{"auto": true}`).
     auto: Option<AutoPlacer>,
+    /// The studio page's live view of frames outside a session.
+    preview: Option<PreviewTap>,
 }
 
 impl SegmentStage {
@@ -62,7 +65,14 @@ impl SegmentStage {
             camera: None,
             learning_background: false,
             auto: None,
+            preview: None,
         }
+    }
+
+    /// Shows the frames outside a session on the studio page.
+    pub fn with_preview(mut self, tap: Option<PreviewTap>) -> SegmentStage {
+        self.preview = tap;
+        self
     }
 
     /// Places the initial points automatically when the machine wants it
@@ -215,6 +225,10 @@ impl Stage for SegmentStage {
                 self.segmenter
                     .learn_background(&frame)
                     .map_err(StageError::fatal)?;
+                if let Some(tap) = &self.preview {
+                    let h = &msg.header;
+                    tap.offer_unsessioned(h.source_seq, h.frame_time_s, h.capture_time, &frame, None);
+                }
                 return Ok(None);
             }
             SegmentAction::LookForSubject => {
@@ -224,6 +238,16 @@ impl Stage for SegmentStage {
                     self.control.board.set_state(state);
                 }
                 self.auto_init(msg.header.source_seq, msg.header.frame_time_s, &frame, &seg);
+                if let Some(tap) = &self.preview {
+                    let h = &msg.header;
+                    tap.offer_unsessioned(
+                        h.source_seq,
+                        h.frame_time_s,
+                        h.capture_time,
+                        &frame,
+                        Some(&seg),
+                    );
+                }
                 return Ok(None);
             }
             SegmentAction::StartSession(subject) => match self.start_session(&frame, *subject)? {
@@ -287,15 +311,47 @@ pub struct TrackStage {
     cfg: TrackConfig,
     /// The tracker and the session it tracks.
     tracker: Option<(u64, Tracker)>,
-    board: Arc<StatusBoard>,
+    control: StageControl<TrackCommand>,
 }
 
 impl TrackStage {
-    pub fn new(cfg: &TrackConfig, board: Arc<StatusBoard>) -> TrackStage {
+    pub fn new(cfg: &TrackConfig, control: StageControl<TrackCommand>) -> TrackStage {
         TrackStage {
             cfg: cfg.clone(),
             tracker: None,
-            board,
+            control,
+        }
+    }
+
+    /// Applies the corrections queued for the session being tracked to
+    /// this frame's output and to the tracker, which goes on from them;
+    /// corrections for an older session are dropped.
+    fn apply_corrections(&mut self, session: u64, track: &mut TrackOutput) {
+        let Some((id, tracker)) = self.tracker.as_mut() else {
+            return;
+        };
+        for command in drain(self.control.commands.as_ref()) {
+            let TrackCommand::Correct {
+                session: wanted,
+                joint,
+                point_in_image,
+            } = command;
+            if wanted != session || *id != session {
+                tracing::info!(
+                    "correction of {} for session {wanted} dropped: session {session} runs now",
+                    joint.name()
+                );
+                continue;
+            }
+            tracker.correct(joint, point_in_image);
+            track.points_in_image = tracker.output_points();
+            track.confidence[joint.index()] = 1.0;
+            tracing::info!(
+                joint = joint.name(),
+                x = point_in_image.x,
+                y = point_in_image.y,
+                "corrected"
+            );
         }
     }
 }
@@ -318,7 +374,7 @@ impl Stage for TrackStage {
                 Ok(tracker) => self.tracker = Some((session.id, tracker)),
                 Err(error) => {
                     self.tracker = None;
-                    init_failed(&self.board, session.subject.origin, error)?;
+                    init_failed(&self.control.board, session.subject.origin, error)?;
                     return Ok(None);
                 }
             }
@@ -337,7 +393,11 @@ impl Stage for TrackStage {
                 _ => return Ok(None),
             }
         };
-        self.board.report_tracking(session.id, track.lost);
+        let mut track = track;
+        if !track.lost {
+            self.apply_corrections(session.id, &mut track);
+        }
+        self.control.board.report_tracking(session.id, track.lost);
         Ok(Some(Tracked {
             frame,
             seg,

@@ -1,9 +1,11 @@
 //! Every sink at the end of the pipeline, each over its own narrow input
 //! (the daemon's wiring hands each the part of a frame's
 //! result it needs): the take recorders, the JSON Lines and mask files,
-//! the debug video, the live BVH stream and the VMC sender.
+//! the debug video, the live BVH stream, the VMC sender and the studio
+//! page's live view.
 mod debug_video;
 mod jsonl;
+mod preview;
 mod recorder;
 mod stream;
 mod take_policy;
@@ -13,6 +15,10 @@ pub mod vmc;
 
 pub use debug_video::DebugVideoSink;
 pub use jsonl::{JsonLinesSink, MasksSink};
+pub use preview::{
+    unix_ms_now, PreviewBlob, PreviewConfig, PreviewEncoder, PreviewError, PreviewFrame,
+    PreviewPoint, PreviewRate,
+};
 pub use recorder::{MotionFrame, Recorder};
 pub use stream::{
     validate_avatar_name, ClientStats, StreamConfig, StreamError, StreamFormat, StreamHeader,

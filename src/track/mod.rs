@@ -120,6 +120,23 @@ impl Tracker {
         }
     }
 
+    /// Re-seeds `joint` at `point_in_image` (the user's correction): the
+    /// next frame is tracked from there.
+    pub fn correct(&mut self, joint: Joint, point_in_image: Vec2) {
+        match self {
+            Tracker::Seed(t) => t.correct(joint, point_in_image),
+            Tracker::Fit(t) => t.correct(joint, point_in_image),
+        }
+    }
+
+    /// The points as tracked last, or corrected since.
+    pub fn output_points(&self) -> [Vec2; JOINT_COUNT] {
+        match self {
+            Tracker::Seed(t) => t.output_points(),
+            Tracker::Fit(t) => t.output_points(),
+        }
+    }
+
     /// Tracks one frame after the initial one.
     pub fn process(
         &mut self,

@@ -234,6 +234,23 @@ impl SeedTracker {
         })
     }
 
+    /// `POST /correct`: the user puts `joint` at `point_in_image`, and the
+    /// track continues from there (a hand starts on itself again, as at
+    /// the initial points).
+    pub fn correct(&mut self, joint: Joint, point_in_image: Vec2) {
+        self.points[joint.index()] = point_in_image;
+        match joint {
+            Joint::LeftHand => self.hand_step[0] = Some(Vec2::ZERO),
+            Joint::RightHand => self.hand_step[1] = Some(Vec2::ZERO),
+            _ => {}
+        }
+    }
+
+    /// The points as tracked last (or corrected since).
+    pub fn output_points(&self) -> [Vec2; JOINT_COUNT] {
+        self.points
+    }
+
     fn bone(&self, j: Joint) -> f32 {
         self.bone_px[j.index()]
     }

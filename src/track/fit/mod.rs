@@ -343,8 +343,35 @@ impl FitTracker {
         })
     }
 
+    /// `POST /correct`: the user puts `joint` at `point_in_image`, and the
+    /// track continues from there. A torso joint moves the whole torso
+    /// (they are one rigid part of the model, fitted as one), any other
+    /// joint moves alone; its velocity restarts at zero, and a foot's flow
+    /// track restarts at the point.
+    pub fn correct(&mut self, joint: Joint, point_in_image: Vec2) {
+        let i = joint.index();
+        let target = point_in_image + self.bias[i];
+        if TORSO_GROUP.contains(&joint) {
+            let shift = target - self.points[i];
+            self.torso.root += shift;
+            self.prev_torso.root = self.torso.root;
+            let mut points = self.points;
+            self.torso_points(&self.torso, &mut points);
+            for j in TORSO_GROUP {
+                self.points[j.index()] = points[j.index()];
+                self.prev_points[j.index()] = points[j.index()];
+            }
+        } else {
+            self.points[i] = target;
+            self.prev_points[i] = target;
+        }
+        if let Some(side) = FLOW_JOINTS.iter().position(|j| *j == joint) {
+            self.flow_points[side] = point_in_image;
+        }
+    }
+
     /// The model's joints minus the initial frame's fit bias.
-    fn output_points(&self) -> [Vec2; JOINT_COUNT] {
+    pub fn output_points(&self) -> [Vec2; JOINT_COUNT] {
         std::array::from_fn(|i| self.points[i] - self.bias[i])
     }
 
