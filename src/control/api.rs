@@ -446,8 +446,12 @@ pub fn suggest_json(ctx: &ApiContext) -> Value {
             )
         }
     };
-    let points = proportions_points(ctx.subject_height_cm, head_top, body_px)
-        .map(|p| p.clamp(Vec2::ZERO, Vec2::new(width as f32 - 1.0, height as f32 - 1.0)));
+    let points = proportions_points(ctx.subject_height_cm, head_top, body_px).map(|p| {
+        p.clamp(
+            Vec2::ZERO,
+            Vec2::new(width as f32 - 1.0, height as f32 - 1.0),
+        )
+    });
     suggestion(frame, &points, "proportions")
 }
 
@@ -691,9 +695,7 @@ pub fn status_json(ctx: &ApiContext, fps: Option<f64>, cpu_percent: Option<f64>)
 /// Why the daemon is in `state`, in words.
 fn state_reason(state: DaemonState, init: &InitStatus) -> String {
     match state {
-        DaemonState::LearningBackground => {
-            "learning the empty scene: keep out of view".to_string()
-        }
+        DaemonState::LearningBackground => "learning the empty scene: keep out of view".to_string(),
         DaemonState::WaitingForSubject => "nobody in view: step in".to_string(),
         DaemonState::Initialising => match (&init.refusal, &init.pose_refusal) {
             (Some(refusal), _) => refusal.clone(),

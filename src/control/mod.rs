@@ -27,8 +27,8 @@ use crate::skeleton::{InitPoints, Skeleton};
 
 pub use api::{ApiConfig, ApiContext, ApiError};
 pub use live::{LatestView, LiveHub, LiveStats, SubjectExtent, LIVE_QUEUE_MESSAGES};
-pub use server::ApiServer;
 pub use phase::{Phase, PhaseMachine, SegmentAction};
+pub use server::ApiServer;
 
 /// What the daemon is doing (issue 6, item 3), in the order a session goes
 /// through them.
@@ -516,8 +516,9 @@ mod tests {
     #[test]
     fn full_command_queue_is_busy_not_blocking() {
         let (segment_tx, _segment) = crossbeam_channel::bounded(COMMAND_QUEUE_CAPACITY);
+        let (track_tx, _track) = crossbeam_channel::bounded(COMMAND_QUEUE_CAPACITY);
         let (record_tx, record) = crossbeam_channel::bounded(COMMAND_QUEUE_CAPACITY);
-        let sender = CommandSender::new(segment_tx, record_tx);
+        let sender = CommandSender::new(segment_tx, track_tx, record_tx);
         for _ in 0..COMMAND_QUEUE_CAPACITY {
             sender.record(RecordCommand::Stop).expect("room");
         }

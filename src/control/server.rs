@@ -263,11 +263,7 @@ async fn auth(State(shared): State<Arc<Shared>>, request: Request, next: Next) -
 async fn wrong_method(request: Request) -> Response {
     let reply = Reply::error(
         405,
-        format!(
-            "{} {}: use GET",
-            request.method(),
-            request.uri().path()
-        ),
+        format!("{} {}: use GET", request.method(), request.uri().path()),
     );
     let mut response = refused(request.method(), request.uri(), reply);
     response
@@ -364,7 +360,10 @@ async fn read_body(body: Body, announced: Option<usize>, max_bytes: usize) -> Re
             if over {
                 Err(too_large())
             } else {
-                Err(Reply::error(400, format!("cannot read the request body: {e}")))
+                Err(Reply::error(
+                    400,
+                    format!("cannot read the request body: {e}"),
+                ))
             }
         }
         Ok(Ok(bytes)) => Ok(bytes),
@@ -410,7 +409,10 @@ async fn take_file(
     match std::fs::read(&path) {
         Ok(bytes) => (
             [
-                (header::CONTENT_TYPE, "text/plain; charset=utf-8".to_string()),
+                (
+                    header::CONTENT_TYPE,
+                    "text/plain; charset=utf-8".to_string(),
+                ),
                 (
                     header::CONTENT_DISPOSITION,
                     format!("attachment; filename=\"{name}\""),
@@ -504,7 +506,10 @@ mod tests {
 
     #[test]
     fn the_query_token_is_found_and_decoded() {
-        assert_eq!(query_token(Some("a=1&token=s%33cret")).as_deref(), Some("s3cret"));
+        assert_eq!(
+            query_token(Some("a=1&token=s%33cret")).as_deref(),
+            Some("s3cret")
+        );
         assert_eq!(query_token(Some("token=abc")).as_deref(), Some("abc"));
         assert_eq!(query_token(Some("tokens=abc")), None);
         assert_eq!(query_token(None), None);

@@ -432,7 +432,8 @@ pub fn estimate(
                 camera: camera_counters.map(camera_reader),
                 live: live.clone(),
                 skeleton_json: skeleton_json(&header_skeleton, frame_time_s),
-                takes_dir: matches!(outputs.takes, TakesOut::Dir).then(|| config.record.dir.clone()),
+                takes_dir: matches!(outputs.takes, TakesOut::Dir)
+                    .then(|| config.record.dir.clone()),
                 outputs_json: serde_json::json!({
                     "bvh_stream": outputs.stream.then(|| config.stream.addr.to_string()),
                     "bvh_stream_format": config.stream.format.to_string(),
@@ -479,7 +480,10 @@ fn skeleton_json(skeleton: &Skeleton, frame_time_s: f64) -> serde_json::Value {
     let bvh = skeleton.to_bvh_hierarchy(frame_time_s);
     let mut joints = Vec::new();
     for joint in &bvh.joints {
-        let parent = joint.parent.and_then(|p| bvh.joints.get(p)).map(|p| p.name.clone());
+        let parent = joint
+            .parent
+            .and_then(|p| bvh.joints.get(p))
+            .map(|p| p.name.clone());
         joints.push(serde_json::json!({
             "name": joint.name,
             "parent": parent,

@@ -227,7 +227,13 @@ impl Stage for SegmentStage {
                     .map_err(StageError::fatal)?;
                 if let Some(tap) = &self.preview {
                     let h = &msg.header;
-                    tap.offer_unsessioned(h.source_seq, h.frame_time_s, h.capture_time, &frame, None);
+                    tap.offer_unsessioned(
+                        h.source_seq,
+                        h.frame_time_s,
+                        h.capture_time,
+                        &frame,
+                        None,
+                    );
                 }
                 return Ok(None);
             }

@@ -222,7 +222,11 @@ pub fn encode_message(
             })
             .collect::<Vec<_>>()
     });
-    let step = frame.outline_in_image.len().div_ceil(MAX_OUTLINE_POINTS).max(1);
+    let step = frame
+        .outline_in_image
+        .len()
+        .div_ceil(MAX_OUTLINE_POINTS)
+        .max(1);
     let outline = (!frame.outline_in_image.is_empty()).then(|| {
         frame
             .outline_in_image
@@ -314,6 +318,7 @@ fn encode_jpeg(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use opencv::prelude::MatTraitConst;
 
     fn frame(index: u64, fps: f64) -> PreviewFrame {
         let mut image = ImageBgr8::new(64, 48);
