@@ -84,6 +84,10 @@ pub struct RunArgs {
     /// Do not serve the control API (then `--init api` cannot work).
     #[arg(long, conflicts_with = "api")]
     pub no_api: bool,
+    /// Write the 2D track of every session (JSON Lines, as `convert
+    /// --track-out`; corrections from the studio page show in it).
+    #[arg(long, value_name = "FILE.jsonl")]
+    pub track_out: Option<PathBuf>,
 }
 
 /// `--init`: automatic, from the API, or a file.

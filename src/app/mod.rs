@@ -232,7 +232,7 @@ fn run(args: &RunArgs) -> Result<(), AppError> {
     let outputs = Outputs {
         takes: TakesOut::Dir,
         api: config.api.enabled.then(|| config.api.clone()),
-        track_out: None,
+        track_out: args.track_out.clone(),
         segments_out: None,
         masks_out: None,
         debug_video: None,

@@ -446,30 +446,51 @@ fn hello(ctx: &ApiContext) -> Value {
     })
 }
 
-/// One page client: the hello, then live frames from its own drop-oldest
-/// queue and the status every [`LIVE_STATUS_PERIOD`], until it closes,
-/// stalls for [`LIVE_SEND_TIMEOUT`] or the run ends.
+/// One page client: the hello, then live frames and the status every
+/// [`LIVE_STATUS_PERIOD`], until it closes, stalls for
+/// [`LIVE_SEND_TIMEOUT`] or the run ends.
+///
+/// Frames are paced by the page: it acknowledges each frame it has drawn
+/// (`{"type": "ack"}`), and at most [`LIVE_FRAMES_IN_FLIGHT`] frames are
+/// sent ahead of its acknowledgements. Beyond that only the newest frame
+/// waits and every older one is dropped, counted: a background tab (which
+/// draws nothing) costs nothing and shows the newest frame when it is
+/// looked at again, whatever the socket buffers could have held.
 async fn live_client(socket: WebSocket, shared: Arc<Shared>) {
     let hub = shared.ctx.live.clone();
     let _client = hub.client();
     let mut frames = hub.subscribe();
     let (mut tx, mut rx) = socket.split();
     let mut tick = tokio::time::interval(LIVE_STATUS_PERIOD);
-    let hello = Message::Text(hello(&shared.ctx).to_string().into());
-    if !matches!(
-        tokio::time::timeout(LIVE_SEND_TIMEOUT, tx.send(hello)).await,
-        Ok(Ok(()))
-    ) {
-        return;
-    }
+    let mut in_flight = 0usize;
+    let mut waiting: Option<Bytes> = None;
+    let mut outgoing = Some(Message::Text(hello(&shared.ctx).to_string().into()));
     loop {
-        let message = tokio::select! {
-            frame = frames.recv() => match frame {
-                Ok(bytes) => Message::Binary(bytes),
-                Err(RecvError::Lagged(n)) => {
-                    hub.count_dropped(n);
-                    continue;
+        if let Some(message) = outgoing.take() {
+            match tokio::time::timeout(LIVE_SEND_TIMEOUT, tx.send(message)).await {
+                Ok(Ok(())) => {}
+                Ok(Err(_)) => break,
+                Err(_) => {
+                    tracing::info!(
+                        "studio page: a client took nothing for {} s: disconnected",
+                        LIVE_SEND_TIMEOUT.as_secs()
+                    );
+                    break;
                 }
+            }
+        }
+        tokio::select! {
+            frame = frames.recv() => match frame {
+                Ok(bytes) if in_flight < LIVE_FRAMES_IN_FLIGHT => {
+                    in_flight += 1;
+                    outgoing = Some(Message::Binary(bytes));
+                }
+                Ok(bytes) => {
+                    if waiting.replace(bytes).is_some() {
+                        hub.count_dropped(1);
+                    }
+                }
+                Err(RecvError::Lagged(n)) => hub.count_dropped(n),
                 Err(RecvError::Closed) => break,
             },
             _ = tick.tick() => {
@@ -479,25 +500,30 @@ async fn live_client(socket: WebSocket, shared: Arc<Shared>) {
                 }
                 let mut status = shared.status();
                 status["type"] = json!("status");
-                Message::Text(status.to_string().into())
+                outgoing = Some(Message::Text(status.to_string().into()));
             }
             incoming = rx.next() => match incoming {
+                Some(Ok(Message::Text(text))) if is_ack(text.as_str()) => {
+                    in_flight = in_flight.saturating_sub(1);
+                    if let Some(bytes) = waiting.take() {
+                        in_flight += 1;
+                        outgoing = Some(Message::Binary(bytes));
+                    }
+                }
                 Some(Ok(Message::Close(_))) | None | Some(Err(_)) => break,
-                Some(Ok(_)) => continue,
+                Some(Ok(_)) => {}
             },
-        };
-        match tokio::time::timeout(LIVE_SEND_TIMEOUT, tx.send(message)).await {
-            Ok(Ok(())) => {}
-            Ok(Err(_)) => break,
-            Err(_) => {
-                tracing::info!(
-                    "studio page: a client took no frame for {} s: disconnected",
-                    LIVE_SEND_TIMEOUT.as_secs()
-                );
-                break;
-            }
         }
     }
+}
+
+/// Frames sent to a page ahead of its acknowledgements: two, so that one
+/// is on the wire while the page draws the other (at 30 fps a round trip
+/// on a LAN is far below a frame).
+pub const LIVE_FRAMES_IN_FLIGHT: usize = 2;
+
+fn is_ack(text: &str) -> bool {
+    serde_json::from_str::<Value>(text).is_ok_and(|v| v["type"] == "ack")
 }
 
 #[cfg(test)]

@@ -15,13 +15,13 @@ use crate::util::{mocapd, stderr_of};
 
 /// One HTTP answer.
 #[derive(Debug)]
-struct Answer {
-    status: u16,
-    json: Value,
+pub(crate) struct Answer {
+    pub status: u16,
+    pub json: Value,
 }
 
 /// Sends one request (`Connection: close`) and reads the whole answer.
-fn http(port: u16, method: &str, path: &str, body: &[u8], headers: &[&str]) -> Answer {
+pub(crate) fn http(port: u16, method: &str, path: &str, body: &[u8], headers: &[&str]) -> Answer {
     let mut stream = TcpStream::connect(("127.0.0.1", port)).expect("connect to the API");
     stream
         .set_read_timeout(Some(Duration::from_secs(10)))
@@ -51,16 +51,21 @@ fn http(port: u16, method: &str, path: &str, body: &[u8], headers: &[&str]) -> A
     Answer { status, json }
 }
 
-fn get(port: u16, path: &str) -> Answer {
+pub(crate) fn get(port: u16, path: &str) -> Answer {
     http(port, "GET", path, b"", &[])
 }
 
-fn post(port: u16, path: &str, body: &[u8]) -> Answer {
+pub(crate) fn post(port: u16, path: &str, body: &[u8]) -> Answer {
     http(port, "POST", path, body, &[])
 }
 
 /// Polls `/status` until `pred` holds; returns that status.
-fn wait_for(port: u16, what: &str, limit: Duration, pred: impl Fn(&Value) -> bool) -> Value {
+pub(crate) fn wait_for(
+    port: u16,
+    what: &str,
+    limit: Duration,
+    pred: impl Fn(&Value) -> bool,
+) -> Value {
     let deadline = Instant::now() + limit;
     let mut last = Value::Null;
     while Instant::now() < deadline {
@@ -75,32 +80,32 @@ fn wait_for(port: u16, what: &str, limit: Duration, pred: impl Fn(&Value) -> boo
     panic!("/status never showed {what}; last: {last}");
 }
 
-fn take_of(status: &Value) -> Option<PathBuf> {
+pub(crate) fn take_of(status: &Value) -> Option<PathBuf> {
     status["take"].as_str().map(PathBuf::from)
 }
 
-fn state_of(status: &Value) -> &str {
+pub(crate) fn state_of(status: &Value) -> &str {
     status["state"].as_str().unwrap_or("")
 }
 
 /// A closed take parses (the parser rejects a Frames count that disagrees
 /// with the motion lines) and has frames.
-fn closed_frames(take: &Path) -> usize {
+pub(crate) fn closed_frames(take: &Path) -> usize {
     let bvh = Bvh::read_file(take).unwrap_or_else(|e| panic!("{}: {e}", take.display()));
     bvh.frame_count()
 }
 
-fn init_frame(rec: &Path) -> usize {
+pub(crate) fn init_frame(rec: &Path) -> usize {
     let text = std::fs::read_to_string(rec.join("init.json")).expect("init.json");
     let json: Value = serde_json::from_str(&text).expect("init.json is JSON");
     json["frame"].as_u64().expect("frame") as usize
 }
 
-fn init_arg(rec: &Path) -> String {
+pub(crate) fn init_arg(rec: &Path) -> String {
     rec.join("init.json").to_str().expect("utf-8").to_string()
 }
 
-fn finish(child: &mut Child) {
+pub(crate) fn finish(child: &mut Child) {
     let status = wait_with_deadline(child, Duration::from_secs(60));
     assert!(status.success(), "{status:?}");
 }

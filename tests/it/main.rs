@@ -17,6 +17,7 @@ mod recorder;
 mod segment;
 mod solve;
 mod stream;
+mod studio;
 mod synth;
 mod track;
 mod vmc;
