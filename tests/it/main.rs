@@ -6,6 +6,7 @@ mod accuracy;
 mod api;
 mod auto_start;
 mod autoinit;
+mod browser;
 mod bvh;
 mod capture;
 mod cli;
