@@ -467,3 +467,195 @@ fn blender_imports_a_converted_take_and_agrees_with_our_fk() {
     }
     eprintln!("converted take vs Blender: worst joint error {worst_cm:.5} cm");
 }
+
+/// The studio page's BVH reader: `web/tools/bvh_positions.mjs` runs
+/// three.js's `BVHLoader` (from `web/node_modules`, `npm ci --prefix web`)
+/// and prints world joint positions per frame. `None` (with a message) when
+/// node or three.js is absent, unless [`crate::util::blender_required`]:
+/// CI installs both with Blender.
+fn threejs_positions(path: &std::path::Path, frames: &[usize]) -> Option<serde_json::Value> {
+    let root = crate::util::repo_root();
+    let three = root.join("web/node_modules/three/package.json");
+    let skip = |why: String| {
+        assert!(
+            !crate::util::blender_required(),
+            "{why} and {} is set (bash .ci/setup installs node and runs npm ci --prefix web)",
+            crate::util::REQUIRE_BLENDER_VAR
+        );
+        eprintln!("SKIPPED: {why}");
+    };
+    if !three.is_file() {
+        skip(format!(
+            "{} is absent (npm ci --prefix web)",
+            three.display()
+        ));
+        return None;
+    }
+    let frames: Vec<String> = frames.iter().map(|f| f.to_string()).collect();
+    let output = match std::process::Command::new("node")
+        .arg(root.join("web/tools/bvh_positions.mjs"))
+        .arg(path)
+        .args(["--frames", &frames.join(",")])
+        .output()
+    {
+        Ok(output) => output,
+        Err(e) => {
+            skip(format!("node cannot run ({e})"));
+            return None;
+        }
+    };
+    assert!(
+        output.status.success(),
+        "bvh_positions.mjs failed on {}: {}",
+        path.display(),
+        String::from_utf8_lossy(&output.stderr)
+    );
+    Some(serde_json::from_slice(&output.stdout).expect("bvh_positions.mjs prints JSON"))
+}
+
+fn threejs_position_at(result: &serde_json::Value, frame: usize, joint: &str) -> glam::Vec3 {
+    let xyz = &result["positions"][frame.to_string()][joint];
+    let c = |i: usize| {
+        xyz[i]
+            .as_f64()
+            .unwrap_or_else(|| panic!("three.js: {joint} at {frame}: {xyz}")) as f32
+    };
+    glam::Vec3::new(c(0), c(1), c(2))
+}
+
+/// Largest accepted distance between a joint as three.js's `BVHLoader`
+/// places it and as Blender's importer does (issue 17: "within 0.1 cm").
+const THREEJS_BLENDER_TOLERANCE_CM: f32 = 0.1;
+
+/// A take loads the same in a browser as in Blender: every frame's 17 joint
+/// positions, the root included, agree between three.js's `BVHLoader` and
+/// Blender's importer (and our forward kinematics) within 0.1 cm. A root
+/// `OFFSET` other than 0 0 0 fails this: three.js adds it to the position
+/// channels, Blender does not. Two takes: one converted from a synthetic
+/// recording (solved motion) and one written with every joint turning about
+/// all three axes while the root wanders (so that a rotation-order mismatch
+/// cannot hide).
+#[test]
+fn threejs_and_blender_agree_on_takes() {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let rec = dir.path().join("rec");
+    let rec_s = rec.to_str().expect("utf-8");
+    let out = crate::util::mocapd(&[
+        "synth",
+        "--out",
+        rec_s,
+        "--size",
+        "320x240",
+        "--max-frames",
+        "75",
+    ]);
+    assert!(
+        out.status.success(),
+        "synth: {}",
+        crate::util::stderr_of(&out)
+    );
+    let converted = dir.path().join("converted.bvh");
+    let out = crate::util::mocapd(&[
+        "convert",
+        rec.join("video.mp4").to_str().expect("utf-8"),
+        "--init",
+        rec.join("init.json").to_str().expect("utf-8"),
+        "--out",
+        converted.to_str().expect("utf-8"),
+    ]);
+    assert!(
+        out.status.success(),
+        "convert: {}",
+        crate::util::stderr_of(&out)
+    );
+
+    let skeleton = Skeleton::from_init_points(&plausible_init_points(), 170.0).expect("skeleton");
+    let wandering = dir.path().join("wandering.bvh");
+    const FRAMES: usize = 36;
+    let mut writer =
+        TakeWriter::create(&wandering, &skeleton.to_bvh_hierarchy(1.0 / 30.0)).expect("create");
+    for frame in 0..FRAMES {
+        writer
+            .write_frame(&wandering_pose(&skeleton, frame).to_bvh_values())
+            .expect("write");
+    }
+    assert_eq!(writer.finish().expect("finish"), FRAMES as u64);
+
+    let takes = [converted, wandering];
+    let parsed: Vec<Bvh> = takes
+        .iter()
+        .map(|t| Bvh::read_file(t).expect("take parses"))
+        .collect();
+    let all_frames: Vec<Vec<usize>> = parsed
+        .iter()
+        .map(|b| (0..b.frame_count()).collect())
+        .collect();
+    for (take, bvh) in takes.iter().zip(&parsed) {
+        assert_eq!(
+            bvh.joints[0].offset,
+            glam::Vec3::ZERO,
+            "{}: the root's OFFSET must be 0 0 0",
+            take.display()
+        );
+    }
+    let Some(three) = takes
+        .iter()
+        .zip(&all_frames)
+        .map(|(take, frames)| threejs_positions(take, frames))
+        .collect::<Option<Vec<_>>>()
+    else {
+        return;
+    };
+    let specs: Vec<(&std::path::Path, &[usize])> = takes
+        .iter()
+        .zip(&all_frames)
+        .map(|(t, f)| (t.as_path(), f.as_slice()))
+        .collect();
+    let Some(blender) = blender_import(&specs) else {
+        return;
+    };
+
+    for (((take, bvh), three), blender) in takes.iter().zip(&parsed).zip(&three).zip(&blender) {
+        assert_eq!(
+            three["frames"].as_u64(),
+            Some(bvh.frame_count() as u64),
+            "{}: three.js frame count",
+            take.display()
+        );
+        assert_eq!(
+            blender["frames"].as_u64(),
+            Some(bvh.frame_count() as u64),
+            "{}: Blender frame count",
+            take.display()
+        );
+        let (mut worst_blender, mut worst_ours) = (0.0f32, 0.0f32);
+        for frame in 0..bvh.frame_count() {
+            let ours = bvh.world_positions(frame);
+            for joint in Joint::ALL {
+                let name = joint.name();
+                let in_three = threejs_position_at(three, frame, name);
+                let in_blender = head_at(blender, frame, name);
+                let to_blender = in_three.distance(in_blender);
+                let to_ours = in_three.distance(ours[bvh.joint_index(name).expect("joint")]);
+                worst_blender = worst_blender.max(to_blender);
+                worst_ours = worst_ours.max(to_ours);
+                assert!(
+                    to_blender < THREEJS_BLENDER_TOLERANCE_CM,
+                    "{}: {name} at frame {frame}: three.js {in_three}, Blender {in_blender}",
+                    take.display()
+                );
+                assert!(
+                    to_ours < THREEJS_BLENDER_TOLERANCE_CM,
+                    "{}: {name} at frame {frame}: three.js {in_three}, ours {}",
+                    take.display(),
+                    ours[bvh.joint_index(name).expect("joint")]
+                );
+            }
+        }
+        eprintln!(
+            "{}: {} frames, three.js vs Blender worst joint {worst_blender:.5} cm, vs ours {worst_ours:.5} cm",
+            take.file_name().and_then(|n| n.to_str()).unwrap_or("take"),
+            bvh.frame_count()
+        );
+    }
+}
