@@ -68,6 +68,8 @@ for (const box of Object.values(overlayBoxes)) box.addEventListener('change', ()
 const character = new Character($('view3d'));
 $('follow').addEventListener('change', (e) => (character.follow = e.target.checked));
 Object.defineProperty(studio, 'renderedFrames3d', { get: () => character.renderedFrames, enumerable: true });
+// The last 3D renders' main-thread time (ms): what the character costs.
+Object.defineProperty(studio, 'render3dMs', { get: () => character.renderMs, enumerable: true });
 
 function round1(v) {
   return Math.round(v * 10) / 10;

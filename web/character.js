@@ -6,6 +6,7 @@ import * as THREE from 'three';
 import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
 
 const DEG = Math.PI / 180;
+const RENDER_TIMES_KEPT = 300;
 
 // Limb thickness for a 170 cm subject (cm), scaled by the subject's stature;
 // roughly an adult's: thigh 16 cm across at the top, forearm 7 cm.
@@ -14,14 +15,14 @@ const REFERENCE_STATURE_CM = 170;
 // flattening front to back (the torso is wider than deep), part}.
 const SEGMENTS = [
   { from: 'Hips', to: 'Spine', r0: 13, r1: 12, depth: 0.66, part: 'torso' },
-  { from: 'Spine', to: 'Chest', r0: 12, r1: 13.5, depth: 0.62, part: 'torso' },
-  { from: 'Chest', to: 'Neck', r0: 13.5, r1: 9, depth: 0.6, part: 'torso' },
+  { from: 'Spine', to: 'Chest', r0: 12, r1: 14.5, depth: 0.62, part: 'torso' },
+  { from: 'Chest', to: 'Neck', r0: 14.5, r1: 9, depth: 0.6, part: 'torso' },
   { from: 'Chest', to: /UpperArm$/, r0: 6, r1: 5.5, depth: 0.85, part: 'torso' },
   { from: 'Neck', to: 'Head', r0: 5, r1: 4.5, depth: 1, part: 'skin' },
-  { from: /UpperArm$/, to: /LowerArm$/, r0: 5.2, r1: 4.2, depth: 1, part: 'limb' },
-  { from: /LowerArm$/, to: /Hand$/, r0: 4.0, r1: 3.0, depth: 1, part: 'limb' },
+  { from: /UpperArm$/, to: /LowerArm$/, r0: 5.6, r1: 4.4, depth: 1, part: 'limb' },
+  { from: /LowerArm$/, to: /Hand$/, r0: 4.3, r1: 3.1, depth: 1, part: 'limb' },
   { from: 'Hips', to: /UpperLeg$/, r0: 10, r1: 8.5, depth: 0.85, part: 'torso' },
-  { from: /UpperLeg$/, to: /LowerLeg$/, r0: 8.0, r1: 5.6, depth: 1, part: 'limb' },
+  { from: /UpperLeg$/, to: /LowerLeg$/, r0: 8.6, r1: 5.8, depth: 1, part: 'limb' },
   { from: /LowerLeg$/, to: /Foot$/, r0: 5.4, r1: 3.8, depth: 1, part: 'limb' },
 ];
 const HEAD_RADIUS_OF_TOP_OFFSET = 0.95; // the head's top end site is about one head radius above its centre
@@ -73,15 +74,17 @@ export class Character {
     scene.fog = new THREE.Fog(0x1c2229, 600, 1600);
     this.scene = scene;
 
-    this.camera = new THREE.PerspectiveCamera(38, 1, 1, 5000);
+    this.camera = new THREE.PerspectiveCamera(42, 1, 1, 5000);
     // In front of the subject (who faces +Z), a little to their left and above.
-    this.camera.position.set(95, 135, 275);
+    this.camera.position.set(100, 130, 305);
 
     scene.add(new THREE.HemisphereLight(0xdfe9f3, 0x3a3328, 1.6));
     const sun = new THREE.DirectionalLight(0xffffff, 2.2);
     sun.position.set(150, 320, 220);
     sun.castShadow = true;
-    sun.shadow.mapSize.set(2048, 2048);
+    // 1024² over the 3.2 m box: 3 mm texels, sharp enough for a figure, and
+    // a quarter of 2048²'s fill cost on a software renderer.
+    sun.shadow.mapSize.set(1024, 1024);
     // The shadow box follows the figure (see followFigure), about 3 m wide.
     const box = sun.shadow.camera;
     box.left = -160;
@@ -109,7 +112,7 @@ export class Character {
     scene.add(grid);
 
     this.controls = new OrbitControls(this.camera, canvas);
-    this.controls.target.set(0, 95, 0);
+    this.controls.target.set(0, 88, 0);
     this.controls.minDistance = 60;
     this.controls.maxDistance = 2000;
     this.controls.maxPolarAngle = Math.PI * 0.495; // stay above the floor
@@ -123,10 +126,21 @@ export class Character {
 
     new ResizeObserver(() => this.resize()).observe(canvas);
     this.resize();
+    // Rendered only when something changed and the canvas is on screen:
+    // a scrolled-away view costs nothing.
+    this.onScreen = true;
+    new IntersectionObserver((entries) => {
+      this.onScreen = entries[entries.length - 1].isIntersecting;
+      if (this.onScreen) this.dirty = true;
+    }).observe(canvas);
+    this.renderMs = []; // the last renders' main-thread time
     const loop = () => {
-      if (this.dirty) {
+      if (this.dirty && this.onScreen) {
         this.dirty = false;
+        const start = performance.now();
         this.renderer.render(this.scene, this.camera);
+        this.renderMs.push(performance.now() - start);
+        if (this.renderMs.length > RENDER_TIMES_KEPT) this.renderMs.shift();
         this.renderedFrames += 1;
       }
       requestAnimationFrame(loop);
