@@ -128,7 +128,15 @@ function onText(text) {
     renderConnection(true, 'live');
     studio.hello = message;
     live.setHello(message);
-    character.setSkeleton(message.skeleton, message.joints);
+    // A daemon with no subject yet may send no skeleton; a later hello (a
+    // new session's bone lengths) rebuilds the character.
+    if (Array.isArray(message.skeleton) && message.skeleton.length && Array.isArray(message.joints)) {
+      try {
+        character.setSkeleton(message.skeleton, message.joints);
+      } catch (error) {
+        say(`3D view: the daemon's skeleton is unusable (${error.message})`, true);
+      }
+    }
   } else if (message.type === 'status') {
     onStatus(message);
   }

@@ -163,10 +163,15 @@ export class Character {
    * `joints` are the 17 animated joints, in motion-column order.
    */
   setSkeleton(skeleton, joints) {
-    if (this.figure) this.scene.remove(this.figure);
-    this.figure = new THREE.Group();
+    if (this.figure) {
+      this.scene.remove(this.figure);
+      // Every reconnect sends a hello: free the old figure's buffers.
+      this.figure.traverse((object) => object.geometry && object.geometry.dispose());
+    }
+    this.figure = null;
+    this.root = null; // until the skeleton is whole, motion is ignored
+    this.joints = [];
     this.bones = {};
-    this.joints = joints.slice();
     const children = {};
     let root = null;
     for (const entry of skeleton) {
@@ -176,13 +181,15 @@ export class Character {
       this.bones[entry.name] = bone;
       if (entry.parent === null || entry.parent === undefined) root = bone;
       else {
+        if (!this.bones[entry.parent]) throw new Error(`${entry.name}'s parent ${entry.parent} comes later or not at all`);
         this.bones[entry.parent].add(bone);
         (children[entry.parent] ||= []).push(entry);
       }
     }
     if (!root) throw new Error('hello skeleton has no root');
-    this.root = root;
-    this.rootOffset = root.position.clone();
+    const missing = joints.filter((name) => !this.bones[name]);
+    if (missing.length) throw new Error(`no bone for ${missing.join(', ')}`);
+    this.figure = new THREE.Group();
     this.figure.add(root);
     this.scene.add(this.figure);
 
@@ -204,6 +211,8 @@ export class Character {
       const bone = this.bones[entry.name];
       for (const child of children[entry.name] || []) this.addSegment(bone, entry.name, child, scale);
     }
+    this.root = root;
+    this.joints = joints.slice();
     this.rest();
   }
 
