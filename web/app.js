@@ -57,6 +57,7 @@ const live = new LiveView($('live'), {
     }
     const moved = character.applyMotion(meta.motion);
     character.setLive(moved && meta.state === 'tracking');
+    character.renderPose();
   },
   onCorrect(joint, point) {
     command(`Correct ${joint}`, 'POST', '/correct', { joint, point: point.map(round1) });
@@ -68,8 +69,11 @@ for (const box of Object.values(overlayBoxes)) box.addEventListener('change', ()
 const character = new Character($('view3d'));
 $('follow').addEventListener('change', (e) => (character.follow = e.target.checked));
 Object.defineProperty(studio, 'renderedFrames3d', { get: () => character.renderedFrames, enumerable: true });
-// The last 3D renders' main-thread time (ms): what the character costs.
+// The last 3D renders' main-thread time (ms): what the character costs;
+// the WebGL renderer's name (a software one renders less often).
 Object.defineProperty(studio, 'render3dMs', { get: () => character.renderMs, enumerable: true });
+studio.renderer3d = character.rendererName;
+studio.quality3d = character.quality; // 'high' or 'low' (see character.js)
 
 function round1(v) {
   return Math.round(v * 10) / 10;

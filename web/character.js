@@ -7,6 +7,30 @@ import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
 
 const DEG = Math.PI / 180;
 const RENDER_TIMES_KEPT = 300;
+// On a software rasteriser (SwiftShader in headless Chromium, llvmpipe)
+// the page's main thread waits for each WebGL frame (the compositor reads
+// it back): measured there, a render with MSAA, shadow maps and PBR
+// materials cost 94-130 ms, which delays the live view by as much. So the
+// "low" quality, picked automatically on such a renderer: no MSAA, 0.75 of
+// the CSS resolution, Lambert materials, a soft blob under the figure
+// instead of a shadow map, and at most 5 renders a second (25 ms each
+// there). `?quality=high` or `?quality=low` in the page's URL overrides.
+const SOFTWARE_RENDERER = /swiftshader|llvmpipe|softpipe|software/i;
+const QUALITY = {
+  high: { antialias: true, pixelRatioCap: 2, shadows: true, lambert: false, minRenderIntervalMs: 0 },
+  low: { antialias: false, pixelRatioCap: 0.75, shadows: false, lambert: true, minRenderIntervalMs: 200 },
+};
+
+/** The WebGL renderer's name (for the software check), or ''. */
+function webglRendererName() {
+  const probe = document.createElement('canvas').getContext('webgl2');
+  if (!probe) return '';
+  const info = probe.getExtension('WEBGL_debug_renderer_info');
+  const name = String(probe.getParameter(info ? info.UNMASKED_RENDERER_WEBGL : probe.RENDERER) || '');
+  const lose = probe.getExtension('WEBGL_lose_context');
+  if (lose) lose.loseContext();
+  return name;
+}
 
 // Limb thickness for a 170 cm subject (cm), scaled by the subject's stature;
 // roughly an adult's: thigh 16 cm across at the top, forearm 7 cm.
@@ -41,6 +65,23 @@ const COLOURS = {
   joint: 0x5d6d7a,
 };
 
+/** A radial gradient, dark in the middle: the blob shadow's texture. */
+function blobTexture() {
+  const size = 64;
+  const canvas = document.createElement('canvas');
+  canvas.width = size;
+  canvas.height = size;
+  const ctx = canvas.getContext('2d');
+  const gradient = ctx.createRadialGradient(size / 2, size / 2, 0, size / 2, size / 2, size / 2);
+  gradient.addColorStop(0, 'rgba(0,0,0,0.55)');
+  gradient.addColorStop(1, 'rgba(0,0,0,0)');
+  ctx.fillStyle = gradient;
+  ctx.fillRect(0, 0, size, size);
+  const texture = new THREE.CanvasTexture(canvas);
+  texture.colorSpace = THREE.SRGBColorSpace;
+  return texture;
+}
+
 function matches(pattern, name) {
   return typeof pattern === 'string' ? pattern === name : pattern.test(name);
 }
@@ -62,9 +103,17 @@ export class Character {
     this.figure = null;
     this.restRootHeightCm = 90;
 
-    const renderer = new THREE.WebGLRenderer({ canvas, antialias: true, preserveDrawingBuffer: true });
-    renderer.setPixelRatio(Math.min(window.devicePixelRatio || 1, 2));
-    renderer.shadowMap.enabled = true;
+    this.rendererName = webglRendererName();
+    const asked = new URLSearchParams(location.search).get('quality');
+    this.quality = QUALITY[asked] ? asked : SOFTWARE_RENDERER.test(this.rendererName) ? 'low' : 'high';
+    const quality = QUALITY[this.quality];
+    this.minRenderIntervalMs = quality.minRenderIntervalMs;
+    this.lambert = quality.lambert;
+    // preserveDrawingBuffer: a test (or a user's "save image") can read
+    // the canvas after it was shown.
+    const renderer = new THREE.WebGLRenderer({ canvas, antialias: quality.antialias, preserveDrawingBuffer: true });
+    renderer.setPixelRatio(Math.min(window.devicePixelRatio || 1, quality.pixelRatioCap));
+    renderer.shadowMap.enabled = quality.shadows;
     renderer.shadowMap.type = THREE.PCFShadowMap;
     renderer.outputColorSpace = THREE.SRGBColorSpace;
     this.renderer = renderer;
@@ -81,9 +130,8 @@ export class Character {
     scene.add(new THREE.HemisphereLight(0xdfe9f3, 0x3a3328, 1.6));
     const sun = new THREE.DirectionalLight(0xffffff, 2.2);
     sun.position.set(150, 320, 220);
-    sun.castShadow = true;
-    // 1024² over the 3.2 m box: 3 mm texels, sharp enough for a figure, and
-    // a quarter of 2048²'s fill cost on a software renderer.
+    sun.castShadow = quality.shadows;
+    // 1024² over the 3.2 m box: 3 mm texels, sharp enough for a figure.
     sun.shadow.mapSize.set(1024, 1024);
     // The shadow box follows the figure (see followFigure), about 3 m wide.
     const box = sun.shadow.camera;
@@ -101,11 +149,25 @@ export class Character {
 
     const floor = new THREE.Mesh(
       new THREE.PlaneGeometry(4000, 4000),
-      new THREE.MeshStandardMaterial({ color: 0x2a323a, roughness: 0.95 }),
+      quality.lambert
+        ? new THREE.MeshLambertMaterial({ color: 0x2a323a })
+        : new THREE.MeshStandardMaterial({ color: 0x2a323a, roughness: 0.95 }),
     );
     floor.rotation.x = -Math.PI / 2;
     floor.receiveShadow = true;
     scene.add(floor);
+    // Without a shadow map, a soft dark disc under the hips still puts the
+    // figure on the floor.
+    this.blob = null;
+    if (!quality.shadows) {
+      this.blob = new THREE.Mesh(
+        new THREE.CircleGeometry(45, 32),
+        new THREE.MeshBasicMaterial({ map: blobTexture(), transparent: true, depthWrite: false }),
+      );
+      this.blob.rotation.x = -Math.PI / 2;
+      this.blob.position.y = 0.1;
+      scene.add(this.blob);
+    }
     // 50 cm squares, 10 m across: enough to see the figure travel.
     const grid = new THREE.GridHelper(1000, 20, 0x8fa3b5, 0x4a5866);
     grid.position.y = 0.05;
@@ -121,7 +183,9 @@ export class Character {
 
     this.materials = {};
     for (const [key, colour] of Object.entries(COLOURS)) {
-      this.materials[key] = new THREE.MeshStandardMaterial({ color: colour, roughness: 0.55, metalness: 0.05 });
+      this.materials[key] = quality.lambert
+        ? new THREE.MeshLambertMaterial({ color: colour })
+        : new THREE.MeshStandardMaterial({ color: colour, roughness: 0.55, metalness: 0.05 });
     }
 
     new ResizeObserver(() => this.resize()).observe(canvas);
@@ -134,18 +198,45 @@ export class Character {
       if (this.onScreen) this.dirty = true;
     }).observe(canvas);
     this.renderMs = []; // the last renders' main-thread time
+    this.lastRenderAt = -Infinity;
+    this.trailingRender = null;
+    // Orbiting, resizing: rendered on the next animation frame. A new pose
+    // is rendered by renderPose, right after the live view drew its frame.
     const loop = () => {
-      if (this.dirty && this.onScreen) {
-        this.dirty = false;
-        const start = performance.now();
-        this.renderer.render(this.scene, this.camera);
-        this.renderMs.push(performance.now() - start);
-        if (this.renderMs.length > RENDER_TIMES_KEPT) this.renderMs.shift();
-        this.renderedFrames += 1;
-      }
+      if (this.dirty) this.renderNow();
       requestAnimationFrame(loop);
     };
     requestAnimationFrame(loop);
+  }
+
+  renderNow() {
+    if (!this.onScreen) return;
+    const start = performance.now();
+    if (start - this.lastRenderAt < this.minRenderIntervalMs) {
+      // Too soon: once the interval is over, unless a later call did it.
+      if (!this.trailingRender) {
+        this.trailingRender = setTimeout(() => {
+          this.trailingRender = null;
+          if (this.dirty) this.renderNow();
+        }, this.minRenderIntervalMs - (start - this.lastRenderAt));
+      }
+      return;
+    }
+    this.dirty = false;
+    this.lastRenderAt = start;
+    this.renderer.render(this.scene, this.camera);
+    this.renderMs.push(performance.now() - start);
+    if (this.renderMs.length > RENDER_TIMES_KEPT) this.renderMs.shift();
+    this.renderedFrames += 1;
+  }
+
+  /**
+   * Renders the pose just applied now, in the task that drew the live
+   * frame, so that a 3D render never sits between a frame's arrival and
+   * its drawing.
+   */
+  renderPose() {
+    if (this.dirty) this.renderNow();
   }
 
   resize() {
@@ -296,6 +387,7 @@ export class Character {
     if (!this.root) return;
     for (const name of this.joints) this.bones[name].rotation.set(0, 0, 0);
     this.root.position.set(0, this.restRootHeightCm, 0);
+    if (this.blob) this.blob.position.set(0, 0.1, 0);
     this.dirty = true;
   }
 
@@ -315,6 +407,7 @@ export class Character {
       const y = values[5 + 3 * i];
       this.bones[name].rotation.set(x * DEG, y * DEG, z * DEG, 'ZXY');
     });
+    if (this.blob) this.blob.position.set(values[0], 0.1, values[2]);
     if (this.follow) this.followFigure();
     this.dirty = true;
     return true;
