@@ -223,7 +223,7 @@ async function refreshTakes() {
     info.className = 'take-info';
     const when = take.modified_unix_s ? new Date(take.modified_unix_s * 1000).toLocaleString() : '';
     const frames = take.frames === null || take.frames === undefined ? '? frames' : `${take.frames} frames`;
-    const size = `${(take.bytes / 1024).toFixed(0)} KiB`;
+    const size = Number.isFinite(take.bytes) ? `${(take.bytes / 1024).toFixed(0)} KiB` : '? KiB';
     info.textContent = ` ${frames}, ${size}${when ? ', ' + when : ''}${take.recording ? ' (recording)' : ''}`;
     li.append(a, info);
     list.append(li);

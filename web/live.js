@@ -193,7 +193,12 @@ export class LiveView {
     }
     if (best === null || bestDistance > limit) return;
     event.preventDefault();
-    this.canvas.setPointerCapture(event.pointerId);
+    try {
+      // Keeps the drag when the pointer leaves the canvas.
+      this.canvas.setPointerCapture(event.pointerId);
+    } catch {
+      // A synthetic pointer (some drivers) cannot be captured: drag anyway.
+    }
     this.drag = {
       joint: best,
       mode: candidates.mode,
