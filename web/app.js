@@ -185,7 +185,7 @@ function onStatus(status) {
   const recordButton = $('btn-record');
   recordButton.textContent = status.recording ? 'Stop recording' : 'Start recording';
   recordButton.classList.toggle('recording', !!status.recording);
-  $('record-info').textContent = status.recording ? `● ${status.take || ''}` : '';
+  $('record-info').textContent = status.recording ? `● ${String(status.take || '').split(/[\\/]/).pop()}` : '';
   if (status.recording !== lastRecording) {
     lastRecording = status.recording;
     refreshTakes();

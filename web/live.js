@@ -62,13 +62,28 @@ export class LiveView {
 
   /** The hello message: image size and the joints' parents. */
   setHello(hello) {
-    this.width = hello.width;
-    this.height = hello.height;
-    this.canvas.width = hello.width;
-    this.canvas.height = hello.height;
+    // Before the first camera frame the daemon may not know the size yet:
+    // the first JPEG tells it then (see sizeFromFrame).
+    this.sizeKnown = hello.width > 0 && hello.height > 0;
+    if (this.sizeKnown) this.setSize(hello.width, hello.height);
     this.parents = {};
     for (const bone of hello.skeleton || []) this.parents[bone.name] = bone.parent;
     this.redraw();
+  }
+
+  setSize(width, height) {
+    this.width = width;
+    this.height = height;
+    this.canvas.width = width;
+    this.canvas.height = height;
+  }
+
+  /** Input size from a frame's JPEG when the hello had none. */
+  sizeFromFrame(bitmap, meta) {
+    if (this.sizeKnown || !bitmap) return;
+    const scale = meta.jpeg_scale > 0 ? meta.jpeg_scale : 1;
+    this.setSize(Math.round(bitmap.width / scale), Math.round(bitmap.height / scale));
+    this.sizeKnown = true;
   }
 
   /** A binary frame message: the JSON part and the JPEG bytes. */
@@ -99,6 +114,7 @@ export class LiveView {
         } else {
           if (this.bitmap && this.bitmap !== bitmap) this.bitmap.close();
           this.bitmap = bitmap;
+          this.sizeFromFrame(bitmap, next.meta);
           this.meta = next.meta;
           this.redraw();
           this.hooks.onShown(next.meta, true);

@@ -34,7 +34,8 @@ function words(key) {
 
 /** Why the daemon is in its state, from whichever key explains it. */
 function reasonOf(status) {
-  if (status.reason) return status.reason;
+  // The daemon's reason, unless it only repeats the state's name.
+  if (status.reason && status.reason !== status.state) return status.reason;
   const init = status.init || {};
   if (status.state !== 'tracking') {
     if (init.refusal) return init.refusal;
@@ -70,11 +71,15 @@ export function renderStatus(status, page) {
     ['frames', status.frames],
     ['stream clients', status.stream_clients],
   ];
+  const live = status.live || {};
+  if ('clients' in live) rows.push(['page clients', live.clients, 'browsers on /live, this one included']);
   for (const key of ['vmc_clients', 'page_clients', 'live_clients']) {
     if (key in status) rows.push([words(key), status[key]]);
   }
   rows.push(['session', status.session]);
-  rows.push(['recording', status.recording ? `${status.take || 'yes'}${page.takeLength ? ` (${page.takeLength})` : ''}` : 'no']);
+  const take = status.take ? String(status.take).split(/[\\/]/).pop() : 'yes';
+  const length = typeof status.take_length_s === 'number' ? `${status.take_length_s.toFixed(1)} s` : page.takeLength;
+  rows.push(['recording', status.recording ? `${take}${length ? ` (${length})` : ''}` : 'no', status.take || '']);
   const init = status.init || {};
   rows.push(['initialisation', init.auto === undefined ? '' : init.auto ? 'automatic' : 'manual / file']);
   if (status.camera) {
@@ -83,6 +88,9 @@ export function renderStatus(status, page) {
   fillList($('figures'), rows);
 
   const drops = Object.entries(status.drops || {}).map(([cause, count]) => [words(cause), count]);
+  if ('frames_dropped' in live) {
+    drops.push(['page frames (server)', live.frames_dropped, 'live frames a slow page client lost (drop-oldest), of ' + (live.frames_sent ?? '?') + ' sent']);
+  }
   drops.push(['page: frames not drawn', page.skippedFrames, 'replaced by a newer frame before this page decoded them']);
   fillList($('drops'), drops);
 
