@@ -22,7 +22,8 @@ const TAKES_REFRESH_IDLE_MS = 15000;
 const studio = {
   framesDrawn: 0,
   lastFrame: null,
-  drawnAgesMs: [],
+  drawnAgesMs: [], // Date.now() - capture_unix_ms when each frame was drawn
+  drawnSinceSentMs: [], // Date.now() - sent_unix_ms, the same frames
   hello: null,
   status: null,
   frozenFrame: null, // the frame manual placement is on, or null
@@ -48,12 +49,10 @@ const live = new LiveView($('live'), {
     if (drawn) {
       studio.framesDrawn += 1;
       studio.lastFrame = meta;
-      if (typeof meta.capture_unix_ms === 'number') {
-        studio.drawnAgesMs.push(Date.now() - meta.capture_unix_ms);
-        if (studio.drawnAgesMs.length > DRAWN_AGES_KEPT) {
-          studio.drawnAgesMs.splice(0, studio.drawnAgesMs.length - DRAWN_AGES_KEPT);
-        }
-      }
+      const now = Date.now();
+      keep(studio.drawnAgesMs, now - meta.capture_unix_ms);
+      // The page's and the socket's share of it (from the daemon's send).
+      keep(studio.drawnSinceSentMs, now - meta.sent_unix_ms);
     }
     const moved = character.applyMotion(meta.motion);
     character.setLive(moved && meta.state === 'tracking');
@@ -74,6 +73,13 @@ Object.defineProperty(studio, 'renderedFrames3d', { get: () => character.rendere
 Object.defineProperty(studio, 'render3dMs', { get: () => character.renderMs, enumerable: true });
 studio.renderer3d = character.rendererName;
 studio.quality3d = character.quality; // 'high' or 'low' (see character.js)
+
+/** Appends a finite number to one of the age lists, keeping the last 2000. */
+function keep(list, value) {
+  if (!Number.isFinite(value)) return;
+  list.push(value);
+  if (list.length > DRAWN_AGES_KEPT) list.splice(0, list.length - DRAWN_AGES_KEPT);
+}
 
 function round1(v) {
   return Math.round(v * 10) / 10;
