@@ -28,7 +28,7 @@ const studio = {
   status: null,
   frozenFrame: null, // the frame manual placement is on, or null
   placementReady: false, // the placement's suggested points have arrived
-  characterJointWorld: () => character.jointWorld(),
+  characterJointWorld: () => (character ? character.jointWorld() : {}),
   clientPointFor: (x, y) => live.clientPointFor(x, y),
   // Manual placement's frame and points ({frame, points: {name: [x, y]}}), or null.
   placement: () => live.placement(),
@@ -54,6 +54,7 @@ const live = new LiveView($('live'), {
       // The page's and the socket's share of it (from the daemon's send).
       keep(studio.drawnSinceSentMs, now - meta.sent_unix_ms);
     }
+    if (!character) return;
     const moved = character.applyMotion(meta.motion);
     character.setLive(moved && meta.state === 'tracking');
     character.renderPose();
@@ -65,14 +66,22 @@ const live = new LiveView($('live'), {
 });
 for (const box of Object.values(overlayBoxes)) box.addEventListener('change', () => live.redraw());
 
-const character = new Character($('view3d'));
-$('follow').addEventListener('change', (e) => (character.follow = e.target.checked));
-Object.defineProperty(studio, 'renderedFrames3d', { get: () => character.renderedFrames, enumerable: true });
+// Without WebGL the rest of the page still works: the 3D view says why.
+let character = null;
+try {
+  character = new Character($('view3d'));
+} catch (error) {
+  $('view3d').hidden = true;
+  $('view3d-error').hidden = false;
+  $('view3d-error').textContent = `No 3D view: this browser could not start WebGL (${error.message}).`;
+}
+$('follow').addEventListener('change', (e) => character && (character.follow = e.target.checked));
+Object.defineProperty(studio, 'renderedFrames3d', { get: () => (character ? character.renderedFrames : 0), enumerable: true });
 // The last 3D renders' main-thread time (ms): what the character costs;
 // the WebGL renderer's name (a software one renders less often).
-Object.defineProperty(studio, 'render3dMs', { get: () => character.renderMs, enumerable: true });
-studio.renderer3d = character.rendererName;
-studio.quality3d = character.quality; // 'high' or 'low' (see character.js)
+Object.defineProperty(studio, 'render3dMs', { get: () => (character ? character.renderMs : []), enumerable: true });
+studio.renderer3d = character ? character.rendererName : null;
+studio.quality3d = character ? character.quality : null; // 'high' or 'low' (see character.js)
 
 /** Appends a finite number to one of the age lists, keeping the last 2000. */
 function keep(list, value) {
@@ -140,7 +149,7 @@ function onText(text) {
     live.setHello(message);
     // A daemon with no subject yet may send no skeleton; a later hello (a
     // new session's bone lengths) rebuilds the character.
-    if (Array.isArray(message.skeleton) && message.skeleton.length && Array.isArray(message.joints)) {
+    if (character && Array.isArray(message.skeleton) && message.skeleton.length && Array.isArray(message.joints)) {
       try {
         character.setSkeleton(message.skeleton, message.joints);
       } catch (error) {
