@@ -32,6 +32,10 @@ const studio = {
   clientPointFor: (x, y) => live.clientPointFor(x, y),
   // Manual placement's frame and points ({frame, points: {name: [x, y]}}), or null.
   placement: () => live.placement(),
+  // The 17 placement points as they are now (input px, as #btn-start posts
+  // them), or null when not placing or before they arrived.
+  placementPoints: () => placedPoints(),
+  lastStatus: null, // the last status JSON (socket or fetch)
 };
 window.studio = studio;
 
@@ -90,6 +94,13 @@ function keep(list, value) {
   if (list.length > DRAWN_AGES_KEPT) list.splice(0, list.length - DRAWN_AGES_KEPT);
 }
 
+/** The placement's points rounded as they are posted, or null. */
+function placedPoints() {
+  const points = live.placementPoints();
+  if (!points) return null;
+  return Object.fromEntries(Object.entries(points).map(([name, xy]) => [name, xy.map(round1)]));
+}
+
 function round1(v) {
   return Math.round(v * 10) / 10;
 }
@@ -124,7 +135,7 @@ function connect() {
   socket.binaryType = 'arraybuffer';
   socket.onmessage = (event) => {
     if (typeof event.data === 'string') onText(event.data);
-    else onBinary(event.data);
+    else onBinary(event.data, socket);
   };
   socket.onclose = () => {
     renderConnection(false, `disconnected: retrying in ${(reconnectDelayMs / 1000).toFixed(1)} s`);
@@ -161,19 +172,28 @@ function onText(text) {
   }
 }
 
-function onBinary(buffer) {
+function onBinary(buffer, socket) {
   // u32 little-endian J, J bytes of JSON, then the JPEG.
-  if (buffer.byteLength < 4) return;
-  const jsonLength = new DataView(buffer).getUint32(0, true);
-  if (4 + jsonLength > buffer.byteLength) return;
-  let meta;
+  const jsonLength = buffer.byteLength >= 4 ? new DataView(buffer).getUint32(0, true) : Infinity;
+  let meta = null;
   try {
-    meta = JSON.parse(decoder.decode(new Uint8Array(buffer, 4, jsonLength)));
+    if (4 + jsonLength <= buffer.byteLength) meta = JSON.parse(decoder.decode(new Uint8Array(buffer, 4, jsonLength)));
   } catch {
-    console.warn('live: a frame with broken JSON');
+    meta = null;
+  }
+  if (!meta) {
+    console.warn('live: a frame with a broken header');
+    // Still acknowledged, or the daemon would wait for it for ever.
+    if (socket.readyState === WebSocket.OPEN) socket.send(JSON.stringify({ type: 'ack', frame: null }));
     return;
   }
-  live.pushFrame(meta, new Uint8Array(buffer, 4 + jsonLength));
+  // The daemon paces frames by these acks (a couple in flight): one per
+  // frame, on the socket it came by (a frame from before a reconnect is
+  // not the new socket's to acknowledge).
+  const ack = () => {
+    if (socket.readyState === WebSocket.OPEN) socket.send(JSON.stringify({ type: 'ack', frame: meta.frame }));
+  };
+  live.pushFrame(meta, new Uint8Array(buffer, 4 + jsonLength), ack);
 }
 
 // ---- status
@@ -182,6 +202,7 @@ let recordingSince = null;
 let lastRecording;
 function onStatus(status) {
   studio.status = status;
+  studio.lastStatus = status;
   if (status.recording && recordingSince === null) recordingSince = Date.now();
   if (!status.recording) recordingSince = null;
   let takeLength = '';
@@ -304,9 +325,8 @@ $('btn-freeze').addEventListener('click', async () => {
 
 $('btn-start').addEventListener('click', async () => {
   const placement = live.placement();
-  if (!placement || !studio.placementReady) return;
-  const points = {};
-  for (const [name, xy] of Object.entries(placement.points)) points[name] = xy.map(round1);
+  const points = placedPoints();
+  if (!placement || !points) return;
   const result = await command('Start tracking', 'POST', '/init', { frame: placement.frame, points });
   if (result && result.ok) cancelPlacement();
 });

@@ -46,7 +46,8 @@ export class LiveView {
     this.bitmap = null;
     this.meta = null;
     this.decoding = false;
-    this.pending = null; // the newest frame waiting for the decoder
+    this.inbox = []; // frames received, not yet handled (nor acknowledged)
+    document.addEventListener('visibilitychange', () => this.pump());
     this.skippedFrames = 0; // frames replaced by a newer one before decode
     this.frozen = null; // {bitmap, meta, points: {name: [x, y]}, origin}
     this.drag = null; // {joint, point: [x, y], mode: 'place'|'correct'}
@@ -86,45 +87,69 @@ export class LiveView {
     this.sizeKnown = true;
   }
 
-  /** A binary frame message: the JSON part and the JPEG bytes. */
-  pushFrame(meta, jpeg) {
-    if (this.pending) this.skippedFrames += 1;
-    // Newest wins: a slow decoder shows fewer frames, never older ones.
-    this.pending = { meta, jpeg };
-    if (!this.decoding) this.decodeNext();
+  /**
+   * A binary frame message: the JSON part and the JPEG bytes. Every frame
+   * is acknowledged exactly once (`ack`, on the socket it came by) when the
+   * page is done with it:
+   * drawn, used while frozen, failed, or skipped for a newer one. The
+   * daemon sends only a couple of frames ahead of the acks, so the page's
+   * pace is the socket's pace.
+   */
+  pushFrame(meta, jpeg, ack) {
+    this.inbox.push({ meta, jpeg, ack });
+    this.pump();
   }
 
-  async decodeNext() {
-    const next = this.pending;
-    if (!next) return;
-    this.pending = null;
+  /** Starts on the newest waiting frame unless busy or hidden. */
+  pump() {
+    // A hidden tab keeps its frames unacknowledged: the daemon then sends
+    // nothing more until it is shown again (and drops, counting, meanwhile).
+    if (this.decoding || document.hidden || !this.inbox.length) return;
+    const next = this.inbox.pop();
+    for (const older of this.inbox) {
+      // Newest wins: a slow decoder shows fewer frames, never older ones.
+      this.skippedFrames += 1;
+      older.ack();
+    }
+    this.inbox = [];
     this.decoding = true;
+    this.show(next).finally(() => {
+      this.decoding = false;
+      this.pump();
+    });
+  }
+
+  async show({ meta, jpeg, ack: sendAck }) {
+    let acked = false;
+    const ack = () => {
+      if (!acked) sendAck();
+      acked = true;
+    };
     try {
+      const bitmap = !this.frozen && jpeg.byteLength
+        ? await createImageBitmap(new Blob([jpeg], { type: 'image/jpeg' }))
+        : null;
       if (this.frozen) {
         // Nothing to draw: the frozen frame stays on screen, but the
         // character and the status follow the running pipeline.
-        this.hooks.onShown(next.meta, false);
-      } else {
-        const bitmap = next.jpeg.byteLength
-          ? await createImageBitmap(new Blob([next.jpeg], { type: 'image/jpeg' }))
-          : null;
-        if (this.frozen) {
-          if (bitmap) bitmap.close();
-          this.hooks.onShown(next.meta, false);
-        } else {
-          if (this.bitmap && this.bitmap !== bitmap) this.bitmap.close();
-          this.bitmap = bitmap;
-          this.sizeFromFrame(bitmap, next.meta);
-          this.meta = next.meta;
-          this.redraw();
-          this.hooks.onShown(next.meta, true);
-        }
+        if (bitmap) bitmap.close();
+        ack();
+        this.hooks.onShown(meta, false);
+        return;
       }
+      if (this.bitmap && this.bitmap !== bitmap) this.bitmap.close();
+      this.bitmap = bitmap;
+      this.sizeFromFrame(bitmap, meta);
+      this.meta = meta;
+      this.redraw();
+      // Acknowledged as soon as it is drawn, before the 3D work, so that
+      // the next frame is already on its way meanwhile.
+      ack();
+      this.hooks.onShown(meta, true);
     } catch (error) {
       console.warn('live frame not shown:', error);
     } finally {
-      this.decoding = false;
-      if (this.pending) this.decodeNext();
+      ack();
     }
   }
 
@@ -150,6 +175,12 @@ export class LiveView {
   placement() {
     if (!this.frozen) return null;
     return { frame: this.frozen.meta.frame, points: this.frozen.points };
+  }
+
+  /** The placement's points as they are now, or null before they arrive. */
+  placementPoints() {
+    if (!this.frozen || !Object.keys(this.frozen.points).length) return null;
+    return this.frozen.points;
   }
 
   unfreeze() {
@@ -219,8 +250,6 @@ export class LiveView {
       joint: best,
       mode: candidates.mode,
       from: candidates.points[best].slice(),
-      // Keep the grab offset so the point does not jump under the cursor.
-      grab: [candidates.points[best][0] - at[0], candidates.points[best][1] - at[1]],
       point: candidates.points[best].slice(),
     };
     this.redraw();
@@ -229,7 +258,9 @@ export class LiveView {
   onPointerMove(event) {
     if (!this.drag) return;
     const at = this.inputPointOf(event);
-    this.drag.point = this.clampToImage([at[0] + this.drag.grab[0], at[1] + this.drag.grab[1]]);
+    // The point goes where the cursor is (the cursor's tip is what the
+    // user aims with), not kept at the offset where it was picked up.
+    this.drag.point = this.clampToImage(at);
     if (this.drag.mode === 'place' && this.frozen) {
       this.frozen.points[this.drag.joint] = this.drag.point.slice();
       this.hooks.onPlacementChange();
