@@ -16,7 +16,7 @@ use fantoccini::{Client, ClientBuilder, Locator};
 use serde_json::{json, Value};
 
 use crate::api::{finish, get};
-use crate::daemon::{announced, recording_with, spawn_daemon, takes_in};
+use crate::daemon::{announced, recording_sized, spawn_daemon, takes_in};
 
 const CHROMIUM: &str = "/usr/bin/chromium";
 const CHROMEDRIVER: &str = "/usr/bin/chromedriver";
@@ -138,10 +138,14 @@ async fn until(client: &Client, what: &str, limit: Duration, script: &str) -> Va
         if truthy {
             return value;
         }
-        assert!(
-            Instant::now() < deadline,
-            "the page never showed {what} ({script} = {value})"
-        );
+        if Instant::now() >= deadline {
+            let state = eval(
+                client,
+                "return (document.querySelector('#state') || {}).textContent;",
+            )
+            .await;
+            panic!("the page never showed {what} ({script} = {value}); #state: {state}");
+        }
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
 }
@@ -240,18 +244,36 @@ fn the_studio_page_shows_tracks_places_corrects_and_records() {
         return;
     }
     let dir = tempfile::tempdir().expect("tempdir");
-    // A T-pose held 9 s (time to place the points), then the demo motion.
-    let rec = recording_with(
+    // A T-pose held 50 s (time to place the points, correct, record on a
+    // busy machine), then the demo motion.
+    let rec = recording_sized(
         dir.path(),
-        600,
-        &["--size", "640x480", "--start-pose", "t", "--hold-s", "9"],
+        2100,
+        "640x480",
+        &[
+            "--start-pose",
+            "t",
+            "--hold-s",
+            "50",
+            "--background-s",
+            "1.5",
+        ],
     );
+    let synth: Value =
+        serde_json::from_str(&std::fs::read_to_string(rec.join("synth.json")).expect("synth.json"))
+            .expect("synth.json is JSON");
+    let motion_start = synth["motion_start_frame"].as_u64().expect("motion start");
     let takes = dir.path().join("takes");
     let track = dir.path().join("track.jsonl");
+    // Takes only when asked for, so that the record button starts one.
+    let config = dir.path().join("manual-takes.toml");
+    std::fs::write(&config, "[record]\nauto = false\n").expect("config");
     let mut daemon = spawn_daemon(
         &rec,
         &takes,
         &[
+            "--config",
+            config.to_str().expect("utf-8"),
             "--init",
             "api",
             "--api",
@@ -272,6 +294,7 @@ fn the_studio_page_shows_tracks_places_corrects_and_records() {
             .goto(&format!("http://127.0.0.1:{port}/"))
             .await
             .expect("the page loads");
+        let loaded = Instant::now();
         until(
             &client,
             "a live frame",
@@ -294,6 +317,10 @@ fn the_studio_page_shows_tracks_places_corrects_and_records() {
         .await;
 
         // Manual placement: freeze, drag every point to the truth, start.
+        eprintln!(
+            "initialising seen {:?} after the page loaded",
+            loaded.elapsed()
+        );
         click(&client, "#btn-freeze").await;
         let frozen = until(
             &client,
@@ -305,16 +332,33 @@ fn the_studio_page_shows_tracks_places_corrects_and_records() {
         .as_u64()
         .expect("frozen frame index");
         let truth = truth_points(&rec, frozen);
-        let start = eval(&client, "return window.studio.placementPoints();").await;
-        for (name, target) in &truth {
-            let from = xy(&start[name]);
-            let from = client_point(&client, from.0, from.1).await;
-            let (tx, ty) = xy(target);
-            let to = client_point(&client, tx, ty).await;
-            drag(&client, from, to).await;
+        // Every point's drag, from its place now to the truth, in client
+        // coordinates (one script for all).
+        let moves = eval(
+            &client,
+            &format!(
+                "const truth = {}; const start = window.studio.placementPoints(); \
+                 const c = (p) => window.studio.clientPointFor(p[0], p[1]); \
+                 return Object.keys(truth).map((n) => [c(start[n]), c(truth[n])]);",
+                Value::Object(truth.clone())
+            ),
+        )
+        .await;
+        eprintln!(
+            "placement shown {:?} after the page loaded",
+            loaded.elapsed()
+        );
+        for m in moves.as_array().expect("moves") {
+            let at = |v: &Value| (v["x"].as_f64().expect("x"), v["y"].as_f64().expect("y"));
+            drag(&client, at(&m[0]), at(&m[1])).await;
         }
         let placed = eval(&client, "return window.studio.placementPoints();").await;
+        eprintln!(
+            "placement done at {:?} after the page loaded; frozen frame {frozen}",
+            loaded.elapsed()
+        );
         click(&client, "#btn-start").await;
+
         until(
             &client,
             "the state tracking",
@@ -355,6 +399,7 @@ fn the_studio_page_shows_tracks_places_corrects_and_records() {
 
         // Record a take of about 2 s.
         click(&client, "#btn-record").await;
+
         until(
             &client,
             "recording",
@@ -372,27 +417,6 @@ fn the_studio_page_shows_tracks_places_corrects_and_records() {
              !(window.studio.lastStatus && window.studio.lastStatus.recording);",
         )
         .await;
-
-        // Wait for the motion, then the character must have moved.
-        tokio::time::sleep(Duration::from_secs(6)).await;
-        let pose_after = eval(&client, "return window.studio.characterJointWorld();").await;
-        let moved = pose_before
-            .as_object()
-            .expect("joints")
-            .iter()
-            .map(|(name, p)| {
-                let q = &pose_after[name];
-                (0..3)
-                    .map(|i| (p[i].as_f64().unwrap_or(0.0) - q[i].as_f64().unwrap_or(0.0)).powi(2))
-                    .sum::<f64>()
-                    .sqrt()
-            })
-            .fold(0.0, f64::max);
-        assert!(moved > 5.0, "the character did not move: {moved:.1} cm");
-
-        let page = client.screenshot().await.expect("screenshot");
-        std::fs::create_dir_all(screenshot_path().parent().expect("folder")).expect("mkdir");
-        std::fs::write(screenshot_path(), page).expect("write the screenshot");
 
         // The take downloads from its link and parses.
         let href = eval(
@@ -417,6 +441,36 @@ fn the_studio_page_shows_tracks_places_corrects_and_records() {
         let on_disk = mocapd::bvh::Bvh::read_file(&takes.join(&name)).expect("the take file");
         assert_eq!(bvh.frame_count(), on_disk.frame_count());
         assert!(bvh.frame_count() > 30, "{}", bvh.frame_count());
+        // Wait for the motion, then the character must have moved.
+        until(
+            &client,
+            "the motion after the hold",
+            Duration::from_secs(40),
+            &format!(
+                "return window.studio.lastFrame && window.studio.lastFrame.frame > {};",
+                motion_start + 60
+            ),
+        )
+        .await;
+        let pose_after = eval(&client, "return window.studio.characterJointWorld();").await;
+        let moved = pose_before
+            .as_object()
+            .expect("joints")
+            .iter()
+            .map(|(name, p)| {
+                let q = &pose_after[name];
+                (0..3)
+                    .map(|i| (p[i].as_f64().unwrap_or(0.0) - q[i].as_f64().unwrap_or(0.0)).powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+            })
+            .fold(0.0, f64::max);
+        assert!(moved > 5.0, "the character did not move: {moved:.1} cm");
+
+        let page = client.screenshot().await.expect("screenshot");
+        std::fs::create_dir_all(screenshot_path().parent().expect("folder")).expect("mkdir");
+        std::fs::write(screenshot_path(), page).expect("write the screenshot");
+
         client.close().await.expect("close");
         (placed, target)
     });
@@ -458,10 +512,11 @@ fn latency() {
         return;
     }
     let dir = tempfile::tempdir().expect("tempdir");
-    let rec = recording_with(
+    let rec = recording_sized(
         dir.path(),
         900,
-        &["--size", "640x480", "--start-pose", "t", "--hold-s", "20"],
+        "640x480",
+        &["--start-pose", "t", "--hold-s", "20"],
     );
     let takes = dir.path().join("takes");
     let init = rec.join("init.json");

@@ -19,6 +19,11 @@ pub(crate) fn recording(dir: &Path, frames: u32) -> PathBuf {
 /// A 320×240 synthetic recording of `frames` frames in `dir/rec`, with
 /// extra `mocapd synth` arguments.
 pub(crate) fn recording_with(dir: &Path, frames: u32, extra: &[&str]) -> PathBuf {
+    recording_sized(dir, frames, "320x240", extra)
+}
+
+/// [`recording_with`] at another size (`WIDTHxHEIGHT`).
+pub(crate) fn recording_sized(dir: &Path, frames: u32, size: &str, extra: &[&str]) -> PathBuf {
     let rec = dir.join("rec");
     let frames = frames.to_string();
     let mut args = vec![
@@ -26,7 +31,7 @@ pub(crate) fn recording_with(dir: &Path, frames: u32, extra: &[&str]) -> PathBuf
         "--out",
         rec.to_str().expect("utf-8"),
         "--size",
-        "320x240",
+        size,
         "--max-frames",
         &frames,
     ];
