@@ -307,6 +307,7 @@ impl fmt::Debug for CameraReader {
 pub struct StatusBoard {
     state: AtomicU8,
     session: AtomicU64,
+    failed_session: AtomicU64,
     frame_width: AtomicU32,
     frame_height: AtomicU32,
     recording: AtomicBool,
@@ -422,6 +423,18 @@ impl StatusBoard {
             );
         }
         store(&self.take, take);
+    }
+
+    /// The tracking stage could not start session `id` (its initial
+    /// points did not fit the frame): the segment stage ends it and waits
+    /// for another init (with automatic initialisation, tries again).
+    pub fn report_start_failed(&self, id: u64) {
+        self.failed_session.store(id, Ordering::SeqCst);
+    }
+
+    /// The last session whose start failed (0: none).
+    pub fn failed_session(&self) -> u64 {
+        self.failed_session.load(Ordering::SeqCst)
     }
 
     /// How long the take being written has been open (wall time).

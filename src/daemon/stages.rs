@@ -212,6 +212,15 @@ impl Stage for SegmentStage {
         let Some(frame) = frame else {
             return Ok(None);
         };
+        let failed = self.control.board.failed_session();
+        if self.session.as_ref().is_some_and(|s| s.id == failed) {
+            // The tracker could not start this session: no session, and
+            // the machine waits for another init (automatic placement
+            // tries again on the next still pose).
+            self.session = None;
+            self.machine.session_failed();
+            self.control.board.end_sessions(DaemonState::Initialising);
+        }
         self.control.board.set_frame_size(frame.width, frame.height);
         let action = self
             .machine
@@ -380,6 +389,7 @@ impl Stage for TrackStage {
                 Ok(tracker) => self.tracker = Some((session.id, tracker)),
                 Err(error) => {
                     self.tracker = None;
+                    self.control.board.report_start_failed(session.id);
                     init_failed(&self.control.board, session.subject.origin, error)?;
                     return Ok(None);
                 }
@@ -596,5 +606,54 @@ mod tests {
         assert_eq!(board.state(), DaemonState::LearningBackground);
         assert_eq!(board.session(), 0);
         assert_eq!(camera.take_request(), Some(ControlRequest::Unlock));
+    }
+
+    #[test]
+    fn a_session_the_tracker_could_not_start_ends_and_automatic_init_is_armed_again() {
+        let board = Arc::new(StatusBoard::new());
+        let channels = control_channels();
+        let mut stage = SegmentStage::new(
+            &SegmentConfig::default(),
+            PhaseMachine::live(0.1, true),
+            StageControl {
+                board: board.clone(),
+                commands: Some(channels.segment),
+            },
+        );
+        let mut index = 0;
+        let mut feed = |stage: &mut SegmentStage, person: bool| {
+            let out = stage.process(msg(index, frame(person))).expect("frame");
+            index += 1;
+            out
+        };
+        for _ in 0..4 {
+            feed(&mut stage, false);
+        }
+        feed(&mut stage, true);
+        assert_eq!(board.state(), DaemonState::Initialising);
+        let mut points = [glam::Vec2::new(80.0, 60.0); crate::skeleton::JOINT_COUNT];
+        points[crate::skeleton::Joint::Head.index()] = glam::Vec2::new(80.0, 25.0);
+        let subject = Subject {
+            init: crate::skeleton::InitPoints {
+                frame: 0,
+                points_in_image: points,
+            },
+            skeleton: crate::skeleton::synthetic_skeleton().expect("skeleton"),
+            origin: InitOrigin::Auto,
+        };
+        stage.machine.auto_placed(subject);
+        let started = feed(&mut stage, true).expect("the session's first frame");
+        assert!(started.starts);
+        let id = started.session.id;
+        assert!(feed(&mut stage, true).is_some(), "the session goes on");
+        // The tracker refuses the session's start.
+        board.report_start_failed(id);
+        assert!(feed(&mut stage, true).is_none(), "the session ended");
+        assert_eq!(board.state(), DaemonState::Initialising);
+        assert_eq!(board.session(), 0);
+        assert!(
+            stage.machine.wants_auto_init(),
+            "automatic initialisation tries again"
+        );
     }
 }
