@@ -138,6 +138,31 @@ fn stages(c: &mut Criterion) {
             })
         })
     });
+    // The studio page's live-view encoder (its own thread, only while a
+    // page is connected): downscale to 480 px and JPEG, with the header.
+    let mut encoder = mocapd::output::PreviewEncoder::new(&Default::default());
+    let images: Vec<_> = moving
+        .iter()
+        .map(|f| std::sync::Arc::new(f.clone()))
+        .collect();
+    group.bench_function("preview_encode", |b| {
+        let mut i = 0;
+        b.iter(|| {
+            let frame = mocapd::output::PreviewFrame {
+                frame: i as u64,
+                time_s: i as f64 / 30.0,
+                capture_unix_ms: 0.0,
+                image: images[i % images.len()].clone(),
+                state: "tracking",
+                points: None,
+                outline_in_image: segs[i % segs.len()].contour_in_image.clone(),
+                skin: Vec::new(),
+                motion: Some(vec![0.0; 54]),
+            };
+            i += 1;
+            encoder.encode(&frame).expect("encode")
+        })
+    });
     group.finish();
 }
 
