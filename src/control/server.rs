@@ -237,8 +237,20 @@ fn percent_decode(text: &str) -> String {
     String::from_utf8_lossy(&out).into_owned()
 }
 
+/// The page and its files are the same embedded bytes for everyone (no
+/// data, no commands), and a browser sends no token with `<script>`,
+/// `<link>` and module imports: they are served without one. Everything
+/// else (the state, the commands, the live socket, the takes) needs it.
+fn is_public(path: &str) -> bool {
+    path == "/" || path.starts_with("/assets/")
+}
+
 async fn auth(State(shared): State<Arc<Shared>>, request: Request, next: Next) -> Response {
-    if let Some(token) = &shared.token {
+    if let Some(token) = shared
+        .token
+        .as_ref()
+        .filter(|_| !is_public(request.uri().path()))
+    {
         let header = request
             .headers()
             .get(header::AUTHORIZATION)
@@ -529,6 +541,21 @@ fn is_ack(text: &str) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn only_the_page_and_its_files_are_public() {
+        assert!(is_public("/") && is_public("/assets/app.js"));
+        for path in [
+            "/status",
+            "/live",
+            "/takes/a.bvh",
+            "/init",
+            "/assets",
+            "/x/assets/",
+        ] {
+            assert!(!is_public(path), "{path}");
+        }
+    }
 
     #[test]
     fn the_query_token_is_found_and_decoded() {

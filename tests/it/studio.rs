@@ -52,6 +52,23 @@ fn next_frame(socket: &mut Socket, pred: impl Fn(&Value) -> bool) -> (Value, Vec
     panic!("no such live frame within 30 s");
 }
 
+/// The status line and headers of a GET without a token.
+fn raw_get(port: u16, path: &str) -> String {
+    let mut stream = TcpStream::connect(("127.0.0.1", port)).expect("connect");
+    write!(
+        stream,
+        "GET {path} HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n"
+    )
+    .expect("send");
+    let mut text = Vec::new();
+    let _ = std::io::Read::read_to_end(&mut stream, &mut text);
+    let text = String::from_utf8_lossy(&text);
+    text.split("\r\n\r\n")
+        .next()
+        .unwrap_or_default()
+        .to_string()
+}
+
 #[test]
 fn the_live_socket_sends_frames_with_points_and_a_page_that_stops_reading_costs_nothing() {
     let dir = tempfile::tempdir().expect("tempdir");
@@ -302,6 +319,14 @@ fn a_client_stalling_mid_body_holds_nobody_else_and_gets_408() {
     // The token also works as ?token= (the page's URL and WebSocket).
     assert_eq!(get(port, "/status?token=open-sesame").status, 200);
     assert_eq!(get(port, "/status?token=wrong").status, 401);
+    // The page and its files need no token (a browser sends none with
+    // them); the data does.
+    let page = raw_get(port, "/");
+    assert!(
+        page.starts_with("HTTP/1.1 200") || page.starts_with("HTTP/1.1 503"),
+        "{page}"
+    );
+    assert_eq!(get(port, "/takes").status, 401);
     let mut socket = connect_live(port, "?token=open-sesame");
     assert!(matches!(socket.read().expect("hello"), Message::Text(_)));
     assert!(tungstenite::connect(format!("ws://127.0.0.1:{port}/live")).is_err());
