@@ -107,10 +107,14 @@ async fn open_browser(driver: &Driver) -> Client {
                 "--headless=new",
                 "--no-sandbox",
                 "--window-size=1400,900",
-                // WebGL without a GPU: the software rasteriser.
-                "--use-angle=swiftshader",
+                // WebGL without a GPU: Chromium falls back to SwiftShader
+                // for WebGL alone and keeps its software compositor. Forcing
+                // ANGLE onto SwiftShader (`--use-angle=swiftshader`, also
+                // `--ignore-gpu-blocklist`) moves the whole page's
+                // compositing onto it: measured against `mocapd run` on the
+                // demo, 3.6 instead of 23 frames drawn per second and a
+                // capture -> drawn median of 775 instead of 47 ms.
                 "--enable-unsafe-swiftshader",
-                "--ignore-gpu-blocklist",
             ],
         }),
     );
