@@ -269,6 +269,46 @@ pub struct SynthArgs {
     /// masks, labels or truth.
     #[arg(long)]
     pub second_person: bool,
+    /// Diagonal field of view in degrees, as webcams quote it (55-80° is
+    /// common). Default: 38° vertical, 59.7° diagonal at 4:3.
+    #[arg(long, value_name = "DEGREES")]
+    pub fov_deg: Option<f32>,
+    /// Height of the camera above the floor, cm. Default: 0.72 of the
+    /// subject's stature (chest height).
+    #[arg(long, value_name = "CM")]
+    pub camera_height_cm: Option<f32>,
+    /// Tilt of the camera: the optical axis' angle below the horizontal in
+    /// degrees (negative: looking up). Default: aimed at 0.56 of the
+    /// stature on the subject.
+    #[arg(long, value_name = "DEGREES", allow_negative_numbers = true)]
+    pub tilt_deg: Option<f32>,
+    /// Motion blur: the fraction of the frame interval the shutter is open
+    /// before each frame (0.5 is 1/60 s at 30 fps); the person is drawn at
+    /// 4 instants over it and averaged. Masks, labels and truth keep the
+    /// pose at the frame's time.
+    #[arg(long, default_value_t = 0.0, value_name = "FRACTION")]
+    pub motion_blur: f32,
+    /// H.264 quality: encode with the ffmpeg program's libx264 at this
+    /// constant rate factor (0 lossless, 23 ffmpeg's default, 28-32 a
+    /// webcam stream's look, 51 worst). Default: OpenCV's writer.
+    #[arg(long, value_name = "CRF")]
+    pub crf: Option<u8>,
+    /// Draw eyes and a mouth on the face (the hair is always drawn).
+    #[arg(long)]
+    pub face: bool,
+    /// Pattern of the upper garment: `stripes` (light bands across the
+    /// trunk and around the sleeves, 6 cm apart at 170 cm) or `logo` (a
+    /// yellow square on the chest).
+    #[arg(long, value_enum, default_value = "plain")]
+    pub texture: TextureArg,
+}
+
+/// `--texture`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum TextureArg {
+    Plain,
+    Stripes,
+    Logo,
 }
 
 /// `--start-pose`.

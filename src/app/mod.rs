@@ -507,6 +507,17 @@ fn synth_options(args: &SynthArgs) -> SynthOptions {
         subject_x_cm: args.subject_x_cm,
         leave_and_return: args.leave_and_return,
         second_person: args.second_person,
+        fov_deg: args.fov_deg,
+        camera_height_cm: args.camera_height_cm,
+        tilt_deg: args.tilt_deg,
+        motion_blur: args.motion_blur,
+        crf: args.crf,
+        face: args.face,
+        texture: match args.texture {
+            crate::cli::TextureArg::Plain => synth::Texture::Plain,
+            crate::cli::TextureArg::Stripes => synth::Texture::Stripes,
+            crate::cli::TextureArg::Logo => synth::Texture::Logo,
+        },
     }
 }
 

@@ -87,17 +87,82 @@ pub enum Sleeves {
     None,
 }
 
+/// A pattern on the upper garment (`mocapd synth --texture`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Texture {
+    /// One colour.
+    #[default]
+    Plain,
+    /// Light bands across the trunk and around the sleeves, [`STRIPE_PERIOD_H`]
+    /// apart: edges inside the garment that are not the body's.
+    Stripes,
+    /// A yellow square on the chest, [`LOGO_SIDE_H`] wide.
+    Logo,
+}
+
+/// How the subject looks beyond the colours: marks on the face and the
+/// garment's pattern.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Look {
+    /// Eyes and a mouth on the face (the hair is always drawn).
+    pub face: bool,
+    /// The upper garment's pattern.
+    pub texture: Texture,
+}
+
+/// Where the eyes and the mouth are drawn, in the frame the part is given in.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FaceMarks {
+    /// The head joint (head centre).
+    pub centre: Vec3,
+    /// Stature, cm (the marks' sizes are fractions of it).
+    pub stature_cm: f32,
+}
+
+/// A textured upper garment's frame, in the frame the part is given in:
+/// the pattern runs along `up` from `origin`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Garment {
+    pub texture: Texture,
+    /// Trunk: the hips; sleeve: the shoulder.
+    pub origin: Vec3,
+    /// Along the trunk or the upper arm.
+    pub up: Vec3,
+    /// The body's left (across the chest).
+    pub left: Vec3,
+    /// The body's front.
+    pub forward: Vec3,
+    /// Distance of the logo's centre from `origin` along `up`, cm (the
+    /// trunk only; `None` on a sleeve, which shows no logo).
+    pub logo_along_cm: Option<f32>,
+    /// Stature, cm.
+    pub stature_cm: f32,
+}
+
+/// Stripe period as a fraction of stature: 6 cm bands at 170 cm, about
+/// 12 px at the default distance, like a broad-striped shirt.
+pub const STRIPE_PERIOD_H: f32 = 0.035;
+/// The logo's side as a fraction of stature: 8.5 cm at 170 cm.
+pub const LOGO_SIDE_H: f32 = 0.05;
+/// The logo's centre on the trunk, as a fraction of the hips-to-neck
+/// distance from the hips: chest height.
+const LOGO_ALONG_TRUNK: f32 = 0.72;
+
 /// The colour class a body part is drawn with.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Material {
     Skin,
     /// Skin face with hair on the top and back; `up` and `forward` are the
-    /// head's axes in the frame the part is given in.
+    /// head's axes in the frame the part is given in; `face` draws eyes and
+    /// a mouth.
     Head {
         up: Vec3,
         forward: Vec3,
+        face: Option<FaceMarks>,
     },
-    Upper,
+    /// The upper garment, plain (`None`) or with a pattern.
+    Upper(Option<Garment>),
     Lower,
     Shoes,
 }
@@ -145,7 +210,12 @@ pub fn foot_radius_cm(subject_height_cm: f32) -> f32 {
 }
 
 /// The capsules of one pose. Order matters only for equal depths.
-pub fn body_parts(points: &BodyPoints, subject_height_cm: f32, sleeves: Sleeves) -> Vec<Part> {
+pub fn body_parts(
+    points: &BodyPoints,
+    subject_height_cm: f32,
+    sleeves: Sleeves,
+    look: &Look,
+) -> Vec<Part> {
     let h = subject_height_cm;
     let j = |joint: Joint| points.joint(joint);
     let part = |a: Vec3, b: Vec3, radius_h: f32, material: Material| Part {
@@ -176,6 +246,10 @@ pub fn body_parts(points: &BodyPoints, subject_height_cm: f32, sleeves: Sleeves)
         Material::Head {
             up: head_up,
             forward,
+            face: look.face.then_some(FaceMarks {
+                centre: head,
+                stature_cm: h,
+            }),
         },
     ));
     parts.push(part(neck, head, NECK_RADIUS_H, Material::Skin));
@@ -183,13 +257,25 @@ pub fn body_parts(points: &BodyPoints, subject_height_cm: f32, sleeves: Sleeves)
     // Torso halves and pelvis.
     let hip_joints = [j(Joint::LeftUpperLeg), j(Joint::RightUpperLeg)];
     let shoulders = [j(Joint::LeftUpperArm), j(Joint::RightUpperArm)];
+    let body_left = left.normalize_or(Vec3::X);
+    let body_forward = body_left.cross(trunk_up).normalize_or(Vec3::Z);
+    let shirt = (look.texture != Texture::Plain).then_some(Garment {
+        texture: look.texture,
+        origin: hips,
+        up: trunk_up,
+        left: body_left,
+        forward: body_forward,
+        logo_along_cm: Some(LOGO_ALONG_TRUNK * neck.distance(hips)),
+        stature_cm: h,
+    });
+    let trunk_upper = Material::Upper(shirt);
     for side in [LEFT, RIGHT] {
         let top =
             neck + (shoulders[side] - neck) * TORSO_TOP_SPREAD - trunk_up * (TORSO_TOP_INSET_H * h);
         let bottom = hips
             + (hip_joints[side] - hips) * TORSO_BOTTOM_SPREAD
             + trunk_up * (TORSO_BOTTOM_INSET_H * h);
-        parts.push(part(bottom, top, TORSO_RADIUS_H, Material::Upper));
+        parts.push(part(bottom, top, TORSO_RADIUS_H, trunk_upper));
     }
     // A middle capsule fills the groove between the halves at the front
     // and back.
@@ -197,7 +283,7 @@ pub fn body_parts(points: &BodyPoints, subject_height_cm: f32, sleeves: Sleeves)
         hips + trunk_up * (TORSO_BOTTOM_INSET_H * h),
         neck - trunk_up * (TORSO_TOP_INSET_H * h),
         TORSO_RADIUS_H,
-        Material::Upper,
+        trunk_upper,
     ));
     let lift = trunk_up * (PELVIS_LIFT_H * h);
     parts.push(part(
@@ -208,14 +294,25 @@ pub fn body_parts(points: &BodyPoints, subject_height_cm: f32, sleeves: Sleeves)
     ));
 
     // Arms.
-    let (upper_arm_material, forearm_material) = match sleeves {
-        Sleeves::Long => (Material::Upper, Material::Upper),
-        Sleeves::Short => (Material::Upper, Material::Skin),
-        Sleeves::None => (Material::Skin, Material::Skin),
-    };
     let elbows = [j(Joint::LeftLowerArm), j(Joint::RightLowerArm)];
     let hand_radius = HAND_RADIUS_H * h;
     for side in [LEFT, RIGHT] {
+        // Stripes go round the sleeve from the shoulder; a logo is on the
+        // chest only.
+        let sleeve = |from: Vec3, to: Vec3| {
+            Material::Upper(shirt.map(|g| Garment {
+                origin: from,
+                up: (to - from).normalize_or(Vec3::NEG_Y),
+                logo_along_cm: None,
+                ..g
+            }))
+        };
+        let upper_sleeve = sleeve(shoulders[side], elbows[side]);
+        let (upper_arm_material, forearm_material) = match sleeves {
+            Sleeves::Long => (upper_sleeve, sleeve(elbows[side], points.wrists[side])),
+            Sleeves::Short => (upper_sleeve, Material::Skin),
+            Sleeves::None => (Material::Skin, Material::Skin),
+        };
         parts.push(part(
             shoulders[side],
             elbows[side],

@@ -71,7 +71,7 @@ use std::time::Instant;
 use glam::Vec3;
 use serde::{Deserialize, Serialize};
 
-pub use body::Sleeves;
+pub use body::{Look, Sleeves, Texture};
 pub use demo::{
     demo_motion, hands_cross_face_motion, jumping_jacks_motion, legs_cross_motion, reaching_motion,
     side_twist_motion,
@@ -175,6 +175,30 @@ pub struct SynthOptions {
     /// A second, still person in other clothes at the image side, not in
     /// the truth (default off).
     pub second_person: bool,
+    /// Diagonal field of view, degrees (`None`: [`VERTICAL_FOV_DEG`]
+    /// vertically, 59.7° diagonally at 4:3).
+    pub fov_deg: Option<f32>,
+    /// Height of the camera's optical centre above the floor, cm (`None`:
+    /// [`CAMERA_HEIGHT_H`] of the stature, chest height).
+    pub camera_height_cm: Option<f32>,
+    /// Angle of the optical axis below the horizontal, degrees (negative:
+    /// looking up; `None`: aimed at [`AIM_HEIGHT_H`] of the stature on the
+    /// subject).
+    pub tilt_deg: Option<f32>,
+    /// Motion blur: the shutter is open for this fraction of the frame
+    /// interval before each frame's time (0: none, the default; 0.5 is a
+    /// webcam's 1/60 s at 30 fps in room light). The masks, labels and
+    /// truth are the pose at the frame's time.
+    pub motion_blur: f32,
+    /// H.264 constant rate factor of ffmpeg's libx264 encoder (the ffmpeg
+    /// program; 0 lossless, 23 its default, 51 worst); `None`: OpenCV's
+    /// writer at its own quality.
+    pub crf: Option<u8>,
+    /// Eyes and a mouth on the face (default off; the hair is always
+    /// drawn).
+    pub face: bool,
+    /// Pattern on the upper garment (default plain).
+    pub texture: Texture,
 }
 
 impl Default for SynthOptions {
@@ -204,6 +228,13 @@ impl Default for SynthOptions {
             subject_x_cm: 0.0,
             leave_and_return: false,
             second_person: false,
+            fov_deg: None,
+            camera_height_cm: None,
+            tilt_deg: None,
+            motion_blur: 0.0,
+            crf: None,
+            face: false,
+            texture: Texture::Plain,
         }
     }
 }
@@ -301,7 +332,8 @@ pub struct SynthReport {
     pub fps: f64,
     pub width: u32,
     pub height: u32,
-    /// FourCC of the video codec used (`avc1` or `mp4v`).
+    /// FourCC of the video codec used (`avc1` or `mp4v`; with a `crf`,
+    /// `avc1 (ffmpeg libx264, crf N)`).
     pub codec: String,
     /// Source frame of the initial pose.
     pub source_start_frame: usize,
@@ -426,13 +458,18 @@ pub fn synthesize_bvh(
         )
     });
     let h = opts.subject_height_cm;
+    let (eye, target) = camera_placement(opts);
     let camera = Camera::looking_at(
         opts.width,
         opts.height,
-        VERTICAL_FOV_DEG,
-        Vec3::new(0.0, CAMERA_HEIGHT_H * h, opts.camera_distance_cm),
-        Vec3::new(0.0, AIM_HEIGHT_H * h, 0.0),
+        vertical_fov_deg(opts),
+        eye,
+        target,
     );
+    let look = Look {
+        face: opts.face,
+        texture: opts.texture,
+    };
     let leave_plan = opts.leave_and_return.then(|| {
         let poses = &video_motion.poses;
         leave::LeaveAndReturn::new(
@@ -467,13 +504,15 @@ pub fn synthesize_bvh(
             .map(|p| p - Vec3::Z * BYSTANDER_BEHIND_CM);
         let in_camera = pose.map(|p| camera.camera_from_world(p));
         PosedParts {
-            parts_in_world: body_parts(&pose, h, Sleeves::Short),
-            parts_in_camera: body_parts(&in_camera, h, Sleeves::Short),
+            parts_in_world: body_parts(&pose, h, Sleeves::Short, &Look::default()),
+            parts_in_camera: body_parts(&in_camera, h, Sleeves::Short, &Look::default()),
         }
     });
     let mut renderer = FrameRenderer::new(&camera);
     let mut sensor = sensor::Sensor::new(&camera, opts.noise_sigma, opts.flicker, opts.seed);
-    let mut out = writer::Outputs::create(out_dir, opts.width, opts.height, opts.fps)?;
+    let mut out = writer::Outputs::create(out_dir, opts.width, opts.height, opts.fps, opts.crf)?;
+    // The pose drawn in the frame before (motion blur sweeps from it).
+    let mut previous_pose: Option<BodyPoints> = None;
 
     let started = Instant::now();
     let mut render_s = 0.0;
@@ -508,10 +547,14 @@ pub fn synthesize_bvh(
         let pose = blended.as_ref().unwrap_or(&video_motion.poses[k]);
         let pose_in_camera = pose.map(|p| camera.camera_from_world(p));
         let render_started = Instant::now();
-        let posed = present.then(|| PosedParts {
-            parts_in_world: body_parts(pose, h, opts.sleeves),
-            parts_in_camera: body_parts(&pose_in_camera, h, opts.sleeves),
-        });
+        let posed_at = |pose: &BodyPoints| {
+            let in_camera = pose.map(|p| camera.camera_from_world(p));
+            PosedParts {
+                parts_in_world: body_parts(pose, h, opts.sleeves, &look),
+                parts_in_camera: body_parts(&in_camera, h, opts.sleeves, &look),
+            }
+        };
+        let posed = present.then(|| posed_at(pose));
         let mut blur = |shadow: &mut [u8]| sensor.soften_shadow(shadow);
         let mut rendered = renderer.render(
             &camera,
@@ -521,6 +564,31 @@ pub fn synthesize_bvh(
             opts.shadow,
             &mut blur,
         );
+        if let (true, Some(before)) = (present && opts.motion_blur > 0.0, &previous_pose) {
+            // The shutter integrates the motion since `before`: sub-frames
+            // spread over the open part of the interval, averaged.
+            let mut sum: Vec<f32> = rendered.bgr.iter().map(|&c| f32::from(c)).collect();
+            for k in 1..BLUR_SUBFRAMES {
+                let s = 1.0 - opts.motion_blur * k as f32 / (BLUR_SUBFRAMES - 1) as f32;
+                let sub = posed_at(&before.lerp(pose, s));
+                let sub_frame = renderer.render(
+                    &camera,
+                    &room,
+                    Some((&sub, &palette)),
+                    bystander.as_ref().map(|b| (b, &BYSTANDER_PALETTE)),
+                    opts.shadow,
+                    &mut blur,
+                );
+                for (acc, &c) in sum.iter_mut().zip(&sub_frame.bgr) {
+                    *acc += f32::from(c);
+                }
+            }
+            let n = BLUR_SUBFRAMES as f32;
+            for (c, acc) in rendered.bgr.iter_mut().zip(&sum) {
+                *c = (acc / n).round() as u8;
+            }
+        }
+        previous_pose = present.then_some(*pose);
         let time_s = frame as f64 / opts.fps;
         sensor
             .apply(&mut rendered.bgr, time_s)
@@ -576,7 +644,7 @@ pub fn synthesize_bvh(
             focal_px: camera.focal_px,
             principal_point_px: camera.principal_point_px.to_array(),
             eye_in_room_cm: camera.eye_in_world.to_array(),
-            target_in_room_cm: [0.0, AIM_HEIGHT_H * h, 0.0],
+            target_in_room_cm: target.to_array(),
             axes: "camera frame in cm: x right, y down, z forward (optical axis)",
         },
         label_codes: LabelCodes::of_segment_classes(),
@@ -642,6 +710,37 @@ impl Timeline {
             .contains(&frame)
             .then(|| frame - self.motion_start_frame)
     }
+}
+
+/// Sub-frames rendered per video frame for motion blur: at 0.5 of a
+/// 30 fps interval, a hand moving 20 px per frame is drawn every 3 px,
+/// which the optics' blur and the encoder smooth into one streak.
+const BLUR_SUBFRAMES: usize = 4;
+
+/// The vertical field of view for `opts.fov_deg` (diagonal) at the image's
+/// aspect ratio, degrees.
+fn vertical_fov_deg(opts: &SynthOptions) -> f32 {
+    match opts.fov_deg {
+        None => VERTICAL_FOV_DEG,
+        Some(diagonal) => {
+            let (w, h) = (opts.width as f32, opts.height as f32);
+            let half = (0.5 * diagonal.to_radians()).tan() * h / w.hypot(h);
+            2.0 * half.atan().to_degrees()
+        }
+    }
+}
+
+/// The camera's optical centre and a point on its optical axis, in the
+/// room (cm).
+fn camera_placement(opts: &SynthOptions) -> (Vec3, Vec3) {
+    let h = opts.subject_height_cm;
+    let d = opts.camera_distance_cm;
+    let eye = Vec3::new(0.0, opts.camera_height_cm.unwrap_or(CAMERA_HEIGHT_H * h), d);
+    let target_y = match opts.tilt_deg {
+        Some(tilt) => eye.y - d * tilt.to_radians().tan(),
+        None => AIM_HEIGHT_H * h,
+    };
+    (eye, Vec3::new(0.0, target_y, 0.0))
 }
 
 fn validate(opts: &SynthOptions) -> Result<(), SynthError> {
@@ -719,6 +818,32 @@ fn validate(opts: &SynthOptions) -> Result<(), SynthError> {
     }
     if !(opts.flicker.is_finite() && (0.0..=0.5).contains(&opts.flicker)) {
         return bad("flicker", format!("{} must be 0..=0.5", opts.flicker));
+    }
+    if let Some(fov) = opts.fov_deg {
+        if !(fov.is_finite() && (20.0..=120.0).contains(&fov)) {
+            return bad("fov_deg", format!("{fov} must be 20..=120 degrees"));
+        }
+    }
+    if let Some(c) = opts.camera_height_cm {
+        if !(c.is_finite() && (10.0..=400.0).contains(&c)) {
+            return bad("camera_height_cm", format!("{c} must be 10..=400 cm"));
+        }
+    }
+    if let Some(t) = opts.tilt_deg {
+        if !(t.is_finite() && t.abs() <= 45.0) {
+            return bad("tilt_deg", format!("{t} must be -45..=45 degrees"));
+        }
+    }
+    if !(opts.motion_blur.is_finite() && (0.0..=1.0).contains(&opts.motion_blur)) {
+        return bad(
+            "motion_blur",
+            format!("{} must be a fraction of the frame interval, 0..=1", opts.motion_blur),
+        );
+    }
+    if let Some(crf) = opts.crf {
+        if crf > 51 {
+            return bad("crf", format!("{crf} must be 0..=51 (libx264's range)"));
+        }
     }
     Ok(())
 }

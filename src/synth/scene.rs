@@ -6,7 +6,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
-use super::body::{Material, Part};
+use super::body::{Material, Part, Texture, LOGO_SIDE_H, STRIPE_PERIOD_H};
 use super::camera::Camera;
 use crate::segment::PartClass;
 
@@ -252,42 +252,125 @@ const HAIR_TOP_COS: f32 = 0.4;
 const HAIR_BACK_COS: f32 = -0.15;
 const NAPE_COS: f32 = -0.35;
 
+/// Eye centres above the head joint, as a fraction of stature (the eyes
+/// sit about half-way between the chin, 0.06 H below the head joint in
+/// [`super::body`], and the vertex, 0.07 H above it) ...
+const EYE_ABOVE_CENTRE_H: f32 = 0.005;
+/// ... half the pupils' distance apart (6.3 cm at 170 cm, the adult mean)
+/// ...
+const EYE_SIDE_H: f32 = 0.0185;
+/// ... and the eyes' half height and half width (an eye opening is about
+/// 1.2 × 3 cm).
+const EYE_HALF_HEIGHT_H: f32 = 0.0037;
+const EYE_HALF_WIDTH_H: f32 = 0.009;
+/// The mouth's centre below the head joint, its half height and half width
+/// (a mouth is about 5 cm wide).
+const MOUTH_BELOW_CENTRE_H: f32 = 0.032;
+const MOUTH_HALF_HEIGHT_H: f32 = 0.0035;
+const MOUTH_HALF_WIDTH_H: f32 = 0.015;
+/// Eyes and mouth are drawn where the surface faces this close to the face
+/// direction (cosine): the front of the head, not its sides.
+const FACE_FRONT_COS: f32 = 0.5;
+/// Eye and mouth colours, RGB.
+const EYE_RGB: [u8; 3] = [45, 35, 35];
+const MOUTH_RGB: [u8; 3] = [150, 70, 70];
+/// The logo's colour, RGB: a saturated yellow, unlike any default garment.
+const LOGO_RGB: [u8; 3] = [235, 200, 40];
+/// Share of white mixed into the upper garment's colour for its light
+/// stripes.
+const STRIPE_WHITE: f32 = 0.55;
+
 /// What a body surface point shows: a material's colour or the hair.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Surface {
     Skin,
     Hair,
+    Eye,
+    Mouth,
     Upper,
+    /// A light stripe of the upper garment.
+    Stripe,
+    /// The logo on the upper garment.
+    Logo,
     Lower,
     Shoes,
 }
 
 impl Surface {
-    fn of(m: Material, normal: Vec3) -> Surface {
+    /// The surface at `hit` (in the part's frame) with the outward `normal`.
+    fn of(m: Material, normal: Vec3, hit: Vec3) -> Surface {
         match m {
             Material::Skin => Surface::Skin,
-            Material::Head { up, forward } => {
+            Material::Head { up, forward, face } => {
                 let (n_up, n_forward) = (normal.dot(up), normal.dot(forward));
                 let hair = n_up > HAIR_TOP_COS || (n_forward < HAIR_BACK_COS && n_up > NAPE_COS);
                 if hair {
-                    Surface::Hair
-                } else {
-                    Surface::Skin
+                    return Surface::Hair;
+                }
+                match face {
+                    Some(f) if n_forward > FACE_FRONT_COS => {
+                        let h = f.stature_cm;
+                        let rel = hit - f.centre;
+                        let height = rel.dot(up);
+                        let across = rel.dot(up.cross(forward)).abs();
+                        let eye = (height - EYE_ABOVE_CENTRE_H * h).abs() < EYE_HALF_HEIGHT_H * h
+                            && (across - EYE_SIDE_H * h).abs() < EYE_HALF_WIDTH_H * h;
+                        let mouth = (height + MOUTH_BELOW_CENTRE_H * h).abs()
+                            < MOUTH_HALF_HEIGHT_H * h
+                            && across < MOUTH_HALF_WIDTH_H * h;
+                        if eye {
+                            Surface::Eye
+                        } else if mouth {
+                            Surface::Mouth
+                        } else {
+                            Surface::Skin
+                        }
+                    }
+                    _ => Surface::Skin,
                 }
             }
-            Material::Upper => Surface::Upper,
+            Material::Upper(None) => Surface::Upper,
+            Material::Upper(Some(g)) => {
+                let rel = hit - g.origin;
+                let along = rel.dot(g.up);
+                match g.texture {
+                    Texture::Plain => Surface::Upper,
+                    Texture::Stripes => {
+                        let band = (along / (STRIPE_PERIOD_H * g.stature_cm)).floor() as i64;
+                        if band.rem_euclid(2) == 1 {
+                            Surface::Stripe
+                        } else {
+                            Surface::Upper
+                        }
+                    }
+                    Texture::Logo => {
+                        let half = 0.5 * LOGO_SIDE_H * g.stature_cm;
+                        let on_logo = g.logo_along_cm.is_some_and(|c| {
+                            rel.dot(g.forward) > 0.0
+                                && (along - c).abs() < half
+                                && rel.dot(g.left).abs() < half
+                        });
+                        if on_logo {
+                            Surface::Logo
+                        } else {
+                            Surface::Upper
+                        }
+                    }
+                }
+            }
             Material::Lower => Surface::Lower,
             Material::Shoes => Surface::Shoes,
         }
     }
 
-    /// The segment stage's class code of this surface; hair has no class
-    /// model there, so it is `Unknown`.
+    /// The segment stage's class code of this surface; hair and the eyes
+    /// have no class model there, so they are `Unknown`; the mouth is
+    /// skin, the stripes and the logo are the upper garment.
     fn class_code(self) -> u8 {
         match self {
-            Surface::Skin => PartClass::Skin,
-            Surface::Hair => PartClass::Unknown,
-            Surface::Upper => PartClass::Upper,
+            Surface::Skin | Surface::Mouth => PartClass::Skin,
+            Surface::Hair | Surface::Eye => PartClass::Unknown,
+            Surface::Upper | Surface::Stripe | Surface::Logo => PartClass::Upper,
             Surface::Lower => PartClass::Lower,
             Surface::Shoes => PartClass::Shoes,
         }
@@ -300,7 +383,13 @@ impl Palette {
         match s {
             Surface::Skin => self.skin,
             Surface::Hair => self.hair,
+            Surface::Eye => EYE_RGB,
+            Surface::Mouth => MOUTH_RGB,
             Surface::Upper => self.upper,
+            Surface::Stripe => self
+                .upper
+                .map(|c| (f32::from(c) + STRIPE_WHITE * (255.0 - f32::from(c))).round() as u8),
+            Surface::Logo => LOGO_RGB,
             Surface::Lower => self.lower,
             Surface::Shoes => self.shoes,
         }
@@ -385,7 +474,7 @@ impl FrameRenderer {
                 let hit = camera.ray_through_pixel(x, y) * self.hits.ray_length_cm[i];
                 let normal = part.capsule.normal_at(hit);
                 let shade = AMBIENT + (1.0 - AMBIENT) * normal.dot(light_in_camera).max(0.0);
-                let surface = Surface::of(part.material, normal);
+                let surface = Surface::of(part.material, normal, hit);
                 if is_subject {
                     labels[i] = surface.class_code();
                 }

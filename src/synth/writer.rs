@@ -3,6 +3,7 @@
 use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdin, Command, Stdio};
 
 use opencv::core::{Mat, Scalar, Vector, CV_8UC1};
 use opencv::prelude::MatTraitManual;
@@ -29,10 +30,50 @@ pub fn write_text(path: &Path, text: &str) -> Result<(), SynthError> {
     std::fs::write(path, text).map_err(|e| write_error(path, e))
 }
 
+/// The program that encodes at a chosen H.264 quality (OpenCV's writer
+/// has no quality setting).
+const FFMPEG: &str = "ffmpeg";
+
+/// The video encoder of a recording.
+enum Video {
+    /// OpenCV's writer, at its own quality.
+    OpenCv(VideoFileWriter),
+    /// The ffmpeg program's libx264 at a constant rate factor, fed raw BGR
+    /// frames on its standard input.
+    Ffmpeg { child: Child, stdin: ChildStdin },
+}
+
+impl Video {
+    /// Starts `ffmpeg` writing `path` at `crf`.
+    fn ffmpeg(path: &Path, width: u32, height: u32, fps: f64, crf: u8) -> Result<Video, SynthError> {
+        let mut child = Command::new(FFMPEG)
+            .args(["-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "bgr24"])
+            .args(["-s", &format!("{width}x{height}"), "-r", &fps.to_string()])
+            .args(["-i", "-", "-c:v", "libx264", "-preset", "medium"])
+            .args(["-crf", &crf.to_string(), "-pix_fmt", "yuv420p"])
+            .arg(path)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .map_err(|e| {
+                write_error(
+                    path,
+                    format!("synth option crf needs the {FFMPEG} program (with libx264): {e}"),
+                )
+            })?;
+        let stdin = child
+            .stdin
+            .take()
+            .ok_or_else(|| write_error(path, format!("{FFMPEG} has no standard input")))?;
+        Ok(Video::Ffmpeg { child, stdin })
+    }
+}
+
 /// Open output files of one recording.
 pub struct Outputs {
     dir: PathBuf,
-    video: VideoFileWriter,
+    video: Video,
     codec: String,
     mask: Mat,
     truth: BufWriter<File>,
@@ -45,17 +86,33 @@ impl std::fmt::Debug for Outputs {
 }
 
 impl Outputs {
-    /// Creates the directory, the video (first codec that opens) and the
-    /// truth file.
-    pub fn create(dir: &Path, width: u32, height: u32, fps: f64) -> Result<Outputs, SynthError> {
+    /// Creates the directory, the video (with `crf`, ffmpeg's libx264 at
+    /// that quality; else OpenCV's first codec that opens) and the truth
+    /// file.
+    pub fn create(
+        dir: &Path,
+        width: u32,
+        height: u32,
+        fps: f64,
+        crf: Option<u8>,
+    ) -> Result<Outputs, SynthError> {
         for sub in [MASK_DIR, LABEL_DIR] {
             let path = dir.join(sub);
             std::fs::create_dir_all(&path).map_err(|e| write_error(&path, e))?;
         }
         let video_path = dir.join(VIDEO_FILE);
-        let video = VideoFileWriter::create(&video_path, width, height, fps)
-            .map_err(|e| write_error(&video_path, e.message))?;
-        let codec = video.codec().to_string();
+        let (video, codec) = match crf {
+            Some(crf) => (
+                Video::ffmpeg(&video_path, width, height, fps, crf)?,
+                format!("avc1 (ffmpeg libx264, crf {crf})"),
+            ),
+            None => {
+                let video = VideoFileWriter::create(&video_path, width, height, fps)
+                    .map_err(|e| write_error(&video_path, e.message))?;
+                let codec = video.codec().to_string();
+                (Video::OpenCv(video), codec)
+            }
+        };
         let truth_path = dir.join(TRUTH_FILE);
         let truth = File::create(&truth_path).map_err(|e| write_error(&truth_path, e))?;
         let mat = |typ| {
@@ -80,9 +137,14 @@ impl Outputs {
         labels: &[u8],
     ) -> Result<(), SynthError> {
         let video_path = self.dir.join(VIDEO_FILE);
-        self.video
-            .write_bgr(bgr)
-            .map_err(|e| write_error(&video_path, e.message))?;
+        match &mut self.video {
+            Video::OpenCv(v) => v
+                .write_bgr(bgr)
+                .map_err(|e| write_error(&video_path, e.message))?,
+            Video::Ffmpeg { stdin, .. } => stdin
+                .write_all(bgr)
+                .map_err(|e| write_error(&video_path, format!("{FFMPEG} stopped reading: {e}")))?,
+        }
         let name = format!("{index:05}.png");
         self.write_png(&self.dir.join(MASK_DIR).join(&name), mask)?;
         self.write_png(&self.dir.join(LABEL_DIR).join(&name), labels)
@@ -110,9 +172,30 @@ impl Outputs {
 
     /// Closes the video and the truth file; returns the codec used.
     pub fn finish(mut self) -> Result<String, SynthError> {
-        self.video
-            .finish()
-            .map_err(|e| write_error(&self.dir.join(VIDEO_FILE), e.message))?;
+        let video_path = self.dir.join(VIDEO_FILE);
+        match self.video {
+            Video::OpenCv(v) => v
+                .finish()
+                .map_err(|e| write_error(&video_path, e.message))?,
+            Video::Ffmpeg { child, stdin } => {
+                // Closing the input ends the stream; ffmpeg then writes the
+                // file's index.
+                drop(stdin);
+                let done = child
+                    .wait_with_output()
+                    .map_err(|e| write_error(&video_path, format!("{FFMPEG}: {e}")))?;
+                if !done.status.success() {
+                    return Err(write_error(
+                        &video_path,
+                        format!(
+                            "{FFMPEG} failed ({}): {}",
+                            done.status,
+                            String::from_utf8_lossy(&done.stderr).trim()
+                        ),
+                    ));
+                }
+            }
+        }
         self.truth
             .flush()
             .map_err(|e| write_error(&self.dir.join(TRUTH_FILE), e))?;

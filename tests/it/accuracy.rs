@@ -866,3 +866,246 @@ fn quick_baselines() {
         }
     }
 }
+
+/// The `mocapd convert` configuration (keys of `[solve]`) of the seed
+/// paper's depth rule as written: every limb bone per bone, sqrt(l² − d²)
+/// without a deadband, no occlusion or thickness evidence; the signs by
+/// the plausible rule (the paper leaves them open).
+const SEED_DEPTH_RULE: &str = "depth_model_arms = \"per_bone\"\ndepth_model_legs = \"per_bone\"\nlimb_deadband = 1.0\nhand_over_body_evidence = false\nthickness_evidence = false\n";
+
+/// Renders one clip of a set (`mocapd::eval::sets`) with synth seed `seed`
+/// into `dir`; `false` when `MOCAPD_CLIPS` (parts of the clip's path or
+/// name, comma-separated) leaves it out or the clip is absent.
+fn render_set_clip(clip: &mocapd::eval::sets::SetClip, seed: u64, dir: &Path) -> bool {
+    use mocapd::eval::sets::{BUILTIN_PREFIX, SET_CLIP_SECONDS};
+    let only = std::env::var("MOCAPD_CLIPS").ok();
+    if only.is_some_and(|o| {
+        !o.split(',')
+            .any(|c| clip.motion.contains(c) || clip.name.contains(c))
+    }) {
+        return false;
+    }
+    let mut args: Vec<String> = vec!["synth".into()];
+    if let Some(builtin) = clip.motion.strip_prefix(BUILTIN_PREFIX) {
+        args.extend(["--builtin".into(), builtin.into()]);
+    } else {
+        let Some(path) = shared_clip(clip.motion) else {
+            return false;
+        };
+        args.push(path.to_str().expect("utf-8").into());
+        args.extend(["--duration".into(), SET_CLIP_SECONDS.to_string()]);
+    }
+    args.extend([
+        "--out".into(),
+        dir.to_str().expect("utf-8").into(),
+        "--seed".into(),
+        seed.to_string(),
+    ]);
+    args.extend(clip.scene.iter().map(|s| s.to_string()));
+    let refs: Vec<&str> = args.iter().map(String::as_str).collect();
+    let run = mocapd(&refs);
+    assert!(
+        run.status.success(),
+        "synth {}: {}",
+        clip.motion,
+        stderr_of(&run)
+    );
+    true
+}
+
+/// The room-frame (Y up, floor y = 0) position of a camera-frame point of a
+/// recording's truth, from the camera in its `synth.json` (no roll).
+fn room_from_camera(dir: &Path) -> impl Fn(Vec3) -> Vec3 {
+    let report: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("synth.json")).expect("synth.json"),
+    )
+    .expect("json");
+    let v = |key: &str| {
+        let a = report["camera"][key].as_array().expect("camera vector");
+        Vec3::new(
+            a[0].as_f64().expect("x") as f32,
+            a[1].as_f64().expect("y") as f32,
+            a[2].as_f64().expect("z") as f32,
+        )
+    };
+    let (eye, target) = (v("eye_in_room_cm"), v("target_in_room_cm"));
+    let z = (target - eye).normalize();
+    let x = z.cross(Vec3::Y).normalize();
+    let y = z.cross(x);
+    move |c: Vec3| eye + x * c.x + y * c.y + z * c.z
+}
+
+/// The figures of one recording of a set.
+#[derive(Debug, Clone, Default)]
+struct SetScore {
+    track_fit_pct: f32,
+    track_seed_pct: f32,
+    mpjpe_fit_cm: f32,
+    mpjpe_seed_rule_cm: f32,
+    depth0_own_cm: f32,
+    depth0_true_2d_cm: f32,
+    accel_cm: f32,
+    skate_cm_s: f32,
+    planted: usize,
+}
+
+impl SetScore {
+    fn mean(runs: &[SetScore]) -> SetScore {
+        let n = runs.len().max(1) as f32;
+        let avg = |f: &dyn Fn(&SetScore) -> f32| runs.iter().map(f).sum::<f32>() / n;
+        SetScore {
+            track_fit_pct: avg(&|r| r.track_fit_pct),
+            track_seed_pct: avg(&|r| r.track_seed_pct),
+            mpjpe_fit_cm: avg(&|r| r.mpjpe_fit_cm),
+            mpjpe_seed_rule_cm: avg(&|r| r.mpjpe_seed_rule_cm),
+            depth0_own_cm: avg(&|r| r.depth0_own_cm),
+            depth0_true_2d_cm: avg(&|r| r.depth0_true_2d_cm),
+            accel_cm: avg(&|r| r.accel_cm),
+            skate_cm_s: avg(&|r| r.skate_cm_s),
+            planted: runs.iter().map(|r| r.planted).sum::<usize>() / runs.len().max(1),
+        }
+    }
+}
+
+/// A take's joints (our forward kinematics of the BVH), absolute.
+fn take_joints(take: &Path) -> Vec<[Vec3; JOINT_COUNT]> {
+    let take = Bvh::read_file(take).expect("take parses");
+    let index: Vec<usize> = Joint::ALL
+        .iter()
+        .map(|j| take.joint_index(j.name()).expect("joint"))
+        .collect();
+    (0..take.frame_count())
+        .map(|f| {
+            let world = take.world_positions(f);
+            std::array::from_fn(|j| world[index[j]])
+        })
+        .collect()
+}
+
+fn score_set_clip(dir: &Path) -> SetScore {
+    use mocapd::eval::dynamics::{accel_error_cm, foot_skate};
+    use mocapd::skeleton::InitPoints;
+    use mocapd::solve::{DepthSignRule, SolveConfig};
+    let truth = read_truth(dir);
+    let (init_frame, height) = initial_frame_and_height(dir, &truth);
+    let to_room = room_from_camera(dir);
+    let fps = 1.0 / (truth[1].time_s - truth[0].time_s);
+
+    let (take_fit, track_fit) = convert(dir, "plausible", "fit");
+    let (take_seed_rule, _) = convert_with(dir, "plausible", "fit", SEED_DEPTH_RULE, "-seedrule");
+    let (_, track_seed) = convert(dir, "plausible", "seed");
+    let (take_zero, _) = convert(dir, "zero", "fit");
+    let fit = take_joints(&take_fit);
+    let frames = fit.len();
+    let true_3d: Vec<[Vec3; JOINT_COUNT]> = (0..frames)
+        .map(|f| {
+            let line = &truth[init_frame + f];
+            std::array::from_fn(|j| {
+                let p = point(&line.points_3d_cm, Joint::ALL[j].name());
+                to_room(Vec3::new(p[0], p[1], p[2]))
+            })
+        })
+        .collect();
+    let m = |joints: &[[Vec3; JOINT_COUNT]]| mpjpe(&true_3d, joints).expect("mpjpe").mean_cm;
+    let true_2d: Vec<[Vec2; JOINT_COUNT]> = (0..frames)
+        .map(|f| eval::truth_points(&truth[init_frame + f]).expect("true points"))
+        .collect();
+    let init = InitPoints::read_file(&dir.join("init.json")).expect("init");
+    let zero = SolveConfig {
+        depth_sign: DepthSignRule::Zero,
+        ..SolveConfig::default()
+    };
+    let skate = foot_skate(&true_3d, &fit, fps).expect("skate");
+    SetScore {
+        track_fit_pct: mean_track_pct(&truth, &track_fit, height),
+        track_seed_pct: mean_track_pct(&truth, &track_seed, height),
+        mpjpe_fit_cm: m(&fit),
+        mpjpe_seed_rule_cm: m(&take_joints(&take_seed_rule)),
+        depth0_own_cm: m(&take_joints(&take_zero)),
+        depth0_true_2d_cm: m(&solve_points(&init, &true_2d, &zero, fps)),
+        accel_cm: accel_error_cm(&true_3d, &fit).expect("accel"),
+        skate_cm_s: skate.mean_cm_per_s,
+        planted: skate.planted_frames,
+    }
+}
+
+/// The report set's and the tuning set's accuracy (`mocapd::eval::sets`;
+/// README, Headline figures): per recording the 2D error of both trackers,
+/// the `fit` take's MPJPE beside the seed paper's depth rule, depth 0 from
+/// our own 2D and depth 0 from the true 2D points, and the `fit` take's
+/// acceleration error and foot skate, with the targets checked:
+/// `cargo test --release --test it accuracy::sets_table -- --ignored --nocapture`
+/// (`MOCAPD_SETS=report` or `tuning` for one set, `MOCAPD_SEEDS` synth
+/// seeds, default 1; `MOCAPD_CLIPS` filters the clips).
+#[test]
+#[ignore = "long measurement; prints the report set's and the tuning set's tables"]
+fn sets_table() {
+    use mocapd::eval::sets::{REPORT_SET, TARGET_FOOT_SKATE_CM_PER_S, TUNING_SET};
+    let seeds: u64 = std::env::var("MOCAPD_SEEDS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1);
+    let which = std::env::var("MOCAPD_SETS").unwrap_or_else(|_| "report,tuning".into());
+    let root = tempfile::tempdir().expect("tempdir");
+    for (set_name, set) in [("report", REPORT_SET), ("tuning", TUNING_SET)] {
+        if !which.split(',').any(|w| w == set_name) {
+            continue;
+        }
+        println!("\n{set_name} set (synth seeds 1 to {seeds}, means over them):");
+        println!(
+            "| recording | kind | 2D fit % h | 2D seed % h | MPJPE fit cm | MPJPE seed depth rule | depth 0 from own 2D | depth 0 from perfect 2D | accel error cm/frame² | foot skate cm/s (planted foot-frames) | targets: 2D, 3D, accel, skate |"
+        );
+        println!("|---|---|---|---|---|---|---|---|---|---|---|");
+        let mut met = [0usize; 4];
+        let mut rows = 0usize;
+        for (i, clip) in set.iter().enumerate() {
+            let runs: Vec<SetScore> = (1..=seeds)
+                .filter_map(|seed| {
+                    let dir = root.path().join(format!("{set_name}{i}-seed{seed}"));
+                    render_set_clip(clip, seed, &dir).then(|| score_set_clip(&dir))
+                })
+                .collect();
+            if runs.is_empty() {
+                continue;
+            }
+            let s = SetScore::mean(&runs);
+            let checks = [
+                s.track_fit_pct <= clip.category.target_2d_pct(),
+                s.mpjpe_fit_cm < s.depth0_true_2d_cm,
+                s.accel_cm <= clip.category.target_accel_cm(),
+                s.skate_cm_s <= TARGET_FOOT_SKATE_CM_PER_S,
+            ];
+            for (m, c) in met.iter_mut().zip(checks) {
+                *m += usize::from(c);
+            }
+            rows += 1;
+            let mark = |c: bool| if c { "yes" } else { "no" };
+            println!(
+                "| {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.1} ({}) | {} {} {} {} |",
+                clip.name,
+                clip.category.name(),
+                s.track_fit_pct,
+                s.track_seed_pct,
+                s.mpjpe_fit_cm,
+                s.mpjpe_seed_rule_cm,
+                s.depth0_own_cm,
+                s.depth0_true_2d_cm,
+                s.accel_cm,
+                s.skate_cm_s,
+                s.planted,
+                mark(checks[0]),
+                mark(checks[1]),
+                mark(checks[2]),
+                mark(checks[3]),
+            );
+        }
+        println!(
+            "\n{set_name}: targets met on {rows} recordings: 2D {} , MPJPE below depth 0 from perfect 2D {}, accel {}, foot skate {}",
+            met[0], met[1], met[2], met[3]
+        );
+        println!("scenes:");
+        for clip in set {
+            println!("- {}: `{}` {}", clip.name, clip.motion, clip.scene_text());
+        }
+    }
+}
