@@ -43,7 +43,8 @@ pub fn accel_error_cm(
         .iter()
         .map(|f| f.map(|p| p - f[Joint::Hips.index()]))
         .collect();
-    let accel = |x: &[[Vec3; JOINT_COUNT]], t: usize, j: usize| x[t + 1][j] - 2.0 * x[t][j] + x[t - 1][j];
+    let accel =
+        |x: &[[Vec3; JOINT_COUNT]], t: usize, j: usize| x[t + 1][j] - 2.0 * x[t][j] + x[t - 1][j];
     let mut sum = 0.0f64;
     for t in 1..truth.len() - 1 {
         for j in 0..JOINT_COUNT {
@@ -122,7 +123,11 @@ mod tests {
     fn body() -> [Vec3; JOINT_COUNT] {
         std::array::from_fn(|j| {
             let j = j as f32;
-            Vec3::new(10.0 * (j * 1.3).sin(), 10.0 + 5.0 * j, 8.0 * (j * 0.7).cos())
+            Vec3::new(
+                10.0 * (j * 1.3).sin(),
+                10.0 + 5.0 * j,
+                8.0 * (j * 0.7).cos(),
+            )
         })
     }
 

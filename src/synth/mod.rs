@@ -459,13 +459,7 @@ pub fn synthesize_bvh(
     });
     let h = opts.subject_height_cm;
     let (eye, target) = camera_placement(opts);
-    let camera = Camera::looking_at(
-        opts.width,
-        opts.height,
-        vertical_fov_deg(opts),
-        eye,
-        target,
-    );
+    let camera = Camera::looking_at(opts.width, opts.height, vertical_fov_deg(opts), eye, target);
     let look = Look {
         face: opts.face,
         texture: opts.texture,
@@ -837,7 +831,10 @@ fn validate(opts: &SynthOptions) -> Result<(), SynthError> {
     if !(opts.motion_blur.is_finite() && (0.0..=1.0).contains(&opts.motion_blur)) {
         return bad(
             "motion_blur",
-            format!("{} must be a fraction of the frame interval, 0..=1", opts.motion_blur),
+            format!(
+                "{} must be a fraction of the frame interval, 0..=1",
+                opts.motion_blur
+            ),
         );
     }
     if let Some(crf) = opts.crf {

@@ -45,9 +45,23 @@ enum Video {
 
 impl Video {
     /// Starts `ffmpeg` writing `path` at `crf`.
-    fn ffmpeg(path: &Path, width: u32, height: u32, fps: f64, crf: u8) -> Result<Video, SynthError> {
+    fn ffmpeg(
+        path: &Path,
+        width: u32,
+        height: u32,
+        fps: f64,
+        crf: u8,
+    ) -> Result<Video, SynthError> {
         let mut child = Command::new(FFMPEG)
-            .args(["-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "bgr24"])
+            .args([
+                "-y",
+                "-loglevel",
+                "error",
+                "-f",
+                "rawvideo",
+                "-pix_fmt",
+                "bgr24",
+            ])
             .args(["-s", &format!("{width}x{height}"), "-r", &fps.to_string()])
             .args(["-i", "-", "-c:v", "libx264", "-preset", "medium"])
             .args(["-crf", &crf.to_string(), "-pix_fmt", "yuv420p"])

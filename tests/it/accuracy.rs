@@ -916,10 +916,9 @@ fn render_set_clip(clip: &mocapd::eval::sets::SetClip, seed: u64, dir: &Path) ->
 /// The room-frame (Y up, floor y = 0) position of a camera-frame point of a
 /// recording's truth, from the camera in its `synth.json` (no roll).
 fn room_from_camera(dir: &Path) -> impl Fn(Vec3) -> Vec3 {
-    let report: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(dir.join("synth.json")).expect("synth.json"),
-    )
-    .expect("json");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("synth.json")).expect("synth.json"))
+            .expect("json");
     let v = |key: &str| {
         let a = report["camera"][key].as_array().expect("camera vector");
         Vec3::new(

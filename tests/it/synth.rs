@@ -987,3 +987,271 @@ fn a_second_person_is_drawn_but_kept_out_of_the_masks_labels_and_truth() {
         "bystander not at the left side"
     );
 }
+
+/// A 640×480 recording's mask of `frame`.
+fn mask_640(dir: &Path, frame: u64) -> Vec<u8> {
+    let path = dir.join(format!("masks/{frame:05}.png"));
+    let m = opencv::imgcodecs::imread(
+        path.to_str().expect("utf8"),
+        opencv::imgcodecs::IMREAD_GRAYSCALE,
+    )
+    .expect("imread");
+    assert_eq!((m.cols(), m.rows()), (640, 480), "mask {}", path.display());
+    m.data_bytes().expect("bytes").to_vec()
+}
+
+/// The recording of the demo with `opts` at 640×480 (the face's marks are
+/// a few pixels there), no noise or flicker, the first 70 frames (the
+/// right arm rises from frame 45).
+fn render_clean(opts: SynthOptions) -> (tempfile::TempDir, SynthReport) {
+    render_demo(&SynthOptions {
+        noise_sigma: 0.0,
+        flicker: 0.0,
+        max_frames: Some(70),
+        duration_s: Some(2.0),
+        ..opts
+    })
+}
+
+/// Pixels (indices) whose colour differs by more than [`DIFF_THRESHOLD`]
+/// in some channel between two decoded frames.
+fn changed_pixels(a: &[u8], b: &[u8]) -> Vec<usize> {
+    (0..a.len() / 3)
+        .filter(|&p| {
+            (0..3).any(|c| (a[3 * p + c] as f32 - b[3 * p + c] as f32).abs() > DIFF_THRESHOLD)
+        })
+        .collect()
+}
+
+#[test]
+fn field_of_view_camera_height_and_tilt_place_the_camera_as_asked() {
+    let (plain_dir, plain) = render_clean(SynthOptions::default());
+    // 80° diagonal at 4:3: tan(half vertical) = tan 40° × 3/5.
+    let (wide_dir, wide) = render_clean(SynthOptions {
+        fov_deg: Some(80.0),
+        ..SynthOptions::default()
+    });
+    let want_focal = 240.0 / (40f32.to_radians().tan() * 0.6);
+    assert!(
+        (wide.camera.focal_px - want_focal).abs() < 0.01 * want_focal,
+        "{} against {want_focal}",
+        wide.camera.focal_px
+    );
+    // The default is 59.7° diagonal: the same view when asked for.
+    let (_, same) = render_clean(SynthOptions {
+        fov_deg: Some(59.7),
+        ..SynthOptions::default()
+    });
+    assert!((same.camera.focal_px - plain.camera.focal_px).abs() < 0.01 * plain.camera.focal_px);
+    // A wider view draws the subject smaller, by the focal lengths' ratio.
+    let height_px = |dir: &Path, frame: u64| {
+        let line = &read_truth(dir)[frame as usize];
+        xy(&line.tips["LeftToeTip"])[1] - xy(&line.tips["HeadTop"])[1]
+    };
+    let ratio =
+        height_px(wide_dir.path(), wide.init_frame) / height_px(plain_dir.path(), plain.init_frame);
+    let want = f64::from(wide.camera.focal_px / plain.camera.focal_px);
+    assert!((ratio - want).abs() < 0.02, "{ratio} against {want}");
+
+    // Camera at 150 cm, 10° down or up: the optical axis meets the
+    // subject's plane 350 tan 10° below or above the camera, and looking
+    // up puts the subject lower in the image.
+    let tilted = |tilt: f32| {
+        render_clean(SynthOptions {
+            camera_height_cm: Some(150.0),
+            tilt_deg: Some(tilt),
+            ..SynthOptions::default()
+        })
+    };
+    let ((down_dir, down), (up_dir, up)) = (tilted(10.0), tilted(-10.0));
+    assert_eq!(down.camera.eye_in_room_cm, [0.0, 150.0, 350.0]);
+    let drop = 350.0 * 10f32.to_radians().tan();
+    assert!((down.camera.target_in_room_cm[1] - (150.0 - drop)).abs() < 0.1);
+    assert!((up.camera.target_in_room_cm[1] - (150.0 + drop)).abs() < 0.1);
+    let hips_v = |dir: &Path, frame: u64| xy(&read_truth(dir)[frame as usize].points["Hips"])[1];
+    assert!(
+        hips_v(up_dir.path(), up.init_frame) > hips_v(down_dir.path(), down.init_frame) + 50.0,
+        "looking up should show the subject lower"
+    );
+}
+
+#[test]
+fn motion_blur_smears_moving_limbs_and_keeps_masks_and_truth() {
+    let (sharp_dir, sharp) = render_clean(SynthOptions::default());
+    let (blur_dir, blurred) = render_clean(SynthOptions {
+        motion_blur: 0.8,
+        ..SynthOptions::default()
+    });
+    assert_eq!(read_truth(blur_dir.path()), read_truth(sharp_dir.path()));
+    let (a, b) = (decode(sharp_dir.path()), decode(blur_dir.path()));
+    // Held still: the same picture.
+    let held = blurred.init_frame + 10;
+    assert!(changed_pixels(&a[held as usize], &b[held as usize]).is_empty());
+    // Moving: the arm leaves a trail outside its silhouette at the frame's
+    // time, and the mask is that silhouette, unblurred.
+    let mut trail = 0;
+    for frame in blurred.motion_start_frame + 5..sharp.frames {
+        let mask = mask_640(blur_dir.path(), frame);
+        assert_eq!(mask, mask_640(sharp_dir.path(), frame), "frame {frame}");
+        trail += changed_pixels(&a[frame as usize], &b[frame as usize])
+            .iter()
+            .filter(|&&p| mask[p] == 0)
+            .count();
+    }
+    assert!(trail > 200, "{trail} trail pixels");
+}
+
+#[test]
+fn crf_encodes_with_ffmpeg_and_a_higher_crf_makes_a_smaller_file() {
+    let (fine_dir, fine) = render_clean(SynthOptions {
+        crf: Some(18),
+        ..SynthOptions::default()
+    });
+    let (coarse_dir, coarse) = render_clean(SynthOptions {
+        crf: Some(40),
+        ..SynthOptions::default()
+    });
+    assert!(fine.codec.contains("crf 18"), "{}", fine.codec);
+    let size = |dir: &Path| {
+        std::fs::metadata(dir.join("video.mp4"))
+            .expect("video")
+            .len()
+    };
+    assert!(
+        size(coarse_dir.path()) * 2 < size(fine_dir.path()),
+        "crf 40 {} bytes, crf 18 {}",
+        size(coarse_dir.path()),
+        size(fine_dir.path())
+    );
+    // Every frame decodes, and crf 18 is close to the drawn picture (the
+    // OpenCV-written default), crf 40 farther.
+    let (plain_dir, _) = render_clean(SynthOptions::default());
+    let plain = decode(plain_dir.path());
+    let (f, c) = (decode(fine_dir.path()), decode(coarse_dir.path()));
+    assert_eq!(f.len() as u64, fine.frames);
+    assert_eq!(c.len() as u64, coarse.frames);
+    let mean_abs = |x: &[u8], y: &[u8]| {
+        x.iter()
+            .zip(y)
+            .map(|(&p, &q)| (p as f64 - q as f64).abs())
+            .sum::<f64>()
+            / x.len() as f64
+    };
+    let frame = fine.motion_start_frame as usize + 10;
+    assert!(mean_abs(&f[frame], &plain[frame]) < mean_abs(&c[frame], &plain[frame]));
+}
+
+#[test]
+fn face_marks_and_textures_recolour_only_their_part_of_the_silhouette() {
+    let (plain_dir, plain) = render_clean(SynthOptions::default());
+    let frame = plain.init_frame + 5;
+    let truth = &read_truth(plain_dir.path())[frame as usize];
+    let at = |name: &str| {
+        let [x, y] = xy(&truth.points[name]);
+        glam::Vec2::new(x as f32, y as f32)
+    };
+    let body_px = (xy(&truth.tips["LeftToeTip"])[1] - xy(&truth.tips["HeadTop"])[1]) as f32;
+    let plain_video = decode(plain_dir.path());
+    let mask = mask_640(plain_dir.path(), frame);
+    let labels = read_labels(plain_dir.path(), frame);
+    let changes = |opts: SynthOptions| {
+        let (dir, _) = render_clean(opts);
+        assert_eq!(mask_640(dir.path(), frame), mask, "the silhouette stays");
+        let video = decode(dir.path());
+        let changed = changed_pixels(&video[frame as usize], &plain_video[frame as usize]);
+        (changed, read_labels(dir.path(), frame))
+    };
+    let pixel = |p: usize| glam::Vec2::new((p % 640) as f32 + 0.5, (p / 640) as f32 + 0.5);
+
+    // Eyes and mouth: dark marks within the head, eyes labelled as no
+    // modelled class, the rest of the labels unchanged.
+    let (face, face_labels) = changes(SynthOptions {
+        face: true,
+        ..SynthOptions::default()
+    });
+    assert!(face.len() > 15, "{} face pixels", face.len());
+    assert!(face
+        .iter()
+        .all(|&p| pixel(p).distance(at("Head")) < 0.07 * body_px));
+    let relabelled: Vec<usize> = (0..labels.len())
+        .filter(|&p| labels[p] != face_labels[p])
+        .collect();
+    assert!(!relabelled.is_empty());
+    assert!(relabelled
+        .iter()
+        .all(|&p| face_labels[p] == 5 && pixel(p).distance(at("Head")) < 0.07 * body_px));
+
+    // Stripes: on the upper garment only, a large share of it, labels kept.
+    let (stripes, stripe_labels) = changes(SynthOptions {
+        texture: mocapd::synth::Texture::Stripes,
+        ..SynthOptions::default()
+    });
+    assert_eq!(stripe_labels, labels);
+    // The optics' blur carries a stripe's edge a pixel past the garment.
+    let on_upper = |changed: &[usize]| {
+        changed.iter().filter(|&&p| labels[p] == 2).count() as f32 / changed.len() as f32
+    };
+    let upper = labels.iter().filter(|&&l| l == 2).count();
+    assert!(on_upper(&stripes) > 0.95, "{}", on_upper(&stripes));
+    let share = stripes.len() as f32 / upper as f32;
+    assert!(share > 0.3 && share < 0.7, "{share}");
+
+    // A logo: a square on the chest.
+    let (logo, logo_labels) = changes(SynthOptions {
+        texture: mocapd::synth::Texture::Logo,
+        ..SynthOptions::default()
+    });
+    assert_eq!(logo_labels, labels);
+    assert!(logo.len() > 40, "{} logo pixels", logo.len());
+    let chest_top = at("Chest").lerp(at("Neck"), 0.5);
+    assert!(on_upper(&logo) > 0.95, "{}", on_upper(&logo));
+    assert!(logo
+        .iter()
+        .all(|&p| pixel(p).distance(chest_top) < 0.08 * body_px));
+}
+
+#[test]
+fn new_scene_options_out_of_range_name_their_key() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    for (opts, key) in [
+        (
+            SynthOptions {
+                fov_deg: Some(150.0),
+                ..small(0.5)
+            },
+            "fov_deg",
+        ),
+        (
+            SynthOptions {
+                tilt_deg: Some(-60.0),
+                ..small(0.5)
+            },
+            "tilt_deg",
+        ),
+        (
+            SynthOptions {
+                camera_height_cm: Some(f32::NAN),
+                ..small(0.5)
+            },
+            "camera_height_cm",
+        ),
+        (
+            SynthOptions {
+                motion_blur: 1.5,
+                ..small(0.5)
+            },
+            "motion_blur",
+        ),
+        (
+            SynthOptions {
+                crf: Some(60),
+                ..small(0.5)
+            },
+            "crf",
+        ),
+    ] {
+        let err = synthesize_bvh(&demo_motion(), "demo", dir.path(), &opts, &mut |_, _| {})
+            .expect_err(key);
+        assert!(err.to_string().contains(key), "{err}");
+    }
+}
