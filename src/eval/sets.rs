@@ -468,7 +468,7 @@ pub const REPORT_SET: &[SetClip] = &[
             "--camera-height-cm",
             "130",
             "--tilt-deg",
-            "-5",
+            "5",
             "--face",
             "--texture",
             "logo",

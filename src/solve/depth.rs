@@ -173,6 +173,10 @@ pub struct LimbImage<'a> {
     /// nearer the camera than the limb's root, in [−1, 1]
     /// ([`super::thickness::ThicknessCue`]).
     pub lower_middle_forward: Option<f32>,
+    /// [`super::SolveConfig::depth_sign_margin_arms`] or `_legs`: the
+    /// sign-cost margin at which a limb's chosen depth counts in full (0:
+    /// always in full).
+    pub sign_margin_full: f32,
 }
 
 /// Radius of the face around the Head point, as a fraction of the
@@ -242,17 +246,30 @@ pub fn limb_depths(
         DepthSignRule::Zero => [0.0; 2],
         DepthSignRule::TowardCamera => magnitudes,
         DepthSignRule::Evidence => [magnitudes[0] * toward(0), magnitudes[1] * toward(1)],
-        DepthSignRule::Plausible => match limb.model {
-            DepthModel::PerBone => most_plausible(costs, limb, magnitudes, state),
-            DepthModel::Limb => match most_plausible_limb(costs, limb, state) {
-                Some((middle_from_root, end_z_cm)) => {
-                    middle_cm = root + middle_from_root.truncate();
-                    [middle_from_root.z, end_z_cm - middle_from_root.z]
-                }
-                // The end on the root: no axis to build the circle on.
-                None => most_plausible(costs, limb, magnitudes, state),
-            },
-        },
+        DepthSignRule::Plausible => {
+            let (depths, margins) = match limb.model {
+                DepthModel::PerBone => most_plausible(costs, limb, magnitudes, state),
+                DepthModel::Limb => match most_plausible_limb(costs, limb, state) {
+                    Some((middle_from_root, end_z_cm, margin)) => {
+                        middle_cm = root + middle_from_root.truncate();
+                        (
+                            [middle_from_root.z, end_z_cm - middle_from_root.z],
+                            [margin; 2],
+                        )
+                    }
+                    // The end on the root: no axis to build the circle on.
+                    None => most_plausible(costs, limb, magnitudes, state),
+                },
+            };
+            // The history keeps the chosen branch in full, so that the
+            // continuity cost follows it; only what is drawn is shrunk.
+            state.push(depths, [upper_cm, lower_cm]);
+            let confidence = margins.map(|m| sign_confidence(m, limb.sign_margin_full));
+            return LimbDepths {
+                depths_cm: [depths[0] * confidence[0], depths[1] * confidence[1]],
+                middle_cm,
+            };
+        }
     };
     state.push(depths, [upper_cm, lower_cm]);
     LimbDepths {
@@ -261,25 +278,51 @@ pub fn limb_depths(
     }
 }
 
+/// How sure the sign choice is, in [0, 1]: the cost margin of the chosen
+/// sign over the best candidate with the other sign, against the margin
+/// `full` at which the depth counts in full. A sign chosen by a hair is
+/// as likely wrong as right, and a wrong sign costs twice the depth in
+/// error where depth 0 costs it once: an unsure limb is drawn nearer the
+/// image plane. `full` 0: always 1.
+pub fn sign_confidence(margin: f32, full: f32) -> f32 {
+    if full <= 0.0 {
+        1.0
+    } else {
+        (margin / full).clamp(0.0, 1.0)
+    }
+}
+
 /// The four sign pairs of a limb.
 const SIGN_PAIRS: [[f32; 2]; 4] = [[1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]];
 
+/// The least-cost pair of bone depths, and per bone the cost margin of
+/// its sign: how much more the best pair with that bone's other sign
+/// costs (infinite for a bone in the image plane, whose sign is moot).
 fn most_plausible(
     costs: &SignCosts,
     limb: &LimbImage<'_>,
     magnitudes: [f32; 2],
     state: &LimbDepthState,
-) -> [f32; 2] {
+) -> ([f32; 2], [f32; 2]) {
     let predicted = state.predict(costs.velocity_carry);
-    let mut best = (f32::INFINITY, [0.0; 2]);
-    for signs in SIGN_PAIRS {
+    let pair_costs = SIGN_PAIRS.map(|signs| {
         let depths = [signs[0] * magnitudes[0], signs[1] * magnitudes[1]];
-        let cost = sign_pair_cost(costs, limb, depths, predicted);
-        if cost < best.0 {
-            best = (cost, depths);
+        (sign_pair_cost(costs, limb, depths, predicted), depths)
+    });
+    let best = (0..SIGN_PAIRS.len())
+        .min_by(|&a, &b| pair_costs[a].0.total_cmp(&pair_costs[b].0))
+        .unwrap_or(0);
+    let margins = [0, 1].map(|bone| {
+        if magnitudes[bone] == 0.0 {
+            return f32::INFINITY;
         }
-    }
-    best.1
+        let other = (0..SIGN_PAIRS.len())
+            .filter(|&k| SIGN_PAIRS[k][bone] != SIGN_PAIRS[best][bone])
+            .map(|k| pair_costs[k].0)
+            .fold(f32::INFINITY, f32::min);
+        other - pair_costs[best].0
+    });
+    (pair_costs[best].1, margins)
 }
 
 /// Cost of one candidate pair of bone depths (lower is more plausible),
@@ -374,12 +417,15 @@ const LIMB_REFINE_HALVINGS: usize = 6;
 const LIMB_MIN_AXIS_CM: f32 = 1e-3;
 
 /// [`DepthModel::Limb`]: the middle joint (relative to the root) and the
-/// end joint's depth, cm, of the least-cost limb; `None` without an axis.
+/// end joint's depth, cm, of the least-cost limb, and the cost margin of
+/// the end's depth sign (how much more the best coarse candidate on the
+/// other side of the image plane costs; infinite when the limb cannot
+/// leave the plane); `None` without an axis.
 fn most_plausible_limb(
     costs: &SignCosts,
     limb: &LimbImage<'_>,
     state: &LimbDepthState,
-) -> Option<(Vec3, f32)> {
+) -> Option<(Vec3, f32, f32)> {
     let (upper_cm, lower_cm) = limb.rest.lengths_cm();
     let limb_cm = upper_cm + lower_cm;
     let [root, middle, end] = limb.points_cm;
@@ -409,10 +455,19 @@ fn most_plausible_limb(
             }
         }
     };
+    // The best coarse cost with the end behind and in front of the plane.
+    let mut side_best = [f32::INFINITY; 2];
     for i in 0..LIMB_END_DEPTH_SAMPLES {
         let z = -max_end_z_cm + i as f32 * z_step;
         for j in 0..LIMB_SWIVEL_SAMPLES {
-            consider(z, j as f32 * swivel_step, &mut best);
+            let swivel = j as f32 * swivel_step;
+            if let Some((c, _)) = cost(z, swivel) {
+                if z != 0.0 {
+                    let side = &mut side_best[usize::from(z > 0.0)];
+                    *side = side.min(c);
+                }
+            }
+            consider(z, swivel, &mut best);
         }
         if max_end_z_cm == 0.0 {
             break;
@@ -435,7 +490,14 @@ fn most_plausible_limb(
         dz /= 2.0;
         ds /= 2.0;
     }
-    best.map(|(_, z, _, middle_from_root)| (middle_from_root, z))
+    best.map(|(c, z, _, middle_from_root)| {
+        let margin = if max_end_z_cm == 0.0 || z == 0.0 {
+            f32::INFINITY
+        } else {
+            side_best[usize::from(z <= 0.0)] - c
+        };
+        (middle_from_root, z, margin)
+    })
 }
 
 /// The middle joint of a limb with bones `upper_cm` and `lower_cm` whose
@@ -484,7 +546,53 @@ mod tests {
             points_cm,
             evidence: [None; 2],
             lower_middle_forward: None,
+            sign_margin_full: 0.0,
         }
+    }
+
+    #[test]
+    fn sign_confidence_grows_with_the_margin_and_is_full_when_off() {
+        assert_eq!(sign_confidence(0.0, 0.0), 1.0);
+        assert_eq!(sign_confidence(0.05, 0.2), 0.25);
+        assert_eq!(sign_confidence(0.5, 0.2), 1.0);
+        assert_eq!(sign_confidence(f32::INFINITY, 0.2), 1.0);
+    }
+
+    #[test]
+    fn an_unsure_sign_draws_the_limb_nearer_the_image_plane() {
+        // An arm straight out and shortened to 0.7 of its length, no
+        // history, no evidence: only the weak front prior tells the signs
+        // apart, so the margin is small. With a full margin far above it
+        // the depth shrinks; the sign stays.
+        let skeleton = crate::skeleton::synthetic_skeleton().expect("skeleton");
+        let rest = Limb::LeftArm.rest(&skeleton);
+        let (upper_cm, lower_cm) = rest.lengths_cm();
+        let shoulder = Vec2::new(20.0, 140.0);
+        let elbow = shoulder + Vec2::new(0.7 * upper_cm, 0.0);
+        let hand = elbow + Vec2::new(0.7 * lower_cm, 0.0);
+        let depth_of = |full: f32| {
+            let image = LimbImage {
+                is_arm: true,
+                sign_margin_full: full,
+                ..limb_image(&rest, [shoulder, elbow, hand], DepthModel::PerBone)
+            };
+            let mut state = LimbDepthState::default();
+            limb_depths(
+                DepthSignRule::Plausible,
+                &SignCosts::default(),
+                &image,
+                &mut state,
+            )
+            .depths_cm
+        };
+        let full = depth_of(0.0);
+        let unsure = depth_of(100.0);
+        assert!(full[0].abs() > 0.5 * upper_cm, "{full:?}");
+        assert!(
+            unsure[0].abs() < 0.1 * full[0].abs(),
+            "{unsure:?} against {full:?}"
+        );
+        assert!(unsure[0] * full[0] >= 0.0);
     }
 
     #[test]

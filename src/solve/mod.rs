@@ -172,6 +172,13 @@ pub struct SolveConfig {
     /// 0.2 cm (`accuracy::deadband_sweep`): it hides tracker error, and the
     /// takes come from tracked points.
     pub limb_deadband: f32,
+    /// Depth that never hurts: the sign-cost margin at which an arm's
+    /// chosen depth counts in full; below it the depth shrinks in
+    /// proportion toward the image plane ([`depth::sign_confidence`]).
+    /// 0: always in full (the seed's rule).
+    pub depth_sign_margin_arms: f32,
+    /// The same for the legs.
+    pub depth_sign_margin_legs: f32,
     /// Source of the root translation.
     pub root_translation: RootTranslation,
     /// Source of the root rotation.
@@ -209,6 +216,8 @@ impl Default for SolveConfig {
             hand_over_body_evidence: true,
             thickness_evidence: true,
             limb_deadband: 0.98,
+            depth_sign_margin_arms: 0.0,
+            depth_sign_margin_legs: 0.0,
             root_translation: RootTranslation::HipsPoint,
             root_rotation: RootRotation::HipsToNeck,
         }
@@ -254,6 +263,17 @@ impl SolveConfig {
             (0.0..=1.0).contains(&c.velocity_carry),
             "a fraction in [0, 1]",
         )?;
+        for (key, value) in [
+            ("depth_sign_margin_arms", self.depth_sign_margin_arms),
+            ("depth_sign_margin_legs", self.depth_sign_margin_legs),
+        ] {
+            check(
+                key,
+                value,
+                value >= 0.0,
+                "a cost margin ≥ 0 (0: depth in full)",
+            )?;
+        }
         check(
             "limb_deadband",
             self.limb_deadband,
@@ -546,6 +566,11 @@ impl Solver {
                 points_cm: [at(root), at(middle), at(end)],
                 evidence: [evidence[middle.index()], evidence[end.index()]],
                 lower_middle_forward: input.lower_middle_forward[k],
+                sign_margin_full: if limb.is_arm() {
+                    self.cfg.depth_sign_margin_arms
+                } else {
+                    self.cfg.depth_sign_margin_legs
+                },
             };
             let mut state = self.depth_states[k];
             let chosen = depth::limb_depths(

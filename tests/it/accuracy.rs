@@ -1108,3 +1108,57 @@ fn sets_table() {
         }
     }
 }
+
+/// Depth that never hurts, chosen on the tuning set only
+/// (`mocapd::eval::sets::TUNING_SET`): the `fit` takes' MPJPE (cm, through
+/// `mocapd convert`) per `solve.depth_sign_margin_legs` (arms in full) and
+/// per `solve.depth_sign_margin_arms` (legs in full), beside depth 0 from
+/// the same 2D; the mean and the number of recordings where the depth
+/// rule loses to depth 0:
+/// `cargo test --release --test it accuracy::depth_confidence_sweep -- --ignored --nocapture`
+/// (`MOCAPD_SWEEP_DIR=DIR` keeps the renders).
+#[test]
+#[ignore = "long measurement; prints the depth-confidence sweep on the tuning set"]
+fn depth_confidence_sweep() {
+    use mocapd::eval::sets::TUNING_SET;
+    const MARGINS: [f32; 6] = [0.0, 0.01, 0.03, 0.1, 0.3, 1.0];
+    let (_keep, root) = sweep_root();
+    let mut rows = Vec::new();
+    for (i, clip) in TUNING_SET.iter().enumerate() {
+        let dir = root.join(format!("tuning{i}"));
+        if !dir.join("truth.jsonl").exists() && !render_set_clip(clip, 1, &dir) {
+            continue;
+        }
+        let truth = read_truth(&dir);
+        let (init_frame, _) = initial_frame_and_height(&dir, &truth);
+        let score = |extra: &str, tag: &str| {
+            let (take, _) = convert_with(&dir, "plausible", "fit", extra, tag);
+            take_mpjpe(&truth, init_frame, &take).mean_cm
+        };
+        let mut row = Vec::new();
+        for (k, m) in MARGINS.iter().enumerate() {
+            row.push(score(
+                &format!("depth_sign_margin_legs = {m}\n"),
+                &format!("-legs{k}"),
+            ));
+        }
+        for (k, m) in MARGINS.iter().enumerate().skip(1) {
+            row.push(score(
+                &format!("depth_sign_margin_arms = {m}\n"),
+                &format!("-arms{k}"),
+            ));
+        }
+        let (zero, _) = convert(&dir, "zero", "fit");
+        row.push(take_mpjpe(&truth, init_frame, &zero).mean_cm);
+        rows.push((clip.name.to_string(), row));
+    }
+    print_sweep(
+        &format!("MPJPE cm: legs margin {MARGINS:?} (arms 0), then arms margin {:?} (legs 0), then depth 0", &MARGINS[1..]),
+        &rows,
+    );
+    let columns = rows.first().map_or(0, |r| r.1.len());
+    let losses: Vec<usize> = (0..columns.saturating_sub(1))
+        .map(|c| rows.iter().filter(|r| r.1[c] > r.1[columns - 1]).count())
+        .collect();
+    println!("recordings worse than depth 0, per column: {losses:?}");
+}
