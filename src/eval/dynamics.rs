@@ -79,7 +79,7 @@ pub fn foot_skate(
     estimate: &[[Vec3; JOINT_COUNT]],
     fps: f64,
 ) -> Option<FootSkate> {
-    if truth.len() < 2 || truth.len() != estimate.len() || !(fps > 0.0) {
+    if truth.len() < 2 || truth.len() != estimate.len() || fps.is_nan() || fps <= 0.0 {
         return None;
     }
     let truth_flat: Vec<Vec3> = truth.iter().flatten().copied().collect();

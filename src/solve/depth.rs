@@ -461,13 +461,15 @@ fn most_plausible_limb(
         let z = -max_end_z_cm + i as f32 * z_step;
         for j in 0..LIMB_SWIVEL_SAMPLES {
             let swivel = j as f32 * swivel_step;
-            if let Some((c, _)) = cost(z, swivel) {
+            if let Some((c, middle)) = cost(z, swivel) {
                 if z != 0.0 {
                     let side = &mut side_best[usize::from(z > 0.0)];
                     *side = side.min(c);
                 }
+                if best.is_none_or(|b| c < b.0) {
+                    best = Some((c, z, swivel, middle));
+                }
             }
-            consider(z, swivel, &mut best);
         }
         if max_end_z_cm == 0.0 {
             break;

@@ -175,9 +175,17 @@ pub struct SolveConfig {
     /// Depth that never hurts: the sign-cost margin at which an arm's
     /// chosen depth counts in full; below it the depth shrinks in
     /// proportion toward the image plane ([`depth::sign_confidence`]).
-    /// 0: always in full (the seed's rule).
+    /// 0: always in full (the seed's rule). 1 is the smallest of 0, 0.01,
+    /// 0.03, 0.1, 0.3, 1 with which no recording of the tuning set
+    /// (`eval::sets::TUNING_SET`) loses to depth 0 from the same 2D
+    /// (`accuracy::depth_confidence_sweep`: 2 of 14 lose below it, jumping
+    /// jacks and reaching); it costs 0.26 cm of the tuning set's mean MPJPE
+    /// (4.51 → 4.77 cm: raise both hands 4.02 → 5.33, hands over the face
+    /// 2.50 → 3.60).
     pub depth_sign_margin_arms: f32,
-    /// The same for the legs.
+    /// The same for the legs: 0, since no margin of the sweep moved the
+    /// tuning set's mean by more than 0.01 cm (the legs' whole-limb sign is
+    /// seldom close; their error is depth magnitude, not sign).
     pub depth_sign_margin_legs: f32,
     /// Source of the root translation.
     pub root_translation: RootTranslation,
@@ -216,7 +224,7 @@ impl Default for SolveConfig {
             hand_over_body_evidence: true,
             thickness_evidence: true,
             limb_deadband: 0.98,
-            depth_sign_margin_arms: 0.0,
+            depth_sign_margin_arms: 1.0,
             depth_sign_margin_legs: 0.0,
             root_translation: RootTranslation::HipsPoint,
             root_rotation: RootRotation::HipsToNeck,

@@ -33,6 +33,18 @@
 //! background-only ones too); the bystander casts a shadow but is in neither
 //! the masks, the labels nor the truth.
 //!
+//! The scene varies the way webcams do (each option off or at the old
+//! value by default, so that older recordings stay byte-identical):
+//! `fov_deg` (diagonal field of view), `camera_height_cm` and `tilt_deg`
+//! (the optical axis' angle below the horizontal), `face` (eyes and a mouth;
+//! the eyes are labelled as no modelled class, like the hair, the mouth as
+//! skin), `texture` (light stripes on the upper garment, or a yellow square
+//! on the chest; labelled as the upper garment), `motion_blur` (the shutter
+//! open for that fraction of the frame interval before the frame's time,
+//! 4 instants averaged; the masks, labels and truth are the
+//! pose at the frame's time) and `crf` (the `ffmpeg` program's libx264 at
+//! that constant rate factor instead of OpenCV's writer).
+//!
 //! Outputs in the output directory:
 //! - `video.mp4`: the recording (H.264 when OpenCV's FFmpeg has it, else
 //!   MPEG-4 part 2);

@@ -873,6 +873,10 @@ fn quick_baselines() {
 /// the plausible rule (the paper leaves them open).
 const SEED_DEPTH_RULE: &str = "depth_model_arms = \"per_bone\"\ndepth_model_legs = \"per_bone\"\nlimb_deadband = 1.0\nhand_over_body_evidence = false\nthickness_evidence = false\n";
 
+/// The defaults but every limb's chosen depth in full, whatever the
+/// confidence of its sign (the default before depth that never hurts).
+const FULL_DEPTH: &str = "depth_sign_margin_arms = 0.0\ndepth_sign_margin_legs = 0.0\n";
+
 /// Renders one clip of a set (`mocapd::eval::sets`) with synth seed `seed`
 /// into `dir`; `false` when `MOCAPD_CLIPS` (parts of the clip's path or
 /// name, comma-separated) leaves it out or the clip is absent.
@@ -940,6 +944,7 @@ struct SetScore {
     track_fit_pct: f32,
     track_seed_pct: f32,
     mpjpe_fit_cm: f32,
+    mpjpe_full_depth_cm: f32,
     mpjpe_seed_rule_cm: f32,
     depth0_own_cm: f32,
     depth0_true_2d_cm: f32,
@@ -956,6 +961,7 @@ impl SetScore {
             track_fit_pct: avg(&|r| r.track_fit_pct),
             track_seed_pct: avg(&|r| r.track_seed_pct),
             mpjpe_fit_cm: avg(&|r| r.mpjpe_fit_cm),
+            mpjpe_full_depth_cm: avg(&|r| r.mpjpe_full_depth_cm),
             mpjpe_seed_rule_cm: avg(&|r| r.mpjpe_seed_rule_cm),
             depth0_own_cm: avg(&|r| r.depth0_own_cm),
             depth0_true_2d_cm: avg(&|r| r.depth0_true_2d_cm),
@@ -992,6 +998,7 @@ fn score_set_clip(dir: &Path) -> SetScore {
 
     let (take_fit, track_fit) = convert(dir, "plausible", "fit");
     let (take_seed_rule, _) = convert_with(dir, "plausible", "fit", SEED_DEPTH_RULE, "-seedrule");
+    let (take_full_depth, _) = convert_with(dir, "plausible", "fit", FULL_DEPTH, "-full");
     let (_, track_seed) = convert(dir, "plausible", "seed");
     let (take_zero, _) = convert(dir, "zero", "fit");
     let fit = take_joints(&take_fit);
@@ -1019,6 +1026,7 @@ fn score_set_clip(dir: &Path) -> SetScore {
         track_fit_pct: mean_track_pct(&truth, &track_fit, height),
         track_seed_pct: mean_track_pct(&truth, &track_seed, height),
         mpjpe_fit_cm: m(&fit),
+        mpjpe_full_depth_cm: m(&take_joints(&take_full_depth)),
         mpjpe_seed_rule_cm: m(&take_joints(&take_seed_rule)),
         depth0_own_cm: m(&take_joints(&take_zero)),
         depth0_true_2d_cm: m(&solve_points(&init, &true_2d, &zero, fps)),
@@ -1052,9 +1060,9 @@ fn sets_table() {
         }
         println!("\n{set_name} set (synth seeds 1 to {seeds}, means over them):");
         println!(
-            "| recording | kind | 2D fit % h | 2D seed % h | MPJPE fit cm | MPJPE seed depth rule | depth 0 from own 2D | depth 0 from perfect 2D | accel error cm/frame² | foot skate cm/s (planted foot-frames) | targets: 2D, 3D, accel, skate |"
+            "| recording | kind | 2D fit % h | 2D seed % h | MPJPE fit cm | depth in full | MPJPE seed depth rule | depth 0 from own 2D | depth 0 from perfect 2D | accel error cm/frame² | foot skate cm/s (planted foot-frames) | targets: 2D, 3D, accel, skate |"
         );
-        println!("|---|---|---|---|---|---|---|---|---|---|---|");
+        println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
         let mut met = [0usize; 4];
         let mut rows = 0usize;
         for (i, clip) in set.iter().enumerate() {
@@ -1080,12 +1088,13 @@ fn sets_table() {
             rows += 1;
             let mark = |c: bool| if c { "yes" } else { "no" };
             println!(
-                "| {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.1} ({}) | {} {} {} {} |",
+                "| {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.1} ({}) | {} {} {} {} |",
                 clip.name,
                 clip.category.name(),
                 s.track_fit_pct,
                 s.track_seed_pct,
                 s.mpjpe_fit_cm,
+                s.mpjpe_full_depth_cm,
                 s.mpjpe_seed_rule_cm,
                 s.depth0_own_cm,
                 s.depth0_true_2d_cm,
