@@ -870,8 +870,8 @@ fn quick_baselines() {
 /// The `mocapd convert` configuration (keys of `[solve]`) of the seed
 /// paper's depth rule as written: every limb bone per bone, sqrt(l² − d²)
 /// without a deadband, no occlusion or thickness evidence; the signs by
-/// the plausible rule (the paper leaves them open).
-const SEED_DEPTH_RULE: &str = "depth_model_arms = \"per_bone\"\ndepth_model_legs = \"per_bone\"\nlimb_deadband = 1.0\nhand_over_body_evidence = false\nthickness_evidence = false\n";
+/// the plausible rule (the paper leaves them open); every depth in full.
+const SEED_DEPTH_RULE: &str = "depth_model_arms = \"per_bone\"\ndepth_model_legs = \"per_bone\"\nlimb_deadband = 1.0\nhand_over_body_evidence = false\nthickness_evidence = false\ndepth_sign_margin_arms = 0.0\ndepth_sign_margin_legs = 0.0\n";
 
 /// The defaults but every limb's chosen depth in full, whatever the
 /// confidence of its sign (the default before depth that never hurts).
