@@ -9,10 +9,11 @@ use std::sync::Arc;
 
 use super::auto_init::{AutoPlacer, Refused};
 use super::payload::{FrameResult, Segmented, StageControl, Tracked};
+use super::preview::PreviewTap;
 use crate::capture::CameraControls;
 use crate::control::{
     drain, DaemonState, InitOrigin, PhaseMachine, SegmentAction, SegmentCommand, Session,
-    StatusBoard, Subject,
+    StatusBoard, Subject, TrackCommand,
 };
 use crate::image::ImageBgr8;
 use crate::output::MotionFrame;
@@ -42,6 +43,8 @@ pub struct SegmentStage {
     learning_background: bool,
     /// Automatic initialisation (`--init auto`, `{"auto": true}`).
     auto: Option<AutoPlacer>,
+    /// The studio page's live view of frames outside a session.
+    preview: Option<PreviewTap>,
 }
 
 impl SegmentStage {
@@ -62,7 +65,14 @@ impl SegmentStage {
             camera: None,
             learning_background: false,
             auto: None,
+            preview: None,
         }
+    }
+
+    /// Shows the frames outside a session on the studio page.
+    pub fn with_preview(mut self, tap: Option<PreviewTap>) -> SegmentStage {
+        self.preview = tap;
+        self
     }
 
     /// Places the initial points automatically when the machine wants it
@@ -202,6 +212,15 @@ impl Stage for SegmentStage {
         let Some(frame) = frame else {
             return Ok(None);
         };
+        let failed = self.control.board.failed_session();
+        if self.session.as_ref().is_some_and(|s| s.id == failed) {
+            // The tracker could not start this session: no session, and
+            // the machine waits for another init (automatic placement
+            // tries again on the next still pose).
+            self.session = None;
+            self.machine.session_failed();
+            self.control.board.end_sessions(DaemonState::Initialising);
+        }
         self.control.board.set_frame_size(frame.width, frame.height);
         let action = self
             .machine
@@ -215,6 +234,16 @@ impl Stage for SegmentStage {
                 self.segmenter
                     .learn_background(&frame)
                     .map_err(StageError::fatal)?;
+                if let Some(tap) = &self.preview {
+                    let h = &msg.header;
+                    tap.offer_unsessioned(
+                        h.source_seq,
+                        h.frame_time_s,
+                        h.capture_time,
+                        &frame,
+                        None,
+                    );
+                }
                 return Ok(None);
             }
             SegmentAction::LookForSubject => {
@@ -224,6 +253,16 @@ impl Stage for SegmentStage {
                     self.control.board.set_state(state);
                 }
                 self.auto_init(msg.header.source_seq, msg.header.frame_time_s, &frame, &seg);
+                if let Some(tap) = &self.preview {
+                    let h = &msg.header;
+                    tap.offer_unsessioned(
+                        h.source_seq,
+                        h.frame_time_s,
+                        h.capture_time,
+                        &frame,
+                        Some(&seg),
+                    );
+                }
                 return Ok(None);
             }
             SegmentAction::StartSession(subject) => match self.start_session(&frame, *subject)? {
@@ -287,15 +326,47 @@ pub struct TrackStage {
     cfg: TrackConfig,
     /// The tracker and the session it tracks.
     tracker: Option<(u64, Tracker)>,
-    board: Arc<StatusBoard>,
+    control: StageControl<TrackCommand>,
 }
 
 impl TrackStage {
-    pub fn new(cfg: &TrackConfig, board: Arc<StatusBoard>) -> TrackStage {
+    pub fn new(cfg: &TrackConfig, control: StageControl<TrackCommand>) -> TrackStage {
         TrackStage {
             cfg: cfg.clone(),
             tracker: None,
-            board,
+            control,
+        }
+    }
+
+    /// Applies the corrections queued for the session being tracked to
+    /// this frame's output and to the tracker, which goes on from them;
+    /// corrections for an older session are dropped.
+    fn apply_corrections(&mut self, session: u64, track: &mut TrackOutput) {
+        let Some((id, tracker)) = self.tracker.as_mut() else {
+            return;
+        };
+        for command in drain(self.control.commands.as_ref()) {
+            let TrackCommand::Correct {
+                session: wanted,
+                joint,
+                point_in_image,
+            } = command;
+            if wanted != session || *id != session {
+                tracing::info!(
+                    "correction of {} for session {wanted} dropped: session {session} runs now",
+                    joint.name()
+                );
+                continue;
+            }
+            tracker.correct(joint, point_in_image);
+            track.points_in_image = tracker.output_points();
+            track.confidence[joint.index()] = 1.0;
+            tracing::info!(
+                joint = joint.name(),
+                x = point_in_image.x,
+                y = point_in_image.y,
+                "corrected"
+            );
         }
     }
 }
@@ -318,7 +389,8 @@ impl Stage for TrackStage {
                 Ok(tracker) => self.tracker = Some((session.id, tracker)),
                 Err(error) => {
                     self.tracker = None;
-                    init_failed(&self.board, session.subject.origin, error)?;
+                    self.control.board.report_start_failed(session.id);
+                    init_failed(&self.control.board, session.subject.origin, error)?;
                     return Ok(None);
                 }
             }
@@ -337,7 +409,11 @@ impl Stage for TrackStage {
                 _ => return Ok(None),
             }
         };
-        self.board.report_tracking(session.id, track.lost);
+        let mut track = track;
+        if !track.lost {
+            self.apply_corrections(session.id, &mut track);
+        }
+        self.control.board.report_tracking(session.id, track.lost);
         Ok(Some(Tracked {
             frame,
             seg,
@@ -530,5 +606,54 @@ mod tests {
         assert_eq!(board.state(), DaemonState::LearningBackground);
         assert_eq!(board.session(), 0);
         assert_eq!(camera.take_request(), Some(ControlRequest::Unlock));
+    }
+
+    #[test]
+    fn a_session_the_tracker_could_not_start_ends_and_automatic_init_is_armed_again() {
+        let board = Arc::new(StatusBoard::new());
+        let channels = control_channels();
+        let mut stage = SegmentStage::new(
+            &SegmentConfig::default(),
+            PhaseMachine::live(0.1, true),
+            StageControl {
+                board: board.clone(),
+                commands: Some(channels.segment),
+            },
+        );
+        let mut index = 0;
+        let mut feed = |stage: &mut SegmentStage, person: bool| {
+            let out = stage.process(msg(index, frame(person))).expect("frame");
+            index += 1;
+            out
+        };
+        for _ in 0..4 {
+            feed(&mut stage, false);
+        }
+        feed(&mut stage, true);
+        assert_eq!(board.state(), DaemonState::Initialising);
+        let mut points = [glam::Vec2::new(80.0, 60.0); crate::skeleton::JOINT_COUNT];
+        points[crate::skeleton::Joint::Head.index()] = glam::Vec2::new(80.0, 25.0);
+        let subject = Subject {
+            init: crate::skeleton::InitPoints {
+                frame: 0,
+                points_in_image: points,
+            },
+            skeleton: crate::skeleton::synthetic_skeleton().expect("skeleton"),
+            origin: InitOrigin::Auto,
+        };
+        stage.machine.auto_placed(subject);
+        let started = feed(&mut stage, true).expect("the session's first frame");
+        assert!(started.starts);
+        let id = started.session.id;
+        assert!(feed(&mut stage, true).is_some(), "the session goes on");
+        // The tracker refuses the session's start.
+        board.report_start_failed(id);
+        assert!(feed(&mut stage, true).is_none(), "the session ended");
+        assert_eq!(board.state(), DaemonState::Initialising);
+        assert_eq!(board.session(), 0);
+        assert!(
+            stage.machine.wants_auto_init(),
+            "automatic initialisation tries again"
+        );
     }
 }
