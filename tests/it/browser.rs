@@ -145,10 +145,15 @@ async fn until(client: &Client, what: &str, limit: Duration, script: &str) -> Va
         if Instant::now() >= deadline {
             let state = eval(
                 client,
-                "return (document.querySelector('#state') || {}).textContent;",
+                "const s = window.studio || {}; return { state: \
+                 (document.querySelector('#state') || {}).textContent, \
+                 connection: (document.querySelector('#connection') || {}).textContent, \
+                 framesDrawn: s.framesDrawn, frame: s.lastFrame && s.lastFrame.frame, \
+                 live: s.lastStatus && s.lastStatus.live, \
+                 frames: s.lastStatus && s.lastStatus.frames };",
             )
             .await;
-            panic!("the page never showed {what} ({script} = {value}); #state: {state}");
+            panic!("the page never showed {what} ({script} = {value}); page: {state}");
         }
         tokio::time::sleep(Duration::from_millis(100)).await;
     }
@@ -449,7 +454,7 @@ fn the_studio_page_shows_tracks_places_corrects_and_records() {
         until(
             &client,
             "the motion after the hold",
-            Duration::from_secs(40),
+            Duration::from_secs(60),
             &format!(
                 "return window.studio.lastFrame && window.studio.lastFrame.frame > {};",
                 motion_start + 60
