@@ -134,6 +134,11 @@ pub struct CaptureConfig {
     /// Without `--init`: seconds of frames learnt as the empty scene before
     /// the daemon waits for the subject (`POST /background` learns again).
     pub background_s: f64,
+    /// Width in pixels of the image segmentation and tracking work on: a
+    /// wider input (a 1280×720 or 1920×1080 webcam) is decoded or scaled
+    /// to this width, keeping its aspect ratio; every output stays in the
+    /// input's pixels. 0: the input's own size.
+    pub working_width: u32,
 }
 
 /// `capture.format`.
@@ -200,6 +205,7 @@ impl Default for CaptureConfig {
             format: CameraFormatConfig::Auto,
             lock_controls: true,
             background_s: DEFAULT_BACKGROUND_S,
+            working_width: DEFAULT_WORKING_WIDTH,
         }
     }
 }
@@ -244,6 +250,16 @@ const MAX_HEIGHT_CM: f32 = 250.0;
 const MAX_FPS: f64 = 1000.0;
 /// Largest camera side asked for: 8K video is 7680 wide.
 const MAX_CAMERA_SIDE: u32 = 8192;
+
+/// `capture.working_width` by default: the seed paper's and the common
+/// webcam's 640 pixels, the width every stage's pixel constants and every
+/// accuracy figure were measured at (a 640×480 input is not scaled).
+pub const DEFAULT_WORKING_WIDTH: u32 = 640;
+
+/// Narrowest working image: a standing person in a 4:3 frame is then
+/// still about 100 pixels tall, where the segment stage's smallest blobs
+/// and the tracker's capsules stay several pixels wide.
+const MIN_WORKING_WIDTH: u32 = 160;
 // Beyond this a queue only hides lag behind memory.
 const MAX_QUEUE_CAPACITY: usize = 1024;
 
@@ -291,6 +307,13 @@ impl Config {
         if !(1..=MAX_CAMERA_SIDE).contains(&w) || !(1..=MAX_CAMERA_SIDE).contains(&h) {
             problems.push(format!(
                 "capture.width/height = {w}x{h}: each must be between 1 and {MAX_CAMERA_SIDE}"
+            ));
+        }
+        let ww = self.capture.working_width;
+        if !(ww == 0 || (MIN_WORKING_WIDTH..=MAX_CAMERA_SIDE).contains(&ww) && ww % 2 == 0) {
+            problems.push(format!(
+                "capture.working_width = {ww}: must be 0 (the input's width) or an even number \
+                 between {MIN_WORKING_WIDTH} and {MAX_CAMERA_SIDE}"
             ));
         }
         let q = self.pipeline.queue_capacity;

@@ -91,6 +91,7 @@ fn convert(args: &ConvertArgs) -> Result<(), AppError> {
         fps_override: fps_override(&config),
         pacing: Pacing::Fast,
         loop_playback: false,
+        working_width: config.capture.working_width,
     };
     let source = capture::open_replay(&args.input, &options)?;
     let init = match &args.init {
@@ -275,6 +276,7 @@ fn open_file_source(path: &Path, config: &Config) -> Result<Box<dyn FrameSource>
             PacingConfig::Fast => Pacing::Fast,
         },
         loop_playback: config.capture.loop_playback,
+        working_width: config.capture.working_width,
     };
     Ok(Box::new(capture::open_replay(path, &options)?))
 }
@@ -294,7 +296,9 @@ fn live_options(config: &Config) -> capture::live::LiveOptions {
     };
     // The segment stage locks the controls when the background is learnt
     // (`SegmentStage::with_camera_controls`), not a timer.
-    capture::live::LiveOptions::new(request, None)
+    let mut options = capture::live::LiveOptions::new(request, None);
+    options.working_width = config.capture.working_width;
+    options
 }
 
 #[cfg(target_os = "linux")]
@@ -421,10 +425,16 @@ fn fps_override(config: &Config) -> Option<f64> {
 /// frame, the initial frame inside the recording), then builds the
 /// skeleton, which fails on bones too short to measure.
 fn load_init(path: &Path, source: &dyn FrameSource, config: &Config) -> Result<Subject, AppError> {
-    let init = InitPoints::read_file(path)?;
+    let mut init = InitPoints::read_file(path)?;
     let origin = path.display().to_string();
-    let (width, height) = source.frame_size();
+    let scale = source.scale();
+    let (width, height) = scale.input_size;
     init.check_inside(width, height, &origin)?;
+    // The file's points are the input's pixels; the stages work on the
+    // working image's.
+    for p in &mut init.points_in_image {
+        *p = scale.to_work(*p);
+    }
     if let Some(count) = source.frame_count_hint() {
         if init.frame >= count {
             return Err(AppError::Init(InitError::Invalid {

@@ -14,10 +14,11 @@ pub fn print_summary(result: &EstimateResult, outputs: &Outputs) {
     );
     for stage in &report.stages {
         println!(
-            "  {:<13} {:>8.3} ms/frame mean, {:>8.3} p99",
+            "  {:<13} {:>8.3} ms/frame mean, {:>8.3} p99, {:>8.3} CPU",
             stage.name,
             stage.mean_process.as_secs_f64() * 1e3,
-            stage.p99_process.as_secs_f64() * 1e3
+            stage.p99_process.as_secs_f64() * 1e3,
+            stage.mean_cpu.as_secs_f64() * 1e3
         );
     }
     if let Some(accepted) = &result.init.accepted {

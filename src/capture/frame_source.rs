@@ -4,7 +4,7 @@
 
 use super::live::{CameraControls, LiveCounters};
 use super::replay::ReplaySource;
-use crate::image::ImageBgr8;
+use crate::image::{ImageBgr8, WorkScale};
 use crate::pipeline::Source;
 
 /// A pipeline source of BGR frames that can describe itself.
@@ -12,8 +12,17 @@ pub trait FrameSource: Source<Out = ImageBgr8> {
     /// Frames per second (a file's or override; what a camera's driver set).
     fn fps(&self) -> f64;
 
-    /// Width and height of every frame, in pixels.
+    /// Width and height of every frame delivered, in pixels: the working
+    /// size of [`FrameSource::scale`].
     fn frame_size(&self) -> (u32, u32);
+
+    /// The input's size (the camera's or file's) and the working size the
+    /// frames are delivered at; points shown to the user are in the
+    /// input's pixels ([`WorkScale::to_input`]). Not scaled by default.
+    fn scale(&self) -> WorkScale {
+        let (width, height) = self.frame_size();
+        WorkScale::identity(width, height)
+    }
 
     /// Frames in the input when known (a file); `None` for a camera.
     fn frame_count_hint(&self) -> Option<u64>;
@@ -44,6 +53,10 @@ impl FrameSource for ReplaySource {
 
     fn frame_size(&self) -> (u32, u32) {
         ReplaySource::frame_size(self)
+    }
+
+    fn scale(&self) -> WorkScale {
+        ReplaySource::scale(self)
     }
 
     fn frame_count_hint(&self) -> Option<u64> {

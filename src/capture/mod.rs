@@ -9,11 +9,13 @@
 mod error;
 mod folder;
 mod frame_source;
+mod libav;
 pub mod live;
 #[cfg(feature = "nokhwa")]
 pub mod nokhwa;
 mod pacing;
 mod replay;
+pub mod scale;
 #[cfg(target_os = "linux")]
 pub mod v4l2;
 

@@ -9,8 +9,10 @@ use opencv::{imgcodecs, videoio};
 
 use super::error::CaptureError;
 use super::folder::list_frames;
+use super::libav::LibavReader;
 use super::pacing::{Pacer, Pacing};
-use crate::image::ImageBgr8;
+use super::scale::{jpeg_to_work, mat_to_work};
+use crate::image::{ImageBgr8, WorkScale};
 use crate::pipeline::{Source, Sourced, StageError};
 
 /// Frame rate assumed for an image folder without `fps_override`, and for a
@@ -41,12 +43,26 @@ pub struct ReplayOptions {
     /// numbering goes on across passes (pass × frame count + index), so
     /// media time never goes back.
     pub loop_playback: bool,
+    /// Frames are decoded or scaled to this width (`capture.working_width`;
+    /// 0 or at least the input's width: the input's size), see
+    /// [`WorkScale::from_working_width`].
+    pub working_width: u32,
 }
+
+/// OpenCV's FFmpeg reader hands over the compressed packets instead of
+/// decoded frames with this `CAP_PROP_FORMAT` value (its "raw mode").
+const CAP_FORMAT_RAW_PACKETS: f64 = -1.0;
 
 enum Reader {
     Video {
         capture: videoio::VideoCapture,
+        /// An MJPEG stream read as its JPEG packets, each decoded at the
+        /// working size by libjpeg's DCT scaling.
+        raw_jpeg: bool,
     },
+    /// A scaled video other than MJPEG: libav, scaling inside the colour
+    /// conversion.
+    Libav(Box<LibavReader>),
     Folder {
         files: Vec<PathBuf>,
         /// Index in `files` of the next image to read.
@@ -59,7 +75,8 @@ pub struct ReplaySource {
     path: PathBuf,
     reader: Reader,
     fps: f64,
-    frame_size: (u32, u32),
+    /// The input's size and the size frames are delivered at.
+    scale: WorkScale,
     frame_count_hint: Option<u64>,
     options: ReplayOptions,
     pacer: Pacer,
@@ -76,7 +93,7 @@ impl std::fmt::Debug for ReplaySource {
         f.debug_struct("ReplaySource")
             .field("path", &self.path)
             .field("fps", &self.fps)
-            .field("frame_size", &self.frame_size)
+            .field("scale", &self.scale)
             .field("frame_count_hint", &self.frame_count_hint)
             .field("options", &self.options)
             .field("emitted", &self.emitted)
@@ -107,17 +124,19 @@ pub fn open_replay(
             source,
         },
     })?;
-    let (reader, container_fps, frame_count_hint) = if metadata.is_dir() {
+    let (reader, container_fps, frame_count_hint, input_size) = if metadata.is_dir() {
         open_folder(path)?
     } else {
-        open_video(path)?
+        open_video(path, options.working_width)?
     };
     let fps = choose_fps(path, options.fps_override, container_fps);
     let mut source = ReplaySource {
         path: path.to_path_buf(),
         reader,
         fps,
-        frame_size: (0, 0),
+        // Until the first frame has fixed the size (a folder's, or a
+        // video whose container states none).
+        scale: WorkScale::from_working_width(input_size, options.working_width),
         frame_count_hint,
         options: options.clone(),
         pacer: Pacer::new(fps),
@@ -128,8 +147,17 @@ pub fn open_replay(
     let first = source.read_raw()?.ok_or_else(|| CaptureError::ZeroFrames {
         path: path.to_path_buf(),
     })?;
-    source.frame_size = (first.width, first.height);
-    source.pending = Some(first);
+    if input_size == (0, 0) {
+        // A folder: the first image's size is the input's; it is scaled
+        // here like every later one.
+        let scale =
+            WorkScale::from_working_width((first.width, first.height), options.working_width);
+        source.scale = scale;
+        source.pending =
+            Some(scale_image(&first, &scale).map_err(|reason| source.decode_error(reason))?);
+    } else {
+        source.pending = Some(first);
+    }
     Ok(source)
 }
 
@@ -147,18 +175,42 @@ fn choose_fps(path: &Path, fps_override: Option<f64>, container_fps: Option<f64>
     }
 }
 
-type Opened = (Reader, Option<f64>, Option<u64>);
+/// The reader, the frame rate and count when known, and the input's size
+/// ((0, 0) until the first frame for a folder).
+type Opened = (Reader, Option<f64>, Option<u64>, (u32, u32));
 
-fn open_video(path: &Path) -> Result<Opened, CaptureError> {
-    let (capture, fps, count) = open_capture(path)?;
-    Ok((Reader::Video { capture }, fps, count))
+fn open_video(path: &Path, working_width: u32) -> Result<Opened, CaptureError> {
+    let (capture, fps, count, size, raw_jpeg) = open_capture(path, working_width)?;
+    let scale = WorkScale::from_working_width(size, working_width);
+    if !scale.is_identity() && !raw_jpeg {
+        match LibavReader::open(path, Some(scale.work_size)) {
+            Ok(reader) => return Ok((Reader::Libav(Box::new(reader)), fps, count, size)),
+            // OpenCV opened it: read it there and resize.
+            Err(reason) => tracing::debug!(
+                path = %path.display(),
+                "libav refused the file, OpenCV reads it: {reason}"
+            ),
+        }
+    }
+    Ok((Reader::Video { capture, raw_jpeg }, fps, count, size))
 }
 
 /// Opens a video with the FFmpeg backend; also its frame rate and frame
-/// count where the container states them.
+/// count where the container states them, its frame size, and whether it
+/// is read as JPEG packets (an MJPEG stream wider than `working_width`).
 fn open_capture(
     path: &Path,
-) -> Result<(videoio::VideoCapture, Option<f64>, Option<u64>), CaptureError> {
+    working_width: u32,
+) -> Result<
+    (
+        videoio::VideoCapture,
+        Option<f64>,
+        Option<u64>,
+        (u32, u32),
+        bool,
+    ),
+    CaptureError,
+> {
     // Tell "cannot read the file" (permissions) from "not a video".
     std::fs::File::open(path).map_err(|source| CaptureError::Unreadable {
         path: path.to_path_buf(),
@@ -183,17 +235,61 @@ fn open_capture(
         .ok()
         .filter(|c| c.is_finite() && *c >= 1.0)
         .map(|c| c.round() as u64);
-    Ok((capture, fps, count))
+    let dimension = |prop| {
+        capture
+            .get(prop)
+            .ok()
+            .filter(|v| v.is_finite() && *v >= 1.0)
+            .map_or(0, |v| v.round() as u32)
+    };
+    let size = (
+        dimension(videoio::CAP_PROP_FRAME_WIDTH),
+        dimension(videoio::CAP_PROP_FRAME_HEIGHT),
+    );
+    let scaled = !WorkScale::from_working_width(size, working_width).is_identity();
+    let mut capture = capture;
+    let raw_jpeg = scaled
+        && is_mjpeg(&capture)
+        && capture
+            .set(videoio::CAP_PROP_FORMAT, CAP_FORMAT_RAW_PACKETS)
+            .unwrap_or(false);
+    Ok((capture, fps, count, size, raw_jpeg))
+}
+
+/// Whether the video stream is Motion JPEG (each packet one JPEG image).
+fn is_mjpeg(capture: &videoio::VideoCapture) -> bool {
+    let Ok(code) = capture.get(videoio::CAP_PROP_FOURCC) else {
+        return false;
+    };
+    let bytes = (code as u32).to_le_bytes();
+    matches!(
+        &bytes,
+        b"MJPG" | b"mjpg" | b"MJPA" | b"AVRn" | b"jpeg" | b"JPEG"
+    )
 }
 
 fn open_folder(path: &Path) -> Result<Opened, CaptureError> {
     let files = list_frames(path)?;
     let count = files.len() as u64;
-    Ok((Reader::Folder { files, next: 0 }, None, Some(count)))
+    Ok((Reader::Folder { files, next: 0 }, None, Some(count), (0, 0)))
+}
+
+/// A full-size frame at `scale`'s working size (itself when not scaled).
+fn scale_image(image: &ImageBgr8, scale: &WorkScale) -> Result<ImageBgr8, String> {
+    if scale.is_identity() {
+        return Ok(image.clone());
+    }
+    let mat = Mat::new_rows_cols_with_bytes::<opencv::core::Vec3b>(
+        image.height as i32,
+        image.width as i32,
+        &image.data,
+    )
+    .map_err(|e| format!("wrap frame: {e}"))?;
+    mat_to_work(&mat, scale.work_size)
 }
 
 /// Copies an 8-bit BGR `Mat` into an [`ImageBgr8`].
-pub(crate) fn image_from_mat(mat: &Mat) -> Result<ImageBgr8, String> {
+pub(crate) fn image_from_mat(mat: &impl MatTraitConst) -> Result<ImageBgr8, String> {
     if mat.typ() != CV_8UC3 {
         return Err(format!(
             "expected 8-bit BGR pixels, got OpenCV type {}",
@@ -230,10 +326,15 @@ impl ReplaySource {
         self.fps
     }
 
-    /// Width and height of the frames in pixels (of the first frame; every
-    /// later frame must match).
+    /// Width and height of the frames delivered, in pixels (the working
+    /// size; every input frame must have the first one's size).
     pub fn frame_size(&self) -> (u32, u32) {
-        self.frame_size
+        self.scale.work_size
+    }
+
+    /// The input's size and the working size.
+    pub fn scale(&self) -> WorkScale {
+        self.scale
     }
 
     /// Frames in one pass, as the container states it (exact for an image
@@ -260,15 +361,27 @@ impl ReplaySource {
         }
     }
 
-    /// Reads the next frame of the current pass, checking its size.
+    /// Reads the next frame of the current pass, checking its size
+    /// against the input's, at the working size.
     fn read_raw(&mut self) -> Result<Option<ImageBgr8>, CaptureError> {
+        let scale = self.scale;
         let frame = match &mut self.reader {
-            Reader::Video { capture } => {
+            Reader::Video { capture, raw_jpeg } => {
+                let raw_jpeg = *raw_jpeg;
                 let mut mat = Mat::default();
                 let got = capture.read(&mut mat);
                 match got {
                     Ok(true) if !mat.empty() => {
-                        Some(image_from_mat(&mat).map_err(|reason| self.decode_error(reason))?)
+                        let frame = if raw_jpeg {
+                            let packet = mat
+                                .data_bytes()
+                                .map_err(|e| self.decode_error(e.to_string()))?;
+                            jpeg_to_work(packet, &scale)
+                        } else {
+                            self.check_mat_size(&mat)?;
+                            mat_to_work(&mat, scale.work_size)
+                        };
+                        Some(frame.map_err(|reason| self.decode_error(reason))?)
                     }
                     Ok(_) => {
                         self.check_early_end()?;
@@ -277,18 +390,36 @@ impl ReplaySource {
                     Err(e) => return Err(self.decode_error(e.to_string())),
                 }
             }
+            Reader::Libav(reader) => match reader.next_frame() {
+                Ok(Some(frame)) => Some(frame),
+                Ok(None) => {
+                    self.check_early_end()?;
+                    None
+                }
+                Err(reason) => return Err(self.decode_error(reason)),
+            },
             Reader::Folder { files, next } => {
                 let Some(file) = files.get(*next).cloned() else {
                     return Ok(None);
                 };
                 *next += 1;
-                Some(read_image(&file)?)
+                let image = read_image(&file)?;
+                self.check_size(&image)?;
+                Some(scale_image(&image, &scale).map_err(|reason| self.decode_error(reason))?)
             }
         };
         let Some(frame) = frame else { return Ok(None) };
-        self.check_size(&frame)?;
         self.read_in_pass += 1;
         Ok(Some(frame))
+    }
+
+    fn check_mat_size(&self, mat: &Mat) -> Result<(), CaptureError> {
+        let (width, height) = (mat.cols().max(0) as u32, mat.rows().max(0) as u32);
+        self.check_size(&ImageBgr8 {
+            width,
+            height,
+            data: Vec::new(),
+        })
     }
 
     fn check_early_end(&self) -> Result<(), CaptureError> {
@@ -303,8 +434,9 @@ impl ReplaySource {
         }
     }
 
+    /// The input frame `frame` (full size) against the input's size.
     fn check_size(&self, frame: &ImageBgr8) -> Result<(), CaptureError> {
-        let (width, height) = self.frame_size;
+        let (width, height) = self.scale.input_size;
         // (0, 0) until the first frame has fixed the size.
         if (width, height) == (0, 0) || (frame.width, frame.height) == (width, height) {
             return Ok(());
@@ -314,7 +446,7 @@ impl ReplaySource {
                 .get(next.saturating_sub(1))
                 .cloned()
                 .unwrap_or_else(|| self.path.clone()),
-            Reader::Video { .. } => self.path.clone(),
+            Reader::Video { .. } | Reader::Libav(_) => self.path.clone(),
         };
         Err(CaptureError::FrameSizeChanged {
             path,
@@ -329,10 +461,25 @@ impl ReplaySource {
     /// Back to the first frame for the next pass.
     fn rewind(&mut self) -> Result<(), CaptureError> {
         match &mut self.reader {
-            Reader::Video { capture } => {
+            Reader::Video { capture, raw_jpeg } => {
                 // Reopening is reliable where seeking to frame 0 is not for
                 // every container.
-                *capture = open_capture(&self.path)?.0;
+                let (reopened, _, _, _, raw) =
+                    open_capture(&self.path, self.options.working_width)?;
+                *capture = reopened;
+                *raw_jpeg = raw;
+            }
+            Reader::Libav(reader) => {
+                match LibavReader::open(&self.path, Some(self.scale.work_size)) {
+                    Ok(reopened) => **reader = reopened,
+                    Err(reason) => {
+                        return Err(CaptureError::Decode {
+                            path: self.path.clone(),
+                            frame: 0,
+                            reason,
+                        })
+                    }
+                }
             }
             Reader::Folder { next, .. } => *next = 0,
         }

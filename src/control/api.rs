@@ -27,6 +27,7 @@ use super::{
     CameraReader, CommandSender, InitOrigin, InitStatus, RecordCommand, SegmentCommand, SendError,
     StatusBoard, Subject,
 };
+use crate::image::WorkScale;
 use crate::pipeline::{DropCounts, NodeKind, StatsReader};
 use crate::skeleton::{InitPoints, Skeleton};
 
@@ -133,6 +134,9 @@ pub struct ApiContext {
     /// A camera source's own counts (driver drops, timeouts, reconnects);
     /// `None` for a replayed file.
     pub camera: Option<CameraReader>,
+    /// The input's pixels (those of a posted init) and the working image's
+    /// (those the stages take).
+    pub scale: WorkScale,
 }
 
 /// A bound control API server.
@@ -492,14 +496,21 @@ pub fn parse_init(body: &[u8], ctx: &ApiContext) -> Result<Subject, Reply> {
         .map_err(|e| Reply::error(400, format!("{INIT_ORIGIN}: malformed JSON: {e}")))?;
     let init =
         InitPoints::parse(text, INIT_ORIGIN).map_err(|e| Reply::error(422, e.to_string()))?;
-    let (width, height) = ctx.board.frame_size().ok_or_else(|| {
+    ctx.board.frame_size().ok_or_else(|| {
         Reply::error(
             409,
             "no frame has arrived yet, so the points cannot be checked against the image; try again",
         )
     })?;
+    let (width, height) = ctx.scale.input_size;
+    let mut init = init;
     init.check_inside(width, height, INIT_ORIGIN)
         .map_err(|e| Reply::error(422, e.to_string()))?;
+    // The points are the input's pixels; the stages work on the working
+    // image's.
+    for p in &mut init.points_in_image {
+        *p = ctx.scale.to_work(*p);
+    }
     let skeleton = Skeleton::from_init_points(&init, ctx.subject_height_cm)
         .map_err(|e| Reply::error(422, format!("{INIT_ORIGIN}: {e}")))?;
     Ok(Subject {

@@ -35,9 +35,10 @@ use crate::control::{
     PhaseMachine, RecordCommand, StatusBoard, StreamStatus, Subject,
 };
 use crate::output::{
-    DebugVideoSink, JsonLinesSink, MasksSink, MotionFrame, OutputError, RecordSink, StreamError,
-    StreamHeader, StreamServer, StreamSink, StreamStats, TakeCommand, TakeFrame, TakeReport,
-    TakeSummary, TakesConfig, TakesSink, VmcError, VmcSender, VmcSink,
+    image_in_input, mask_in_input, DebugVideoSink, JsonLinesSink, MasksSink, MotionFrame,
+    OutputError, RecordSink, StreamError, StreamHeader, StreamServer, StreamSink, StreamStats,
+    TakeCommand, TakeFrame, TakeReport, TakeSummary, TakesConfig, TakesSink, VmcError, VmcSender,
+    VmcSink,
 };
 use crate::pipeline::{
     map_sink, EdgeConfig, Msg, Pipeline, PipelineError, RunOptions, RunReport, ShutdownError,
@@ -203,15 +204,19 @@ fn take_frames() -> impl FnMut(&Msg<FrameResult>) -> Result<TakeFrame, StageErro
     }
 }
 
-/// The debug video's frame: the input with the segmentation and the
-/// tracked skeleton drawn over it.
+/// The debug video's frame: the working image with the segmentation and
+/// the tracked skeleton drawn over it, at the input's size.
 fn debug_frame(msg: &Msg<FrameResult>) -> Result<crate::image::ImageBgr8, StageError> {
     let FrameResult {
-        frame, seg, track, ..
+        frame,
+        seg,
+        track,
+        scale,
+        ..
     } = &msg.payload;
     let mut image = draw_debug(frame, seg).map_err(StageError::frame)?;
     draw_track(&mut image, track).map_err(StageError::frame)?;
-    Ok(image)
+    image_in_input(&image, scale).map_err(StageError::frame)
 }
 
 /// Runs capture → segment → track → solve → outputs until the end of the
@@ -234,6 +239,7 @@ pub fn estimate(
         None => None,
     };
     let fps = source.fps();
+    let scale = source.scale();
     let frame_time_s = 1.0 / fps;
     let camera_counters = source.live_counters();
     let board = Arc::new(StatusBoard::new());
@@ -281,6 +287,7 @@ pub fn estimate(
         .filter(|_| config.capture.lock_controls);
     let placer = AutoPlacer::new(&config.autoinit, config.subject.height_cm, reinit_on_leave);
     let segment = segment
+        .with_scale(scale)
         .with_camera_controls(camera)
         .with_auto_placer(placer);
     let graph = Pipeline::source("capture", source)
@@ -332,7 +339,7 @@ pub fn estimate(
         let sink = map_sink(JsonLinesSink::create(path)?, |msg: &Msg<FrameResult>| {
             let line = msg
                 .payload
-                .track
+                .track_in_input()
                 .to_track_line(msg.header.source_seq, msg.header.frame_time_s);
             Ok(line)
         });
@@ -340,14 +347,15 @@ pub fn estimate(
     }
     if let Some(path) = &outputs.segments_out {
         let sink = map_sink(JsonLinesSink::create(path)?, |msg: &Msg<FrameResult>| {
-            serde_json::to_string(&msg.payload.seg.record(msg.header.source_seq))
-                .map_err(StageError::fatal)
+            let record = msg.payload.seg.record(msg.header.source_seq);
+            serde_json::to_string(&record.to_input(&msg.payload.scale)).map_err(StageError::fatal)
         });
         graph = graph.sink("segments-out", sink, block);
     }
     if let Some(dir) = &outputs.masks_out {
         let sink = map_sink(MasksSink::create(dir)?, |msg: &Msg<FrameResult>| {
-            Ok(msg.payload.seg.silhouette.clone())
+            mask_in_input(&msg.payload.seg.silhouette, &msg.payload.scale)
+                .map_err(StageError::frame)
         });
         graph = graph.sink("masks-out", sink, block);
     }
@@ -404,6 +412,7 @@ pub fn estimate(
                 stats: handle.stats_reader(),
                 subject_height_cm: config.subject.height_cm,
                 camera: camera_counters.map(camera_reader),
+                scale,
             };
             match spawn_api(server, ctx) {
                 Ok(thread) => Some(thread),

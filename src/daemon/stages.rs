@@ -14,7 +14,7 @@ use crate::control::{
     drain, DaemonState, InitOrigin, PhaseMachine, SegmentAction, SegmentCommand, Session,
     StatusBoard, Subject,
 };
-use crate::image::ImageBgr8;
+use crate::image::{ImageBgr8, WorkScale};
 use crate::output::MotionFrame;
 use crate::pipeline::{Msg, Stage, StageError};
 use crate::segment::{SegmentConfig, Segmentation, Segmenter};
@@ -42,6 +42,9 @@ pub struct SegmentStage {
     learning_background: bool,
     /// Automatic initialisation (`--init auto`, `{"auto": true}`).
     auto: Option<AutoPlacer>,
+    /// The input's size and the working size of the frames that arrive;
+    /// `None`: the frames are the input's.
+    scale: Option<WorkScale>,
 }
 
 impl SegmentStage {
@@ -62,7 +65,20 @@ impl SegmentStage {
             camera: None,
             learning_background: false,
             auto: None,
+            scale: None,
         }
+    }
+
+    /// The frames arrive at `scale.work_size`, scaled from an input of
+    /// `scale.input_size` (see [`crate::capture::FrameSource::scale`]).
+    pub fn with_scale(mut self, scale: WorkScale) -> SegmentStage {
+        self.scale = Some(scale);
+        self
+    }
+
+    fn scale_of(&self, frame: &ImageBgr8) -> WorkScale {
+        self.scale
+            .unwrap_or_else(|| WorkScale::identity(frame.width, frame.height))
     }
 
     /// Places the initial points automatically when the machine wants it
@@ -139,10 +155,12 @@ impl SegmentStage {
         let mut last = None;
         if relearn {
             if let (Some(session), Some(image)) = (self.session.take(), frame.take()) {
+                let scale = self.scale_of(&image);
                 last = match self.segmenter.process(&image) {
                     Ok(seg) => Some(Segmented {
                         frame: Arc::new(image),
                         seg: Arc::new(seg),
+                        scale,
                         session,
                         starts: false,
                         ends: true,
@@ -202,7 +220,10 @@ impl Stage for SegmentStage {
         let Some(frame) = frame else {
             return Ok(None);
         };
-        self.control.board.set_frame_size(frame.width, frame.height);
+        let scale = self.scale_of(&frame);
+        // The API checks posted points against the input's size.
+        let (input_width, input_height) = scale.input_size;
+        self.control.board.set_frame_size(input_width, input_height);
         let action = self
             .machine
             .next_action(msg.header.source_seq, msg.header.frame_time_s);
@@ -256,6 +277,7 @@ impl Stage for SegmentStage {
         Ok(Some(Segmented {
             frame: Arc::new(frame),
             seg: Arc::new(seg),
+            scale,
             session,
             starts,
             ends: left,
@@ -308,6 +330,7 @@ impl Stage for TrackStage {
         let Segmented {
             frame,
             seg,
+            scale,
             session,
             starts,
             ends,
@@ -341,6 +364,7 @@ impl Stage for TrackStage {
         Ok(Some(Tracked {
             frame,
             seg,
+            scale,
             track,
             session,
             starts,
@@ -374,6 +398,7 @@ impl Stage for SolveStage {
         let Tracked {
             frame,
             seg,
+            scale,
             track,
             session,
             starts,
@@ -412,6 +437,7 @@ impl Stage for SolveStage {
         Ok(Some(FrameResult {
             frame,
             seg,
+            scale,
             track,
             motion,
             session,

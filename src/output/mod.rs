@@ -3,6 +3,7 @@
 //! result it needs): the take recorders, the JSON Lines and mask files,
 //! the debug video, the live BVH stream and the VMC sender.
 mod debug_video;
+mod in_input;
 mod jsonl;
 mod recorder;
 mod stream;
@@ -12,6 +13,7 @@ mod video;
 pub mod vmc;
 
 pub use debug_video::DebugVideoSink;
+pub use in_input::{image_in_input, mask_in_input};
 pub use jsonl::{JsonLinesSink, MasksSink};
 pub use recorder::{MotionFrame, Recorder};
 pub use stream::{

@@ -14,7 +14,7 @@ use crossbeam_channel::{Receiver, RecvTimeoutError, Sender};
 use super::edge::{new_edge, EdgeConfig, EdgeRx, EdgeTx, Emit, EmitOutcome, FanOut, POLL_INTERVAL};
 use super::msg::{Header, Msg};
 use super::stage::{Sink, Source, Stage, StageError};
-use super::stats::{NodeKind, StageStats, StatsCell, StatsTable};
+use super::stats::{CallTimer, NodeKind, StageStats, StatsCell, StatsTable};
 
 /// Default time the drain may go without progress once a stop is requested
 /// or the input ends; no frame takes a healthy stage anywhere near 5 s, so
@@ -585,9 +585,9 @@ fn source_loop<S: Source>(
             set_source_end(end_slot, StopReason::Stopped);
             return Ok(());
         }
-        let started = Instant::now();
+        let timer = CallTimer::start();
         let item = source.next();
-        cell.record_process(started.elapsed());
+        timer.finish(cell);
         match item {
             Ok(None) => {
                 set_source_end(end_slot, StopReason::EndOfInput);
@@ -654,9 +654,9 @@ fn stage_loop<St: Stage>(
     while let Some(msg) = receive(&rx.rx, flags) {
         cell.count_in_aged(msg.header.capture_time.elapsed());
         let header = msg.header;
-        let started = Instant::now();
+        let timer = CallTimer::start();
         let result = stage.process(msg);
-        cell.record_process(started.elapsed());
+        timer.finish(cell);
         match result {
             Ok(Some(payload)) => {
                 cell.count_out();
@@ -698,9 +698,9 @@ fn sink_loop<K: Sink>(
     while let Some(msg) = receive(&rx.rx, flags) {
         cell.count_in_aged(msg.header.capture_time.elapsed());
         let seq = msg.header.seq;
-        let started = Instant::now();
+        let timer = CallTimer::start();
         let result = sink.consume(msg);
-        cell.record_process(started.elapsed());
+        timer.finish(cell);
         match result {
             Ok(()) => cell.count_out(),
             Err(StageError::Frame(error)) => {

@@ -74,6 +74,12 @@ pub struct StageStats {
     /// 99th percentile of the per-frame call time over the last
     /// [`P99_WINDOW_FRAMES`] frames.
     pub p99_process: Duration,
+    /// Mean CPU time of the node's own thread in the per-frame call (the
+    /// thread's clock): unlike `mean_process`, not lengthened while the
+    /// thread waits for a core that other threads hold, so it is the figure
+    /// to hold beside a single-threaded bench of the same stage. Zero where
+    /// the system has no thread clock.
+    pub mean_cpu: Duration,
     /// Mean age of the messages when this node took them (capture time to
     /// receipt: queueing plus upstream processing); zero for the source.
     pub mean_latency: Duration,
@@ -93,6 +99,7 @@ struct Counters {
     frames_in: u64,
     frames_out: u64,
     total_process: Duration,
+    total_cpu: Duration,
     processed: u64,
     recent_process: VecDeque<Duration>,
     total_latency: Duration,
@@ -166,9 +173,17 @@ impl StatsCell {
         self.with(|c| c.frames_out += 1);
     }
 
+    #[cfg(test)]
     pub(crate) fn record_process(&self, elapsed: Duration) {
+        self.record_call(elapsed, Duration::ZERO);
+    }
+
+    /// A per-frame call that took `elapsed` of wall time and `cpu` of the
+    /// thread's CPU time.
+    pub(crate) fn record_call(&self, elapsed: Duration, cpu: Duration) {
         self.with(|c| {
             c.total_process += elapsed;
+            c.total_cpu += cpu;
             c.processed += 1;
             push_window(&mut c.recent_process, elapsed);
         });
@@ -191,6 +206,7 @@ impl StatsCell {
             frames_out: c.frames_out,
             mean_process: mean(c.total_process, c.processed),
             p99_process: percentile(&c.recent_process, TAIL_PERCENTILE),
+            mean_cpu: mean(c.total_cpu, c.processed),
             mean_latency: if self.kind == NodeKind::Source {
                 Duration::ZERO
             } else {
@@ -231,6 +247,31 @@ pub(crate) fn percentile(samples: &VecDeque<Duration>, q: f64) -> Duration {
     sorted[rank.clamp(1, sorted.len()) - 1]
 }
 
+/// Times one per-frame call on the wall clock and the calling thread's
+/// CPU clock.
+pub(crate) struct CallTimer {
+    wall: std::time::Instant,
+    cpu: Option<cpu_time::ThreadTime>,
+}
+
+impl CallTimer {
+    pub(crate) fn start() -> CallTimer {
+        CallTimer {
+            wall: std::time::Instant::now(),
+            cpu: cpu_time::ThreadTime::try_now().ok(),
+        }
+    }
+
+    /// Records the call on `cell`.
+    pub(crate) fn finish(self, cell: &StatsCell) {
+        let cpu = self
+            .cpu
+            .and_then(|t| t.try_elapsed().ok())
+            .unwrap_or_default();
+        cell.record_call(self.wall.elapsed(), cpu);
+    }
+}
+
 /// A table of stats, one row per node, for the end-of-run log.
 #[derive(Debug, Clone, Copy)]
 pub struct StatsTable<'a>(pub &'a [StageStats]);
@@ -250,12 +291,13 @@ impl fmt::Display for StatsTable<'_> {
             .max(5);
         writeln!(
             f,
-            "{:<name_width$} {:<6} {:>8} {:>8} {:>9} {:>9} {:>9} {:>9} {:>11} {:>8} {:>8} {:>8} {:>8}",
+            "{:<name_width$} {:<6} {:>8} {:>8} {:>9} {:>9} {:>9} {:>9} {:>9} {:>11} {:>8} {:>8} {:>8} {:>8}",
             "stage",
             "kind",
             "in",
             "out",
             "mean ms",
+            "cpu ms",
             "p99 ms",
             "age ms",
             "age p99",
@@ -269,12 +311,13 @@ impl fmt::Display for StatsTable<'_> {
             let queue = format!("{}/{}", s.queue_depth, s.queue_depth_max);
             writeln!(
                 f,
-                "{:<name_width$} {:<6} {:>8} {:>8} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>11} {:>8} {:>8} {:>8} {:>8}",
+                "{:<name_width$} {:<6} {:>8} {:>8} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>9.3} {:>11} {:>8} {:>8} {:>8} {:>8}",
                 s.name,
                 s.kind.to_string(),
                 s.frames_in,
                 s.frames_out,
                 ms(s.mean_process),
+                ms(s.mean_cpu),
                 ms(s.p99_process),
                 ms(s.mean_latency),
                 ms(s.p99_latency),

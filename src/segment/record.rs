@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use super::cv::gray_view;
 use super::{ExtremityLabel, SegmentError, Segmentation, SkinLabel};
-use crate::image::ImageGray8;
+use crate::image::{ImageGray8, WorkScale};
 
 /// One `--segments-out` line (issue 3): `{frame, centroid, axis_deg,
 /// head_top, skin: [{label, center, area}], extremities: [{label, point,
@@ -73,6 +73,36 @@ impl Segmentation {
     }
 }
 
+impl SegmentRecord {
+    /// The record of a working image in the input's pixels: points scaled
+    /// per axis, blob areas by both scales, L by their geometric mean, and
+    /// the axis angle turned as the per-axis scale turns its direction.
+    pub fn to_input(mut self, scale: &WorkScale) -> SegmentRecord {
+        if scale.is_identity() {
+            return self;
+        }
+        let s = scale.input_from_work();
+        let point = |p: [f32; 2]| [p[0] * s.x, p[1] * s.y];
+        self.centroid = self.centroid.map(point);
+        self.head_top = self.head_top.map(point);
+        // The axis is (sin a, -cos a) from the image's up direction.
+        self.axis_deg = self.axis_deg.map(|a| {
+            let a = a.to_radians();
+            (s.x * a.sin()).atan2(s.y * a.cos()).to_degrees()
+        });
+        for blob in &mut self.skin {
+            blob.center = point(blob.center);
+            blob.area = scale.area_to_input(blob.area);
+        }
+        let length = (s.x * s.y).sqrt();
+        for e in &mut self.extremities {
+            e.point = point(e.point);
+            e.l_value *= length;
+        }
+        self
+    }
+}
+
 /// The `--masks-out` file name of input frame `frame`: five digits, `.png`.
 pub fn mask_file_name(frame: u64) -> String {
     format!("{frame:05}.png")
@@ -101,6 +131,39 @@ pub fn write_mask_png(path: &Path, mask: &ImageGray8) -> Result<(), SegmentError
 mod tests {
     use super::*;
     use glam::Vec2;
+
+    #[test]
+    fn a_record_goes_to_the_input_pixels() {
+        let record = SegmentRecord {
+            frame: 3,
+            centroid: Some([10.0, 20.0]),
+            axis_deg: Some(30.0),
+            head_top: Some([10.0, 2.0]),
+            skin: vec![SkinRecord {
+                label: SkinLabel::Face,
+                center: [4.0, 5.0],
+                area: 7,
+            }],
+            extremities: vec![ExtremityRecord {
+                label: ExtremityLabel::Hand,
+                point: [1.0, 2.0],
+                l_value: 10.0,
+            }],
+            face_hand_merged: false,
+        };
+        let same = record.clone().to_input(&WorkScale::identity(640, 480));
+        assert_eq!(same, record);
+        let scale = WorkScale::from_working_width((1920, 1080), 640);
+        let big = record.to_input(&scale);
+        assert_eq!(big.centroid, Some([30.0, 60.0]));
+        assert_eq!(big.head_top, Some([30.0, 6.0]));
+        assert_eq!(big.skin[0].center, [12.0, 15.0]);
+        assert_eq!(big.skin[0].area, 63);
+        assert_eq!(big.extremities[0].point, [3.0, 6.0]);
+        assert!((big.extremities[0].l_value - 30.0).abs() < 1e-4);
+        // A uniform scale keeps the angle.
+        assert!((big.axis_deg.expect("axis") - 30.0).abs() < 1e-4);
+    }
 
     #[test]
     fn file_name_has_five_digits() {

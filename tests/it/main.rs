@@ -20,3 +20,4 @@ mod stream;
 mod synth;
 mod track;
 mod vmc;
+mod working;

@@ -1,5 +1,6 @@
 //! The driver's pixels to packed BGR, inside the capture thread: YUYV with
-//! OpenCV's `COLOR_YUV2BGR_YUYV`, MJPEG with `imdecode`.
+//! OpenCV's `COLOR_YUV2BGR_YUYV`, MJPEG with `imdecode`; at the working
+//! size when it is smaller than the camera's (`crate::capture::scale`).
 
 use opencv::core::{Mat, Vec2b, Vec3b};
 use opencv::prelude::*;
@@ -7,16 +8,28 @@ use opencv::{imgcodecs, imgproc};
 
 use super::device::{fourcc_text, CaptureFormat, PixelFormat};
 use crate::capture::replay::image_from_mat;
-use crate::image::ImageBgr8;
+use crate::capture::scale::{jpeg_to_work, yuyv_to_work};
+use crate::image::{ImageBgr8, WorkScale};
 
 /// Bytes per pixel of packed YUYV (two pixels share one U and one V).
 const YUYV_BYTES_PER_PIXEL: usize = 2;
 
-/// Converts one frame of `format` to BGR. The error says why (short
-/// buffer, corrupt JPEG, size differing from the format's).
-pub fn convert_frame(format: &CaptureFormat, data: &[u8]) -> Result<ImageBgr8, String> {
+/// Converts one frame of `format` to BGR at `scale.work_size` (the
+/// format's size when not scaled). The error says why (short buffer,
+/// corrupt JPEG, size differing from the format's).
+pub fn convert_frame(
+    format: &CaptureFormat,
+    data: &[u8],
+    scale: &WorkScale,
+) -> Result<ImageBgr8, String> {
+    let scaled = !scale.is_identity();
     match PixelFormat::from_fourcc(format.fourcc) {
+        Some(PixelFormat::Yuyv) if scaled => {
+            let pixels = packed_yuyv(data, format.width, format.height, format.stride)?;
+            yuyv_to_work(&pixels, scale)
+        }
         Some(PixelFormat::Yuyv) => yuyv_to_bgr(data, format.width, format.height, format.stride),
+        Some(PixelFormat::Mjpeg) if scaled => jpeg_to_work(data, scale),
         Some(PixelFormat::Mjpeg) => {
             let image = mjpeg_to_bgr(data)?;
             if (image.width, image.height) != (format.width, format.height) {
@@ -34,9 +47,14 @@ pub fn convert_frame(format: &CaptureFormat, data: &[u8]) -> Result<ImageBgr8, S
     }
 }
 
-/// YUYV (`Y0 U Y1 V`, BT.601 as V4L2 webcams send it) to BGR. `stride` is
-/// the driver's bytes per row, 0 for packed rows.
-pub fn yuyv_to_bgr(data: &[u8], width: u32, height: u32, stride: u32) -> Result<ImageBgr8, String> {
+/// The YUYV rows of a driver buffer, checked against the size and packed
+/// (OpenCV's view needs contiguous rows); borrowed when already packed.
+fn packed_yuyv(
+    data: &[u8],
+    width: u32,
+    height: u32,
+    stride: u32,
+) -> Result<std::borrow::Cow<'_, [u8]>, String> {
     if width == 0 || height == 0 || width % 2 != 0 {
         return Err(format!(
             "YUYV needs an even, non-zero width, got {width}x{height}"
@@ -61,18 +79,23 @@ pub fn yuyv_to_bgr(data: &[u8], width: u32, height: u32, stride: u32) -> Result<
             data.len()
         ));
     }
-    // Padded rows are packed first: OpenCV's view needs contiguous rows.
-    let packed;
-    let pixels = if stride == row_bytes {
-        &data[..row_bytes * rows]
+    Ok(if stride == row_bytes {
+        std::borrow::Cow::Borrowed(&data[..row_bytes * rows])
     } else {
-        packed = (0..rows)
-            .flat_map(|r| &data[r * stride..r * stride + row_bytes])
-            .copied()
-            .collect::<Vec<u8>>();
-        &packed[..]
-    };
-    let src = Mat::new_rows_cols_with_bytes::<Vec2b>(height as i32, width as i32, pixels)
+        std::borrow::Cow::Owned(
+            (0..rows)
+                .flat_map(|r| &data[r * stride..r * stride + row_bytes])
+                .copied()
+                .collect(),
+        )
+    })
+}
+
+/// YUYV (`Y0 U Y1 V`, BT.601 as V4L2 webcams send it) to BGR. `stride` is
+/// the driver's bytes per row, 0 for packed rows.
+pub fn yuyv_to_bgr(data: &[u8], width: u32, height: u32, stride: u32) -> Result<ImageBgr8, String> {
+    let pixels = packed_yuyv(data, width, height, stride)?;
+    let src = Mat::new_rows_cols_with_bytes::<Vec2b>(height as i32, width as i32, &pixels)
         .map_err(|e| format!("wrap YUYV buffer: {e}"))?;
     let mut out = ImageBgr8::new(width, height);
     {
@@ -211,7 +234,7 @@ mod tests {
             stride: 0,
             interval: None,
         };
-        let decoded = convert_frame(&format, &jpeg).expect("decodes");
+        let decoded = convert_frame(&format, &jpeg, &WorkScale::identity(16, 16)).expect("decodes");
         assert_eq!((decoded.width, decoded.height), (16, 16));
         // Quadrant centres (away from the chroma-blurred borders).
         for (x, y) in [(3, 3), (12, 3), (3, 12), (12, 12)] {
@@ -226,9 +249,11 @@ mod tests {
             width: 32,
             ..format
         };
-        assert!(convert_frame(&wrong_size, &jpeg)
-            .expect_err("an error")
-            .contains("16x16"));
+        assert!(
+            convert_frame(&wrong_size, &jpeg, &WorkScale::identity(32, 16))
+                .expect_err("an error")
+                .contains("16x16")
+        );
     }
 
     #[test]

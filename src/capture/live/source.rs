@@ -12,7 +12,7 @@ use super::convert::convert_frame;
 use super::device::{CameraError, CaptureFormat, DeviceOpener, PixelFormat, VideoDevice};
 use super::negotiate::{negotiate, FormatRequest};
 use crate::capture::FrameSource;
-use crate::image::ImageBgr8;
+use crate::image::{ImageBgr8, WorkScale};
 use crate::pipeline::{Source, Sourced, StageError, POLL_INTERVAL};
 
 /// How long a dequeue waits for a frame. A 30 fps webcam delivers every
@@ -48,6 +48,10 @@ pub struct LiveOptions {
     /// seconds after the first frame (the background-learning time);
     /// `None`: only when asked through [`CameraControls`].
     pub lock_controls_after_s: Option<f64>,
+    /// Frames are converted to this width (`capture.working_width`; 0 or
+    /// at least the camera's width: the camera's size), see
+    /// [`WorkScale::from_working_width`].
+    pub working_width: u32,
 }
 
 impl LiveOptions {
@@ -59,6 +63,7 @@ impl LiveOptions {
             backoff_initial: DEFAULT_BACKOFF_INITIAL,
             backoff_max: DEFAULT_BACKOFF_MAX,
             lock_controls_after_s: lock_after_s,
+            working_width: 0,
         }
     }
 }
@@ -178,6 +183,8 @@ pub struct LiveSource<O: DeviceOpener> {
     device: Option<O::Device>,
     /// What the driver gave (a reopen must give the same size).
     format: CaptureFormat,
+    /// The driver's size and the size frames are converted to.
+    scale: WorkScale,
     options: LiveOptions,
     controls: CameraControls,
     lock: ControlLock,
@@ -234,10 +241,12 @@ pub fn open_live<O: DeviceOpener>(
     let name = opener.name();
     let mut device = opener.open()?;
     let format = set_up(&mut device, &name, &options.request)?;
+    let scale = WorkScale::from_working_width((format.width, format.height), options.working_width);
     Ok(LiveSource {
         name,
         device: Some(device),
         format,
+        scale,
         controls: CameraControls::new(),
         lock: ControlLock::default(),
         want_locked: false,
@@ -309,7 +318,7 @@ impl<O: DeviceOpener> LiveSource<O> {
                             tracing::debug!(camera = %self.name, missing, "driver dropped frames");
                         }
                     }
-                    match convert_frame(&self.format, raw.data) {
+                    match convert_frame(&self.format, raw.data, &self.scale) {
                         Ok(image) => return Ok(Some(self.stamp(image))),
                         Err(reason) => {
                             LiveCounters::add(&self.counters.0.corrupt_frames, 1);
@@ -476,7 +485,11 @@ impl<O: DeviceOpener> FrameSource for LiveSource<O> {
     }
 
     fn frame_size(&self) -> (u32, u32) {
-        (self.format.width, self.format.height)
+        self.scale.work_size
+    }
+
+    fn scale(&self) -> WorkScale {
+        self.scale
     }
 
     fn frame_count_hint(&self) -> Option<u64> {
@@ -518,6 +531,7 @@ mod tests {
             backoff_initial: Duration::from_millis(1),
             backoff_max: Duration::from_millis(4),
             lock_controls_after_s: lock_after_s,
+            working_width: 0,
         }
     }
 
