@@ -195,22 +195,20 @@ fn open_video(path: &Path, working_width: u32) -> Result<Opened, CaptureError> {
     Ok((Reader::Video { capture, raw_jpeg }, fps, count, size))
 }
 
-/// Opens a video with the FFmpeg backend; also its frame rate and frame
-/// count where the container states them, its frame size, and whether it
-/// is read as JPEG packets (an MJPEG stream wider than `working_width`).
-fn open_capture(
-    path: &Path,
-    working_width: u32,
-) -> Result<
-    (
-        videoio::VideoCapture,
-        Option<f64>,
-        Option<u64>,
-        (u32, u32),
-        bool,
-    ),
-    CaptureError,
-> {
+/// An opened video: the reader, its frame rate and frame count where the
+/// container states them, its frame size, and whether it is read as JPEG
+/// packets.
+type OpenedCapture = (
+    videoio::VideoCapture,
+    Option<f64>,
+    Option<u64>,
+    (u32, u32),
+    bool,
+);
+
+/// Opens a video with the FFmpeg backend, as JPEG packets when it is an
+/// MJPEG stream wider than `working_width`.
+fn open_capture(path: &Path, working_width: u32) -> Result<OpenedCapture, CaptureError> {
     // Tell "cannot read the file" (permissions) from "not a video".
     std::fs::File::open(path).map_err(|source| CaptureError::Unreadable {
         path: path.to_path_buf(),

@@ -72,7 +72,7 @@ impl FrameResult {
     pub fn track_in_input(&self) -> TrackOutput {
         TrackOutput {
             points_in_image: self.track.points_in_image.map(|p| self.scale.to_input(p)),
-            ..self.track.clone()
+            ..self.track
         }
     }
 }
