@@ -377,6 +377,37 @@ mod tests {
     }
 
     #[test]
+    fn a_working_frame_is_described_in_the_input_pixels() {
+        // The 64x48 working image of a 192x144 input (scale 3): the page's
+        // canvas is the input's, the JPEG a sixth of it at width 32.
+        let mut f = frame(0, 30.0);
+        f.scale = WorkScale::from_working_width((192, 144), 64);
+        f.skin = vec![PreviewBlob {
+            label: "face".into(),
+            center_in_image: Vec2::new(10.0, 5.0),
+            radius_px: 2.0,
+        }];
+        let cfg = PreviewConfig {
+            width: 32,
+            ..PreviewConfig::default()
+        };
+        let message = PreviewEncoder::new(&cfg).encode(&f).expect("encode");
+        let (header, _) = split(&message);
+        assert_eq!(
+            (header["width"].clone(), header["height"].clone()),
+            (192.into(), 144.into())
+        );
+        let jpeg_scale = header["jpeg_scale"].as_f64().expect("scale");
+        assert!((jpeg_scale - 1.0 / 6.0).abs() < 1e-6, "{jpeg_scale}");
+        assert_eq!(header["points"][0]["x"], 96.0);
+        assert_eq!(header["points"][0]["y"], 60.0);
+        assert_eq!(header["skin"][0]["x"], 30.0);
+        assert_eq!(header["skin"][0]["r"], 6.0);
+        assert_eq!(header["outline"][0][0], 0.0);
+        assert_eq!(header["outline"][0][1], 3.0);
+    }
+
+    #[test]
     fn the_rate_is_capped_in_media_time_and_restarts_on_a_new_input() {
         let taken = |max_fps: f64, fps: f64, n: u64| {
             let mut rate = PreviewRate::new(&PreviewConfig {
