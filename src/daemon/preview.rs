@@ -14,7 +14,7 @@ use crossbeam_channel::{Receiver, RecvTimeoutError, Sender, TrySendError};
 
 use super::payload::FrameResult;
 use crate::control::{DaemonState, LatestView, LiveHub, StatusBoard, SubjectExtent};
-use crate::image::ImageBgr8;
+use crate::image::{ImageBgr8, WorkScale};
 use crate::output::{
     unix_ms_now, PreviewBlob, PreviewConfig, PreviewEncoder, PreviewFrame, PreviewPoint,
     PreviewRate,
@@ -81,11 +81,12 @@ impl PreviewTap {
         capture_time: Instant,
         frame: &ImageBgr8,
         seg: Option<&Segmentation>,
+        scale: WorkScale,
     ) {
         self.live.set_latest(LatestView {
             frame: msg_frame,
             points: None,
-            subject: seg.and_then(subject_extent),
+            subject: seg.and_then(|s| subject_extent(s, &scale)),
         });
         if !self.wants(time_s) {
             return;
@@ -100,15 +101,18 @@ impl PreviewTap {
             outline_in_image: seg.map(|s| s.contour_in_image.clone()).unwrap_or_default(),
             skin: seg.map(skin_of).unwrap_or_default(),
             motion: None,
+            scale,
         });
     }
 }
 
-fn subject_extent(seg: &Segmentation) -> Option<SubjectExtent> {
+/// The subject's head top and height in the input's pixels (the
+/// placement's prefill, which the page posts back as input pixels).
+fn subject_extent(seg: &Segmentation, scale: &WorkScale) -> Option<SubjectExtent> {
     let head_top = seg.head_top_in_image?;
     (seg.area_px > 0).then_some(SubjectExtent {
-        head_top_in_image: head_top,
-        body_height_px: seg.body_height_px,
+        head_top_in_image: scale.to_input(head_top),
+        body_height_px: seg.body_height_px * scale.input_from_work().y,
     })
 }
 
@@ -141,12 +145,14 @@ impl Sink for PreviewTapSink {
     fn consume(&mut self, msg: Msg<FrameResult>) -> Result<(), StageError> {
         let tap = &self.0;
         let result = &msg.payload;
-        let points = result.track.points_in_image;
+        // The placement's prefill in the input's pixels; the frame below
+        // stays in working pixels and its message converts (`scale`).
         tap.live.set_latest(LatestView {
             frame: msg.header.source_seq,
-            points: (!result.track.lost).then_some(points),
-            subject: subject_extent(&result.seg),
+            points: (!result.track.lost).then_some(result.track_in_input().points_in_image),
+            subject: subject_extent(&result.seg, &result.scale),
         });
+        let points = result.track.points_in_image;
         if !tap.wants(msg.header.frame_time_s) {
             return Ok(());
         }
@@ -174,6 +180,7 @@ impl Sink for PreviewTapSink {
             outline_in_image: result.seg.contour_in_image.clone(),
             skin: skin_of(&result.seg),
             motion: Some(result.motion.pose.to_bvh_values()),
+            scale: result.scale,
         });
         Ok(())
     }

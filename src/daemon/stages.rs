@@ -15,7 +15,7 @@ use crate::control::{
     drain, DaemonState, InitOrigin, PhaseMachine, SegmentAction, SegmentCommand, Session,
     StatusBoard, Subject, TrackCommand,
 };
-use crate::image::ImageBgr8;
+use crate::image::{ImageBgr8, WorkScale};
 use crate::output::MotionFrame;
 use crate::pipeline::{Msg, Stage, StageError};
 use crate::segment::{SegmentConfig, Segmentation, Segmenter};
@@ -43,6 +43,9 @@ pub struct SegmentStage {
     learning_background: bool,
     /// Automatic initialisation (`--init auto`, `{"auto": true}`).
     auto: Option<AutoPlacer>,
+    /// The input's size and the working size of the frames that arrive;
+    /// `None`: the frames are the input's.
+    scale: Option<WorkScale>,
     /// The studio page's live view of frames outside a session.
     preview: Option<PreviewTap>,
 }
@@ -65,8 +68,21 @@ impl SegmentStage {
             camera: None,
             learning_background: false,
             auto: None,
+            scale: None,
             preview: None,
         }
+    }
+
+    /// The frames arrive at `scale.work_size`, scaled from an input of
+    /// `scale.input_size` (see [`crate::capture::FrameSource::scale`]).
+    pub fn with_scale(mut self, scale: WorkScale) -> SegmentStage {
+        self.scale = Some(scale);
+        self
+    }
+
+    fn scale_of(&self, frame: &ImageBgr8) -> WorkScale {
+        self.scale
+            .unwrap_or_else(|| WorkScale::identity(frame.width, frame.height))
     }
 
     /// Shows the frames outside a session on the studio page.
@@ -149,10 +165,12 @@ impl SegmentStage {
         let mut last = None;
         if relearn {
             if let (Some(session), Some(image)) = (self.session.take(), frame.take()) {
+                let scale = self.scale_of(&image);
                 last = match self.segmenter.process(&image) {
                     Ok(seg) => Some(Segmented {
                         frame: Arc::new(image),
                         seg: Arc::new(seg),
+                        scale,
                         session,
                         starts: false,
                         ends: true,
@@ -221,7 +239,10 @@ impl Stage for SegmentStage {
             self.machine.session_failed();
             self.control.board.end_sessions(DaemonState::Initialising);
         }
-        self.control.board.set_frame_size(frame.width, frame.height);
+        let scale = self.scale_of(&frame);
+        // The API checks posted points against the input's size.
+        let (input_width, input_height) = scale.input_size;
+        self.control.board.set_frame_size(input_width, input_height);
         let action = self
             .machine
             .next_action(msg.header.source_seq, msg.header.frame_time_s);
@@ -242,6 +263,7 @@ impl Stage for SegmentStage {
                         h.capture_time,
                         &frame,
                         None,
+                        scale,
                     );
                 }
                 return Ok(None);
@@ -261,6 +283,7 @@ impl Stage for SegmentStage {
                         h.capture_time,
                         &frame,
                         Some(&seg),
+                        scale,
                     );
                 }
                 return Ok(None);
@@ -295,6 +318,7 @@ impl Stage for SegmentStage {
         Ok(Some(Segmented {
             frame: Arc::new(frame),
             seg: Arc::new(seg),
+            scale,
             session,
             starts,
             ends: left,
@@ -379,6 +403,7 @@ impl Stage for TrackStage {
         let Segmented {
             frame,
             seg,
+            scale,
             session,
             starts,
             ends,
@@ -417,6 +442,7 @@ impl Stage for TrackStage {
         Ok(Some(Tracked {
             frame,
             seg,
+            scale,
             track,
             session,
             starts,
@@ -450,6 +476,7 @@ impl Stage for SolveStage {
         let Tracked {
             frame,
             seg,
+            scale,
             track,
             session,
             starts,
@@ -488,6 +515,7 @@ impl Stage for SolveStage {
         Ok(Some(FrameResult {
             frame,
             seg,
+            scale,
             track,
             motion,
             session,

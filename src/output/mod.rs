@@ -4,6 +4,7 @@
 //! the debug video, the live BVH stream, the VMC sender and the studio
 //! page's live view.
 mod debug_video;
+mod in_input;
 mod jsonl;
 mod preview;
 mod recorder;
@@ -14,6 +15,7 @@ mod video;
 pub mod vmc;
 
 pub use debug_video::DebugVideoSink;
+pub use in_input::{image_in_input, mask_in_input};
 pub use jsonl::{JsonLinesSink, MasksSink};
 pub use preview::{
     unix_ms_now, PreviewBlob, PreviewConfig, PreviewEncoder, PreviewError, PreviewFrame,

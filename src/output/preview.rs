@@ -19,7 +19,7 @@ use opencv::imgproc;
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
-use crate::image::ImageBgr8;
+use crate::image::{ImageBgr8, WorkScale};
 
 /// The `[studio]` section: the page's live view.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -116,6 +116,10 @@ pub struct PreviewFrame {
     pub skin: Vec<PreviewBlob>,
     /// The BVH motion line of the frame, when a session is under way.
     pub motion: Option<Vec<f32>>,
+    /// `image`, the points, outline and skin are in the working image's
+    /// pixels; the message gives them in the input's (the page's canvas
+    /// and what it posts back), `jpeg_scale` relative to the input.
+    pub scale: WorkScale,
 }
 
 /// Errors encoding a preview frame.
@@ -209,14 +213,15 @@ pub fn encode_message(
     jpeg_scale: f32,
     sent_unix_ms: f64,
 ) -> Vec<u8> {
+    let s = frame.scale.input_from_work();
     let points = frame.points.as_ref().map(|points| {
         points
             .iter()
             .map(|p| {
                 json!({
                     "name": p.name,
-                    "x": p.point_in_image.x,
-                    "y": p.point_in_image.y,
+                    "x": p.point_in_image.x * s.x,
+                    "y": p.point_in_image.y * s.y,
                     "confidence": p.confidence,
                 })
             })
@@ -232,7 +237,7 @@ pub fn encode_message(
             .outline_in_image
             .iter()
             .step_by(step)
-            .map(|p| [p.x.round(), p.y.round()])
+            .map(|p| [(p.x * s.x).round(), (p.y * s.y).round()])
             .collect::<Vec<_>>()
     });
     let skin = frame
@@ -241,9 +246,9 @@ pub fn encode_message(
         .map(|b| {
             json!({
                 "label": b.label,
-                "x": b.center_in_image.x,
-                "y": b.center_in_image.y,
-                "r": b.radius_px,
+                "x": b.center_in_image.x * s.x,
+                "y": b.center_in_image.y * s.y,
+                "r": b.radius_px * (s.x * s.y).sqrt(),
             })
         })
         .collect::<Vec<_>>();
@@ -254,9 +259,9 @@ pub fn encode_message(
         "capture_unix_ms": frame.capture_unix_ms,
         "sent_unix_ms": sent_unix_ms,
         "state": frame.state,
-        "width": frame.image.width,
-        "height": frame.image.height,
-        "jpeg_scale": jpeg_scale,
+        "width": frame.scale.input_size.0,
+        "height": frame.scale.input_size.1,
+        "jpeg_scale": jpeg_scale / s.x,
         "points": points,
         "outline": outline,
         "skin": skin,
@@ -337,6 +342,7 @@ mod tests {
             outline_in_image: (0..1000).map(|i| Vec2::new(i as f32, 1.0)).collect(),
             skin: vec![],
             motion: Some(vec![0.0; 54]),
+            scale: WorkScale::identity(64, 48),
         }
     }
 
@@ -368,6 +374,37 @@ mod tests {
         assert_eq!((decoded.cols(), decoded.rows()), (32, 24));
         let mean = opencv::core::mean(&decoded, &opencv::core::no_array()).expect("mean");
         assert!((mean[0] - 200.0).abs() < 3.0, "{mean:?}");
+    }
+
+    #[test]
+    fn a_working_frame_is_described_in_the_input_pixels() {
+        // The 64x48 working image of a 192x144 input (scale 3): the page's
+        // canvas is the input's, the JPEG a sixth of it at width 32.
+        let mut f = frame(0, 30.0);
+        f.scale = WorkScale::from_working_width((192, 144), 64);
+        f.skin = vec![PreviewBlob {
+            label: "face".into(),
+            center_in_image: Vec2::new(10.0, 5.0),
+            radius_px: 2.0,
+        }];
+        let cfg = PreviewConfig {
+            width: 32,
+            ..PreviewConfig::default()
+        };
+        let message = PreviewEncoder::new(&cfg).encode(&f).expect("encode");
+        let (header, _) = split(&message);
+        assert_eq!(
+            (header["width"].clone(), header["height"].clone()),
+            (192.into(), 144.into())
+        );
+        let jpeg_scale = header["jpeg_scale"].as_f64().expect("scale");
+        assert!((jpeg_scale - 1.0 / 6.0).abs() < 1e-6, "{jpeg_scale}");
+        assert_eq!(header["points"][0]["x"], 96.0);
+        assert_eq!(header["points"][0]["y"], 60.0);
+        assert_eq!(header["skin"][0]["x"], 30.0);
+        assert_eq!(header["skin"][0]["r"], 6.0);
+        assert_eq!(header["outline"][0][0], 0.0);
+        assert_eq!(header["outline"][0][1], 3.0);
     }
 
     #[test]

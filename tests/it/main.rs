@@ -22,3 +22,4 @@ mod studio;
 mod synth;
 mod track;
 mod vmc;
+mod working;
