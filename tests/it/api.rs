@@ -669,6 +669,7 @@ fn the_subject_leaving_shows_lost_closes_the_take_and_a_return_opens_another() {
     let config = dir.path().join("lost.toml");
     std::fs::write(&config, "[record]\nclose_after_lost_s = 0.5\n").expect("config");
     let init = init_arg(&rec);
+    crate::daemon::share_the_machine();
     let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_mocapd"))
         .args(["run", "--source", &format!("file:{}", frames.display())])
         .args([

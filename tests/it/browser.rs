@@ -16,7 +16,7 @@ use fantoccini::{Client, ClientBuilder, Locator};
 use serde_json::{json, Value};
 
 use crate::api::{finish, get};
-use crate::daemon::{announced, recording_sized, spawn_daemon, takes_in};
+use crate::daemon::{announced, recording_sized, spawn_daemon_alone, takes_in, whole_machine};
 
 const CHROMIUM: &str = "/usr/bin/chromium";
 const CHROMEDRIVER: &str = "/usr/bin/chromedriver";
@@ -252,6 +252,8 @@ fn the_studio_page_shows_tracks_places_corrects_and_records() {
     if !browser_or_skip("the_studio_page_shows_tracks_places_corrects_and_records") {
         return;
     }
+    // Alone among the real-time replays (see `daemon::REALTIME`).
+    let _machine = whole_machine(Duration::from_secs(900));
     let dir = tempfile::tempdir().expect("tempdir");
     // A T-pose held 50 s (time to place the points, correct, record on a
     // busy machine), then the demo motion.
@@ -277,7 +279,7 @@ fn the_studio_page_shows_tracks_places_corrects_and_records() {
     // Takes only when asked for, so that the record button starts one.
     let config = dir.path().join("manual-takes.toml");
     std::fs::write(&config, "[record]\nauto = false\n").expect("config");
-    let mut daemon = spawn_daemon(
+    let mut daemon = spawn_daemon_alone(
         &rec,
         &takes,
         &[
@@ -520,6 +522,7 @@ fn latency() {
     if !browser_or_skip("latency") {
         return;
     }
+    let _machine = whole_machine(Duration::from_secs(900));
     let dir = tempfile::tempdir().expect("tempdir");
     let rec = recording_sized(
         dir.path(),
@@ -529,7 +532,7 @@ fn latency() {
     );
     let takes = dir.path().join("takes");
     let init = rec.join("init.json");
-    let mut daemon = spawn_daemon(
+    let mut daemon = spawn_daemon_alone(
         &rec,
         &takes,
         &[

@@ -41,9 +41,54 @@ pub(crate) fn recording_sized(dir: &Path, frames: u32, size: &str, extra: &[&str
     rec
 }
 
+/// Tests that replay a recording in real time (`mocapd run`) share the
+/// machine with each other, but not with the browser test, whose Chromium
+/// loads the machine enough to make a paced replay drop frames (which the
+/// frame-count checks of those tests would read as lost).
+static REALTIME: std::sync::RwLock<()> = std::sync::RwLock::new(());
+
+thread_local! {
+    /// This test thread's share of [`REALTIME`], released when the test's
+    /// thread ends.
+    static SHARE: std::cell::RefCell<Option<std::sync::RwLockReadGuard<'static, ()>>> =
+        const { std::cell::RefCell::new(None) };
+}
+
+/// Takes this test's share of the machine (see [`REALTIME`]).
+pub(crate) fn share_the_machine() {
+    SHARE.with(|share| {
+        let mut share = share.borrow_mut();
+        if share.is_none() {
+            *share = Some(REALTIME.read().unwrap_or_else(|e| e.into_inner()));
+        }
+    });
+}
+
+/// The whole machine for one test (the browser test): waits until no
+/// real-time replay runs, for at most `limit`.
+pub(crate) fn whole_machine(limit: Duration) -> Option<std::sync::RwLockWriteGuard<'static, ()>> {
+    let deadline = Instant::now() + limit;
+    loop {
+        match REALTIME.try_write() {
+            Ok(guard) => return Some(guard),
+            Err(std::sync::TryLockError::Poisoned(e)) => return Some(e.into_inner()),
+            Err(std::sync::TryLockError::WouldBlock) if Instant::now() < deadline => {
+                std::thread::sleep(Duration::from_millis(200));
+            }
+            Err(std::sync::TryLockError::WouldBlock) => return None,
+        }
+    }
+}
+
 /// `mocapd run` on the recording as a camera, recording into `takes`, the
 /// stream and the control API on free ports, with `extra` arguments.
 pub(crate) fn spawn_daemon(rec: &Path, takes: &Path, extra: &[&str]) -> Child {
+    share_the_machine();
+    spawn_daemon_alone(rec, takes, extra)
+}
+
+/// [`spawn_daemon`] for a test that holds [`whole_machine`] already.
+pub(crate) fn spawn_daemon_alone(rec: &Path, takes: &Path, extra: &[&str]) -> Child {
     Command::new(env!("CARGO_BIN_EXE_mocapd"))
         .args([
             "run",
