@@ -158,6 +158,7 @@ fn stages(c: &mut Criterion) {
                 outline_in_image: segs[i % segs.len()].contour_in_image.clone(),
                 skin: Vec::new(),
                 motion: Some(vec![0.0; 54]),
+                scale: mocapd::image::WorkScale::identity(640, 480),
             };
             i += 1;
             encoder.encode(&frame).expect("encode")
