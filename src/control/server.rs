@@ -212,29 +212,9 @@ fn refused(method: &Method, uri: &axum::http::Uri, reply: Reply) -> Response {
 /// The token of a `?token=TOKEN` query (the page's URL, and its WebSocket,
 /// which browsers cannot give headers).
 fn query_token(query: Option<&str>) -> Option<String> {
-    query?.split('&').find_map(|pair| {
-        let value = pair.strip_prefix("token=")?;
-        Some(percent_decode(value))
-    })
-}
-
-fn percent_decode(text: &str) -> String {
-    let bytes = text.as_bytes();
-    let hex = |k: usize| bytes.get(k).and_then(|b| char::from(*b).to_digit(16));
-    let mut out = Vec::with_capacity(bytes.len());
-    let mut i = 0;
-    while i < bytes.len() {
-        if bytes[i] == b'%' {
-            if let (Some(high), Some(low)) = (hex(i + 1), hex(i + 2)) {
-                out.push((high * 16 + low) as u8);
-                i += 3;
-                continue;
-            }
-        }
-        out.push(if bytes[i] == b'+' { b' ' } else { bytes[i] });
-        i += 1;
-    }
-    String::from_utf8_lossy(&out).into_owned()
+    form_urlencoded::parse(query?.as_bytes())
+        .find(|(key, _)| key == "token")
+        .map(|(_, value)| value.into_owned())
 }
 
 /// The page and its files are the same embedded bytes for everyone (no
@@ -566,7 +546,7 @@ mod tests {
         assert_eq!(query_token(Some("token=abc")).as_deref(), Some("abc"));
         assert_eq!(query_token(Some("tokens=abc")), None);
         assert_eq!(query_token(None), None);
-        assert_eq!(percent_decode("100%"), "100%");
-        assert_eq!(percent_decode("%4"), "%4");
+        assert_eq!(query_token(Some("token=100%")).as_deref(), Some("100%"));
+        assert_eq!(query_token(Some("token=a+b")).as_deref(), Some("a b"));
     }
 }

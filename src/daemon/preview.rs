@@ -124,10 +124,7 @@ fn skin_of(seg: &Segmentation) -> Vec<PreviewBlob> {
     seg.skin_blobs
         .iter()
         .map(|b| PreviewBlob {
-            label: serde_json::to_value(b.label)
-                .ok()
-                .and_then(|v| v.as_str().map(str::to_owned))
-                .unwrap_or_default(),
+            label: b.label.name(),
             center_in_image: b.center_in_image,
             // The disc of the blob's area.
             radius_px: (b.area_px as f32 / std::f32::consts::PI).sqrt(),

@@ -54,6 +54,57 @@ pub fn accel_error_cm(
     Some((sum / ((truth.len() - 2) * JOINT_COUNT) as f64) as f32)
 }
 
+/// The largest lag [`lag_frames`] looks for, frames (0.3 s at 30 fps: far
+/// more than any filter setting worth keeping adds).
+pub const MAX_LAG_FRAMES: usize = 9;
+
+/// How many frames the estimate trails the truth: the shift s (0 to
+/// [`MAX_LAG_FRAMES`], refined between frames by a parabola through the
+/// best shift and its neighbours) that minimises the mean distance between
+/// the estimate's joint velocities at t and the truth's at t − s, on the
+/// root-relative joints after one similarity alignment. Velocities rather
+/// than positions, so that a constant offset of the take does not flatten
+/// the curve. `None` as for [`accel_error_cm`], or with fewer frames than
+/// twice the largest shift.
+pub fn lag_frames(truth: &[[Vec3; JOINT_COUNT]], estimate: &[[Vec3; JOINT_COUNT]]) -> Option<f32> {
+    if truth.len() < 2 * MAX_LAG_FRAMES + 2 {
+        return None;
+    }
+    let (aligned, _) = aligned_root_relative(truth, estimate)?;
+    let truth_rel: Vec<[Vec3; JOINT_COUNT]> = truth
+        .iter()
+        .map(|f| f.map(|p| p - f[Joint::Hips.index()]))
+        .collect();
+    let velocity = |x: &[[Vec3; JOINT_COUNT]], t: usize, j: usize| x[t][j] - x[t - 1][j];
+    let cost = |shift: usize| {
+        let mut sum = 0.0f64;
+        let mut n = 0usize;
+        for t in (MAX_LAG_FRAMES + 1)..truth.len() {
+            for j in 0..JOINT_COUNT {
+                let d = velocity(&aligned, t, j) - velocity(&truth_rel, t - shift, j);
+                sum += f64::from(d.length());
+                n += 1;
+            }
+        }
+        sum / n as f64
+    };
+    let costs: Vec<f64> = (0..=MAX_LAG_FRAMES).map(cost).collect();
+    let best = (0..costs.len())
+        .min_by(|a, b| costs[*a].total_cmp(&costs[*b]))
+        .expect("shifts");
+    if best == 0 || best == MAX_LAG_FRAMES {
+        return Some(best as f32);
+    }
+    let (l, c, r) = (costs[best - 1], costs[best], costs[best + 1]);
+    let curvature = l - 2.0 * c + r;
+    let offset = if curvature > 0.0 {
+        (0.5 * (l - r) / curvature).clamp(-0.5, 0.5)
+    } else {
+        0.0
+    };
+    Some((best as f64 + offset) as f32)
+}
+
 /// Foot skate of a take.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct FootSkate {
@@ -168,6 +219,23 @@ mod tests {
         let e = accel_error_cm(&truth, &estimate).expect("error");
         let want = 68.0 / 51.0;
         assert!((e - want).abs() < 0.1 * want, "{e} against {want}");
+    }
+
+    #[test]
+    fn lag_of_an_estimate_that_trails_the_truth_by_three_frames() {
+        let moving = |t: usize| {
+            let mut f = body();
+            let phase = t as f32 * 0.2;
+            f[Joint::LeftHand.index()] += Vec3::new(20.0 * phase.sin(), 10.0 * phase.cos(), 0.0);
+            f[Joint::RightFoot.index()] += Vec3::new(0.0, 0.0, 15.0 * (1.3 * phase).sin());
+            f
+        };
+        let truth: Vec<_> = (3..63).map(moving).collect();
+        let late: Vec<_> = (0..60).map(moving).collect();
+        let lag = lag_frames(&truth, &late).expect("lag");
+        assert!((lag - 3.0).abs() < 0.2, "{lag}");
+        let on_time = lag_frames(&truth, &truth).expect("lag");
+        assert!(on_time.abs() < 0.2, "{on_time}");
     }
 
     #[test]

@@ -92,7 +92,7 @@ pub struct PreviewPoint {
 /// One skin blob as the page draws it (input pixels).
 #[derive(Debug, Clone, PartialEq)]
 pub struct PreviewBlob {
-    pub label: String,
+    pub label: &'static str,
     pub center_in_image: Vec2,
     pub radius_px: f32,
 }
@@ -383,7 +383,7 @@ mod tests {
         let mut f = frame(0, 30.0);
         f.scale = WorkScale::from_working_width((192, 144), 64);
         f.skin = vec![PreviewBlob {
-            label: "face".into(),
+            label: "face",
             center_in_image: Vec2::new(10.0, 5.0),
             radius_px: 2.0,
         }];

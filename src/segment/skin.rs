@@ -22,6 +22,19 @@ pub enum SkinLabel {
     Other,
 }
 
+impl SkinLabel {
+    /// The label's name in every JSON output (its serde name).
+    pub const fn name(self) -> &'static str {
+        match self {
+            SkinLabel::Face => "face",
+            SkinLabel::LeftHand => "left_hand",
+            SkinLabel::RightHand => "right_hand",
+            SkinLabel::FaceAndHand => "face_and_hand",
+            SkinLabel::Other => "other",
+        }
+    }
+}
+
 /// One connected skin region inside the silhouette.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SkinBlob {
@@ -493,6 +506,15 @@ impl Components {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn label_names_are_the_serde_names() {
+        use super::SkinLabel::*;
+        for label in [Face, LeftHand, RightHand, FaceAndHand, Other] {
+            let serde_name = serde_json::to_value(label).expect("json");
+            assert_eq!(serde_name.as_str(), Some(label.name()));
+        }
+    }
+
     use super::*;
     use crate::segment::cv::test_draw;
 

@@ -110,6 +110,12 @@ impl LimbRest {
         (self.upper_offset_cm.length(), self.lower_offset_cm.length())
     }
 
+    /// Where `solution` puts the end joint, relative to the root joint in
+    /// the root's parent frame (forward kinematics of the two bones).
+    pub fn reach_of(&self, solution: &LimbSolution) -> Vec3 {
+        solution.root_local * (self.upper_offset_cm + solution.middle_local * self.lower_offset_cm)
+    }
+
     /// Unit rest direction of the upper bone.
     fn upper_dir_rest(&self) -> Vec3 {
         self.upper_offset_cm.normalize_or(Vec3::X)

@@ -12,7 +12,10 @@
 //!    ([`ik::solve_limb`]) puts the hand (foot) on its lifted point, with
 //!    the swivel angle of the lifted elbow (knee) by the seed's rule;
 //! 4. root translation from the Hips point or the silhouette centroid
-//!    ([`RootTranslation`]), pixels → cm through the skeleton's scale.
+//!    ([`RootTranslation`]), pixels → cm through the skeleton's scale;
+//! 5. foot contact ([`contact`]): a foot the image shows planted is held
+//!    where it locked and its leg re-solved to reach it (the root sinks by
+//!    millimetres when a straight leg falls short).
 //!
 //! A lost frame repeats the last pose.
 //!
@@ -41,6 +44,7 @@
 //! (`solve::plausible_sign_beats_depth_zero_and_toward_camera`) the rule
 //! also beats depth 0 by 2× or more.
 
+pub mod contact;
 pub mod depth;
 pub mod filter;
 pub mod ik;
@@ -51,11 +55,13 @@ pub mod thickness;
 use glam::{Quat, Vec2, Vec3};
 use serde::{Deserialize, Serialize};
 
+pub use contact::FootLockConfig;
 pub use depth::{DepthModel, DepthSignRule, SignCosts};
 pub use filter::{FilterConfig, OneEuro, OneEuroConfig};
 pub use ik::{Limb, LimbRest, LimbSolution};
 
 use crate::skeleton::{InitPoints, Joint, Pose, Skeleton, JOINT_COUNT};
+use contact::{FloorLine, FootContact};
 use depth::{LimbDepthState, LimbImage};
 
 /// Errors of the solve stage.
@@ -187,6 +193,8 @@ pub struct SolveConfig {
     /// tuning set's mean by more than 0.01 cm (the legs' whole-limb sign is
     /// seldom close; their error is depth magnitude, not sign).
     pub depth_sign_margin_legs: f32,
+    /// Planted feet held where they stand ([`contact`]).
+    pub foot_lock: FootLockConfig,
     /// Source of the root translation.
     pub root_translation: RootTranslation,
     /// Source of the root rotation.
@@ -200,11 +208,17 @@ pub struct SolveConfig {
 /// (`solve::real_clips_filter_effect`).
 const TRUNK_LEAN_DEADBAND: f32 = 0.93;
 
-/// One Euro setting of both filters: the best of the sweep of
-/// `solve::real_clips_filter_effect` on real clips with 1.5 px of noise
-/// (jitter ÷ 5–8, MPJPE −1 cm on arm motions, ±0 on whole-body ones).
+/// One Euro setting of both filters, chosen on the tuning set
+/// (`eval::sets::TUNING_SET`) with `accuracy::motion_sweep`: the least
+/// acceleration error (jitter) among the settings that add at most one
+/// frame of lag to the unfiltered takes (0.52 frames, the tracker's own),
+/// keeping 0.1 frame of margin. Tuning-set means: accel 0.389 cm/frame²,
+/// lag 1.38 frames, MPJPE 4.76 cm, against 0.417, 1.14 and 4.73 for the
+/// setting before (1 Hz, 0.03, chosen on 1.5 px of synthetic noise) and
+/// 1.348, 0.52 and 4.79 unfiltered; 0.5 Hz with β 0.02 (accel 0.355) lags
+/// 1.51 frames, on the limit.
 pub const DEFAULT_ONE_EURO: OneEuroConfig = OneEuroConfig {
-    min_cutoff_hz: 1.0,
+    min_cutoff_hz: 0.3,
     beta: 0.03,
     d_cutoff_hz: 1.0,
 };
@@ -226,6 +240,7 @@ impl Default for SolveConfig {
             limb_deadband: 0.98,
             depth_sign_margin_arms: 1.0,
             depth_sign_margin_legs: 0.0,
+            foot_lock: FootLockConfig::default(),
             root_translation: RootTranslation::HipsPoint,
             root_rotation: RootRotation::HipsToNeck,
         }
@@ -282,6 +297,20 @@ impl SolveConfig {
                 "a cost margin ≥ 0 (0: depth in full)",
             )?;
         }
+        let lock = &self.foot_lock;
+        for (key, value) in [
+            ("foot_lock.lock_speed_cm_s", lock.lock_speed_cm_s),
+            ("foot_lock.floor_cm", lock.floor_cm),
+            ("foot_lock.release_cm", lock.release_cm),
+        ] {
+            check(key, value, value > 0.0, "a finite value > 0")?;
+        }
+        check(
+            "foot_lock.still_s",
+            lock.still_s,
+            lock.still_s >= 0.0,
+            "a duration ≥ 0 s",
+        )?;
         check(
             "limb_deadband",
             self.limb_deadband,
@@ -395,6 +424,8 @@ pub struct Solver {
     depth_states: [LimbDepthState; 4],
     filters: Option<Vec<[OneEuro; 2]>>,
     depth_filters: Option<[OneEuro; JOINT_COUNT]>,
+    floor: FloorLine,
+    feet: [FootContact; 2],
     last_time_s: Option<f64>,
     last_dt_s: f32,
     last: Option<SolveOutput>,
@@ -426,6 +457,8 @@ impl Solver {
             depth_states: [LimbDepthState::default(); 4],
             filters,
             depth_filters,
+            floor: FloorLine::default(),
+            feet: [FootContact::default(); 2],
             last_time_s: None,
             last_dt_s: 0.0,
             last: None,
@@ -555,8 +588,17 @@ impl Solver {
             }
         }
         let world_rotations = self.skeleton.world_rotations(&pose);
+        let floor_cm = if self.cfg.foot_lock.enabled && update_depth {
+            let lower_foot_cm = at(LeftFoot).y.min(at(RightFoot).y);
+            Some(self.floor.update(lower_foot_cm, self.last_dt_s))
+        } else {
+            None
+        };
         let mut points_cm = frontal.map(|p| rest_hips + Vec3::new(p.x, p.y, 0.0));
         let mut limbs_reached = [true; 4];
+        // Planted feet ([`contact`]): where each is held, with its leg's
+        // swivel, solved once the root is known.
+        let mut held: [Option<(Vec3, f32)>; 2] = [None; 2];
         for (k, limb) in Limb::ALL.into_iter().enumerate() {
             let [root, middle, end] = limb.joints();
             let parent = root.parent().unwrap_or(Hips);
@@ -614,9 +656,21 @@ impl Solver {
                 self.cfg.fold_swivel,
             );
             let solution = ik::solve_limb(&self.limbs[k], end_from_root, swivel);
+            if let (false, Some(floor_cm)) = (limb.is_arm(), floor_cm) {
+                let root_world = self.limb_root_world(&pose, k, parent_world);
+                let end_world = root_world + parent_world * self.limbs[k].reach_of(&solution);
+                let foot = &mut self.feet[k - 2];
+                let planted = foot.observe(&self.cfg.foot_lock, at(end), floor_cm, self.last_dt_s);
+                if let Some(held_world) = foot.hold(&self.cfg.foot_lock, end_world, planted) {
+                    held[k - 2] = Some((held_world, swivel));
+                }
+            }
             pose.local_rotations[root.index()] = solution.root_local;
             pose.local_rotations[middle.index()] = solution.middle_local;
             limbs_reached[k] = solution.reached;
+        }
+        if held.iter().any(Option::is_some) {
+            self.reach_held_feet(&mut pose, &held, &mut points_cm, &mut limbs_reached);
         }
         SolveOutput {
             pose,
@@ -625,7 +679,73 @@ impl Solver {
             repeated: false,
         }
     }
+
+    /// World position of limb `k`'s root joint in `pose`: its parent's
+    /// position plus the rotated rest offset (the legs' parent is the
+    /// root, at the root position).
+    fn limb_root_world(&self, pose: &Pose, k: usize, parent_world: Quat) -> Vec3 {
+        debug_assert!(!Limb::ALL[k].is_arm(), "only the legs hang from the root");
+        pose.root_position_cm + parent_world * self.limbs[k].root_offset_cm
+    }
+
+    /// Re-solves the legs whose feet are held so that they reach the held
+    /// points. A held foot beyond its straight leg's reach (the tracked
+    /// hips rise by a few pixels of noise while the legs stand straight)
+    /// lowers the root until it is reached, by at most
+    /// [`MAX_ROOT_DROP_CM`]: the foot then stays on the floor and the
+    /// body sinks by millimetres instead.
+    fn reach_held_feet(
+        &self,
+        pose: &mut Pose,
+        held: &[Option<(Vec3, f32)>; 2],
+        points_cm: &mut [Vec3; JOINT_COUNT],
+        limbs_reached: &mut [bool; 4],
+    ) {
+        let hips_world = pose.local_rotations[Joint::Hips.index()].normalize();
+        let mut drop_cm = 0.0f32;
+        for (leg, target) in held.iter().enumerate() {
+            let Some((held_world, _)) = target else {
+                continue;
+            };
+            let k = leg + 2;
+            let (upper_cm, lower_cm) = self.limbs[k].lengths_cm();
+            let reach_cm = (upper_cm + lower_cm) * FULL_REACH_FRACTION;
+            let d = *held_world - self.limb_root_world(pose, k, hips_world);
+            let across_sq = d.x * d.x + d.z * d.z;
+            if d.length() > reach_cm && across_sq < reach_cm * reach_cm {
+                // Lower the root by dy so that |d + (0, dy, 0)| = reach.
+                let dy = -(reach_cm * reach_cm - across_sq).sqrt() - d.y;
+                drop_cm = drop_cm.max(dy.min(MAX_ROOT_DROP_CM));
+            }
+        }
+        pose.root_position_cm.y -= drop_cm;
+        let to_hips = hips_world.inverse();
+        for (leg, target) in held.iter().enumerate() {
+            let Some((held_world, swivel)) = *target else {
+                continue;
+            };
+            let k = leg + 2;
+            let [root, middle, end] = Limb::ALL[k].joints();
+            let root_world = self.limb_root_world(pose, k, hips_world);
+            let solution =
+                ik::solve_limb(&self.limbs[k], to_hips * (held_world - root_world), swivel);
+            pose.local_rotations[root.index()] = solution.root_local;
+            pose.local_rotations[middle.index()] = solution.middle_local;
+            limbs_reached[k] = solution.reached;
+            points_cm[end.index()] = points_cm[root.index()] + (held_world - root_world);
+        }
+    }
 }
+
+/// A held foot counts as reached at this fraction of its leg's full
+/// length: a hair short of straight, where the IK's knee flexion has no
+/// slope and f32 rounding would leave the foot a few µm short.
+const FULL_REACH_FRACTION: f32 = 0.9999;
+
+/// The most a held foot lowers the root in one frame, cm: a few pixels of
+/// hips noise at webcam scale (1–2 px ≈ 0.5–1 cm) with room to spare; a
+/// larger shortfall is the foot leaving, which the lock's release handles.
+const MAX_ROOT_DROP_CM: f32 = 3.0;
 
 /// World roll about +Z (toward the camera) that turns +Y (up) onto the
 /// frontal-plane direction `up` (X right, Y up).

@@ -443,3 +443,101 @@ fn centroid_and_principal_axis_drive_the_root_when_configured() {
     let roll_deg = (-up.x).atan2(up.y).to_degrees();
     assert!((roll_deg + 10.0).abs() < 0.01, "roll {roll_deg}°");
 }
+
+/// The rest pose's points with 1.5 px of deterministic jitter on every
+/// point, for `frames` frames; from `lift_from` on the left foot rises
+/// 2 px per frame.
+fn standing_with_jitter(frames: usize, lift_from: usize) -> Vec<[Vec2; JOINT_COUNT]> {
+    let skeleton = skeleton();
+    let rest = skeleton
+        .forward_kinematics(&Pose::rest(&skeleton))
+        .map(|p| orthographic().project(p));
+    (0..frames)
+        .map(|t| {
+            let mut points = rest;
+            for (j, p) in points.iter_mut().enumerate() {
+                let phase = (t * 7 + j * 13) as f32;
+                *p += 1.5 * Vec2::new(phase.sin(), (1.7 * phase).cos());
+            }
+            if t >= lift_from {
+                points[Joint::LeftFoot.index()].y -= 2.0 * (t - lift_from) as f32;
+            }
+            points
+        })
+        .collect()
+}
+
+fn solved_feet(points: &[[Vec2; JOINT_COUNT]], cfg: &SolveConfig) -> Vec<[Vec3; 2]> {
+    let truth = vec![[Vec3::ZERO; JOINT_COUNT]; points.len()];
+    solve_take(&truth, points, cfg, false)
+        .iter()
+        .map(|f| [f[Joint::LeftFoot.index()], f[Joint::RightFoot.index()]])
+        .collect()
+}
+
+/// Path length of each foot over the frames from `from`, cm.
+fn foot_paths_cm(feet: &[[Vec3; 2]], from: usize) -> [f32; 2] {
+    let mut path = [0.0; 2];
+    for t in from + 1..feet.len() {
+        for (k, p) in path.iter_mut().enumerate() {
+            *p += feet[t][k].distance(feet[t - 1][k]);
+        }
+    }
+    path
+}
+
+#[test]
+fn planted_feet_hold_still_through_point_jitter() {
+    let points = standing_with_jitter(60, usize::MAX);
+    let locked = solved_feet(&points, &SolveConfig::default());
+    let free = solved_feet(
+        &points,
+        &SolveConfig {
+            foot_lock: FootLockConfig {
+                enabled: false,
+                ..FootLockConfig::default()
+            },
+            ..SolveConfig::default()
+        },
+    );
+    let settle = 10;
+    let (held, loose) = (foot_paths_cm(&locked, settle), foot_paths_cm(&free, settle));
+    for k in 0..2 {
+        assert!(held[k] < 0.01, "held foot {k} moved {} cm", held[k]);
+        assert!(
+            loose[k] > 1.0,
+            "the jitter moves a free foot: {} cm",
+            loose[k]
+        );
+    }
+}
+
+#[test]
+fn a_lifted_foot_follows_its_point_on_the_frame_it_leaves() {
+    let lift_from = 30;
+    let points = standing_with_jitter(50, lift_from);
+    let free_cfg = SolveConfig {
+        foot_lock: FootLockConfig {
+            enabled: false,
+            ..FootLockConfig::default()
+        },
+        ..SolveConfig::default()
+    };
+    let truth = vec![[Vec3::ZERO; JOINT_COUNT]; points.len()];
+    let locked = solve_take(&truth, &points, &SolveConfig::default(), false);
+    let free = solve_take(&truth, &points, &free_cfg, false);
+    // Once the lifted foot has risen past the floor margin, no lag: the
+    // held solve puts it where the free one does, relative to the hips
+    // (the held right foot may lower the whole body by millimetres).
+    let (hips, foot) = (Joint::Hips.index(), Joint::LeftFoot.index());
+    for t in lift_from + 10..50 {
+        let gap = (locked[t][foot] - locked[t][hips]).distance(free[t][foot] - free[t][hips]);
+        assert!(gap < 0.05, "frame {t}: lifted foot {gap} cm from its point");
+    }
+    // The other foot stays held.
+    let right: Vec<[Vec3; 2]> = locked
+        .iter()
+        .map(|f| [f[Joint::RightFoot.index()]; 2])
+        .collect();
+    assert!(foot_paths_cm(&right, 10)[0] < 0.01);
+}

@@ -951,6 +951,7 @@ struct SetScore {
     accel_cm: f32,
     skate_cm_s: f32,
     planted: usize,
+    lag_frames: f32,
 }
 
 impl SetScore {
@@ -967,6 +968,7 @@ impl SetScore {
             depth0_true_2d_cm: avg(&|r| r.depth0_true_2d_cm),
             accel_cm: avg(&|r| r.accel_cm),
             skate_cm_s: avg(&|r| r.skate_cm_s),
+            lag_frames: avg(&|r| r.lag_frames),
             planted: runs.iter().map(|r| r.planted).sum::<usize>() / runs.len().max(1),
         }
     }
@@ -987,14 +989,80 @@ fn take_joints(take: &Path) -> Vec<[Vec3; JOINT_COUNT]> {
         .collect()
 }
 
+/// A set recording's truth as the takes are scored against it.
+struct SetTruth {
+    truth: Vec<TruthLine>,
+    init_frame: usize,
+    body_height_px: f32,
+    fps: f64,
+    /// True joints in the room frame (Y up, floor at 0), from the initial
+    /// frame on.
+    joints_in_room: Vec<[Vec3; JOINT_COUNT]>,
+}
+
+impl SetTruth {
+    fn read(dir: &Path) -> SetTruth {
+        let truth = read_truth(dir);
+        let (init_frame, body_height_px) = initial_frame_and_height(dir, &truth);
+        let to_room = room_from_camera(dir);
+        let fps = 1.0 / (truth[1].time_s - truth[0].time_s);
+        let joints_in_room = truth[init_frame..]
+            .iter()
+            .map(|line| {
+                std::array::from_fn(|j| {
+                    let p = point(&line.points_3d_cm, Joint::ALL[j].name());
+                    to_room(Vec3::new(p[0], p[1], p[2]))
+                })
+            })
+            .collect();
+        SetTruth {
+            truth,
+            init_frame,
+            body_height_px,
+            fps,
+            joints_in_room,
+        }
+    }
+
+    /// The true joints of a take's frames.
+    fn joints_for(&self, frames: usize) -> &[[Vec3; JOINT_COUNT]] {
+        &self.joints_in_room[..frames]
+    }
+
+    fn mpjpe_cm(&self, joints: &[[Vec3; JOINT_COUNT]]) -> f32 {
+        mpjpe(self.joints_for(joints.len()), joints)
+            .expect("mpjpe")
+            .mean_cm
+    }
+}
+
+/// How a take moves against the truth: MPJPE, acceleration error, foot
+/// skate with its planted foot-frames, and lag (frames).
+struct TakeMotion {
+    mpjpe_cm: f32,
+    accel_cm: f32,
+    skate_cm_s: f32,
+    planted: usize,
+    lag_frames: f32,
+}
+
+fn take_motion(truth: &SetTruth, joints: &[[Vec3; JOINT_COUNT]]) -> TakeMotion {
+    use mocapd::eval::dynamics::{accel_error_cm, foot_skate, lag_frames};
+    let true_3d = truth.joints_for(joints.len());
+    let skate = foot_skate(true_3d, joints, truth.fps).expect("skate");
+    TakeMotion {
+        mpjpe_cm: truth.mpjpe_cm(joints),
+        accel_cm: accel_error_cm(true_3d, joints).expect("accel"),
+        skate_cm_s: skate.mean_cm_per_s,
+        planted: skate.planted_frames,
+        lag_frames: lag_frames(true_3d, joints).unwrap_or(f32::NAN),
+    }
+}
+
 fn score_set_clip(dir: &Path) -> SetScore {
-    use mocapd::eval::dynamics::{accel_error_cm, foot_skate};
     use mocapd::skeleton::InitPoints;
     use mocapd::solve::{DepthSignRule, SolveConfig};
-    let truth = read_truth(dir);
-    let (init_frame, height) = initial_frame_and_height(dir, &truth);
-    let to_room = room_from_camera(dir);
-    let fps = 1.0 / (truth[1].time_s - truth[0].time_s);
+    let t = SetTruth::read(dir);
 
     let (take_fit, track_fit) = convert(dir, "plausible", "fit");
     let (take_seed_rule, _) = convert_with(dir, "plausible", "fit", SEED_DEPTH_RULE, "-seedrule");
@@ -1003,36 +1071,27 @@ fn score_set_clip(dir: &Path) -> SetScore {
     let (take_zero, _) = convert(dir, "zero", "fit");
     let fit = take_joints(&take_fit);
     let frames = fit.len();
-    let true_3d: Vec<[Vec3; JOINT_COUNT]> = (0..frames)
-        .map(|f| {
-            let line = &truth[init_frame + f];
-            std::array::from_fn(|j| {
-                let p = point(&line.points_3d_cm, Joint::ALL[j].name());
-                to_room(Vec3::new(p[0], p[1], p[2]))
-            })
-        })
-        .collect();
-    let m = |joints: &[[Vec3; JOINT_COUNT]]| mpjpe(&true_3d, joints).expect("mpjpe").mean_cm;
     let true_2d: Vec<[Vec2; JOINT_COUNT]> = (0..frames)
-        .map(|f| eval::truth_points(&truth[init_frame + f]).expect("true points"))
+        .map(|f| eval::truth_points(&t.truth[t.init_frame + f]).expect("true points"))
         .collect();
     let init = InitPoints::read_file(&dir.join("init.json")).expect("init");
     let zero = SolveConfig {
         depth_sign: DepthSignRule::Zero,
         ..SolveConfig::default()
     };
-    let skate = foot_skate(&true_3d, &fit, fps).expect("skate");
+    let motion = take_motion(&t, &fit);
     SetScore {
-        track_fit_pct: mean_track_pct(&truth, &track_fit, height),
-        track_seed_pct: mean_track_pct(&truth, &track_seed, height),
-        mpjpe_fit_cm: m(&fit),
-        mpjpe_full_depth_cm: m(&take_joints(&take_full_depth)),
-        mpjpe_seed_rule_cm: m(&take_joints(&take_seed_rule)),
-        depth0_own_cm: m(&take_joints(&take_zero)),
-        depth0_true_2d_cm: m(&solve_points(&init, &true_2d, &zero, fps)),
-        accel_cm: accel_error_cm(&true_3d, &fit).expect("accel"),
-        skate_cm_s: skate.mean_cm_per_s,
-        planted: skate.planted_frames,
+        track_fit_pct: mean_track_pct(&t.truth, &track_fit, t.body_height_px),
+        track_seed_pct: mean_track_pct(&t.truth, &track_seed, t.body_height_px),
+        mpjpe_fit_cm: motion.mpjpe_cm,
+        mpjpe_full_depth_cm: t.mpjpe_cm(&take_joints(&take_full_depth)),
+        mpjpe_seed_rule_cm: t.mpjpe_cm(&take_joints(&take_seed_rule)),
+        depth0_own_cm: t.mpjpe_cm(&take_joints(&take_zero)),
+        depth0_true_2d_cm: t.mpjpe_cm(&solve_points(&init, &true_2d, &zero, t.fps)),
+        accel_cm: motion.accel_cm,
+        skate_cm_s: motion.skate_cm_s,
+        planted: motion.planted,
+        lag_frames: motion.lag_frames,
     }
 }
 
@@ -1060,9 +1119,9 @@ fn sets_table() {
         }
         println!("\n{set_name} set (synth seeds 1 to {seeds}, means over them):");
         println!(
-            "| recording | kind | 2D fit % h | 2D seed % h | MPJPE fit cm | depth in full | MPJPE seed depth rule | depth 0 from own 2D | depth 0 from perfect 2D | accel error cm/frame² | foot skate cm/s (planted foot-frames) | targets: 2D, 3D, accel, skate |"
+            "| recording | kind | 2D fit % h | 2D seed % h | MPJPE fit cm | depth in full | MPJPE seed depth rule | depth 0 from own 2D | depth 0 from perfect 2D | accel error cm/frame² | lag frames | foot skate cm/s (planted foot-frames) | targets: 2D, 3D, accel, skate |"
         );
-        println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+        println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
         let mut met = [0usize; 4];
         let mut rows = 0usize;
         for (i, clip) in set.iter().enumerate() {
@@ -1088,7 +1147,7 @@ fn sets_table() {
             rows += 1;
             let mark = |c: bool| if c { "yes" } else { "no" };
             println!(
-                "| {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.1} ({}) | {} {} {} {} |",
+                "| {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.1} | {:.1} ({}) | {} {} {} {} |",
                 clip.name,
                 clip.category.name(),
                 s.track_fit_pct,
@@ -1099,6 +1158,7 @@ fn sets_table() {
                 s.depth0_own_cm,
                 s.depth0_true_2d_cm,
                 s.accel_cm,
+                s.lag_frames,
                 s.skate_cm_s,
                 s.planted,
                 mark(checks[0]),
@@ -1170,4 +1230,139 @@ fn depth_confidence_sweep() {
         .map(|c| rows.iter().filter(|r| r.1[c] > r.1[columns - 1]).count())
         .collect();
     println!("recordings worse than depth 0, per column: {losses:?}");
+}
+
+/// The variants of `accuracy::motion_sweep`: (group, name, TOML after the
+/// `[solve]` keys).
+const MOTION_VARIANTS: &[(&str, &str, &str)] = &[
+    ("foot", "no lock", "[solve.foot_lock]\nenabled = false\n"),
+    ("foot", "default", ""),
+    (
+        "foot",
+        "speed 15",
+        "[solve.foot_lock]\nlock_speed_cm_s = 15.0\n",
+    ),
+    (
+        "foot",
+        "speed 60",
+        "[solve.foot_lock]\nlock_speed_cm_s = 60.0\n",
+    ),
+    (
+        "foot",
+        "still 0.033",
+        "[solve.foot_lock]\nstill_s = 0.033\n",
+    ),
+    ("foot", "still 0.2", "[solve.foot_lock]\nstill_s = 0.2\n"),
+    ("foot", "floor 4", "[solve.foot_lock]\nfloor_cm = 4.0\n"),
+    ("foot", "floor 15", "[solve.foot_lock]\nfloor_cm = 15.0\n"),
+    ("foot", "release 2", "[solve.foot_lock]\nrelease_cm = 2.0\n"),
+    (
+        "foot",
+        "release 15",
+        "[solve.foot_lock]\nrelease_cm = 15.0\n",
+    ),
+];
+
+/// One Euro settings of `accuracy::motion_sweep`'s "filter" group:
+/// (min_cutoff_hz, beta) of both filters (d_cutoff 1 Hz, the paper's).
+const ONE_EURO_GRID: &[(f32, f32)] = &[
+    (0.3, 0.03),
+    (0.3, 0.05),
+    (0.5, 0.0),
+    (0.5, 0.02),
+    (0.5, 0.03),
+    (0.5, 0.05),
+    (0.5, 0.1),
+    (0.7, 0.03),
+    (1.0, 0.0),
+    (1.0, 0.01),
+    (1.0, 0.03),
+    (1.0, 0.1),
+    (1.0, 0.3),
+    (2.0, 0.03),
+    (2.0, 0.1),
+    (4.0, 0.03),
+    (8.0, 0.0),
+];
+
+/// Jitter against lag on the tuning set only (`mocapd::eval::sets`): the
+/// `fit` takes through `mocapd convert` per foot-lock setting (group
+/// "foot") and per One Euro setting (group "filter"), each row the mean
+/// over the recordings of MPJPE (cm), acceleration error (cm/frame²), lag
+/// (frames), foot skate (cm/s) and how many recordings meet the skate
+/// target: `cargo test --release --test it accuracy::motion_sweep --
+/// --ignored --nocapture` (`MOCAPD_SWEEP=foot` or `filter`, default both;
+/// `MOCAPD_VARIANTS`: comma-separated parts of the variants' names to run;
+/// `MOCAPD_SWEEP_DIR=DIR` keeps the renders).
+#[test]
+#[ignore = "long measurement; prints the foot-lock and One Euro sweeps on the tuning set"]
+fn motion_sweep() {
+    use mocapd::eval::sets::{TARGET_FOOT_SKATE_CM_PER_S, TUNING_SET};
+    let groups = std::env::var("MOCAPD_SWEEP").unwrap_or_else(|_| "foot,filter".into());
+    let mut variants: Vec<(String, String)> = MOTION_VARIANTS
+        .iter()
+        .filter(|(group, _, _)| groups.split(',').any(|g| g == *group))
+        .map(|(_, name, toml)| (name.to_string(), toml.to_string()))
+        .collect();
+    if groups.split(',').any(|g| g == "filter") {
+        for (min_cutoff, beta) in ONE_EURO_GRID {
+            let table = |name: &str| {
+                format!("[solve.{name}]\nkind = \"one_euro\"\nmin_cutoff_hz = {min_cutoff}\nbeta = {beta}\nd_cutoff_hz = 1.0\n")
+            };
+            variants.push((
+                format!("one euro {min_cutoff} Hz, beta {beta}"),
+                format!("{}{}", table("filter"), table("depth_filter")),
+            ));
+        }
+        let none = "[solve.filter]\nkind = \"none\"\n[solve.depth_filter]\nkind = \"none\"\n";
+        variants.push(("no filter".into(), none.into()));
+    }
+    if let Ok(only) = std::env::var("MOCAPD_VARIANTS") {
+        variants.retain(|(name, _)| only.split(',').any(|o| name.contains(o)));
+    }
+    let (_keep, root) = sweep_root();
+    let mut sums = vec![[0.0f32; 5]; variants.len()];
+    let mut skate_rows = Vec::new();
+    let mut count = 0usize;
+    for (i, clip) in TUNING_SET.iter().enumerate() {
+        let dir = root.join(format!("tuning{i}"));
+        if !dir.join("truth.jsonl").exists() && !render_set_clip(clip, 1, &dir) {
+            continue;
+        }
+        let truth = SetTruth::read(&dir);
+        let mut skates = Vec::new();
+        for (k, (_, toml)) in variants.iter().enumerate() {
+            let (take, _) = convert_with(&dir, "plausible", "fit", toml, &format!("-motion{k}"));
+            let m = take_motion(&truth, &take_joints(&take));
+            let met = f32::from(u8::from(m.skate_cm_s <= TARGET_FOOT_SKATE_CM_PER_S));
+            for (sum, v) in
+                sums[k]
+                    .iter_mut()
+                    .zip([m.mpjpe_cm, m.accel_cm, m.lag_frames, m.skate_cm_s, met])
+            {
+                *sum += v;
+            }
+            skates.push(m.skate_cm_s);
+        }
+        skate_rows.push((clip.name.to_string(), skates));
+        count += 1;
+    }
+    print_sweep(
+        "foot skate cm/s per recording, one column per variant",
+        &skate_rows,
+    );
+    println!("\nmeans over {count} tuning recordings:");
+    println!("| variant | MPJPE cm | accel cm/frame² | lag frames | foot skate cm/s | skate target met |");
+    println!("|---|---|---|---|---|---|");
+    for ((name, _), sum) in variants.iter().zip(&sums) {
+        let n = count.max(1) as f32;
+        println!(
+            "| {name} | {:.2} | {:.3} | {:.2} | {:.2} | {:.0} |",
+            sum[0] / n,
+            sum[1] / n,
+            sum[2] / n,
+            sum[3] / n,
+            sum[4]
+        );
+    }
 }
