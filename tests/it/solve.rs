@@ -498,9 +498,19 @@ fn real_clips_filter_effect() {
 
 /// Per clip and per rule MPJPE from the TRUE 2D points of real clips (the
 /// issue's calibration); asserts the default rule beats depth 0 on average
-/// in both classes.
+/// in both classes. The rules are compared on their own, without the foot
+/// lock that follows the sign choice; the last column is the default with
+/// it (measured for itself in `accuracy::motion_sweep`).
 #[test]
 fn real_clips_from_true_points() {
+    use mocapd::solve::FootLockConfig;
+    let no_lock = SolveConfig {
+        foot_lock: FootLockConfig {
+            enabled: false,
+            ..FootLockConfig::default()
+        },
+        ..SolveConfig::default()
+    };
     for (label, clips) in [
         ("arm motions", &real::ARM_CLIPS[..]),
         ("whole body", &real::BODY_CLIPS[..]),
@@ -511,35 +521,36 @@ fn real_clips_from_true_points() {
         }
         println!("{label} (true 2D points, pinhole 640×480, 30 fps, ≤ {} s per clip), MPJPE cm (One Euro default filter):", real::MAX_DURATION_S);
         println!(
-            "  {:<52} {:>9} {:>9} {:>9} {:>9}",
-            "clip", "true", "depth0", "toward", "plausible"
+            "  {:<52} {:>9} {:>9} {:>9} {:>9} {:>9}",
+            "clip", "true", "depth0", "toward", "plausible", "+lock"
         );
-        let mut sums = [0.0f32; 4];
+        let mut sums = [0.0f32; 5];
         for (name, take) in &named {
             let one = std::slice::from_ref(take);
-            let scores: Vec<f32> = RULES
+            let mut scores: Vec<f32> = RULES
                 .iter()
                 .map(|&(_, rule, evidence)| {
                     let cfg = SolveConfig {
                         depth_sign: rule,
-                        ..SolveConfig::default()
+                        ..no_lock
                     };
                     score(one, &cfg, evidence).mpjpe_cm
                 })
                 .collect();
+            scores.push(score(one, &SolveConfig::default(), None).mpjpe_cm);
             for (s, v) in sums.iter_mut().zip(&scores) {
                 *s += v;
             }
             println!(
-                "  {name:<52} {:>9.2} {:>9.2} {:>9.2} {:>9.2}",
-                scores[0], scores[1], scores[2], scores[3]
+                "  {name:<52} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>9.2}",
+                scores[0], scores[1], scores[2], scores[3], scores[4]
             );
         }
         let n = named.len() as f32;
         let mean = sums.map(|s| s / n);
         println!(
-            "  {:<52} {:>9.2} {:>9.2} {:>9.2} {:>9.2}",
-            "mean", mean[0], mean[1], mean[2], mean[3]
+            "  {:<52} {:>9.2} {:>9.2} {:>9.2} {:>9.2} {:>9.2}",
+            "mean", mean[0], mean[1], mean[2], mean[3], mean[4]
         );
         assert!(
             mean[3] < mean[1],
