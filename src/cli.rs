@@ -269,8 +269,9 @@ pub struct SynthArgs {
     #[arg(long)]
     pub leave_and_return: bool,
     /// Add a second person in other clothes, standing still near the image
-    /// side away from the subject through the whole recording; not in the
-    /// masks, labels or truth.
+    /// side away from the subject from the frame the subject appears at
+    /// (after the empty room) to the end; not in the masks, labels or
+    /// truth.
     #[arg(long)]
     pub second_person: bool,
     /// Diagonal field of view in degrees, as webcams quote it (55-80° is

@@ -26,7 +26,9 @@ pub use still::{
 };
 
 use crate::image::{ImageBgr8, ImageGray8};
-use crate::segment::{ExtremityLabel, Segmentation, SkinBlob};
+use crate::segment::{
+    ExtremityLabel, OtherRegion, Segmentation, SkinBlob, OTHER_REGION_MIN_OF_LARGEST,
+};
 use crate::skeleton::{InitPoints, Joint, HAND_TIP_PER_STATURE, HEAD_TOP_PER_STATURE, JOINT_COUNT};
 
 /// The recognised initial pose.
@@ -81,9 +83,9 @@ pub enum Refusal {
     HeadNotFound,
     #[error("face not visible: face the camera")]
     FaceNotVisible,
-    /// Not produced by [`place`]: the segmenter keeps only the largest
-    /// region, so a second person apart from the first is not in a
-    /// [`Segmentation`]; the caller may report it from the raw foreground.
+    /// A person-sized foreground region beside the silhouette (see
+    /// [`second_person`]); a second person touching the subject is one
+    /// region with them and is not told apart.
     #[error("two people in view")]
     TwoPeople,
     #[error("not upright: body axis {axis_deg:.0} degrees from vertical")]
@@ -298,6 +300,36 @@ const SHIN_ROW_OF_HEIGHT: f32 = 0.15;
 /// projecting lower than the heel (chosen on the tuning set, where the
 /// true ankle was 0.085 H above the lowest pixel).
 const ANKLE_ABOVE_LOWEST_OF_HEIGHT: f32 = 0.085;
+
+/// A foreground region beside the silhouette is a second person when it
+/// covers at least this share of the silhouette's area ... A person half
+/// again as far from the camera as the subject covers 1 / 1.5^2 = 0.44 of
+/// the subject's area, one twice as far 0.25; on the tuning set's
+/// single-subject renders no other region reached 0.01 (shadow remnants,
+/// hair, a cut-off hand), the bystander of `synth --second-person` 0.54 or
+/// more (`tests/it/MEASUREMENTS.md`, "Other foreground regions"). The
+/// segmentation lists regions down to [`OTHER_REGION_MIN_OF_LARGEST`].
+const SECOND_PERSON_MIN_AREA_OF_SUBJECT: f64 = 0.1;
+/// ... and its box is at least this share of the silhouette's height: a
+/// person twice as far as the subject stands half as tall; a low object
+/// moved in the room (a chair, a bag) is no person. On the same renders
+/// the other regions stood at most 0.06 of the height, the bystander 0.78
+/// or more.
+const SECOND_PERSON_MIN_HEIGHT_OF_SUBJECT: f32 = 0.4;
+const _: () = assert!(SECOND_PERSON_MIN_AREA_OF_SUBJECT >= OTHER_REGION_MIN_OF_LARGEST);
+
+/// The largest foreground region of `seg` beside its silhouette (of
+/// `subject_height_px`) that is person-sized:
+/// [`SECOND_PERSON_MIN_AREA_OF_SUBJECT`] of its area and
+/// [`SECOND_PERSON_MIN_HEIGHT_OF_SUBJECT`] of its height.
+pub fn second_person(seg: &Segmentation, subject_height_px: f32) -> Option<&OtherRegion> {
+    let min_area_px = SECOND_PERSON_MIN_AREA_OF_SUBJECT * seg.area_px as f64;
+    let min_height_px = SECOND_PERSON_MIN_HEIGHT_OF_SUBJECT * subject_height_px;
+    seg.other_regions.iter().find(|r| {
+        let [_, y0, _, y1] = r.bbox_in_image;
+        r.area_px >= min_area_px && y1.saturating_sub(y0) as f32 >= min_height_px
+    })
+}
 
 /// A horizontal run of silhouette pixels `[start, end)`.
 type Run = (u32, u32);
@@ -583,6 +615,11 @@ pub fn place(
     };
     if seg.area_px == 0 {
         return Err(Refusal::NoPerson);
+    }
+    // Before any test of the subject's pose: whoever else is in view may
+    // be the one the user meant, and no pose of the subject settles it.
+    if second_person(seg, bbox[3] - bbox[1] + 1.0).is_some() {
+        return Err(Refusal::TwoPeople);
     }
     let m = cfg.edge_margin_px as f32;
     let (w, h) = (sil.width as f32, sil.height as f32);

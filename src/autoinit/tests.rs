@@ -4,7 +4,7 @@
 use glam::Vec2;
 
 use super::*;
-use crate::segment::{SkinBlob, SkinLabel};
+use crate::segment::{OtherRegion, SkinBlob, SkinLabel};
 
 const W: u32 = 640;
 const H: u32 = 480;
@@ -164,6 +164,7 @@ fn person(sole: Vec2, s: f32, arm_deg: f32) -> ([Vec2; JOINT_COUNT], Segmentatio
         face_hand_merged: false,
         contour_in_image: contour,
         body_height_px: s,
+        other_regions: Vec::new(),
     };
     (p, seg)
 }
@@ -228,6 +229,36 @@ fn refuses_without_a_face_or_a_person() {
     assert_eq!(
         place(&seg, &frame, &AutoInitConfig::default()),
         Err(Refusal::NoPerson)
+    );
+}
+
+#[test]
+fn refuses_a_person_sized_region_beside_the_subject_only() {
+    let frame = ImageBgr8::new(W, H);
+    let cfg = AutoInitConfig::default();
+    let (_, mut seg) = person(Vec2::new(380.0, 450.0), 300.0, 85.0);
+    let area = seg.area_px as f64;
+    // A bystander farther back at the left: 0.6 of the area, 0.8 of the
+    // height.
+    seg.other_regions = vec![OtherRegion {
+        area_px: 0.6 * area,
+        bbox_in_image: [20, 200, 120, 440],
+    }];
+    assert_eq!(place(&seg, &frame, &cfg), Err(Refusal::TwoPeople));
+    // Large but low (a chair moved in: 0.3 of the area, 0.2 of the
+    // height), or tall but small (0.05 of the area): no second person.
+    for (share, bbox) in [(0.3, [20, 380, 200, 440]), (0.05, [20, 200, 30, 440])] {
+        seg.other_regions = vec![OtherRegion {
+            area_px: share * area,
+            bbox_in_image: bbox,
+        }];
+        assert!(place(&seg, &frame, &cfg).is_ok(), "{share} {bbox:?}");
+    }
+    // Gone: the same subject is placed.
+    seg.other_regions.clear();
+    assert_eq!(
+        place(&seg, &frame, &cfg).map(|a| a.pose),
+        Ok(StartPose::Down)
     );
 }
 

@@ -179,6 +179,7 @@ mod tests {
             face_hand_merged: false,
             contour_in_image: vec![Vec2::new(10.5, 10.5), Vec2::new(29.5, 10.5)],
             body_height_px: 40.0,
+            other_regions: Vec::new(),
         }
     }
 

@@ -31,6 +31,7 @@ use serde::{Deserialize, Serialize};
 pub use classes::PartClass;
 pub use config::{BackgroundMethod, SegmentConfig};
 pub use record::{mask_file_name, write_mask_png, ExtremityRecord, SegmentRecord, SkinRecord};
+pub use silhouette::{OtherRegion, OTHER_REGION_MIN_OF_LARGEST};
 pub use skin::{SkinBlob, SkinLabel};
 
 use crate::image::{ImageBgr8, ImageGray8};
@@ -130,6 +131,12 @@ pub struct Segmentation {
     pub contour_in_image: Vec<Vec2>,
     /// The subject's height in the image used for the relative thresholds.
     pub body_height_px: f32,
+    /// The cleaned foreground's regions apart from the silhouette (which is
+    /// its largest), of at least [`OTHER_REGION_MIN_OF_LARGEST`] of its
+    /// area, largest first: a second person, or what the background test
+    /// took for foreground. Only within the box the stage looked in: the
+    /// whole frame until the initial frame, about the subject after it.
+    pub other_regions: Vec<OtherRegion>,
 }
 
 /// Shoes are the lowest part of a leg: a pixel is a shoe candidate only
@@ -293,6 +300,10 @@ impl Segmenter {
             body_height_px: self
                 .body_height_px
                 .unwrap_or(DEFAULT_BODY_HEIGHT_OF_IMAGE * h as f32),
+            other_regions: self
+                .silhouetter
+                .as_ref()
+                .map_or_else(Vec::new, |s| s.other_regions().to_vec()),
         };
         let sil_box = contour_box(&contour);
         let sums = silhouette_rows(&seg.silhouette, sil_box, &mut self.column_bottom);

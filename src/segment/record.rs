@@ -196,6 +196,7 @@ mod tests {
             face_hand_merged: false,
             contour_in_image: Vec::new(),
             body_height_px: 100.0,
+            other_regions: Vec::new(),
         };
         let json = serde_json::to_value(seg.record(17)).expect("json");
         assert_eq!(

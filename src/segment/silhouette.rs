@@ -30,10 +30,33 @@ pub struct SilhouetteParams {
     pub min_area_px: f64,
 }
 
+/// A region of the cleaned foreground other than the largest (which is
+/// the silhouette): what [`Silhouetter::extract_in`] erased.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OtherRegion {
+    /// Its contour's area, pixels.
+    pub area_px: f64,
+    /// `[x0, y0, x1, y1)` of its pixels.
+    pub bbox_in_image: [u32; 4],
+}
+
+/// Only regions of at least this share of the largest region's area are
+/// kept in [`Silhouetter::other_regions`]: a second person 1.5 times as
+/// far from the camera as the subject covers 1 / 1.5^2 = 0.44 of the
+/// subject's area; the largest other region in single-subject renders of
+/// the tuning set (a shadow's remnant, hair, a hand cut off at the wrist)
+/// was far smaller (see `tests/it/MEASUREMENTS.md`, "Other foreground
+/// regions"), and the cut keeps the list to a region or two per frame.
+pub const OTHER_REGION_MIN_OF_LARGEST: f64 = 0.1;
+
 /// Reusable buffers and kernels for [`Silhouetter::extract`].
 #[derive(Debug)]
 pub struct Silhouetter {
     params: SilhouetteParams,
+    /// The last [`Silhouetter::extract_in`]'s other regions, largest first.
+    others: Vec<OtherRegion>,
+    /// The top-level contours' indices and areas (the last trace's).
+    outer_areas: Vec<(usize, f64)>,
     open_kernel: Option<Mat>,
     close_kernel: Option<Mat>,
     /// The same as row spans, when both fit [`bits::morph`].
@@ -80,6 +103,8 @@ impl Silhouetter {
         let bit_kernels = bit_kernels(&open_kernel, &close_kernel)?;
         Ok(Silhouetter {
             params,
+            others: Vec::new(),
+            outer_areas: Vec::new(),
             open_kernel,
             close_kernel,
             bit_kernels,
@@ -110,7 +135,9 @@ impl Silhouetter {
     /// `foreground` inside `roi` (`[x0, y0, x1, y1)`, clipped): outside it
     /// is background, and the morphology treats the box's border as the
     /// image's. Only the box of `silhouette` is cleared: pass one that is
-    /// zero outside it.
+    /// zero outside it. The regions it erases, down to
+    /// [`OTHER_REGION_MIN_OF_LARGEST`] of the largest, are kept for
+    /// [`Silhouetter::other_regions`].
     pub fn extract_in(
         &mut self,
         foreground: &ImageGray8,
@@ -119,24 +146,68 @@ impl Silhouetter {
         contour: &mut Vec<Vec2>,
     ) -> Result<Option<f64>, SegmentError> {
         contour.clear();
+        self.others.clear();
         let Some(rect) = roi_rect(roi, foreground.width, foreground.height) else {
             return Ok(None);
         };
-        let Some([open, close]) = &self.bit_kernels else {
-            let closed = open_close_cv(foreground, rect, [&self.open_kernel, &self.close_kernel])?;
-            copy_out_mat(&closed, &mut self.closed)?;
-            return self.trace(silhouette, contour, rect, Start::CopyClosed);
+        let found = match &self.bit_kernels {
+            None => {
+                let closed =
+                    open_close_cv(foreground, rect, [&self.open_kernel, &self.close_kernel])?;
+                copy_out_mat(&closed, &mut self.closed)?;
+                self.trace(silhouette, contour, rect, Start::CopyClosed)?
+            }
+            Some([open, close]) => {
+                open_close_bits(
+                    foreground,
+                    rect,
+                    [open, close],
+                    &mut self.planes,
+                    &mut self.scratch,
+                );
+                // Straight into the silhouette's box, outlined there.
+                self.planes[0].unpack_into(silhouette, [rect.x as usize, rect.y as usize]);
+                self.trace(silhouette, contour, rect, Start::InPlace)?
+            }
         };
-        open_close_bits(
-            foreground,
-            rect,
-            [open, close],
-            &mut self.planes,
-            &mut self.scratch,
-        );
-        // Straight into the silhouette's box, outlined there.
-        self.planes[0].unpack_into(silhouette, [rect.x as usize, rect.y as usize]);
-        self.trace(silhouette, contour, rect, Start::InPlace)
+        if let Some(area) = found {
+            self.keep_other_regions(area)?;
+        }
+        Ok(found)
+    }
+
+    /// The regions of the cleaned foreground that the last
+    /// [`Silhouetter::extract_in`] (or [`Silhouetter::extract`]) erased
+    /// beside the silhouette, of at least [`OTHER_REGION_MIN_OF_LARGEST`]
+    /// of its area, largest first (none when no silhouette was found).
+    pub fn other_regions(&self) -> &[OtherRegion] {
+        &self.others
+    }
+
+    /// Fills `others` from the last trace's top-level contours other than
+    /// the largest (of `largest_area_px`).
+    fn keep_other_regions(&mut self, largest_area_px: f64) -> Result<(), SegmentError> {
+        let min_area = OTHER_REGION_MIN_OF_LARGEST * largest_area_px;
+        let mut largest_seen = false;
+        for &(i, area_px) in &self.outer_areas {
+            if area_px < min_area {
+                continue;
+            }
+            // The silhouette is the first region of the largest area.
+            if area_px == largest_area_px && !largest_seen {
+                largest_seen = true;
+                continue;
+            }
+            let c = self.contours.get(i).map_err(cv_err("contour"))?;
+            let r = imgproc::bounding_rect(&c).map_err(cv_err("boundingRect"))?;
+            let bbox_in_image = [r.x, r.y, r.x + r.width, r.y + r.height].map(|v| v.max(0) as u32);
+            self.others.push(OtherRegion {
+                area_px,
+                bbox_in_image,
+            });
+        }
+        self.others.sort_by(|a, b| b.area_px.total_cmp(&a.area_px));
+        Ok(())
     }
 
     /// Like [`Silhouetter::extract`] without the morphology: the largest
@@ -271,15 +342,18 @@ impl Silhouetter {
         Ok(Some(area))
     }
 
-    /// Index and area of the largest top-level contour.
-    fn largest_outer(&self) -> Result<Option<(usize, f64)>, SegmentError> {
+    /// Index and area of the largest top-level contour; every top-level
+    /// contour's into `outer_areas`.
+    fn largest_outer(&mut self) -> Result<Option<(usize, f64)>, SegmentError> {
         let mut best: Option<(usize, f64)> = None;
+        self.outer_areas.clear();
         for (i, h) in self.hierarchy.iter().enumerate() {
             if h[3] >= 0 {
                 continue;
             }
             let c = self.contours.get(i).map_err(cv_err("contour"))?;
             let area = imgproc::contour_area(&c, false).map_err(cv_err("contourArea"))?;
+            self.outer_areas.push((i, area));
             if best.is_none_or(|(_, a)| area > a) {
                 best = Some((i, area));
             }
@@ -785,6 +859,82 @@ mod tests {
         s.extract(&fg2, &mut sil, &mut contour).expect("extract");
         assert_eq!(sil.get(50, 50), 0, "big hole kept");
         assert_eq!(sil.get(50, 25), 255, "ring kept");
+    }
+
+    /// An inline mask ('#' set) as a 0 / 255 image.
+    fn mask_of(rows: &[&str]) -> ImageGray8 {
+        let mut m = ImageGray8::new(rows[0].len() as u32, rows.len() as u32);
+        for (y, row) in rows.iter().enumerate() {
+            for (x, c) in row.bytes().enumerate() {
+                if c == b'#' {
+                    m.set(x as u32, y as u32, 255);
+                }
+            }
+        }
+        m
+    }
+
+    #[test]
+    fn the_regions_beside_the_largest_are_reported_down_to_a_share_of_it() {
+        // No clean-up, so the regions are the mask's: A 3x4 (contour area
+        // 2 * 3 = 6 through the pixel centres), B 2x2 (area 1, a sixth of
+        // A's: reported), C one pixel (area 0: not).
+        let fg = mask_of(&[
+            "............",
+            ".###....##..",
+            ".###....##..",
+            ".###........",
+            ".###.....#..",
+            "............",
+        ]);
+        let bare = SilhouetteParams {
+            open_radius_px: 0,
+            close_radius_px: 0,
+            max_hole_fraction: 0.05,
+            min_area_px: 2.0,
+        };
+        let mut s = Silhouetter::new(bare).expect("kernels");
+        let mut sil = ImageGray8::new(fg.width, fg.height);
+        let mut contour = Vec::new();
+        let area = s.extract(&fg, &mut sil, &mut contour).expect("extract");
+        assert_eq!(area, Some(6.0));
+        assert_eq!(count(&sil), 12, "only A stays");
+        assert_eq!(
+            s.other_regions(),
+            [OtherRegion {
+                area_px: 1.0,
+                bbox_in_image: [8, 1, 10, 3],
+            }]
+        );
+        // Two regions of the same area: one is the silhouette, the other
+        // beside it.
+        let twins = mask_of(&[
+            "...........",
+            ".###...###.",
+            ".###...###.",
+            ".###...###.",
+            "...........",
+        ]);
+        let area = s.extract(&twins, &mut sil, &mut contour).expect("extract");
+        assert_eq!(area, Some(4.0));
+        assert_eq!(s.other_regions().len(), 1);
+        let kept_left = sil.get(1, 1) == 255;
+        assert_eq!(count(&sil), 9);
+        let other = s.other_regions()[0];
+        assert_eq!(other.area_px, 4.0);
+        let want = if kept_left {
+            [7, 1, 10, 4]
+        } else {
+            [1, 1, 4, 4]
+        };
+        assert_eq!(other.bbox_in_image, want);
+        // Nothing large enough: no silhouette and nothing beside it.
+        let specks = mask_of(&["#.#", "...", "#.#"]);
+        assert_eq!(
+            s.extract(&specks, &mut sil, &mut contour).expect("extract"),
+            None
+        );
+        assert!(s.other_regions().is_empty());
     }
 
     #[test]

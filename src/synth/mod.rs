@@ -29,9 +29,11 @@
 //! `second_person` (`--second-person`) adds a bystander in other clothes
 //! (green short-sleeved top, khaki trousers, brown shoes, darker skin),
 //! standing still in the "down" pose near the image side away from the
-//! subject, [`BYSTANDER_BEHIND_CM`] behind, in every frame (the
-//! background-only ones too); the bystander casts a shadow but is in neither
-//! the masks, the labels nor the truth.
+//! subject, [`BYSTANDER_BEHIND_CM`] behind, from the frame the subject
+//! appears at to the end (not in the background-only frames: a person there
+//! would be learnt as part of the empty room, and no background subtraction
+//! could see them); the bystander casts a shadow but is in neither the
+//! masks, the labels nor the truth.
 //!
 //! The scene varies the way webcams do (each option off or at the old
 //! value by default, so that older recordings stay byte-identical):
@@ -562,11 +564,15 @@ pub fn synthesize_bvh(
         };
         let posed = present.then(|| posed_at(pose));
         let mut blur = |shadow: &mut [u8]| sensor.soften_shadow(shadow);
+        let bystander_now = bystander
+            .as_ref()
+            .filter(|_| frame >= timeline.init_frame)
+            .map(|b| (b, &BYSTANDER_PALETTE));
         let mut rendered = renderer.render(
             &camera,
             &room,
             posed.as_ref().map(|p| (p, &palette)),
-            bystander.as_ref().map(|b| (b, &BYSTANDER_PALETTE)),
+            bystander_now,
             opts.shadow,
             &mut blur,
         );
@@ -581,7 +587,7 @@ pub fn synthesize_bvh(
                     &camera,
                     &room,
                     Some((&sub, &palette)),
-                    bystander.as_ref().map(|b| (b, &BYSTANDER_PALETTE)),
+                    bystander_now,
                     opts.shadow,
                     &mut blur,
                 );

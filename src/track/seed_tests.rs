@@ -117,6 +117,7 @@ pub(super) fn seg_of(mask: ImageGray8, points: &[Vec2; JOINT_COUNT]) -> Segmenta
         contour_in_image: Vec::new(),
         silhouette: mask,
         body_height_px: 170.0,
+        other_regions: Vec::new(),
     }
 }
 

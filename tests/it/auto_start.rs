@@ -333,6 +333,93 @@ fn a_crouching_start_is_refused() {
     );
 }
 
+#[test]
+fn two_people_in_view_are_refused() {
+    // The subject holds an A-pose off-centre; the bystander stands still at
+    // the other side from the frame the subject appears at on.
+    refused(
+        "two people",
+        "builtin:demo",
+        &[
+            "--second-person",
+            "--start-pose",
+            "a",
+            "--subject-x-cm",
+            "40",
+            "--max-frames",
+            "90",
+        ],
+        &["two people"],
+    );
+}
+
+/// The frame `convert`'s summary says automatic initialisation chose.
+fn accepted_frame(summary: &str) -> Option<u64> {
+    let rest = summary
+        .split("initialised automatically at frame ")
+        .nth(1)?;
+    rest.split(':').next()?.trim().parse().ok()
+}
+
+#[test]
+fn a_start_is_accepted_once_the_second_person_is_gone() {
+    // Two recordings alike but for the bystander; the video is the one with
+    // the bystander up to GONE_FRAME (the subject holds the T-pose from
+    // frame 45 to 135), the one without from there.
+    const GONE_FRAME: u64 = 90;
+    let dir = tempfile::tempdir().expect("tempdir");
+    let (two, alone) = (dir.path().join("two"), dir.path().join("alone"));
+    let args = ["--start-pose", "t", "--hold-s", "3", "--max-frames", "150"];
+    render("builtin:demo", &alone, &args);
+    render(
+        "builtin:demo",
+        &two,
+        &[&args[..], &["--second-person"]].concat(),
+    );
+    let video = dir.path().join("video.mp4");
+    let splice = format!(
+        "[0:v]trim=end_frame={GONE_FRAME},setpts=PTS-STARTPTS[a];\
+         [1:v]trim=start_frame={GONE_FRAME},setpts=PTS-STARTPTS[b];\
+         [a][b]concat=n=2:v=1:a=0[v]"
+    );
+    let cut = std::process::Command::new("ffmpeg")
+        .args(["-loglevel", "error", "-y", "-i"])
+        .arg(two.join("video.mp4"))
+        .arg("-i")
+        .arg(alone.join("video.mp4"))
+        .args(["-filter_complex", &splice, "-map", "[v]", "-c:v", "libx264"])
+        .arg(&video)
+        .status()
+        .expect("ffmpeg runs (bash .ci/setup installs it)");
+    assert!(cut.success(), "ffmpeg splice");
+
+    // Alone, the subject is accepted before the bystander would have gone.
+    let (_, _, text) = convert(&alone, false);
+    let frame_alone = accepted_frame(&text).unwrap_or_else(|| panic!("alone: {text}"));
+    assert!(frame_alone < GONE_FRAME, "alone: frame {frame_alone}");
+    // With the bystander, refused as two people until they are gone; the
+    // log says so.
+    let take = dir.path().join("take.bvh");
+    let run = std::process::Command::new(env!("CARGO_BIN_EXE_mocapd"))
+        .args(["convert", video.to_str().expect("utf-8"), "--out"])
+        .arg(&take)
+        .env("RUST_LOG", "info")
+        .env("NO_COLOR", "1")
+        .output()
+        .expect("mocapd runs");
+    let (stdout, log) = (String::from_utf8_lossy(&run.stdout), stderr_of(&run));
+    assert!(run.status.success(), "{stdout}{log}");
+    assert!(log.contains("two people in view"), "{log}");
+    let frame = accepted_frame(&stdout).unwrap_or_else(|| panic!("{stdout}"));
+    // Still all along: accepted at the first frame without the bystander
+    // (a frame of slack for the splice's re-encoding).
+    assert!(
+        (GONE_FRAME..=GONE_FRAME + 1).contains(&frame),
+        "accepted at frame {frame}, the bystander left at {GONE_FRAME}"
+    );
+    assert!(take.exists());
+}
+
 /// Clips, statures, distances, placements, outfits and rooms for the table:
 /// none of these were used to choose a threshold (the placement's tuning
 /// set is listed in `tests/it/autoinit.rs`).

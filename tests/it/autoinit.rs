@@ -282,3 +282,157 @@ fn run_clip_signed(clip: &Path, extra: &[&str]) -> Vec<(&'static str, Vec2)> {
         }
     }
 }
+
+/// The largest foreground region beside the silhouette in each frame from
+/// the init frame on (the segmentation as automatic initialisation sees it:
+/// no initial frame set), as shares of the silhouette: `[area, height]`
+/// per frame (zeros when there is none; `None` when no silhouette).
+fn other_region_shares(clip: &Path, extra: &[&str]) -> Vec<Option<[f32; 2]>> {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("rec");
+    let clip_s = clip.to_string_lossy().into_owned();
+    let out_s = out.to_string_lossy().into_owned();
+    let mut args = vec![
+        "synth",
+        &clip_s,
+        "--out",
+        &out_s,
+        "--background-s",
+        "1",
+        "--max-frames",
+        "90",
+        "-q",
+    ];
+    args.extend_from_slice(extra);
+    let o = util::mocapd(&args);
+    assert!(
+        o.status.success(),
+        "synth {clip_s}: {}",
+        util::stderr_of(&o)
+    );
+    let init = InitPoints::read_file(&out.join("init.json")).expect("init.json");
+    let frames = read_video(&out.join("video.mp4")).expect("video");
+    let f = init.frame as usize;
+    let mut segmenter = Segmenter::new(&SegmentConfig::default());
+    for fr in &frames[..f] {
+        segmenter.learn_background(fr).expect("learn");
+    }
+    frames[f..]
+        .iter()
+        .map(|fr| {
+            let seg = segmenter.process(fr).expect("process");
+            let ys = seg.contour_in_image.iter().map(|p| p.y);
+            let (top, bottom) = ys.fold((f32::INFINITY, f32::NEG_INFINITY), |(a, b), y| {
+                (a.min(y), b.max(y))
+            });
+            if seg.area_px == 0 || bottom < top {
+                return None;
+            }
+            let height_px = bottom - top + 1.0;
+            Some(seg.other_regions.first().map_or([0.0; 2], |r| {
+                [
+                    (r.area_px / seg.area_px as f64) as f32,
+                    (r.bbox_in_image[3] - r.bbox_in_image[1]) as f32 / height_px,
+                ]
+            }))
+        })
+        .collect()
+}
+
+/// The other foreground regions on single-subject renders of the tuning
+/// set (which must not count as a second person) and with a second
+/// person (`--second-person`, which must), for choosing the thresholds:
+/// `cargo test --release --test it autoinit::other_regions -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn other_regions() {
+    let alone: [&[&str]; 8] = [
+        &[],
+        &["--start-pose", "t"],
+        &["--start-pose", "a", "--sleeves", "short"],
+        &["--start-pose", "down", "--sleeves", "none"],
+        &["--start-pose", "down", "--background", "wood"],
+        &["--start-pose", "t", "--background", "cluttered"],
+        &[
+            "--start-pose",
+            "a",
+            "--subject-x-cm",
+            "60",
+            "--texture",
+            "stripes",
+        ],
+        &[
+            "--height-cm",
+            "190",
+            "--camera-distance-cm",
+            "250",
+            "--start-pose",
+            "t",
+        ],
+    ];
+    let two: [&[&str]; 4] = [
+        &["--second-person", "--start-pose", "t"],
+        &[
+            "--second-person",
+            "--start-pose",
+            "a",
+            "--background",
+            "wood",
+        ],
+        &[
+            "--second-person",
+            "--start-pose",
+            "down",
+            "--subject-x-cm",
+            "40",
+        ],
+        &[
+            "--second-person",
+            "--start-pose",
+            "t",
+            "--background",
+            "cluttered",
+            "--camera-distance-cm",
+            "450",
+        ],
+    ];
+    let mut worst_alone = [0.0f32; 2];
+    let mut least_two = [f32::INFINITY; 2];
+    for c in TUNING {
+        let Some(clip) = util::shared_clip(c) else {
+            return;
+        };
+        for v in alone {
+            let shares = other_region_shares(&clip, v);
+            let max = shares
+                .iter()
+                .flatten()
+                .fold([0.0f32; 2], |m, s| [m[0].max(s[0]), m[1].max(s[1])]);
+            println!(
+                "alone {c} {}: largest other region {:.3} of the area, {:.3} of the height",
+                v.join(" "),
+                max[0],
+                max[1]
+            );
+            worst_alone = [worst_alone[0].max(max[0]), worst_alone[1].max(max[1])];
+        }
+        for v in two {
+            let shares = other_region_shares(&clip, v);
+            let min = shares
+                .iter()
+                .flatten()
+                .fold([f32::INFINITY; 2], |m, s| [m[0].min(s[0]), m[1].min(s[1])]);
+            println!(
+                "two   {c} {}: the bystander at least {:.3} of the area, {:.3} of the height",
+                v.join(" "),
+                min[0],
+                min[1]
+            );
+            least_two = [least_two[0].min(min[0]), least_two[1].min(min[1])];
+        }
+    }
+    println!(
+        "alone: at most {:.3} of the area, {:.3} of the height; two people: at least {:.3}, {:.3}",
+        worst_alone[0], worst_alone[1], least_two[0], least_two[1]
+    );
+}

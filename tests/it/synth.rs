@@ -965,25 +965,28 @@ fn a_second_person_is_drawn_but_kept_out_of_the_masks_labels_and_truth() {
             "frame {frame}"
         );
     }
-    // The bystander is in the video from the first (background-only) frame,
-    // on the image's left (the subject is centred, x >= 0).
+    // The bystander is in the video from the frame the subject appears at,
+    // on the image's left (the subject is centred, x >= 0), and not before
+    // (the empty room the background is learnt from).
     let (with, without) = (decode(dir.path()), decode(alone_dir.path()));
     let w = report.width as usize;
-    let changed_columns: Vec<usize> = (0..with[0].len() / 3)
-        .filter(|&p| {
-            (0..3).any(|c| {
-                (with[0][3 * p + c] as f32 - without[0][3 * p + c] as f32).abs() > DIFF_THRESHOLD
+    let changed_columns = |frame: usize| -> Vec<usize> {
+        (0..with[frame].len() / 3)
+            .filter(|&p| {
+                (0..3).any(|c| {
+                    (with[frame][3 * p + c] as f32 - without[frame][3 * p + c] as f32).abs()
+                        > DIFF_THRESHOLD
+                })
             })
-        })
-        .map(|p| p % w)
-        .collect();
+            .map(|p| p % w)
+            .collect()
+    };
+    assert!(report.init_frame > 0);
+    assert_eq!(changed_columns(0), Vec::<usize>::new(), "empty room");
+    let changed = changed_columns(report.init_frame as usize);
+    assert!(changed.len() > 500, "{} changed pixels", changed.len());
     assert!(
-        changed_columns.len() > 500,
-        "{} changed pixels",
-        changed_columns.len()
-    );
-    assert!(
-        changed_columns.iter().all(|&x| x < w / 3),
+        changed.iter().all(|&x| x < w / 3),
         "bystander not at the left side"
     );
 }
