@@ -23,10 +23,13 @@ struct Recording {
     init: InitPoints,
 }
 
-fn record() -> (tempfile::TempDir, Recording) {
+/// The demo, with a still bystander beside the subject when
+/// `second_person` (`synth --second-person`).
+fn record(second_person: bool) -> (tempfile::TempDir, Recording) {
     let dir = tempfile::tempdir().expect("tempdir");
     let opts = SynthOptions {
         max_frames: Some(165),
+        second_person,
         ..SynthOptions::default()
     };
     synthesize_bvh(&demo_motion(), "demo", dir.path(), &opts, &mut |_, _| {}).expect("synth");
@@ -52,7 +55,7 @@ fn segmenter(rec: &Recording) -> Segmenter {
 }
 
 fn stages(c: &mut Criterion) {
-    let (_dir, rec) = record();
+    let (_dir, rec) = record(false);
     let init_frame = rec.init.frame as usize;
     let moving = &rec.frames[init_frame..];
 
@@ -116,6 +119,25 @@ fn stages(c: &mut Criterion) {
     group.bench_function("autoinit_place", |b| {
         let cfg = AutoInitConfig::default();
         b.iter(|| place(&segs[0], &moving[0], &cfg))
+    });
+    // While initialising, the segmentation looks at the whole frame (no
+    // initial frame yet) and reports the regions beside the silhouette:
+    // here a second person's, every frame.
+    let (_two_dir, two) = record(true);
+    let two_moving = &two.frames[two.init.frame as usize..];
+    let waiting = || {
+        let mut s = Segmenter::new(&SegmentConfig::default());
+        for frame in &two.frames[..two.init.frame as usize] {
+            s.learn_background(frame).expect("background");
+        }
+        s
+    };
+    group.bench_function("segment_initialising_two_people", |b| {
+        b.iter_custom(|iters| {
+            timed_run(iters, two_moving.len(), waiting, |s, i| {
+                s.process(&two_moving[i]).expect("segment");
+            })
+        })
     });
 
     let skeleton = Skeleton::from_init_points(&rec.init, 170.0).expect("skeleton");
