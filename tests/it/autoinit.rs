@@ -342,10 +342,16 @@ fn other_region_shares(clip: &Path, extra: &[&str]) -> Vec<Option<[f32; 2]>> {
 /// The other foreground regions on single-subject renders of the tuning
 /// set (which must not count as a second person) and with a second
 /// person (`--second-person`, which must), for choosing the thresholds:
-/// `cargo test --release --test it autoinit::other_regions -- --ignored --nocapture`.
+/// `cargo test --release --test it autoinit::other_regions -- --ignored --nocapture`
+/// (`MOCAPD_OTHER_REGIONS_SET=report`: the report set instead, to check
+/// them).
 #[test]
 #[ignore]
 fn other_regions() {
+    let clips: &[&str] = match std::env::var("MOCAPD_OTHER_REGIONS_SET").as_deref() {
+        Ok("report") => &REPORT,
+        _ => &TUNING,
+    };
     let alone: [&[&str]; 8] = [
         &[],
         &["--start-pose", "t"],
@@ -398,7 +404,7 @@ fn other_regions() {
     ];
     let mut worst_alone = [0.0f32; 2];
     let mut least_two = [f32::INFINITY; 2];
-    for c in TUNING {
+    for &c in clips {
         let Some(clip) = util::shared_clip(c) else {
             return;
         };
