@@ -877,6 +877,14 @@ const SEED_DEPTH_RULE: &str = "depth_model_arms = \"per_bone\"\ndepth_model_legs
 /// confidence of its sign (the default before depth that never hurts).
 const FULL_DEPTH: &str = "depth_sign_margin_arms = 0.0\ndepth_sign_margin_legs = 0.0\n";
 
+/// The defaults but every foot following its tracked point (the seed's
+/// rule; `solve.foot_lock`).
+const NO_FOOT_LOCK: &str = "[solve.foot_lock]\nenabled = false\n";
+
+/// The defaults but both One Euro filters at the setting before the
+/// tuning-set sweep (`accuracy::motion_sweep`).
+const OLD_ONE_EURO: &str = "[solve.filter]\nkind = \"one_euro\"\nmin_cutoff_hz = 1.0\nbeta = 0.03\nd_cutoff_hz = 1.0\n[solve.depth_filter]\nkind = \"one_euro\"\nmin_cutoff_hz = 1.0\nbeta = 0.03\nd_cutoff_hz = 1.0\n";
+
 /// Renders one clip of a set (`mocapd::eval::sets`) with synth seed `seed`
 /// into `dir`; `false` when `MOCAPD_CLIPS` (parts of the clip's path or
 /// name, comma-separated) leaves it out or the clip is absent.
@@ -952,6 +960,11 @@ struct SetScore {
     skate_cm_s: f32,
     planted: usize,
     lag_frames: f32,
+    /// The default take without the foot lock: MPJPE, accel, skate.
+    no_lock: [f32; 3],
+    /// The default take with the One Euro setting before (1 Hz, β 0.03):
+    /// MPJPE, accel, lag.
+    old_filter: [f32; 3],
 }
 
 impl SetScore {
@@ -969,6 +982,8 @@ impl SetScore {
             accel_cm: avg(&|r| r.accel_cm),
             skate_cm_s: avg(&|r| r.skate_cm_s),
             lag_frames: avg(&|r| r.lag_frames),
+            no_lock: [0, 1, 2].map(|k| avg(&|r| r.no_lock[k])),
+            old_filter: [0, 1, 2].map(|k| avg(&|r| r.old_filter[k])),
             planted: runs.iter().map(|r| r.planted).sum::<usize>() / runs.len().max(1),
         }
     }
@@ -1080,7 +1095,17 @@ fn score_set_clip(dir: &Path) -> SetScore {
         ..SolveConfig::default()
     };
     let motion = take_motion(&t, &fit);
+    let (take_no_lock, _) = convert_with(dir, "plausible", "fit", NO_FOOT_LOCK, "-nolock");
+    let no_lock = take_motion(&t, &take_joints(&take_no_lock));
+    let (take_old_filter, _) = convert_with(dir, "plausible", "fit", OLD_ONE_EURO, "-oldfilter");
+    let old_filter = take_motion(&t, &take_joints(&take_old_filter));
     SetScore {
+        old_filter: [
+            old_filter.mpjpe_cm,
+            old_filter.accel_cm,
+            old_filter.lag_frames,
+        ],
+        no_lock: [no_lock.mpjpe_cm, no_lock.accel_cm, no_lock.skate_cm_s],
         track_fit_pct: mean_track_pct(&t.truth, &track_fit, t.body_height_px),
         track_seed_pct: mean_track_pct(&t.truth, &track_seed, t.body_height_px),
         mpjpe_fit_cm: motion.mpjpe_cm,
@@ -1119,9 +1144,9 @@ fn sets_table() {
         }
         println!("\n{set_name} set (synth seeds 1 to {seeds}, means over them):");
         println!(
-            "| recording | kind | 2D fit % h | 2D seed % h | MPJPE fit cm | depth in full | MPJPE seed depth rule | depth 0 from own 2D | depth 0 from perfect 2D | accel error cm/frame² | lag frames | foot skate cm/s (planted foot-frames) | targets: 2D, 3D, accel, skate |"
+            "| recording | kind | 2D fit % h | 2D seed % h | MPJPE fit cm | depth in full | MPJPE seed depth rule | depth 0 from own 2D | depth 0 from perfect 2D | accel error cm/frame² | lag frames | foot skate cm/s (planted foot-frames) | no foot lock: MPJPE, accel, skate | One Euro before (1 Hz): MPJPE, accel, lag | targets: 2D, 3D, accel, skate |"
         );
-        println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+        println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
         let mut met = [0usize; 4];
         let mut rows = 0usize;
         for (i, clip) in set.iter().enumerate() {
@@ -1147,7 +1172,7 @@ fn sets_table() {
             rows += 1;
             let mark = |c: bool| if c { "yes" } else { "no" };
             println!(
-                "| {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.1} | {:.1} ({}) | {} {} {} {} |",
+                "| {} | {} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} | {:.1} | {:.1} ({}) | {:.2}, {:.2}, {:.1} | {:.2}, {:.2}, {:.1} | {} {} {} {} |",
                 clip.name,
                 clip.category.name(),
                 s.track_fit_pct,
@@ -1161,6 +1186,12 @@ fn sets_table() {
                 s.lag_frames,
                 s.skate_cm_s,
                 s.planted,
+                s.no_lock[0],
+                s.no_lock[1],
+                s.no_lock[2],
+                s.old_filter[0],
+                s.old_filter[1],
+                s.old_filter[2],
                 mark(checks[0]),
                 mark(checks[1]),
                 mark(checks[2]),
