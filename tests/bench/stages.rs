@@ -141,25 +141,39 @@ fn stages(c: &mut Criterion) {
     });
 
     let skeleton = Skeleton::from_init_points(&rec.init, 170.0).expect("skeleton");
-    let make_solver = || Solver::new(skeleton.clone(), &rec.init, &SolveConfig::default());
-    group.bench_function("solve", |b| {
-        b.iter_custom(|iters| {
-            timed_run(iters, outputs.len(), make_solver, |s, i| {
-                let t = &outputs[i];
-                let input = SolveInput {
-                    time_s: i as f64 / 30.0,
-                    points_in_image: t.points_in_image,
-                    confidence: t.confidence,
-                    lost: t.lost,
-                    centroid_in_image: segs[i + 1].centroid_in_image,
-                    axis_deg: segs[i + 1].axis_deg,
-                    depth_evidence: [None; mocapd::skeleton::JOINT_COUNT],
-                    lower_middle_forward: [None; 4],
-                };
-                s.process(&input).expect("solve");
+    // The solve with the defaults, and without the foot lock beside it
+    // (its cost: issue 18 allows no stage 0.3 ms more per frame).
+    let no_lock = SolveConfig {
+        foot_lock: mocapd::solve::FootLockConfig {
+            enabled: false,
+            ..Default::default()
+        },
+        ..SolveConfig::default()
+    };
+    for (name, cfg) in [
+        ("solve", SolveConfig::default()),
+        ("solve_no_foot_lock", no_lock),
+    ] {
+        let make_solver = || Solver::new(skeleton.clone(), &rec.init, &cfg);
+        group.bench_function(name, |b| {
+            b.iter_custom(|iters| {
+                timed_run(iters, outputs.len(), make_solver, |s, i| {
+                    let t = &outputs[i];
+                    let input = SolveInput {
+                        time_s: i as f64 / 30.0,
+                        points_in_image: t.points_in_image,
+                        confidence: t.confidence,
+                        lost: t.lost,
+                        centroid_in_image: segs[i + 1].centroid_in_image,
+                        axis_deg: segs[i + 1].axis_deg,
+                        depth_evidence: [None; mocapd::skeleton::JOINT_COUNT],
+                        lower_middle_forward: [None; 4],
+                    };
+                    s.process(&input).expect("solve");
+                })
             })
-        })
-    });
+        });
+    }
     // The studio page's live-view encoder (its own thread, only while a
     // page is connected): downscale to 480 px and JPEG, with the header.
     let mut encoder = mocapd::output::PreviewEncoder::new(&Default::default());
