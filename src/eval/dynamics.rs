@@ -39,10 +39,7 @@ pub fn accel_error_cm(
         return None;
     }
     let (aligned, _) = aligned_root_relative(truth, estimate)?;
-    let truth_rel: Vec<[Vec3; JOINT_COUNT]> = truth
-        .iter()
-        .map(|f| f.map(|p| p - f[Joint::Hips.index()]))
-        .collect();
+    let truth_rel = root_relative(truth);
     let accel =
         |x: &[[Vec3; JOINT_COUNT]], t: usize, j: usize| x[t + 1][j] - 2.0 * x[t][j] + x[t - 1][j];
     let mut sum = 0.0f64;
@@ -52,6 +49,13 @@ pub fn accel_error_cm(
         }
     }
     Some((sum / ((truth.len() - 2) * JOINT_COUNT) as f64) as f32)
+}
+
+/// Every frame's joints relative to its Hips.
+fn root_relative(take: &[[Vec3; JOINT_COUNT]]) -> Vec<[Vec3; JOINT_COUNT]> {
+    take.iter()
+        .map(|f| f.map(|p| p - f[Joint::Hips.index()]))
+        .collect()
 }
 
 /// The largest lag [`lag_frames`] looks for, frames (0.3 s at 30 fps: far
@@ -71,10 +75,7 @@ pub fn lag_frames(truth: &[[Vec3; JOINT_COUNT]], estimate: &[[Vec3; JOINT_COUNT]
         return None;
     }
     let (aligned, _) = aligned_root_relative(truth, estimate)?;
-    let truth_rel: Vec<[Vec3; JOINT_COUNT]> = truth
-        .iter()
-        .map(|f| f.map(|p| p - f[Joint::Hips.index()]))
-        .collect();
+    let truth_rel = root_relative(truth);
     let velocity = |x: &[[Vec3; JOINT_COUNT]], t: usize, j: usize| x[t][j] - x[t - 1][j];
     let cost = |shift: usize| {
         let mut sum = 0.0f64;

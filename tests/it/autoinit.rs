@@ -54,23 +54,25 @@ struct Rendered {
     seg: mocapd::segment::Segmentation,
 }
 
-/// Renders `clip` (a few frames) with `extra` options into a temporary
-/// folder, learns the background on the frames before its init frame and
-/// segments that frame.
-fn render_and_segment(clip: &Path, extra: &[&str]) -> Rendered {
+/// Renders `clip` with `synth`, the options `base` and then `extra`, into a
+/// temporary folder: the folder, the recording's path, its init.json and
+/// its decoded frames.
+fn render_frames(
+    clip: &Path,
+    base: &[&str],
+    extra: &[&str],
+) -> (
+    tempfile::TempDir,
+    std::path::PathBuf,
+    InitPoints,
+    Vec<mocapd::image::ImageBgr8>,
+) {
     let dir = tempfile::tempdir().expect("tempdir");
     let out = dir.path().join("rec");
     let clip_s = clip.to_string_lossy().into_owned();
     let out_s = out.to_string_lossy().into_owned();
-    let mut args = vec![
-        "synth",
-        &clip_s,
-        "--out",
-        &out_s,
-        "--max-frames",
-        "17",
-        "-q",
-    ];
+    let mut args = vec!["synth", &clip_s, "--out", &out_s, "-q"];
+    args.extend_from_slice(base);
     args.extend_from_slice(extra);
     let o = util::mocapd(&args);
     assert!(
@@ -79,7 +81,15 @@ fn render_and_segment(clip: &Path, extra: &[&str]) -> Rendered {
         util::stderr_of(&o)
     );
     let init = InitPoints::read_file(&out.join("init.json")).expect("init.json");
-    let mut frames = read_video(&out.join("video.mp4")).expect("video");
+    let frames = read_video(&out.join("video.mp4")).expect("video");
+    (dir, out, init, frames)
+}
+
+/// Renders `clip` (a few frames) with `extra` options into a temporary
+/// folder, learns the background on the frames before its init frame and
+/// segments that frame.
+fn render_and_segment(clip: &Path, extra: &[&str]) -> Rendered {
+    let (dir, out, init, mut frames) = render_frames(clip, &["--max-frames", "17"], extra);
     let f = init.frame as usize;
     let mut segmenter = Segmenter::new(&SegmentConfig::default());
     for fr in &frames[..f] {
@@ -288,30 +298,8 @@ fn run_clip_signed(clip: &Path, extra: &[&str]) -> Vec<(&'static str, Vec2)> {
 /// no initial frame set), as shares of the silhouette: `[area, height]`
 /// per frame (zeros when there is none; `None` when no silhouette).
 fn other_region_shares(clip: &Path, extra: &[&str]) -> Vec<Option<[f32; 2]>> {
-    let dir = tempfile::tempdir().expect("tempdir");
-    let out = dir.path().join("rec");
-    let clip_s = clip.to_string_lossy().into_owned();
-    let out_s = out.to_string_lossy().into_owned();
-    let mut args = vec![
-        "synth",
-        &clip_s,
-        "--out",
-        &out_s,
-        "--background-s",
-        "1",
-        "--max-frames",
-        "90",
-        "-q",
-    ];
-    args.extend_from_slice(extra);
-    let o = util::mocapd(&args);
-    assert!(
-        o.status.success(),
-        "synth {clip_s}: {}",
-        util::stderr_of(&o)
-    );
-    let init = InitPoints::read_file(&out.join("init.json")).expect("init.json");
-    let frames = read_video(&out.join("video.mp4")).expect("video");
+    let (_dir, _out, init, frames) =
+        render_frames(clip, &["--background-s", "1", "--max-frames", "90"], extra);
     let f = init.frame as usize;
     let mut segmenter = Segmenter::new(&SegmentConfig::default());
     for fr in &frames[..f] {
