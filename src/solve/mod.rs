@@ -178,6 +178,10 @@ pub struct SolveConfig {
     /// 0.2 cm (`accuracy::deadband_sweep`): it hides tracker error, and the
     /// takes come from tracked points.
     pub limb_deadband: f32,
+    /// The same for the legs (their depth is the largest error left on
+    /// footage we did not make: feet tracked within a pixel, tens of cm
+    /// off in depth).
+    pub limb_deadband_legs: f32,
     /// Depth that never hurts: the sign-cost margin at which an arm's
     /// chosen depth counts in full; below it the depth shrinks in
     /// proportion toward the image plane ([`depth::sign_confidence`]).
@@ -238,6 +242,7 @@ impl Default for SolveConfig {
             hand_over_body_evidence: true,
             thickness_evidence: true,
             limb_deadband: 0.98,
+            limb_deadband_legs: 0.98,
             depth_sign_margin_arms: 1.0,
             depth_sign_margin_legs: 0.0,
             foot_lock: FootLockConfig::default(),
@@ -311,12 +316,17 @@ impl SolveConfig {
             lock.still_s >= 0.0,
             "a duration ≥ 0 s",
         )?;
-        check(
-            "limb_deadband",
-            self.limb_deadband,
-            self.limb_deadband > 0.5 && self.limb_deadband <= 1.0,
-            "a fraction in (0.5, 1]",
-        )?;
+        for (key, value) in [
+            ("limb_deadband", self.limb_deadband),
+            ("limb_deadband_legs", self.limb_deadband_legs),
+        ] {
+            check(
+                key,
+                value,
+                value > 0.5 && value <= 1.0,
+                "a fraction in (0.5, 1]",
+            )?;
+        }
         let filters = [
             (
                 self.filter,
@@ -606,7 +616,11 @@ impl Solver {
             let image = LimbImage {
                 rest: &self.limbs[k],
                 is_arm: limb.is_arm(),
-                deadband: self.cfg.limb_deadband,
+                deadband: if limb.is_arm() {
+                    self.cfg.limb_deadband
+                } else {
+                    self.cfg.limb_deadband_legs
+                },
                 model: if limb.is_arm() {
                     self.cfg.depth_model_arms
                 } else {

@@ -270,6 +270,7 @@ fn exact_points_with_true_signs_reproduce_the_arms() {
         filter: FilterConfig::None,
         depth_filter: FilterConfig::None,
         limb_deadband: 1.0,
+        limb_deadband_legs: 1.0,
         ..SolveConfig::default()
     };
     let estimate = solve_take(&truth, &points, &cfg, true);

@@ -770,6 +770,7 @@ fn deadband_sweep() {
         for deadband in DEADBANDS {
             let cfg = SolveConfig {
                 limb_deadband: deadband,
+                limb_deadband_legs: deadband,
                 depth_model_arms: DepthModel::PerBone,
                 depth_model_legs: DepthModel::PerBone,
                 ..SolveConfig::default()
@@ -871,7 +872,7 @@ fn quick_baselines() {
 /// paper's depth rule as written: every limb bone per bone, sqrt(l² − d²)
 /// without a deadband, no occlusion or thickness evidence; the signs by
 /// the plausible rule (the paper leaves them open); every depth in full.
-const SEED_DEPTH_RULE: &str = "depth_model_arms = \"per_bone\"\ndepth_model_legs = \"per_bone\"\nlimb_deadband = 1.0\nhand_over_body_evidence = false\nthickness_evidence = false\ndepth_sign_margin_arms = 0.0\ndepth_sign_margin_legs = 0.0\n";
+const SEED_DEPTH_RULE: &str = "depth_model_arms = \"per_bone\"\ndepth_model_legs = \"per_bone\"\nlimb_deadband = 1.0\nlimb_deadband_legs = 1.0\nhand_over_body_evidence = false\nthickness_evidence = false\ndepth_sign_margin_arms = 0.0\ndepth_sign_margin_legs = 0.0\n";
 
 /// The defaults but every limb's chosen depth in full, whatever the
 /// confidence of its sign (the default before depth that never hurts).
@@ -1287,6 +1288,12 @@ const MOTION_VARIANTS: &[(&str, &str, &str)] = &[
     ("foot", "floor 4", "[solve.foot_lock]\nfloor_cm = 4.0\n"),
     ("foot", "floor 15", "[solve.foot_lock]\nfloor_cm = 15.0\n"),
     ("foot", "release 2", "[solve.foot_lock]\nrelease_cm = 2.0\n"),
+    ("legs", "legs deadband 0.95", "limb_deadband_legs = 0.95\n"),
+    ("legs", "legs deadband 0.9", "limb_deadband_legs = 0.9\n"),
+    ("legs", "legs deadband 0.85", "limb_deadband_legs = 0.85\n"),
+    ("legs", "legs deadband 0.8", "limb_deadband_legs = 0.8\n"),
+    ("legs", "legs deadband 0.7", "limb_deadband_legs = 0.7\n"),
+    ("legs", "legs depth 0 (deadband 0.51)", "limb_deadband_legs = 0.51\n"),
     (
         "foot",
         "release 15",

@@ -587,6 +587,7 @@ fn real_clips_per_joint_and_options() {
         // away, and it hides what the evidence options change.
         let default = SolveConfig {
             limb_deadband: 1.0,
+            limb_deadband_legs: 1.0,
             ..SolveConfig::default()
         };
         let zero = SolveConfig {
