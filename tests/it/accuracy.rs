@@ -1293,7 +1293,11 @@ const MOTION_VARIANTS: &[(&str, &str, &str)] = &[
     ("legs", "legs deadband 0.85", "limb_deadband_legs = 0.85\n"),
     ("legs", "legs deadband 0.8", "limb_deadband_legs = 0.8\n"),
     ("legs", "legs deadband 0.7", "limb_deadband_legs = 0.7\n"),
-    ("legs", "legs depth 0 (deadband 0.51)", "limb_deadband_legs = 0.51\n"),
+    (
+        "legs",
+        "legs depth 0 (deadband 0.51)",
+        "limb_deadband_legs = 0.51\n",
+    ),
     (
         "foot",
         "release 15",
