@@ -205,10 +205,13 @@ impl<C> TakesSink<C> {
         let Some((path, mut recorder)) = self.current.take() else {
             return Ok(());
         };
+        // The observer hears of the close only once the take's `Frames:`
+        // is patched: a page that sees "not recording" may download it.
+        let closed = close_take(&mut recorder);
         if let Some(observer) = self.observer.as_mut() {
             observer(None);
         }
-        let summary = close_take(&mut recorder)?;
+        let summary = closed?;
         if let Ok(mut takes) = self.takes.lock() {
             takes.push(TakeReport { path, summary });
         }
@@ -288,4 +291,69 @@ pub fn new_take_path(dir: &Path) -> Result<PathBuf, OutputError> {
         n += 1;
     }
     Ok(path)
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::{Arc, Mutex};
+    use std::time::Instant;
+
+    use super::*;
+    use crate::pipeline::{Header, Msg};
+    use crate::skeleton::Pose;
+
+    fn frame(skeleton: &Arc<Skeleton>, seq: u64, ends: bool) -> Msg<TakeFrame> {
+        Msg {
+            header: Header {
+                seq,
+                source_seq: seq,
+                capture_time: Instant::now(),
+                frame_time_s: seq as f64 / 30.0,
+            },
+            payload: TakeFrame {
+                session: 1,
+                skeleton: skeleton.clone(),
+                motion: MotionFrame {
+                    pose: Pose::rest(skeleton),
+                    lost: false,
+                },
+                ends,
+            },
+        }
+    }
+
+    #[test]
+    fn the_observer_hears_of_a_close_only_once_the_take_is_whole() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let skeleton = Arc::new(crate::skeleton::synthetic_skeleton().expect("skeleton"));
+        // What a page would download the moment it hears "not recording".
+        let seen_at_close: Arc<Mutex<Option<String>>> = Arc::default();
+        let seen = seen_at_close.clone();
+        let mut open_take: Option<PathBuf> = None;
+        let observer: TakeObserver = Box::new(move |take: Option<&Path>| match take {
+            Some(path) => open_take = Some(path.to_path_buf()),
+            None => {
+                let path = open_take.take().expect("opened before closed");
+                *seen.lock().expect("lock") = std::fs::read_to_string(path).ok();
+            }
+        });
+        let cfg = TakesConfig {
+            dir: dir.path().to_path_buf(),
+            frame_time_s: 1.0 / 30.0,
+            auto: true,
+            close_after_lost_s: 3.0,
+        };
+        let mut sink = TakesSink::<TakeCommand>::new(cfg, None, Some(observer)).expect("sink");
+        for seq in 0..5 {
+            sink.consume(frame(&skeleton, seq, seq == 4))
+                .expect("frame");
+        }
+        let text = seen_at_close
+            .lock()
+            .expect("lock")
+            .clone()
+            .expect("take read");
+        let bvh = crate::bvh::Bvh::parse(&text, "take at close").expect("a whole take");
+        assert_eq!(bvh.frame_count(), 5);
+    }
 }
