@@ -552,6 +552,18 @@ mod tests {
         }
     }
 
+    /// The left arm held straight out to the side, its image 70 % of its
+    /// length: its rest and its shoulder, elbow and hand in the image (cm).
+    fn arm_out_at_70_percent() -> (LimbRest, [Vec2; 3]) {
+        let skeleton = crate::skeleton::synthetic_skeleton().expect("skeleton");
+        let rest = Limb::LeftArm.rest(&skeleton);
+        let (upper_cm, lower_cm) = rest.lengths_cm();
+        let shoulder = Vec2::new(20.0, 140.0);
+        let elbow = shoulder + Vec2::new(0.7 * upper_cm, 0.0);
+        let hand = elbow + Vec2::new(0.7 * lower_cm, 0.0);
+        (rest, [shoulder, elbow, hand])
+    }
+
     #[test]
     fn sign_confidence_grows_with_the_margin_and_is_full_when_off() {
         assert_eq!(sign_confidence(0.0, 0.0), 1.0);
@@ -566,12 +578,8 @@ mod tests {
         // history, no evidence: only the weak front prior tells the signs
         // apart, so the margin is small. With a full margin far above it
         // the depth shrinks; the sign stays.
-        let skeleton = crate::skeleton::synthetic_skeleton().expect("skeleton");
-        let rest = Limb::LeftArm.rest(&skeleton);
-        let (upper_cm, lower_cm) = rest.lengths_cm();
-        let shoulder = Vec2::new(20.0, 140.0);
-        let elbow = shoulder + Vec2::new(0.7 * upper_cm, 0.0);
-        let hand = elbow + Vec2::new(0.7 * lower_cm, 0.0);
+        let (rest, [shoulder, elbow, hand]) = arm_out_at_70_percent();
+        let (upper_cm, _) = rest.lengths_cm();
         let depth_of = |full: f32| {
             let image = LimbImage {
                 is_arm: true,
@@ -702,12 +710,8 @@ mod tests {
     /// front prior alone puts it in front).
     #[test]
     fn a_wide_forearm_is_in_front_a_narrow_one_behind() {
-        let skeleton = crate::skeleton::synthetic_skeleton().expect("skeleton");
-        let rest = Limb::LeftArm.rest(&skeleton);
-        let (upper_cm, lower_cm) = rest.lengths_cm();
-        let shoulder = Vec2::new(20.0, 140.0);
-        let elbow = shoulder + Vec2::new(0.7 * upper_cm, 0.0);
-        let hand = elbow + Vec2::new(0.7 * lower_cm, 0.0);
+        let (rest, [shoulder, elbow, hand]) = arm_out_at_70_percent();
+        let (upper_cm, _) = rest.lengths_cm();
         let costs = SignCosts::default();
         let forearm_middle_cm = |forward: Option<f32>| {
             let image = LimbImage {
