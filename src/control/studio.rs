@@ -1,5 +1,5 @@
-//! The studio page's files, embedded at build time (`build.rs`: `web/`
-//! with three.js from `web/node_modules`).
+//! The studio page's files, embedded at build time (`src/build.rs`: `src/web/`
+//! with three.js from `src/web/node_modules`).
 
 mod embedded {
     include!(concat!(env!("OUT_DIR"), "/studio_assets.rs"));
@@ -11,7 +11,7 @@ pub fn index() -> Result<&'static [u8], String> {
         Some(page) if embedded::MISSING.is_empty() => Ok(page),
         _ => Err(format!(
             "the studio page was not built into this binary: missing {} (run `bash .ci/setup`, \
-             which installs the page's JavaScript with `npm ci --prefix web`, then rebuild)",
+             which installs the page's JavaScript with `npm ci --prefix src/web`, then rebuild)",
             embedded::MISSING.join(", ")
         )),
     }

@@ -3,7 +3,7 @@
 //! fantoccini crate, against `mocapd run` replaying a synthetic recording.
 //!
 //! Skips with a message when Chromium, chromedriver or the page's
-//! JavaScript (`web/node_modules`, installed by `.ci/setup`) are missing;
+//! JavaScript (`src/web/node_modules`, installed by `.ci/setup`) are missing;
 //! CI sets `MOCAPD_REQUIRE_BROWSER=1`, which makes that a failure.
 
 use std::net::TcpListener;
@@ -36,10 +36,10 @@ fn missing_browser() -> Option<String> {
             ));
         }
     }
-    let page = Path::new(env!("CARGO_MANIFEST_DIR")).join("web/node_modules/three");
+    let page = Path::new(env!("CARGO_MANIFEST_DIR")).join("src/web/node_modules/three");
     if !page.exists() {
         return Some(format!(
-            "{} is missing (bash .ci/setup runs npm ci --prefix web)",
+            "{} is missing (bash .ci/setup runs npm ci --prefix src/web)",
             page.display()
         ));
     }

@@ -468,32 +468,32 @@ fn blender_imports_a_converted_take_and_agrees_with_our_fk() {
     eprintln!("converted take vs Blender: worst joint error {worst_cm:.5} cm");
 }
 
-/// The studio page's BVH reader: `web/tools/bvh_positions.mjs` runs
-/// three.js's `BVHLoader` (from `web/node_modules`, `npm ci --prefix web`)
+/// The studio page's BVH reader: `src/web/tools/bvh_positions.mjs` runs
+/// three.js's `BVHLoader` (from `src/web/node_modules`, `npm ci --prefix src/web`)
 /// and prints world joint positions per frame. `None` (with a message) when
 /// node or three.js is absent, unless [`crate::util::blender_required`]:
 /// CI installs both with Blender.
 fn threejs_positions(path: &std::path::Path, frames: &[usize]) -> Option<serde_json::Value> {
     let root = crate::util::repo_root();
-    let three = root.join("web/node_modules/three/package.json");
+    let three = root.join("src/web/node_modules/three/package.json");
     let skip = |why: String| {
         assert!(
             !crate::util::blender_required(),
-            "{why} and {} is set (bash .ci/setup installs node and runs npm ci --prefix web)",
+            "{why} and {} is set (bash .ci/setup installs node and runs npm ci --prefix src/web)",
             crate::util::REQUIRE_BLENDER_VAR
         );
         eprintln!("SKIPPED: {why}");
     };
     if !three.is_file() {
         skip(format!(
-            "{} is absent (npm ci --prefix web)",
+            "{} is absent (npm ci --prefix src/web)",
             three.display()
         ));
         return None;
     }
     let frames: Vec<String> = frames.iter().map(|f| f.to_string()).collect();
     let output = match std::process::Command::new("node")
-        .arg(root.join("web/tools/bvh_positions.mjs"))
+        .arg(root.join("src/web/tools/bvh_positions.mjs"))
         .arg(path)
         .args(["--frames", &frames.join(",")])
         .output()

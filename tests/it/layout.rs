@@ -18,6 +18,9 @@ fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
         .collect();
     entries.sort();
     for path in entries {
+        if path.file_name().is_some_and(|n| n == "node_modules") {
+            continue;
+        }
         if path.is_dir() {
             rust_files(&path, out);
         } else if path.extension().is_some_and(|e| e == "rs") {
@@ -25,6 +28,10 @@ fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
         }
     }
 }
+
+/// What lives in `src/` without being a module of the crate: the build
+/// script and the studio page's JavaScript (with its `node_modules`).
+const NOT_MODULES: &[&str] = &["build", "web"];
 
 /// The top-level modules of the crate in `src`.
 fn top_modules(src: &Path) -> BTreeSet<String> {
@@ -36,6 +43,9 @@ fn top_modules(src: &Path) -> BTreeSet<String> {
             .expect("name")
             .to_string_lossy()
             .to_string();
+        if NOT_MODULES.contains(&name.as_str()) {
+            continue;
+        }
         if path.is_dir()
             || (path.extension().is_some_and(|e| e == "rs") && name != "lib" && name != "main")
         {

@@ -1,10 +1,10 @@
 #!/usr/bin/env node
 // Joint world positions of a BVH file as three.js sees it: the file is read
-// by three.js's own BVHLoader (from web/node_modules) and played with an
+// by three.js's own BVHLoader (from src/web/node_modules) and played with an
 // AnimationMixer, as a page would play it; each frame's world matrices give
 // the joints' positions in the file's units and axes (mocapd: cm, Y up).
 //
-//   node web/tools/bvh_positions.mjs TAKE.bvh [--frames 0,10,20]
+//   node src/web/tools/bvh_positions.mjs TAKE.bvh [--frames 0,10,20]
 //
 // prints one JSON object: {"file", "frame_time_s", "frames" (the clip's
 // frame count), "joints" (names, HIERARCHY order, end sites left out),

@@ -1,6 +1,6 @@
-//! Embeds the studio page (`web/`) into the binary: `web/index.html` and
-//! every file listed in `web/assets.txt`, three.js among them from
-//! `web/node_modules` (installed from the lockfile by `.ci/setup`). A
+//! Embeds the studio page (`src/web/`) into the binary: `src/web/index.html` and
+//! every file listed in `src/web/assets.txt`, three.js among them from
+//! `src/web/node_modules` (installed from the lockfile by `.ci/setup`). A
 //! missing file does not fail the build: the daemon then answers `GET /`
 //! with 503 naming what is missing and how to install it.
 
@@ -35,7 +35,7 @@ fn url_of(path: &str) -> String {
 
 fn main() {
     let root = PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").expect("CARGO_MANIFEST_DIR"));
-    let web = root.join("web");
+    let web = root.join("src/web");
     let out = PathBuf::from(std::env::var("OUT_DIR").expect("OUT_DIR")).join("studio_assets.rs");
     let list = web.join("assets.txt");
     let index = web.join("index.html");
@@ -48,7 +48,7 @@ fn main() {
     let mut missing = Vec::new();
     let mut assets = String::new();
     let listed = std::fs::read_to_string(&list).unwrap_or_else(|_| {
-        missing.push("web/assets.txt".to_string());
+        missing.push("src/web/assets.txt".to_string());
         String::new()
     });
     for line in listed.lines().map(str::trim) {
@@ -66,19 +66,19 @@ fn main() {
                 file.display().to_string()
             );
         } else {
-            missing.push(format!("web/{line}"));
+            missing.push(format!("src/web/{line}"));
         }
     }
     let index_expr = if index.is_file() {
         format!("Some(include_bytes!({:?}))", index.display().to_string())
     } else {
-        missing.push("web/index.html".to_string());
+        missing.push("src/web/index.html".to_string());
         "None".to_string()
     };
     for m in &missing {
         println!(
             "cargo:warning=studio page: {m} is missing (run `bash .ci/setup`, which runs `npm ci \
-             --prefix web`): GET / will answer 503"
+             --prefix src/web`): GET / will answer 503"
         );
     }
     let code = format!(
