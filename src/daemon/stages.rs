@@ -20,6 +20,7 @@ use crate::output::MotionFrame;
 use crate::pipeline::{Msg, Stage, StageError};
 use crate::segment::{SegmentConfig, Segmentation, Segmenter};
 use crate::solve::thickness::ThicknessCue;
+use crate::solve::trunk::{self, TrunkRule};
 use crate::solve::{SolveConfig, SolveInput, Solver};
 use crate::track::{TrackConfig, TrackOutput, Tracker};
 
@@ -451,6 +452,21 @@ impl Stage for TrackStage {
     }
 }
 
+/// Where the face sits across the head ([`trunk::face_turn`]), from the
+/// segmentation's face blob; `None` without one (a hand over the face
+/// included).
+fn face_turn_of(seg: &Segmentation) -> Option<f32> {
+    let face = seg
+        .skin_blobs
+        .iter()
+        .find(|b| b.label == crate::segment::SkinLabel::Face)?;
+    trunk::face_turn(
+        &seg.silhouette,
+        face.center_in_image,
+        trunk::MAX_HEAD_WALK_OF_HEIGHT * seg.body_height_px,
+    )
+}
+
 /// Solve: 3D points, limb IK and root motion → a pose per frame, with a
 /// solver for each session's skeleton.
 #[derive(Debug)]
@@ -506,6 +522,11 @@ impl Stage for SolveStage {
             axis_deg: seg.axis_deg,
             depth_evidence: [None; crate::skeleton::JOINT_COUNT],
             lower_middle_forward,
+            face_turn: if self.cfg.trunk == TrunkRule::Yaw && !track.lost {
+                face_turn_of(&seg)
+            } else {
+                None
+            },
         };
         let out = solver.process(&input).map_err(StageError::frame)?;
         let motion = MotionFrame {

@@ -51,6 +51,7 @@ pub mod ik;
 #[cfg(test)]
 mod tests;
 pub mod thickness;
+pub mod trunk;
 
 use glam::{Quat, Vec2, Vec3};
 use serde::{Deserialize, Serialize};
@@ -59,10 +60,12 @@ pub use contact::FootLockConfig;
 pub use depth::{DepthModel, DepthSignRule, SignCosts};
 pub use filter::{FilterConfig, OneEuro, OneEuroConfig};
 pub use ik::{Limb, LimbRest, LimbSolution};
+pub use trunk::TrunkRule;
 
 use crate::skeleton::{InitPoints, Joint, Pose, Skeleton, JOINT_COUNT};
 use contact::{FloorLine, FootContact};
 use depth::{LimbDepthState, LimbImage};
+use trunk::YawSign;
 
 /// Errors of the solve stage.
 #[derive(Debug, thiserror::Error)]
@@ -152,6 +155,10 @@ pub struct SolveConfig {
     /// one clip that bends forward (the scripted reaching) gained nothing
     /// (6.14 → 6.12 cm).
     pub torso_lean: bool,
+    /// How the trunk turns ([`trunk`]): `plane` (the seed's: in the image
+    /// plane only) or `yaw` (also about its long axis, by the shoulders'
+    /// and hips' foreshortening, signed by the face).
+    pub trunk: TrunkRule,
     /// Occlusion order as depth evidence: a hand drawn over the trunk or
     /// the face is in front of the body, so its upper arm points forward
     /// (a hand cannot reach there behind the body and stay visible).
@@ -239,6 +246,7 @@ impl Default for SolveConfig {
             depth_filter: FilterConfig::OneEuro(DEFAULT_ONE_EURO),
             fold_swivel: false,
             torso_lean: false,
+            trunk: TrunkRule::Plane,
             hand_over_body_evidence: true,
             thickness_evidence: true,
             limb_deadband: 0.98,
@@ -388,6 +396,9 @@ pub struct SolveInput {
     /// bone is nearer the camera than the limb's root, in [−1, 1]
     /// (apparent thickness, [`thickness::ThicknessCue`]).
     pub lower_middle_forward: [Option<f32>; 4],
+    /// Where the face sits across the head, in [−1, 1], positive toward
+    /// image +x ([`trunk::face_turn`]): the sign of the trunk's yaw.
+    pub face_turn: Option<f32>,
 }
 
 impl SolveInput {
@@ -402,6 +413,7 @@ impl SolveInput {
             axis_deg: None,
             depth_evidence: [None; JOINT_COUNT],
             lower_middle_forward: [None; 4],
+            face_turn: None,
         }
     }
 }
@@ -429,6 +441,10 @@ pub struct Solver {
     limbs: [LimbRest; 4],
     init_points: [Vec2; JOINT_COUNT],
     rest_trunk_cm: f32,
+    /// Signed widths of the shoulders and of the hips across the trunk at
+    /// the initial frame, cm ([`trunk::width_across`]).
+    rest_widths_cm: [f32; 2],
+    yaw_sign: YawSign,
     first_centroid: Option<Vec2>,
     first_axis_deg: Option<f32>,
     depth_states: [LimbDepthState; 4],
@@ -456,12 +472,18 @@ impl Solver {
         let rest_trunk_cm = init.points_in_image[Joint::Neck.index()]
             .distance(init.points_in_image[Joint::Hips.index()])
             * skeleton.cm_per_px;
+        let rest_widths_cm = trunk_widths_cm(&init.points_in_image.map(|p| {
+            let from_hips = p - init.points_in_image[Joint::Hips.index()];
+            Vec2::new(from_hips.x, -from_hips.y) * skeleton.cm_per_px
+        }));
         Solver {
             skeleton,
             cfg: *cfg,
             limbs,
             init_points: init.points_in_image,
             rest_trunk_cm,
+            rest_widths_cm,
+            yaw_sign: YawSign::default(),
             first_centroid: None,
             first_axis_deg: None,
             depth_states: [LimbDepthState::default(); 4],
@@ -529,6 +551,33 @@ impl Solver {
         Vec2::new(from_hips.x, -from_hips.y) * self.skeleton.cm_per_px
     }
 
+    /// Yaw of the chest (shoulders) and of the pelvis (hips), radians
+    /// ([`trunk`]); both 0 with [`TrunkRule::Plane`] or while no face has
+    /// given the turn's sign.
+    fn trunk_yaws(
+        &mut self,
+        frontal: &[Vec2; JOINT_COUNT],
+        face_turn: Option<f32>,
+        update: bool,
+    ) -> [f32; 2] {
+        if self.cfg.trunk != TrunkRule::Yaw {
+            return [0.0; 2];
+        }
+        let widths = trunk_widths_cm(frontal);
+        let magnitudes = [0, 1]
+            .map(|k| trunk::yaw_magnitude(widths[k], self.rest_widths_cm[k], trunk::YAW_DEADBAND));
+        let mut sign = self.yaw_sign;
+        let turned = magnitudes.iter().any(|&m| m > 0.0);
+        let signed = sign.update(turned, face_turn);
+        if update {
+            self.yaw_sign = sign;
+        }
+        match signed {
+            Some(s) => magnitudes.map(|m| s * m),
+            None => [0.0; 2],
+        }
+    }
+
     fn solve_points(
         &mut self,
         points: &[Vec2; JOINT_COUNT],
@@ -579,12 +628,15 @@ impl Solver {
         } else {
             Quat::IDENTITY
         };
+        let [chest_yaw, hips_yaw] = self.trunk_yaws(&frontal, input.face_turn, update_depth);
+        let yaws = [hips_yaw, 0.5 * (hips_yaw + chest_yaw), chest_yaw, chest_yaw];
         let mut parent_world = Quat::IDENTITY;
-        for (joint, roll) in world_rolls {
+        for ((joint, roll), yaw) in world_rolls.into_iter().zip(yaws) {
             // Lean toward the camera first, then roll in the image plane: the
             // bone's image then has the tracked angle and the foreshortened
-            // length.
-            let world = Quat::from_rotation_z(roll) * lean;
+            // length. The yaw turns the bone about itself, so it changes
+            // only where the shoulders and hips sit, not the bone's image.
+            let world = Quat::from_rotation_z(roll) * lean * Quat::from_rotation_y(yaw);
             pose.local_rotations[joint.index()] = parent_world.inverse() * world;
             parent_world = world;
         }
@@ -760,6 +812,17 @@ const FULL_REACH_FRACTION: f32 = 0.9999;
 /// hips noise at webcam scale (1–2 px ≈ 0.5–1 cm) with room to spare; a
 /// larger shortfall is the foot leaving, which the lock's release handles.
 const MAX_ROOT_DROP_CM: f32 = 3.0;
+
+/// Signed widths of the shoulders and of the hips across the trunk axis
+/// (Hips → Neck), from frontal-plane points ([`trunk::width_across`]).
+fn trunk_widths_cm(frontal: &[Vec2; JOINT_COUNT]) -> [f32; 2] {
+    let at = |j: Joint| frontal[j.index()];
+    let up = at(Joint::Neck) - at(Joint::Hips);
+    [
+        trunk::width_across(at(Joint::LeftUpperArm), at(Joint::RightUpperArm), up),
+        trunk::width_across(at(Joint::LeftUpperLeg), at(Joint::RightUpperLeg), up),
+    ]
+}
 
 /// World roll about +Z (toward the camera) that turns +Y (up) onto the
 /// frontal-plane direction `up` (X right, Y up).

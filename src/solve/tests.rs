@@ -371,6 +371,8 @@ proptest! {
         coords in proptest::collection::vec((-200.0f32..840.0, -200.0f32..680.0), JOINT_COUNT * 3),
         rule_index in 0usize..4,
         lean in any::<bool>(),
+        yaw in any::<bool>(),
+        face in -1.0f32..1.0,
     ) {
         let skeleton = skeleton();
         let rest = skeleton.forward_kinematics(&Pose::rest(&skeleton));
@@ -387,6 +389,7 @@ proptest! {
         let cfg = SolveConfig {
             depth_sign: rules[rule_index],
             torso_lean: lean,
+            trunk: if yaw { TrunkRule::Yaw } else { TrunkRule::Plane },
             ..SolveConfig::default()
         };
         let mut solver = Solver::new(skeleton.clone(), &init, &cfg);
@@ -395,14 +398,93 @@ proptest! {
             for (p, &(x, y)) in points.iter_mut().zip(chunk) {
                 *p = Vec2::new(x, y);
             }
+            let mut input = SolveInput::from_points(frame as f64 / 30.0, points);
+            input.face_turn = Some(face);
             let out = solver
-                .process(&SolveInput::from_points(frame as f64 / 30.0, points))
+                .process(&input)
                 .expect("finite points are accepted");
             prop_assert!(out.pose.local_rotations.iter().all(|q| q.is_finite()));
             prop_assert!(out.points_cm.iter().all(|p| p.is_finite()));
             let positions = skeleton.forward_kinematics(&out.pose);
             prop_assert!(positions.iter().all(|p| p.is_finite()));
         }
+    }
+}
+
+/// A subject standing with the trunk turned by `yaw_deg` about the
+/// vertical (arms hanging), solved from exact orthographic points with the
+/// face cue `face`: the error of the shoulders, cm.
+fn shoulder_error_when_turned(yaw_deg: f32, cfg: &SolveConfig, face: Option<f32>) -> f32 {
+    let skeleton = skeleton();
+    let rest = Pose::rest(&skeleton);
+    let mut turned = rest;
+    turned.local_rotations[Joint::Hips.index()] = Quat::from_rotation_y(yaw_deg.to_radians());
+    let truth = truth_frames(&skeleton, &[rest, turned, turned]);
+    let points = eval::project_take(&truth, &orthographic(), 0.0, 1);
+    let init = InitPoints {
+        frame: 0,
+        points_in_image: points[0],
+    };
+    let solved_skeleton = Skeleton::from_init_points(&init, 170.0).expect("init skeleton");
+    let mut solver = Solver::new(solved_skeleton.clone(), &init, cfg);
+    let mut last = None;
+    for (i, p) in points.iter().enumerate() {
+        let mut input = SolveInput::from_points(i as f64 / 30.0, *p);
+        input.face_turn = face;
+        last = Some(solver.process(&input).expect("finite").pose);
+    }
+    let solved = solved_skeleton.forward_kinematics(&last.expect("frames"));
+    let hips = |f: &[Vec3; JOINT_COUNT]| f[Joint::Hips.index()];
+    [Joint::LeftUpperArm, Joint::RightUpperArm]
+        .iter()
+        .map(|j| {
+            let t = truth[2][j.index()] - hips(&truth[2]);
+            let s = solved[j.index()] - hips(&solved);
+            t.distance(s)
+        })
+        .fold(0.0, f32::max)
+}
+
+#[test]
+fn a_turned_trunk_puts_the_shoulders_where_they_are_once_the_face_gives_the_sign() {
+    let exact = SolveConfig {
+        filter: FilterConfig::None,
+        depth_filter: FilterConfig::None,
+        foot_lock: FootLockConfig {
+            enabled: false,
+            ..FootLockConfig::default()
+        },
+        ..SolveConfig::default()
+    };
+    let plane = SolveConfig {
+        trunk: TrunkRule::Plane,
+        ..exact
+    };
+    let yaw = SolveConfig {
+        trunk: TrunkRule::Yaw,
+        ..exact
+    };
+    for yaw_deg in [-50.0f32, 40.0] {
+        let face = Some(yaw_deg.to_radians().sin());
+        let square = shoulder_error_when_turned(yaw_deg, &plane, face);
+        let turned = shoulder_error_when_turned(yaw_deg, &yaw, face);
+        assert!(
+            square > 5.0,
+            "{yaw_deg}°: the square trunk is {square} cm off"
+        );
+        assert!(
+            turned < 1.0,
+            "{yaw_deg}°: the turned trunk is {turned} cm off"
+        );
+        // The wrong sign from the face puts them mirrored, further off.
+        let wrong = shoulder_error_when_turned(yaw_deg, &yaw, face.map(|f| -f));
+        assert!(
+            wrong > square,
+            "{yaw_deg}°: wrong sign {wrong} vs square {square}"
+        );
+        // No face: no sign, so square.
+        let blind = shoulder_error_when_turned(yaw_deg, &yaw, None);
+        assert!((blind - square).abs() < 1e-3, "{blind} vs {square}");
     }
 }
 

@@ -168,6 +168,7 @@ fn stages(c: &mut Criterion) {
                         axis_deg: segs[i + 1].axis_deg,
                         depth_evidence: [None; mocapd::skeleton::JOINT_COUNT],
                         lower_middle_forward: [None; 4],
+                        face_turn: None,
                     };
                     s.process(&input).expect("solve");
                 })

@@ -1303,6 +1303,8 @@ const MOTION_VARIANTS: &[(&str, &str, &str)] = &[
         "release 15",
         "[solve.foot_lock]\nrelease_cm = 15.0\n",
     ),
+    ("trunk", "default", ""),
+    ("trunk", "trunk yaw", "trunk = \"yaw\"\n"),
 ];
 
 /// One Euro settings of `accuracy::motion_sweep`'s "filter" group:
@@ -1334,7 +1336,8 @@ const ONE_EURO_GRID: &[(f32, f32)] = &[
 /// (frames), foot skate (cm/s) and how many recordings meet the skate
 /// target: `cargo test --release --test it accuracy::motion_sweep --
 /// --ignored --nocapture` (`MOCAPD_SWEEP=foot` or `filter`, default both;
-/// `MOCAPD_VARIANTS`: comma-separated parts of the variants' names to run;
+/// `trunk` compares the trunk rules; `MOCAPD_VARIANTS`: comma-separated
+/// parts of the variants' names to run;
 /// `MOCAPD_SWEEP_DIR=DIR` keeps the renders).
 #[test]
 #[ignore = "long measurement; prints the foot-lock and One Euro sweeps on the tuning set"]
@@ -1365,6 +1368,7 @@ fn motion_sweep() {
     let (_keep, root) = sweep_root();
     let mut sums = vec![[0.0f32; 5]; variants.len()];
     let mut skate_rows = Vec::new();
+    let mut mpjpe_rows = Vec::new();
     let mut count = 0usize;
     for (i, clip) in TUNING_SET.iter().enumerate() {
         let dir = root.join(format!("tuning{i}"));
@@ -1373,6 +1377,7 @@ fn motion_sweep() {
         }
         let truth = SetTruth::read(&dir);
         let mut skates = Vec::new();
+        let mut mpjpes = Vec::new();
         for (k, (_, toml)) in variants.iter().enumerate() {
             let (take, _) = convert_with(&dir, "plausible", "fit", toml, &format!("-motion{k}"));
             let m = take_motion(&truth, &take_joints(&take));
@@ -1385,13 +1390,19 @@ fn motion_sweep() {
                 *sum += v;
             }
             skates.push(m.skate_cm_s);
+            mpjpes.push(m.mpjpe_cm);
         }
         skate_rows.push((clip.name.to_string(), skates));
+        mpjpe_rows.push((clip.name.to_string(), mpjpes));
         count += 1;
     }
     print_sweep(
         "foot skate cm/s per recording, one column per variant",
         &skate_rows,
+    );
+    print_sweep(
+        "MPJPE cm per recording, one column per variant",
+        &mpjpe_rows,
     );
     println!("\nmeans over {count} tuning recordings:");
     println!("| variant | MPJPE cm | accel cm/frame² | lag frames | foot skate cm/s | skate target met |");

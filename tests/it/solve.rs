@@ -354,10 +354,16 @@ mod real {
     pub fn clip_take(relative: &str, fps: f64, noise_px: f32) -> Option<Take> {
         let path = shared_clip(relative)?;
         let bvh = Bvh::read_file(&path).expect("shared clips parse");
-        let skeleton = retarget::match_skeleton(&bvh).expect("shared clips retarget");
-        let start = motion::auto_start_frame(&bvh, &skeleton);
+        Some(bvh_take(&bvh, fps, noise_px, relative.len() as u64))
+    }
+
+    /// The take of one motion: true joints and their exact 2D points
+    /// (plus `noise_px` of seeded Gaussian noise).
+    pub fn bvh_take(bvh: &Bvh, fps: f64, noise_px: f32, seed: u64) -> Take {
+        let skeleton = retarget::match_skeleton(bvh).expect("shared clips retarget");
+        let start = motion::auto_start_frame(bvh, &skeleton);
         let video =
-            motion::video_motion(&bvh, &skeleton, start, fps, Some(MAX_DURATION_S), HEIGHT_CM);
+            motion::video_motion(bvh, &skeleton, start, fps, Some(MAX_DURATION_S), HEIGHT_CM);
         let camera = Camera::looking_at(
             640,
             480,
@@ -376,8 +382,8 @@ mod real {
                 })
             })
             .collect();
-        let points = add_noise(points, noise_px, relative.len() as u64);
-        Some(Take { truth, points })
+        let points = add_noise(points, noise_px, seed);
+        Take { truth, points }
     }
 
     /// Adds Gaussian noise of `noise_px` per coordinate (seeded).
@@ -658,6 +664,126 @@ fn real_clips_per_joint_and_options() {
         // Good evidence must help the plausible rule.
         assert!(scores[4] < scores[0], "{label}: {scores:?}");
     }
+}
+
+/// The tuning set's motions (`eval::sets::TUNING_SET`), built-in ones
+/// included, as takes of true 2D points with `noise_px` of noise.
+fn tuning_takes(noise_px: f32) -> Vec<(String, Take)> {
+    use mocapd::eval::sets::{BUILTIN_PREFIX, TUNING_SET};
+    use mocapd::synth;
+    TUNING_SET
+        .iter()
+        .filter_map(|clip| {
+            let bvh = match clip.motion.strip_prefix(BUILTIN_PREFIX) {
+                Some("jumping-jacks") => synth::jumping_jacks_motion(),
+                Some("side-twist") => synth::side_twist_motion(),
+                Some("reaching") => synth::reaching_motion(),
+                Some("hands-cross-face") => synth::hands_cross_face_motion(),
+                Some(other) => panic!("unknown built-in motion {other}"),
+                None => {
+                    let path = crate::util::shared_clip(clip.motion)?;
+                    mocapd::bvh::Bvh::read_file(&path).expect("shared clips parse")
+                }
+            };
+            let seed = clip.motion.len() as u64;
+            Some((
+                clip.name.to_string(),
+                real::bvh_take(&bvh, FPS, noise_px, seed),
+            ))
+        })
+        .collect()
+}
+
+/// The true trunk yaw of a frame, radians: the turn about +Y that takes
+/// +X onto the direction from the right shoulder to the left.
+fn true_shoulder_yaw(frame: &[Vec3; JOINT_COUNT]) -> f32 {
+    use mocapd::skeleton::Joint;
+    let d = frame[Joint::LeftUpperArm.index()] - frame[Joint::RightUpperArm.index()];
+    (-d.z).atan2(d.x)
+}
+
+/// The trunk's yaw ([`mocapd::solve::TrunkRule::Yaw`]) against the seed's
+/// square trunk, on the tuning set's true 2D points (1.5 px of noise), with
+/// the face cue taken from the truth (sin of the true shoulder yaw: an
+/// exact face) and with none (then the trunk never turns): what the widths
+/// can give when the sign is right. Measured, not asserted beyond "an exact
+/// sign helps on the side twists".
+/// `cargo test --release --test it solve::trunk_yaw_on_true_points -- --ignored --nocapture`
+#[test]
+#[ignore = "measurement: about 20 s"]
+fn trunk_yaw_on_true_points() {
+    use mocapd::solve::TrunkRule;
+    let takes = tuning_takes(NOISE_PX);
+    if takes.is_empty() {
+        return;
+    }
+    let plane = SolveConfig::default();
+    let yaw = SolveConfig {
+        trunk: TrunkRule::Yaw,
+        ..plane
+    };
+    let run = |take: &Take, cfg: &SolveConfig, face: bool| {
+        let init = InitPoints {
+            frame: 0,
+            points_in_image: take.points[0],
+        };
+        let skeleton = Skeleton::from_init_points(&init, 170.0).expect("init skeleton");
+        let mut solver = Solver::new(skeleton.clone(), &init, cfg);
+        let estimate: Vec<_> = take
+            .points
+            .iter()
+            .zip(&take.truth)
+            .enumerate()
+            .map(|(i, (points, truth))| {
+                let mut input = SolveInput::from_points(i as f64 / FPS, *points);
+                if face {
+                    input.face_turn = Some(true_shoulder_yaw(truth).sin());
+                }
+                skeleton.forward_kinematics(&solver.process(&input).expect("finite").pose)
+            })
+            .collect();
+        eval::mpjpe(&take.truth, &estimate)
+            .expect("same length")
+            .mean_cm
+    };
+    println!(
+        "  {:<32} {:>8} {:>8} {:>8} {:>10}",
+        "clip", "plane", "yaw+face", "yaw", "max |yaw|°"
+    );
+    let mut sums = [0.0f32; 3];
+    let mut twist = None;
+    for (name, take) in &takes {
+        let m = [
+            run(take, &plane, false),
+            run(take, &yaw, true),
+            run(take, &yaw, false),
+        ];
+        let max_yaw = take
+            .truth
+            .iter()
+            .map(|f| true_shoulder_yaw(f).abs().to_degrees())
+            .fold(0.0f32, f32::max);
+        println!(
+            "  {name:<32} {:>8.2} {:>8.2} {:>8.2} {:>10.0}",
+            m[0], m[1], m[2], max_yaw
+        );
+        for (s, v) in sums.iter_mut().zip(m) {
+            *s += v;
+        }
+        if name.contains("side twists") {
+            twist = Some(m);
+        }
+    }
+    let n = takes.len() as f32;
+    println!(
+        "  {:<32} {:>8.2} {:>8.2} {:>8.2}",
+        "mean",
+        sums[0] / n,
+        sums[1] / n,
+        sums[2] / n
+    );
+    let twist = twist.expect("the side twists are in the tuning set");
+    assert!(twist[1] < twist[0], "side twists: {twist:?}");
 }
 
 /// A solved real clip written as a take: one motion line per input frame
