@@ -16,6 +16,13 @@ const RENDER_TIMES_KEPT = 300;
 // instead of a shadow map, and at most 5 renders a second (25 ms each
 // there). `?quality=high` or `?quality=low` in the page's URL overrides.
 const SOFTWARE_RENDERER = /swiftshader|llvmpipe|softpipe|software/i;
+// A pose's render that the interval held back waits for the next live
+// frame (renderPose, right after it is drawn, when the main thread has a
+// frame period to spare) and runs by itself only once no frame has come
+// for this long (longer than a 30 fps frame period): the live feed stopped.
+// A render started at any other moment holds the next live frame for as
+// long as it takes (25 ms on SwiftShader): the tail of capture -> drawn.
+const LIVE_IDLE_MS = 100;
 const QUALITY = {
   high: { antialias: true, pixelRatioCap: 2, shadows: true, lambert: false, minRenderIntervalMs: 0 },
   low: { antialias: false, pixelRatioCap: 0.75, shadows: false, lambert: true, minRenderIntervalMs: 200 },
@@ -97,6 +104,7 @@ export class Character {
     this.canvas = canvas;
     this.renderedFrames = 0;
     this.dirty = true;
+    this.viewDirty = true;
     this.follow = true;
     this.bones = {};
     this.joints = [];
@@ -178,7 +186,12 @@ export class Character {
     this.controls.minDistance = 60;
     this.controls.maxDistance = 2000;
     this.controls.maxPolarAngle = Math.PI * 0.495; // stay above the floor
-    this.controls.addEventListener('change', () => (this.dirty = true));
+    // followFigure moves the camera with the hips on every pose: that
+    // change is the pose's, rendered after the live frame.
+    this.following = false;
+    this.controls.addEventListener('change', () => {
+      if (!this.following) this.markView();
+    });
     this.controls.update();
 
     this.materials = {};
@@ -195,7 +208,7 @@ export class Character {
     this.onScreen = true;
     new IntersectionObserver((entries) => {
       this.onScreen = entries[entries.length - 1].isIntersecting;
-      if (this.onScreen) this.dirty = true;
+      if (this.onScreen) this.markView();
     }).observe(canvas);
     this.renderMs = []; // the last renders' main-thread time
     this.lastRenderAt = -Infinity;
@@ -203,26 +216,37 @@ export class Character {
     // Orbiting, resizing: rendered on the next animation frame. A new pose
     // is rendered by renderPose, right after the live view drew its frame.
     const loop = () => {
-      if (this.dirty) this.renderNow();
+      if (this.viewDirty) this.renderNow(0);
       requestAnimationFrame(loop);
     };
     requestAnimationFrame(loop);
   }
 
-  renderNow() {
+  /** Orbiting, resizing, scrolling back: rendered on an animation frame. */
+  markView() {
+    this.dirty = true;
+    this.viewDirty = true;
+  }
+
+  /**
+   * Renders now unless the last render is less than the quality's interval
+   * ago; then once the interval is over plus `waitMs` (see LIVE_IDLE_MS),
+   * unless a later call did it first.
+   */
+  renderNow(waitMs) {
     if (!this.onScreen) return;
     const start = performance.now();
     if (start - this.lastRenderAt < this.minRenderIntervalMs) {
-      // Too soon: once the interval is over, unless a later call did it.
       if (!this.trailingRender) {
         this.trailingRender = setTimeout(() => {
           this.trailingRender = null;
-          if (this.dirty) this.renderNow();
-        }, this.minRenderIntervalMs - (start - this.lastRenderAt));
+          if (this.dirty) this.renderNow(0);
+        }, this.minRenderIntervalMs - (start - this.lastRenderAt) + waitMs);
       }
       return;
     }
     this.dirty = false;
+    this.viewDirty = false;
     this.lastRenderAt = start;
     this.renderer.render(this.scene, this.camera);
     this.renderMs.push(performance.now() - start);
@@ -236,7 +260,7 @@ export class Character {
    * its drawing.
    */
   renderPose() {
-    if (this.dirty) this.renderNow();
+    if (this.dirty) this.renderNow(LIVE_IDLE_MS);
   }
 
   resize() {
@@ -245,7 +269,7 @@ export class Character {
     this.renderer.setSize(width, height, false);
     this.camera.aspect = width / height;
     this.camera.updateProjectionMatrix();
-    this.dirty = true;
+    this.markView();
   }
 
   /**
@@ -422,7 +446,9 @@ export class Character {
     this.camera.position.add(delta);
     this.sun.target.position.set(hips.x, 0, hips.z);
     this.sun.position.copy(this.sun.target.position).add(this.sunOffset);
+    this.following = true;
     this.controls.update();
+    this.following = false;
   }
 
   /** World positions (cm) of the 17 joints: {name: [x, y, z]}. */

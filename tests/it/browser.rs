@@ -561,27 +561,49 @@ fn latency() {
             "return window.studio && window.studio.framesDrawn;",
         )
         .await;
-        eval(&client, "window.studio.drawnAgesMs.length = 0; return 0;").await;
+        eval(
+            &client,
+            "window.studio.drawnAgesMs.length = 0; window.studio.drawnSinceSentMs.length = 0; return 0;",
+        )
+        .await;
         tokio::time::sleep(Duration::from_secs(25)).await;
-        let ages = eval(&client, "return window.studio.drawnAgesMs;").await;
+        let ages = eval(
+            &client,
+            "const s = window.studio; return [s.drawnAgesMs, s.drawnSinceSentMs, s.render3dMs, s.quality3d];",
+        )
+        .await;
         client.close().await.expect("close");
         ages
     });
     finish(&mut daemon);
-    let mut ages: Vec<f64> = ages
-        .as_array()
-        .expect("ages")
-        .iter()
-        .filter_map(Value::as_f64)
-        .collect();
-    ages.sort_by(f64::total_cmp);
-    let at = |q: f64| ages[((ages.len() - 1) as f64 * q).round() as usize];
+    let sorted = |v: &Value| {
+        let mut ms: Vec<f64> = v
+            .as_array()
+            .expect("a list of ms")
+            .iter()
+            .filter_map(Value::as_f64)
+            .collect();
+        ms.sort_by(f64::total_cmp);
+        ms
+    };
+    let at = |ms: &[f64], q: f64| ms[((ms.len() - 1) as f64 * q).round() as usize];
+    let quality = ages[3].as_str().unwrap_or("no WebGL").to_string();
+    let [ages, since_sent, render] = [0, 1, 2].map(|k| sorted(&ages[k]));
     println!(
         "capture -> drawn over 25 s: {} frames drawn ({:.1} fps), p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms",
         ages.len(),
         ages.len() as f64 / 25.0,
-        at(0.5),
-        at(0.99),
-        at(1.0)
+        at(&ages, 0.5),
+        at(&ages, 0.99),
+        at(&ages, 1.0)
+    );
+    println!(
+        "of which the page's (sent -> drawn): p50 {:.1} ms, p99 {:.1} ms; 3D view ({}): {} renders kept, p50 {:.1} ms, max {:.1} ms",
+        at(&since_sent, 0.5),
+        at(&since_sent, 0.99),
+        quality,
+        render.len(),
+        at(&render, 0.5),
+        at(&render, 1.0)
     );
 }
