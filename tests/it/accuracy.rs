@@ -1121,6 +1121,210 @@ fn score_set_clip(dir: &Path) -> SetScore {
     }
 }
 
+/// What one scene setting does to the tuning set's clips: each tuning
+/// recording rendered again with `MOCAPD_SCENE` (synth arguments, default
+/// `--face`, eyes and a mouth on the head) beside it as it is, the `fit`
+/// take's 2D error (% h) and MPJPE (cm) of both. The tuning set's scenes
+/// are synth's defaults; the report set varies them, so this is where a
+/// cause of the gap between the two can be looked for without looking at
+/// the report set:
+/// `cargo test --release --test it accuracy::scene_effect -- --ignored --nocapture`
+/// (`MOCAPD_SWEEP_DIR=DIR` keeps the renders; `MOCAPD_CLIPS` filters).
+#[test]
+#[ignore = "long measurement: renders the tuning set twice"]
+fn scene_effect() {
+    use mocapd::eval::sets::{SetClip, TUNING_SET};
+    let scene = std::env::var("MOCAPD_SCENE").unwrap_or_else(|_| "--face".into());
+    let extra: Vec<&'static str> = scene
+        .split_whitespace()
+        .map(|a| &*Box::leak(a.to_string().into_boxed_str()))
+        .collect();
+    let tag: String = scene
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+        .collect();
+    let (_keep, root) = sweep_root();
+    println!("| tuning recording | 2D % h as is | 2D % h with {scene} | MPJPE cm as is | MPJPE cm with {scene} |");
+    println!("|---|---|---|---|---|");
+    let mut sums = [0.0f32; 4];
+    let mut count = 0;
+    for (i, clip) in TUNING_SET.iter().enumerate() {
+        let plain_dir = root.join(format!("tuning{i}"));
+        let varied_dir = root.join(format!("tuning{i}{tag}"));
+        let scene_args: Vec<&'static str> = clip
+            .scene
+            .iter()
+            .copied()
+            .chain(extra.iter().copied())
+            .collect();
+        let varied = SetClip {
+            scene: Box::leak(scene_args.into_boxed_slice()),
+            ..*clip
+        };
+        let plain_ok =
+            plain_dir.join("truth.jsonl").exists() || render_set_clip(clip, 1, &plain_dir);
+        let varied_ok =
+            varied_dir.join("truth.jsonl").exists() || render_set_clip(&varied, 1, &varied_dir);
+        if !(plain_ok && varied_ok) {
+            continue;
+        }
+        let mut row = [0.0f32; 4];
+        for (k, dir) in [&plain_dir, &varied_dir].into_iter().enumerate() {
+            let t = SetTruth::read(dir);
+            let (take, track) = convert(dir, "plausible", "fit");
+            row[k] = mean_track_pct(&t.truth, &track, t.body_height_px);
+            row[2 + k] = t.mpjpe_cm(&take_joints(&take));
+        }
+        println!(
+            "| {} | {:.2} | {:.2} | {:.2} | {:.2} |",
+            clip.name, row[0], row[1], row[2], row[3]
+        );
+        for (s, v) in sums.iter_mut().zip(row) {
+            *s += v;
+        }
+        count += 1;
+    }
+    let n = count.max(1) as f32;
+    println!(
+        "| mean of {count} | {:.2} | {:.2} | {:.2} | {:.2} |",
+        sums[0] / n,
+        sums[1] / n,
+        sums[2] / n,
+        sums[3] / n
+    );
+}
+
+/// Segmentation settings of `accuracy::segment_sweep`: (name, TOML).
+const SEGMENT_VARIANTS: &[(&str, &str)] = &[
+    ("default (chroma 4, weak 2.5)", ""),
+    ("chroma 3, weak 2.5", "[segment]\nchroma_sigmas = 3.0\n"),
+    (
+        "chroma 3, weak 2",
+        "[segment]\nchroma_sigmas = 3.0\nweak_chroma_sigmas = 2.0\n",
+    ),
+    (
+        "chroma 2.5, weak 2",
+        "[segment]\nchroma_sigmas = 2.5\nweak_chroma_sigmas = 2.0\n",
+    ),
+    (
+        "chroma 2.5, weak 1.5",
+        "[segment]\nchroma_sigmas = 2.5\nweak_chroma_sigmas = 1.5\n",
+    ),
+    (
+        "chroma 2, weak 1.5",
+        "[segment]\nchroma_sigmas = 2.0\nweak_chroma_sigmas = 1.5\n",
+    ),
+    (
+        "chroma 4, weak 1.5",
+        "[segment]\nweak_chroma_sigmas = 1.5\n",
+    ),
+    (
+        "chroma 2, weak 2",
+        "[segment]\nchroma_sigmas = 2.0\nweak_chroma_sigmas = 2.0\n",
+    ),
+    (
+        "chroma 2, weak 1.2",
+        "[segment]\nchroma_sigmas = 2.0\nweak_chroma_sigmas = 1.2\n",
+    ),
+    (
+        "chroma 1.75, weak 1.5",
+        "[segment]\nchroma_sigmas = 1.75\nweak_chroma_sigmas = 1.5\n",
+    ),
+    (
+        "chroma 1.5, weak 1.2",
+        "[segment]\nchroma_sigmas = 1.5\nweak_chroma_sigmas = 1.2\n",
+    ),
+    (
+        "chroma 1.5, weak 1",
+        "[segment]\nchroma_sigmas = 1.5\nweak_chroma_sigmas = 1.0\n",
+    ),
+    (
+        "chroma 1.75, weak 1.2",
+        "[segment]\nchroma_sigmas = 1.75\nweak_chroma_sigmas = 1.2\n",
+    ),
+    (
+        "chroma 1.5, weak 1.5",
+        "[segment]\nchroma_sigmas = 1.5\nweak_chroma_sigmas = 1.5\n",
+    ),
+    (
+        "chroma 1.25, weak 1",
+        "[segment]\nchroma_sigmas = 1.25\nweak_chroma_sigmas = 1.0\n",
+    ),
+];
+
+/// The segmentation's thresholds on the tuning set in its own scenes and
+/// in one varied scene (`MOCAPD_SCENE`, default a light grey outfit close
+/// to the wall's colour, as `accuracy::scene_effect` renders it): the
+/// `fit` take's mean 2D error (% h) and MPJPE (cm) per variant and scene,
+/// and the worst recording's 2D error:
+/// `cargo test --release --test it accuracy::segment_sweep -- --ignored --nocapture`
+/// (`MOCAPD_VARIANTS` filters the variants by name; `MOCAPD_SWEEP_DIR`).
+#[test]
+#[ignore = "long measurement: the tuning set in two scenes, per segmentation setting"]
+fn segment_sweep() {
+    use mocapd::eval::sets::{SetClip, TUNING_SET};
+    let scene =
+        std::env::var("MOCAPD_SCENE").unwrap_or_else(|_| "--upper c8c8bc --lower 9a9a90".into());
+    let tag: String = scene
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+        .collect();
+    let only = std::env::var("MOCAPD_VARIANTS").ok();
+    let variants: Vec<&(&str, &str)> = SEGMENT_VARIANTS
+        .iter()
+        .filter(|(name, _)| {
+            only.as_ref()
+                .is_none_or(|o| o.split(',').any(|p| name.contains(p)))
+        })
+        .collect();
+    let (_keep, root) = sweep_root();
+    // [variant][scene] → (2D sum, MPJPE sum, worst 2D, count)
+    let mut sums = vec![[(0.0f32, 0.0f32, 0.0f32, 0usize); 2]; variants.len()];
+    for (i, clip) in TUNING_SET.iter().enumerate() {
+        let extra: Vec<&'static str> = clip
+            .scene
+            .iter()
+            .copied()
+            .chain(
+                scene
+                    .split_whitespace()
+                    .map(|a| &*Box::leak(a.to_string().into_boxed_str())),
+            )
+            .collect();
+        let varied = SetClip {
+            scene: Box::leak(extra.into_boxed_slice()),
+            ..*clip
+        };
+        let dirs = [
+            (clip, root.join(format!("tuning{i}"))),
+            (&varied, root.join(format!("tuning{i}{tag}"))),
+        ];
+        for (k, (c, dir)) in dirs.iter().enumerate() {
+            if !dir.join("truth.jsonl").exists() && !render_set_clip(c, 1, dir) {
+                continue;
+            }
+            let t = SetTruth::read(dir);
+            for (v, (_, toml)) in variants.iter().enumerate() {
+                let (take, track) =
+                    convert_with(dir, "plausible", "fit", toml, &format!("-seg{v}"));
+                let pct = mean_track_pct(&t.truth, &track, t.body_height_px);
+                let cm = t.mpjpe_cm(&take_joints(&take));
+                let s = &mut sums[v][k];
+                *s = (s.0 + pct, s.1 + cm, s.2.max(pct), s.3 + 1);
+            }
+        }
+    }
+    println!("| variant | own scenes: 2D % h mean (worst), MPJPE cm | with {scene}: 2D % h mean (worst), MPJPE cm |");
+    println!("|---|---|---|");
+    for ((name, _), s) in variants.iter().zip(&sums) {
+        let cell = |(p, c, w, n): (f32, f32, f32, usize)| {
+            let n = n.max(1) as f32;
+            format!("{:.2} ({w:.2}), {:.2}", p / n, c / n)
+        };
+        println!("| {name} | {} | {} |", cell(s[0]), cell(s[1]));
+    }
+}
+
 /// The report set's and the tuning set's accuracy (`mocapd::eval::sets`;
 /// README, Headline figures): per recording the 2D error of both trackers,
 /// the `fit` take's MPJPE beside the seed paper's depth rule, depth 0 from
