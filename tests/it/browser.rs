@@ -514,7 +514,8 @@ fn the_studio_page_shows_tracks_places_corrects_and_records() {
 }
 
 /// The page's latency: the age of what it draws (wall clock from capture
-/// to draw), over 25 s of a 30 fps replay. A bench, not a test:
+/// to draw), over 25 s (`MOCAPD_LATENCY_S`, at most 60: the page keeps the
+/// last 2000 ages) of a 30 fps replay, looped. A bench, not a test:
 /// `cargo test --release --test it browser::latency -- --ignored --nocapture`.
 #[test]
 #[ignore = "a bench: run by hand, see the doc comment"]
@@ -523,6 +524,11 @@ fn latency() {
         return;
     }
     let _machine = whole_machine(Duration::from_secs(900));
+    let seconds: u64 = std::env::var("MOCAPD_LATENCY_S")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(25)
+        .clamp(20, 60);
     let dir = tempfile::tempdir().expect("tempdir");
     let rec = recording_sized(
         dir.path(),
@@ -540,6 +546,7 @@ fn latency() {
             init.to_str().expect("utf-8"),
             "--api",
             "127.0.0.1:0",
+            "--loop",
         ],
     );
     let port = announced(&mut daemon).api;
@@ -566,7 +573,7 @@ fn latency() {
             "window.studio.drawnAgesMs.length = 0; window.studio.drawnSinceSentMs.length = 0; return 0;",
         )
         .await;
-        tokio::time::sleep(Duration::from_secs(25)).await;
+        tokio::time::sleep(Duration::from_secs(seconds)).await;
         let ages = eval(
             &client,
             "const s = window.studio; return [s.drawnAgesMs, s.drawnSinceSentMs, s.render3dMs, s.quality3d];",
@@ -575,6 +582,12 @@ fn latency() {
         client.close().await.expect("close");
         ages
     });
+    // A looped replay never ends by itself.
+    let stopped = std::process::Command::new("kill")
+        .args(["-TERM", &daemon.id().to_string()])
+        .status()
+        .expect("kill runs");
+    assert!(stopped.success());
     finish(&mut daemon);
     let sorted = |v: &Value| {
         let mut ms: Vec<f64> = v
@@ -590,9 +603,9 @@ fn latency() {
     let quality = ages[3].as_str().unwrap_or("no WebGL").to_string();
     let [ages, since_sent, render] = [0, 1, 2].map(|k| sorted(&ages[k]));
     println!(
-        "capture -> drawn over 25 s: {} frames drawn ({:.1} fps), p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms",
+        "capture -> drawn over {seconds} s: {} frames drawn ({:.1} fps), p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms",
         ages.len(),
-        ages.len() as f64 / 25.0,
+        ages.len() as f64 / seconds as f64,
         at(&ages, 0.5),
         at(&ages, 0.99),
         at(&ages, 1.0)
