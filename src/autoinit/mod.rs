@@ -283,6 +283,20 @@ const SHOULDER_AGREEMENT_OF_HEIGHT: f32 = 0.08;
 /// The hanging arms' outer edges are read this far (share of H) below
 /// the shoulder joints: past the deltoid's round top.
 const SHOULDER_EDGE_BELOW_OF_HEIGHT: f32 = 0.06;
+/// A straight arm held out (T or A) is read at these fractions of the way
+/// from the shoulder to the hand: past the armpit and the deltoid, short
+/// of the hand.
+const ARM_LINE_STATIONS: [f32; 6] = [0.35, 0.44, 0.53, 0.62, 0.71, 0.8];
+/// The arm's run in a column is looked for this far (share of H) above and
+/// below the line from the proportions' shoulder to the hand: the tables'
+/// shoulder height misses skeletons with low shoulders by up to 0.07 H,
+/// which is 0.045 H at the first station.
+const ARM_LINE_SEARCH_OF_HEIGHT: f32 = 0.06;
+/// A run thicker than this (share of H) is not the arm alone (it touches
+/// the torso or the head): the arm is about 0.055 H thick, a sleeve more.
+const ARM_LINE_MAX_THICKNESS_OF_HEIGHT: f32 = 0.09;
+/// Fewest stations for an arm line.
+const ARM_LINE_MIN_STATIONS: usize = 4;
 /// A silhouette shorter than this (pixels) is too small to place 17
 /// points on (a joint would be a pixel from the next).
 const MIN_HEIGHT_PX: f32 = 40.0;
@@ -408,6 +422,66 @@ fn column_top(sil: &ImageGray8, p: Vec2) -> f32 {
         top = top.min(y as f32);
     }
     top
+}
+
+/// The height (y) at column `at_x` of a straight arm held out from
+/// `shoulder` to `hand`: the least-squares line through the middles of the
+/// arm's runs down the columns at [`ARM_LINE_STATIONS`]. `None` when fewer
+/// than [`ARM_LINE_MIN_STATIONS`] columns show the arm alone.
+fn arm_line_y(
+    sil: &ImageGray8,
+    shoulder: Vec2,
+    hand: Vec2,
+    at_x: f32,
+    height_px: f32,
+) -> Option<f32> {
+    let reach = ARM_LINE_SEARCH_OF_HEIGHT * height_px;
+    let max_thick = ARM_LINE_MAX_THICKNESS_OF_HEIGHT * height_px;
+    let mut centres = Vec::with_capacity(ARM_LINE_STATIONS.len());
+    for s in ARM_LINE_STATIONS {
+        let guide = shoulder.lerp(hand, s);
+        if guide.x < 0.0 || guide.x >= sil.width as f32 {
+            continue;
+        }
+        let x = guide.x as u32;
+        let lo = (guide.y - reach).max(0.0) as u32;
+        let hi = ((guide.y + reach) as u32).min(sil.height);
+        // The run nearest the guide, whole (its ends may lie past the
+        // search window).
+        let on = |y: u32| sil.get(x, y) >= 128;
+        let Some(y_on) = (lo..hi).filter(|&y| on(y)).min_by(|&a, &b| {
+            (a as f32 - guide.y)
+                .abs()
+                .total_cmp(&(b as f32 - guide.y).abs())
+        }) else {
+            continue;
+        };
+        let mut top = y_on;
+        while top > 0 && on(top - 1) {
+            top -= 1;
+        }
+        let mut bottom = y_on + 1;
+        while bottom < sil.height && on(bottom) {
+            bottom += 1;
+        }
+        if (bottom - top) as f32 > max_thick {
+            continue;
+        }
+        centres.push(Vec2::new(x as f32 + 0.5, 0.5 * (top + bottom) as f32));
+    }
+    if centres.len() < ARM_LINE_MIN_STATIONS {
+        return None;
+    }
+    let n = centres.len() as f32;
+    let mean = centres.iter().copied().sum::<Vec2>() / n;
+    let (sxx, sxy) = centres.iter().fold((0.0f32, 0.0f32), |(sxx, sxy), c| {
+        let d = *c - mean;
+        (sxx + d.x * d.x, sxy + d.x * d.y)
+    });
+    if sxx <= f32::EPSILON {
+        return None;
+    }
+    Some(mean.y + sxy / sxx * (at_x - mean.x))
 }
 
 /// The first silhouette pixel's top (y) down the column `x` below the
@@ -793,6 +867,19 @@ pub fn place(
         }
     };
 
+    // Arms held out (T, A): the straight arm's own line gives each
+    // shoulder's height, when it agrees with the proportions (skeletons'
+    // shoulders sit 0.02–0.07 H apart in height from the tables').
+    if pose != StartPose::Down {
+        for (sh, hand) in [(&mut sh_r, hand_r.0), (&mut sh_l, hand_l.0)] {
+            if let Some(y) = arm_line_y(sil, *sh, hand, sh.x, height_px) {
+                if (y - sh.y).abs() <= SHOULDER_AGREEMENT_OF_HEIGHT * height_px {
+                    sh.y = y;
+                    sh_conf = CONF_BETWEEN;
+                }
+            }
+        }
+    }
     // Arms down: the shoulders' tops give their height, and their outer
     // edges below give their spacing (the arms hang there), when they
     // agree with the proportions.

@@ -308,3 +308,23 @@ fn stillness_cost() {
     let place_ms = t0.elapsed().as_secs_f64() * 1000.0 / 200.0;
     println!("stillness: {ms:.4} ms/frame at {W}x{H}; place: {place_ms:.3} ms");
 }
+
+/// A straight arm held out at 30° below the horizontal from a shoulder at
+/// (300, 150), beside a torso block: its line, read down the columns from a
+/// guess 25 px too high, gives the shoulder's height within a pixel.
+#[test]
+fn the_arm_line_gives_a_held_out_arm_s_shoulder_height() {
+    let mut sil = ImageGray8::new(W, H);
+    let shoulder = Vec2::new(300.0, 150.0);
+    let dir = Vec2::new(30f32.to_radians().cos(), 30f32.to_radians().sin());
+    let hand = shoulder + 150.0 * dir;
+    capsule(&mut sil, shoulder, hand, 10.0);
+    // The torso, thicker than any arm, under the shoulder's inner side.
+    capsule(&mut sil, Vec2::new(260.0, 150.0), Vec2::new(260.0, 300.0), 40.0);
+    let guess = shoulder - Vec2::Y * 25.0;
+    let y = arm_line_y(&sil, guess, hand, shoulder.x, 400.0).expect("the arm is in view");
+    assert!((y - shoulder.y).abs() < 1.0, "{y}");
+    // No arm there: nothing to read.
+    let empty = ImageGray8::new(W, H);
+    assert_eq!(arm_line_y(&empty, guess, hand, shoulder.x, 400.0), None);
+}
