@@ -320,7 +320,12 @@ fn the_arm_line_gives_a_held_out_arm_s_shoulder_height() {
     let hand = shoulder + 150.0 * dir;
     capsule(&mut sil, shoulder, hand, 10.0);
     // The torso, thicker than any arm, under the shoulder's inner side.
-    capsule(&mut sil, Vec2::new(260.0, 150.0), Vec2::new(260.0, 300.0), 40.0);
+    capsule(
+        &mut sil,
+        Vec2::new(260.0, 150.0),
+        Vec2::new(260.0, 300.0),
+        40.0,
+    );
     let guess = shoulder - Vec2::Y * 25.0;
     let y = arm_line_y(&sil, guess, hand, shoulder.x, 400.0).expect("the arm is in view");
     assert!((y - shoulder.y).abs() < 1.0, "{y}");
