@@ -1121,6 +1121,34 @@ fn score_set_clip(dir: &Path) -> SetScore {
     }
 }
 
+/// `clip` rendered with the synth arguments `scene` added to its own, and
+/// the tag its renders' folders carry (`tuning{i}{tag}`). Tests only: the
+/// arguments are leaked to give the set's `'static` slices.
+fn with_scene(
+    clip: &mocapd::eval::sets::SetClip,
+    scene: &str,
+) -> (mocapd::eval::sets::SetClip, String) {
+    let args: Vec<&'static str> = clip
+        .scene
+        .iter()
+        .copied()
+        .chain(
+            scene
+                .split_whitespace()
+                .map(|a| &*Box::leak(a.to_string().into_boxed_str())),
+        )
+        .collect();
+    let tag = scene
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
+        .collect();
+    let varied = mocapd::eval::sets::SetClip {
+        scene: Box::leak(args.into_boxed_slice()),
+        ..*clip
+    };
+    (varied, tag)
+}
+
 /// What one scene setting does to the tuning set's clips: each tuning
 /// recording rendered again with `MOCAPD_SCENE` (synth arguments, default
 /// `--face`, eyes and a mouth on the head) beside it as it is, the `fit`
@@ -1133,34 +1161,17 @@ fn score_set_clip(dir: &Path) -> SetScore {
 #[test]
 #[ignore = "long measurement: renders the tuning set twice"]
 fn scene_effect() {
-    use mocapd::eval::sets::{SetClip, TUNING_SET};
+    use mocapd::eval::sets::TUNING_SET;
     let scene = std::env::var("MOCAPD_SCENE").unwrap_or_else(|_| "--face".into());
-    let extra: Vec<&'static str> = scene
-        .split_whitespace()
-        .map(|a| &*Box::leak(a.to_string().into_boxed_str()))
-        .collect();
-    let tag: String = scene
-        .chars()
-        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
-        .collect();
     let (_keep, root) = sweep_root();
     println!("| tuning recording | 2D % h as is | 2D % h with {scene} | MPJPE cm as is | MPJPE cm with {scene} |");
     println!("|---|---|---|---|---|");
     let mut sums = [0.0f32; 4];
     let mut count = 0;
     for (i, clip) in TUNING_SET.iter().enumerate() {
+        let (varied, tag) = with_scene(clip, &scene);
         let plain_dir = root.join(format!("tuning{i}"));
         let varied_dir = root.join(format!("tuning{i}{tag}"));
-        let scene_args: Vec<&'static str> = clip
-            .scene
-            .iter()
-            .copied()
-            .chain(extra.iter().copied())
-            .collect();
-        let varied = SetClip {
-            scene: Box::leak(scene_args.into_boxed_slice()),
-            ..*clip
-        };
         let plain_ok =
             plain_dir.join("truth.jsonl").exists() || render_set_clip(clip, 1, &plain_dir);
         let varied_ok =
@@ -1262,13 +1273,9 @@ const SEGMENT_VARIANTS: &[(&str, &str)] = &[
 #[test]
 #[ignore = "long measurement: the tuning set in two scenes, per segmentation setting"]
 fn segment_sweep() {
-    use mocapd::eval::sets::{SetClip, TUNING_SET};
+    use mocapd::eval::sets::TUNING_SET;
     let scene =
         std::env::var("MOCAPD_SCENE").unwrap_or_else(|_| "--upper c8c8bc --lower 9a9a90".into());
-    let tag: String = scene
-        .chars()
-        .map(|c| if c.is_ascii_alphanumeric() { c } else { '_' })
-        .collect();
     let only = std::env::var("MOCAPD_VARIANTS").ok();
     let variants: Vec<&(&str, &str)> = SEGMENT_VARIANTS
         .iter()
@@ -1281,20 +1288,7 @@ fn segment_sweep() {
     // [variant][scene] → (2D sum, MPJPE sum, worst 2D, count)
     let mut sums = vec![[(0.0f32, 0.0f32, 0.0f32, 0usize); 2]; variants.len()];
     for (i, clip) in TUNING_SET.iter().enumerate() {
-        let extra: Vec<&'static str> = clip
-            .scene
-            .iter()
-            .copied()
-            .chain(
-                scene
-                    .split_whitespace()
-                    .map(|a| &*Box::leak(a.to_string().into_boxed_str())),
-            )
-            .collect();
-        let varied = SetClip {
-            scene: Box::leak(extra.into_boxed_slice()),
-            ..*clip
-        };
+        let (varied, tag) = with_scene(clip, &scene);
         let dirs = [
             (clip, root.join(format!("tuning{i}"))),
             (&varied, root.join(format!("tuning{i}{tag}"))),
