@@ -43,8 +43,10 @@ pub struct RunArgs {
     pub config: Option<PathBuf>,
     /// Video source: `file:PATH` (a video file or a folder of numbered
     /// images, paced in real time), `v4l2:/dev/videoN` (a Linux camera;
-    /// see `mocapd devices`) or `nokhwa:INDEX` (a camera through nokhwa,
-    /// in builds with the `nokhwa` feature).
+    /// see `mocapd devices`), `nokhwa:INDEX` (a camera through nokhwa,
+    /// in builds with the `nokhwa` feature) or `camera-replay:FILE` (an
+    /// MJPEG video played as a live camera at its own rate, looping: the
+    /// live camera path without a camera).
     #[arg(long, value_name = "SOURCE")]
     pub source: Option<String>,
     /// Where the initial points come from: `auto` (the default: placed

@@ -265,6 +265,14 @@ fn open_source(
         SourceSpec::File(path) => open_file_source(path, config),
         SourceSpec::V4l2(path) => open_v4l2(path, config, stop),
         SourceSpec::Nokhwa(index) => open_nokhwa(*index, config, stop),
+        SourceSpec::CameraReplay(path) => {
+            let opener = capture::live::RecordedCameraOpener::load(path)?;
+            Ok(Box::new(capture::live::open_live(
+                opener,
+                live_options(config),
+                stop,
+            )?))
+        }
     }
 }
 
@@ -386,6 +394,8 @@ enum SourceSpec {
     V4l2(PathBuf),
     /// A camera index for nokhwa.
     Nokhwa(u32),
+    /// An MJPEG video played through the live camera path.
+    CameraReplay(PathBuf),
 }
 
 /// `file:PATH`, `v4l2:/dev/videoN` or `nokhwa:INDEX`.
@@ -403,6 +413,13 @@ fn parse_source(spec: &str) -> Result<SourceSpec, AppError> {
             );
         }
         Ok(SourceSpec::V4l2(PathBuf::from(path)))
+    } else if let Some(path) = spec.strip_prefix("camera-replay:") {
+        if path.is_empty() {
+            return usage(
+                "--source camera-replay: needs an MJPEG video, e.g. camera-replay:clip.avi".into(),
+            );
+        }
+        Ok(SourceSpec::CameraReplay(PathBuf::from(path)))
     } else if let Some(index) = spec.strip_prefix("nokhwa:") {
         match index.parse::<u32>() {
             Ok(index) => Ok(SourceSpec::Nokhwa(index)),
@@ -412,7 +429,8 @@ fn parse_source(spec: &str) -> Result<SourceSpec, AppError> {
         }
     } else {
         usage(format!(
-            "--source {spec}: unknown source; use file:PATH, v4l2:/dev/videoN or nokhwa:INDEX"
+            "--source {spec}: unknown source; use file:PATH, v4l2:/dev/videoN, nokhwa:INDEX or \
+             camera-replay:FILE"
         ))
     }
 }
@@ -651,7 +669,18 @@ mod tests {
             parse_source("nokhwa:1").expect("nokhwa"),
             SourceSpec::Nokhwa(1)
         );
-        for bad in ["v4l2:", "file:", "nokhwa:-1", "usb:0", "/dev/video0"] {
+        assert_eq!(
+            parse_source("camera-replay:clip.avi").expect("camera replay"),
+            SourceSpec::CameraReplay(PathBuf::from("clip.avi"))
+        );
+        for bad in [
+            "v4l2:",
+            "file:",
+            "camera-replay:",
+            "nokhwa:-1",
+            "usb:0",
+            "/dev/video0",
+        ] {
             let msg = parse_source(bad).expect_err(bad).to_string();
             assert!(msg.contains(bad), "{bad}: {msg}");
         }

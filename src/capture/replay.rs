@@ -536,6 +536,7 @@ impl Source for ReplaySource {
             .map(|(seq, payload)| Sourced {
                 source_seq: seq,
                 frame_time_s: seq as f64 / fps,
+                arrived: None,
                 payload,
             }))
     }

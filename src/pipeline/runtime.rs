@@ -598,7 +598,7 @@ fn source_loop<S: Source>(
                 let header = Header {
                     seq,
                     source_seq: item.source_seq,
-                    capture_time: Instant::now(),
+                    capture_time: item.arrived.unwrap_or_else(Instant::now),
                     frame_time_s: item.frame_time_s,
                 };
                 seq += 1;

@@ -2,6 +2,8 @@
 //! per-frame function, so it is unit-tested by calling that function; the
 //! runtime (`runtime.rs`) owns the threads and the loops around them.
 
+use std::time::Instant;
+
 use super::msg::Msg;
 
 /// A boxed error from a stage's own error type.
@@ -43,6 +45,10 @@ pub struct Sourced<T> {
     pub source_seq: u64,
     /// Media time in seconds.
     pub frame_time_s: f64,
+    /// When the frame arrived, if the source knows better than the runtime
+    /// (a camera: when the driver handed it over, before it was decoded, so
+    /// that latency counts the decoding); `None`: when the runtime gets it.
+    pub arrived: Option<Instant>,
     /// The frame (or whatever the source yields).
     pub payload: T,
 }

@@ -43,6 +43,7 @@ impl Source for Counter {
         Ok(Some(Sourced {
             source_seq: i + 1000,
             frame_time_s: i as f64 / 30.0,
+            arrived: None,
             payload: i,
         }))
     }
@@ -409,6 +410,7 @@ impl Source for StuckSource {
         Ok(Some(Sourced {
             source_seq: self.emitted - 1,
             frame_time_s: 0.0,
+            arrived: None,
             payload: self.emitted - 1,
         }))
     }

@@ -15,11 +15,17 @@
 //! (`seed` or `fit`, default: the config's default), `MOCAPD_SOAK_CLIP`
 //! (a BVH clip to render instead of the demo: the demo is 7 s, so a long
 //! soak loses and re-acquires the subject at every loop, about 90 times in
-//! 10 minutes; a long clip measures steady tracking).
+//! 10 minutes; a long clip measures steady tracking), `MOCAPD_SOAK_CAMERA`
+//! (a size such as `1920x1080`: the recording is rendered at that size,
+//! encoded as MJPEG (`ffmpeg -c:v mjpeg -q:v 3`, the webcam's format) and
+//! played through the live camera path, `--source camera-replay:FILE`:
+//! negotiation, the driver's 4 buffers, MJPEG decoded at the working size,
+//! the drop-oldest edge after capture; latency then counts from the moment
+//! the frame leaves the driver, before decoding).
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpStream;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
@@ -41,29 +47,33 @@ fn main() {
     let dir = tempfile::tempdir().expect("tempdir");
     let rec = dir.path().join("rec");
     let clip = std::env::var("MOCAPD_SOAK_CLIP").ok();
+    let camera = std::env::var("MOCAPD_SOAK_CAMERA").ok().map(|size| {
+        let parsed = size
+            .split_once('x')
+            .and_then(|(w, h)| Some((w.parse::<u32>().ok()?, h.parse::<u32>().ok()?)));
+        parsed.unwrap_or_else(|| panic!("MOCAPD_SOAK_CAMERA={size}: expected WIDTHxHEIGHT"))
+    });
+    let mut options = SynthOptions::default();
+    if let Some((width, height)) = camera {
+        options.width = width;
+        options.height = height;
+    }
     match &clip {
         Some(path) => {
-            mocapd::synth::synthesize(
-                std::path::Path::new(path),
-                &rec,
-                &SynthOptions::default(),
-                &mut |_, _| {},
-            )
-            .expect("render the clip");
+            mocapd::synth::synthesize(std::path::Path::new(path), &rec, &options, &mut |_, _| {})
+                .expect("render the clip");
         }
         None => {
-            synthesize_bvh(
-                &demo_motion(),
-                "demo",
-                &rec,
-                &SynthOptions::default(),
-                &mut |_, _| {},
-            )
-            .expect("render the demo recording");
+            synthesize_bvh(&demo_motion(), "demo", &rec, &options, &mut |_, _| {})
+                .expect("render the demo recording");
         }
     }
+    let source = match camera {
+        Some(_) => format!("camera-replay:{}", mjpeg(&rec).display()),
+        None => format!("file:{}", rec.join("video.mp4").display()),
+    };
     let takes = dir.path().join("takes");
-    let mut child = spawn(&rec, &takes, tracker.as_deref());
+    let mut child = spawn(&source, &rec, &takes, tracker.as_deref());
     let (port, api_port) = announced_ports(&mut child);
     let lines = Arc::new(AtomicU64::new(0));
     let client = {
@@ -106,9 +116,17 @@ fn main() {
     client.join().expect("client thread");
     let stdout = String::from_utf8_lossy(&output.stdout);
     let what = clip.as_deref().unwrap_or("the demo");
-    println!("mocapd run, {what} at 640×480 30 fps looped, {soak_s} s, one stream client:");
+    let path = match camera {
+        Some((w, h)) => format!("{w}×{h} MJPEG through the live camera path (camera-replay)"),
+        None => "640×480 replayed from the file".to_string(),
+    };
+    println!("mocapd run, {what} at {path}, 30 fps looped, {soak_s} s, one stream client:");
     for line in stdout.lines() {
-        if line.starts_with("stream:") || line.starts_with("take ") || line.contains(" fps") {
+        if line.starts_with("stream:")
+            || line.starts_with("take ")
+            || line.starts_with("camera:")
+            || line.contains(" fps")
+        {
             println!("  {line}");
         }
     }
@@ -144,7 +162,21 @@ fn main() {
     );
 }
 
-fn spawn(rec: &Path, takes: &Path, tracker: Option<&str>) -> Child {
+/// The recording as MJPEG in AVI, the webcam's format.
+fn mjpeg(rec: &Path) -> PathBuf {
+    let avi = rec.join("video.avi");
+    let status = Command::new("ffmpeg")
+        .args(["-v", "error", "-y", "-i"])
+        .arg(rec.join("video.mp4"))
+        .args(["-c:v", "mjpeg", "-q:v", "3"])
+        .arg(&avi)
+        .status()
+        .expect("ffmpeg runs");
+    assert!(status.success(), "ffmpeg could not encode MJPEG");
+    avi
+}
+
+fn spawn(source: &str, rec: &Path, takes: &Path, tracker: Option<&str>) -> Child {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_mocapd"));
     cmd.args([
         "run",
@@ -154,8 +186,8 @@ fn spawn(rec: &Path, takes: &Path, tracker: Option<&str>) -> Child {
         "--api",
         "127.0.0.1:0",
         "--source",
+        source,
     ])
-    .arg(format!("file:{}", rec.join("video.mp4").display()))
     .arg("--init")
     .arg(rec.join("init.json"))
     .arg("--record")

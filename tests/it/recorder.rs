@@ -50,6 +50,7 @@ impl Source for WavingSource {
         Ok(Some(Sourced {
             source_seq: seq,
             frame_time_s: seq as f64 / CHILD_FPS,
+            arrived: None,
             payload: MotionFrame { pose, lost: false },
         }))
     }

@@ -147,3 +147,88 @@ fn a_720p_recording_is_worked_on_at_640_and_answered_in_its_own_pixels() {
     assert!(status.success(), "ffmpeg could not encode MJPEG");
     check_outputs(dir.path(), &avi, "mjpeg");
 }
+
+/// The same 720p recording as MJPEG, played as a live camera
+/// (`--source camera-replay:`): the live path (negotiation, MJPEG decoded
+/// at the working size, the drop-oldest edge) tracks it as `convert` does,
+/// in the input's pixels.
+#[test]
+fn a_720p_mjpeg_camera_is_worked_on_at_640_through_the_live_path() {
+    crate::daemon::share_the_machine();
+    let dir = tempfile::tempdir().expect("tempdir");
+    render(dir.path());
+    let avi = dir.path().join("video.avi");
+    let status = Command::new("ffmpeg")
+        .args(["-v", "error", "-y", "-i"])
+        .arg(dir.path().join("video.mp4"))
+        .args(["-c:v", "mjpeg", "-q:v", "3"])
+        .arg(&avi)
+        .status()
+        .expect("ffmpeg runs (.ci/setup installs it)");
+    assert!(status.success(), "ffmpeg could not encode MJPEG");
+    let track = dir.path().join("track.jsonl");
+    let child = Command::new(env!("CARGO_BIN_EXE_mocapd"))
+        .args(["run", "--no-api", "--no-stream", "--source"])
+        .arg(format!("camera-replay:{}", avi.display()))
+        .arg("--init")
+        .arg(dir.path().join("init.json"))
+        .arg("--track-out")
+        .arg(&track)
+        .arg("--record")
+        .arg(dir.path().join("takes"))
+        .env("RUST_LOG", "warn")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("mocapd run starts");
+    // One pass of the 2 s recording and a little more: the camera loops.
+    std::thread::sleep(std::time::Duration::from_millis(3500));
+    let status = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .expect("kill runs");
+    assert!(status.success());
+    let out = child.wait_with_output().expect("mocapd run exits");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{:?}: {stdout}", out.status);
+    assert!(stdout.contains("camera: "), "{stdout}");
+    // The first pass only: the frame numbers of later passes go on.
+    let frames: u64 = FRAMES.parse().expect("frames");
+    let first_pass: String = std::fs::read_to_string(&track)
+        .expect("track")
+        .lines()
+        .filter(|line| {
+            let v: serde_json::Value = serde_json::from_str(line).expect("line");
+            v["frame"].as_u64().is_some_and(|f| f < frames)
+        })
+        .map(|line| format!("{line}\n"))
+        .collect();
+    assert!(first_pass.lines().count() >= 20, "{first_pass}");
+    let first_pass_track = dir.path().join("first-pass.jsonl");
+    std::fs::write(&first_pass_track, first_pass).expect("write");
+    let error = track_error(dir.path(), &first_pass_track);
+    assert!(
+        error < MAX_TRACK_ERROR,
+        "camera replay: mean 2D error {:.2} % of height",
+        100.0 * error
+    );
+}
+
+/// A camera replay of a missing file or of a video that is not Motion JPEG
+/// is refused before the run starts, naming the file.
+#[test]
+fn a_camera_replay_of_a_missing_or_non_mjpeg_file_is_a_clear_error() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let missing = dir.path().join("missing.avi");
+    let h264 = crate::daemon::recording(dir.path(), 20).join("video.mp4");
+    for (video, why) in [(&missing, "cannot open"), (&h264, "Motion JPEG")] {
+        let source = format!("camera-replay:{}", video.display());
+        let out = mocapd(&["run", "--no-api", "--no-stream", "--source", &source]);
+        let stderr = stderr_of(&out);
+        assert!(!out.status.success(), "{source}: {stderr}");
+        assert!(
+            stderr.contains(&video.display().to_string()) && stderr.contains(why),
+            "{source}: {stderr}"
+        );
+    }
+}

@@ -10,6 +10,7 @@ pub(crate) mod controls;
 mod convert;
 mod device;
 mod negotiate;
+mod recorded;
 mod source;
 
 #[cfg(test)]
@@ -26,6 +27,7 @@ pub use device::{
     RawFrame, VideoDevice,
 };
 pub use negotiate::{negotiate, FormatRequest};
+pub use recorded::{RecordedCamera, RecordedCameraOpener, DRIVER_BUFFERS};
 pub use source::{
     open_live, Backoff, LiveCounters, LiveCounts, LiveOptions, LiveSource, SequenceGaps,
     DEFAULT_BACKOFF_INITIAL, DEFAULT_BACKOFF_MAX, DEFAULT_DEQUEUE_TIMEOUT,

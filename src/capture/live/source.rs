@@ -198,6 +198,8 @@ pub struct LiveSource<O: DeviceOpener> {
     consecutive_timeouts: u32,
     started: Option<Instant>,
     emitted: u64,
+    /// When the last frame handed out came from the driver.
+    last_arrival: Option<Instant>,
 }
 
 impl<O: DeviceOpener> std::fmt::Debug for LiveSource<O> {
@@ -258,6 +260,7 @@ pub fn open_live<O: DeviceOpener>(
         consecutive_timeouts: 0,
         started: None,
         emitted: 0,
+        last_arrival: None,
         options,
         opener,
     })
@@ -310,6 +313,7 @@ impl<O: DeviceOpener> LiveSource<O> {
             };
             match device.dequeue(self.options.dequeue_timeout) {
                 Ok(raw) => {
+                    let arrived = Instant::now();
                     self.consecutive_timeouts = 0;
                     if let Some(sequence) = raw.sequence {
                         let missing = self.gaps.observe(sequence);
@@ -319,7 +323,7 @@ impl<O: DeviceOpener> LiveSource<O> {
                         }
                     }
                     match convert_frame(&self.format, raw.data, &self.scale) {
-                        Ok(image) => return Ok(Some(self.stamp(image))),
+                        Ok(image) => return Ok(Some(self.stamp(image, arrived))),
                         Err(reason) => {
                             LiveCounters::add(&self.counters.0.corrupt_frames, 1);
                             let error = CameraError::Convert {
@@ -354,8 +358,9 @@ impl<O: DeviceOpener> LiveSource<O> {
         }
     }
 
-    fn stamp(&mut self, image: ImageBgr8) -> (u64, f64, ImageBgr8) {
-        let now = Instant::now();
+    fn stamp(&mut self, image: ImageBgr8, arrived: Instant) -> (u64, f64, ImageBgr8) {
+        let now = arrived;
+        self.last_arrival = Some(arrived);
         let started = *self.started.get_or_insert(now);
         let index = self.emitted;
         self.emitted += 1;
@@ -469,6 +474,7 @@ impl<O: DeviceOpener> Source for LiveSource<O> {
             |(source_seq, frame_time_s, payload)| Sourced {
                 source_seq,
                 frame_time_s,
+                arrived: self.last_arrival,
                 payload,
             },
         ))
