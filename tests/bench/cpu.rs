@@ -18,6 +18,10 @@
 //! 0`) once per file, to tell what the working width costs in accuracy
 //! from what the scene's framing does.
 
+#[path = "common.rs"]
+mod common;
+use common::mjpeg;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -187,22 +191,6 @@ fn render(root: &Path, scene: &Scene, width: u32, height: u32) -> PathBuf {
     let _ = std::fs::remove_dir_all(&dir);
     synthesize_bvh(&(scene.motion)(), scene.name, &dir, &opts, &mut |_, _| {}).expect("synth");
     dir
-}
-
-/// The recording as MJPEG in AVI, the webcam's format (made once).
-fn mjpeg(dir: &Path) -> PathBuf {
-    let avi = dir.join("video.avi");
-    if !avi.exists() {
-        let status = Command::new("ffmpeg")
-            .args(["-v", "error", "-y", "-i"])
-            .arg(dir.join("video.mp4"))
-            .args(["-c:v", "mjpeg", "-q:v", "3"])
-            .arg(&avi)
-            .status()
-            .expect("ffmpeg runs");
-        assert!(status.success(), "ffmpeg could not encode MJPEG");
-    }
-    avi
 }
 
 /// User + sys CPU seconds of `command` (whole process) from GNU time.

@@ -23,9 +23,13 @@
 //! the drop-oldest edge after capture; latency then counts from the moment
 //! the frame leaves the driver, before decoding).
 
+#[path = "common.rs"]
+mod common;
+use common::mjpeg;
+
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpStream;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Arc;
@@ -160,20 +164,6 @@ fn main() {
         "mocapd run exit status {}",
         output.status
     );
-}
-
-/// The recording as MJPEG in AVI, the webcam's format.
-fn mjpeg(rec: &Path) -> PathBuf {
-    let avi = rec.join("video.avi");
-    let status = Command::new("ffmpeg")
-        .args(["-v", "error", "-y", "-i"])
-        .arg(rec.join("video.mp4"))
-        .args(["-c:v", "mjpeg", "-q:v", "3"])
-        .arg(&avi)
-        .status()
-        .expect("ffmpeg runs");
-    assert!(status.success(), "ffmpeg could not encode MJPEG");
-    avi
 }
 
 fn spawn(source: &str, rec: &Path, takes: &Path, tracker: Option<&str>) -> Child {

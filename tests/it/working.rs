@@ -13,6 +13,11 @@ use opencv::prelude::*;
 
 use crate::util::{mocapd, stderr_of};
 
+// The benches' MJPEG encoding, the same for the tests.
+#[path = "../bench/common.rs"]
+mod common;
+use common::mjpeg;
+
 /// Frames rendered: 0.5 s of background, the 1 s held T-pose and the
 /// start of the motion.
 const FRAMES: &str = "60";
@@ -136,16 +141,7 @@ fn a_720p_recording_is_worked_on_at_640_and_answered_in_its_own_pixels() {
     render(dir.path());
     // H.264 (the libav reader) and MJPEG (libjpeg's reduced decoding).
     check_outputs(dir.path(), &dir.path().join("video.mp4"), "h264");
-    let avi = dir.path().join("video.avi");
-    let status = Command::new("ffmpeg")
-        .args(["-v", "error", "-y", "-i"])
-        .arg(dir.path().join("video.mp4"))
-        .args(["-c:v", "mjpeg", "-q:v", "3"])
-        .arg(&avi)
-        .status()
-        .expect("ffmpeg runs (.ci/setup installs it)");
-    assert!(status.success(), "ffmpeg could not encode MJPEG");
-    check_outputs(dir.path(), &avi, "mjpeg");
+    check_outputs(dir.path(), &mjpeg(dir.path()), "mjpeg");
 }
 
 /// The same 720p recording as MJPEG, played as a live camera
@@ -157,15 +153,7 @@ fn a_720p_mjpeg_camera_is_worked_on_at_640_through_the_live_path() {
     crate::daemon::share_the_machine();
     let dir = tempfile::tempdir().expect("tempdir");
     render(dir.path());
-    let avi = dir.path().join("video.avi");
-    let status = Command::new("ffmpeg")
-        .args(["-v", "error", "-y", "-i"])
-        .arg(dir.path().join("video.mp4"))
-        .args(["-c:v", "mjpeg", "-q:v", "3"])
-        .arg(&avi)
-        .status()
-        .expect("ffmpeg runs (.ci/setup installs it)");
-    assert!(status.success(), "ffmpeg could not encode MJPEG");
+    let avi = mjpeg(dir.path());
     let track = dir.path().join("track.jsonl");
     let child = Command::new(env!("CARGO_BIN_EXE_mocapd"))
         .args(["run", "--no-api", "--no-stream", "--source"])
