@@ -21,6 +21,11 @@ pub mod code {
     /// Foreground by the weak thresholds only: person where it continues
     /// the person of the previous frame (hysteresis).
     pub const WEAK: u8 = 192;
+    /// A shadow pixel whose chromaticity distortion is above the shadow
+    /// vote's threshold: decided by its neighbours
+    /// ([`super::super::vote`]), then [`FOREGROUND`] or [`SHADOW`]. Only
+    /// with the vote on.
+    pub const VOTE: u8 = 160;
 
     /// Whether a pixel of code `c` is person: strong foreground, or weak
     /// foreground `near` (non-zero) the previous silhouette. Weak
@@ -53,6 +58,9 @@ pub struct BackgroundThresholds {
     pub weak_chroma_sigmas: f32,
     /// The weak darkness threshold, for [`code::WEAK`].
     pub weak_shadow_min_brightness: f32,
+    /// Shadow pixels with a chromaticity distortion above this (spreads)
+    /// are [`code::VOTE`]; 0: none are.
+    pub vote_chroma_sigmas: f32,
 }
 
 /// Per-pixel background statistics and the planes the test reads.
@@ -443,10 +451,14 @@ fn classify_pixel(
     };
     let weak = !dark & (weak_chroma_fg | weak_too_dark);
     let shadow = !dark & shadow;
+    let vote = (t.vote_chroma_sigmas > 0.0)
+        & (i_sq * norm_sq - dot * dot > t.vote_chroma_sigmas * t.vote_chroma_sigmas * norm_sq);
     if fg {
         code::FOREGROUND
     } else if weak {
         code::WEAK
+    } else if shadow & vote {
+        code::VOTE
     } else if shadow {
         code::SHADOW
     } else {
@@ -509,6 +521,7 @@ mod tests {
         brightness_sigmas: 4.0,
         weak_chroma_sigmas: 2.5,
         weak_shadow_min_brightness: 0.5,
+        vote_chroma_sigmas: 0.0,
     };
 
     fn flat(w: u32, h: u32, bgr: [u8; 3]) -> ImageBgr8 {

@@ -88,6 +88,26 @@ pub struct SegmentConfig {
     /// Holes in the silhouette smaller than this fraction of its area are
     /// filled (clothes like the wall); larger ones (an arm akimbo) stay.
     pub max_hole_fraction: f32,
+    /// Shadow vote (0 = off, the default: the per-pixel test alone). A
+    /// shirt a little darker than a wall of nearly its colour passes the
+    /// per-pixel test as the wall's cast shadow: its chromaticity
+    /// distortion is 2–2.5 spreads, under `chroma_sigmas`, where a shadow
+    /// of pure darkening has about 1. No single pixel can tell them apart
+    /// without letting camera noise through (the distortion of pure noise
+    /// is Rayleigh-distributed: 32 % of it is above 1.5 spreads), but a
+    /// neighbourhood can: among the shadow pixels within
+    /// `shadow_vote_window_px`, noise puts about a third above this many
+    /// spreads, a shirt nearly all. Those above it are the person where at
+    /// least `shadow_vote_fraction` of the shadow pixels around them are.
+    pub shadow_vote_chroma_sigmas: f32,
+    /// Side of the shadow vote's square neighbourhood, pixels (odd).
+    pub shadow_vote_window_px: u32,
+    /// Share of a neighbourhood's shadow pixels that must be above
+    /// `shadow_vote_chroma_sigmas`. For pure noise the share is exp(−t²/2)
+    /// at a threshold of t spreads (0.135 at 2, 0.32 at 1.5), with a
+    /// spread of about 0.1 where the codec has made neighbours alike; keep
+    /// the fraction three of those above it.
+    pub shadow_vote_fraction: f32,
     /// A largest region below this fraction of the image is no person.
     pub min_person_area_fraction: f32,
     /// Skin box in OpenCV's 8-bit YCrCb (Chai and Ngan 1999: Cr 133–173,
@@ -150,6 +170,28 @@ pub struct SegmentConfig {
     pub foot_zone_fraction: f32,
 }
 
+/// The shadow vote's neighbourhood: 9 px is under a forearm's width at
+/// 640×480 (about 20 px), so the vote stays within one limb, and holds 81
+/// pixels, enough for the share of noise to stay near its mean.
+pub const SHADOW_VOTE_WINDOW_PX: u32 = 9;
+/// The vote's threshold where it is on. The (threshold, fraction) pairs
+/// that keep pure noise's share, exp(−t²/2), three of its spreads (about
+/// 12 independent pixels in a window) under the fraction are 1.25 and 0.9,
+/// 1.5 and 0.75, 1.75 and 0.6, 2 and 0.45. Over the tuning set in its own
+/// scenes, a light grey outfit and CRF 30 with motion blur, their mean
+/// MPJPE is 6.24, 6.20, 6.27 and 6.17 cm (6.91 without the vote;
+/// `accuracy::segment_sweep`, tests/it/MEASUREMENTS.md): the best two are
+/// 0.03 cm apart on one render seed, counted a tie. Of them, 1.5 has the
+/// better 2D error (1.51 against 1.53 % h) and still finds a shirt of 2.4
+/// spreads under the figure's shading (the unit test
+/// `a_shirt_like_the_wall_in_shadow_is_found_by_the_vote_only`: IoU above
+/// 0.95, against 0.89 with 2).
+pub const SHADOW_VOTE_CHROMA_SIGMAS: f32 = 1.5;
+/// The fraction paired with [`SHADOW_VOTE_CHROMA_SIGMAS`]: noise's share
+/// above 1.5 spreads is 0.32, its spread about 0.135, and 0.75 is three of
+/// those above it.
+pub const SHADOW_VOTE_FRACTION: f32 = 0.75;
+
 impl Default for SegmentConfig {
     fn default() -> Self {
         SegmentConfig {
@@ -170,6 +212,9 @@ impl Default for SegmentConfig {
             shaded_side_max_px: 7,
             max_hole_fraction: 0.01,
             min_person_area_fraction: 0.002,
+            shadow_vote_chroma_sigmas: 0.0,
+            shadow_vote_window_px: SHADOW_VOTE_WINDOW_PX,
+            shadow_vote_fraction: SHADOW_VOTE_FRACTION,
             skin_cr_min: 133,
             skin_cr_max: 173,
             skin_cb_min: 77,
@@ -202,6 +247,7 @@ impl SegmentConfig {
             brightness_sigmas: self.brightness_sigmas,
             weak_chroma_sigmas: self.weak_chroma_sigmas,
             weak_shadow_min_brightness: self.weak_shadow_min_brightness,
+            vote_chroma_sigmas: self.shadow_vote_chroma_sigmas,
         }
     }
 
@@ -251,6 +297,29 @@ impl SegmentConfig {
             if !(0.0..=1.0).contains(&v) {
                 return Err(bad(field, format!("must be within 0..=1, got {v}")));
             }
+        }
+        let vote = self.shadow_vote_chroma_sigmas;
+        if !(vote.is_finite() && (vote == 0.0 || (vote > 0.0 && vote < self.chroma_sigmas))) {
+            return Err(bad(
+                "shadow_vote_chroma_sigmas",
+                format!("must be 0 (off) or between 0 and chroma_sigmas, got {vote}"),
+            ));
+        }
+        let window = self.shadow_vote_window_px;
+        if !(3..=31).contains(&window) || window % 2 == 0 {
+            return Err(bad(
+                "shadow_vote_window_px",
+                format!("must be an odd number of pixels from 3 to 31, got {window}"),
+            ));
+        }
+        if !(self.shadow_vote_fraction > 0.0 && self.shadow_vote_fraction <= 1.0) {
+            return Err(bad(
+                "shadow_vote_fraction",
+                format!(
+                    "must be within 0..1 (above 0), got {}",
+                    self.shadow_vote_fraction
+                ),
+            ));
         }
         if !(self.highlight_max_brightness.is_finite() && self.highlight_max_brightness >= 1.0) {
             return Err(bad(

@@ -24,12 +24,16 @@ pub mod shading;
 pub mod silhouette;
 pub mod skin;
 pub mod subtractor;
+pub mod vote;
 
 use glam::Vec2;
 use serde::{Deserialize, Serialize};
 
 pub use classes::PartClass;
-pub use config::{BackgroundMethod, SegmentConfig};
+pub use config::{
+    BackgroundMethod, SegmentConfig, SHADOW_VOTE_CHROMA_SIGMAS, SHADOW_VOTE_FRACTION,
+    SHADOW_VOTE_WINDOW_PX,
+};
 pub use record::{mask_file_name, write_mask_png, ExtremityRecord, SegmentRecord, SkinRecord};
 pub use silhouette::{OtherRegion, OTHER_REGION_MIN_OF_LARGEST};
 pub use skin::{SkinBlob, SkinLabel};
@@ -189,6 +193,7 @@ pub struct Segmenter {
     shaded: shading::ShadedSides,
     /// The blocks of the coarse-to-fine background test.
     blocks: coarse::TestedBlocks,
+    vote: vote::Vote,
     previous: PreviousSilhouette,
     body_height_px: Option<f32>,
     // Reused buffers.
@@ -220,6 +225,7 @@ impl Segmenter {
             edges: EdgeRefiner::default(),
             shaded: shading::ShadedSides::default(),
             blocks: coarse::TestedBlocks::default(),
+            vote: vote::Vote::default(),
             previous: PreviousSilhouette::default(),
             body_height_px: None,
             codes: ImageGray8::new(0, 0),
@@ -536,6 +542,15 @@ impl Segmenter {
                     self.codes.data[span].fill(background::code::BACKGROUND);
                 }
             }
+        }
+        if self.thresholds.vote_chroma_sigmas > 0.0 {
+            self.vote.decide(
+                &mut self.codes,
+                &mut self.foreground,
+                [cx0, cy0, cx1, cy1],
+                self.cfg.shadow_vote_window_px,
+                self.cfg.shadow_vote_fraction,
+            )?;
         }
         let silhouetter = match &mut self.silhouetter {
             Some(s) => s,

@@ -255,6 +255,17 @@ fn render(
     rng: &mut ChaCha8Rng,
     noise: f32,
 ) -> ImageBgr8 {
+    render_dressed(bg, labels, rng, noise, UPPER)
+}
+
+/// [`render`] with the shirt in `upper`.
+fn render_dressed(
+    bg: &[[f32; 3]],
+    labels: Option<&ImageGray8>,
+    rng: &mut ChaCha8Rng,
+    noise: f32,
+    upper: [f32; 3],
+) -> ImageBgr8 {
     let mut shadow = vec![0.0f32; (W * H) as usize];
     if let Some(l) = labels {
         let mut m = ImageGray8::new(W, H);
@@ -286,7 +297,7 @@ fn render(
                 .unwrap_or(PartClass::Background);
             let base = match class {
                 PartClass::Skin => SKIN,
-                PartClass::Upper => UPPER,
+                PartClass::Upper => upper,
                 PartClass::Lower => LOWER,
                 PartClass::Shoes => SHOES,
                 _ => bg[i].map(|c| c * (1.0 - 0.42 * shadow[i])),
@@ -429,6 +440,103 @@ fn cluttered_backdrop_with_shadow_segments_and_tracks() {
         let pose = Pose::a_pose().lerp(&Pose::arms_up(0.0), k as f32 / 8.0);
         check_pose(&mut s, &pose, &format!("cluttered raising {k}"));
     }
+}
+
+/// The shadow vote on, at its chosen threshold.
+fn voting() -> SegmentConfig {
+    SegmentConfig {
+        shadow_vote_chroma_sigmas: super::config::SHADOW_VOTE_CHROMA_SIGMAS,
+        ..SegmentConfig::default()
+    }
+}
+
+#[test]
+fn the_shadow_vote_keeps_cast_shadows_out() {
+    // The soft shadow beside the figure stays background (IoU, tips and
+    // blobs as without the vote) on both backdrops.
+    for kind in [Backdrop::Wood, Backdrop::Cluttered] {
+        let mut s = scene(kind, &voting());
+        check_pose(&mut s, &Pose::a_pose(), "vote a-pose");
+        for k in 1..=8 {
+            let pose = Pose::a_pose().lerp(&Pose::arms_up(0.0), k as f32 / 8.0);
+            check_pose(&mut s, &pose, &format!("vote raising {k}"));
+        }
+    }
+}
+
+#[test]
+fn the_shadow_vote_ignores_camera_noise_above_the_noise_floor() {
+    // ±7 levels of uniform noise (a spread of 4, above the 3-level floor,
+    // so the spread is the noise's): a third of the shadow's pixels are
+    // votes, and they stay shadow.
+    // Every (threshold, fraction) pair that keeps pure noise's share
+    // three spreads under the fraction (tests/it/accuracy.rs, "safe vote").
+    for (sigmas, fraction) in [(1.25, 0.9), (1.5, 0.75), (1.75, 0.6), (2.0, 0.45)] {
+        let cfg = SegmentConfig {
+            shadow_vote_chroma_sigmas: sigmas,
+            shadow_vote_fraction: fraction,
+            ..SegmentConfig::default()
+        };
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let bg = backdrop(Backdrop::Cluttered, &mut rng);
+        let mut seg = Segmenter::new(&cfg);
+        for _ in 0..8 {
+            seg.learn_background(&render(&bg, None, &mut rng, 7.0))
+                .expect("learn");
+        }
+        let pose = Pose::a_pose();
+        let labels = draw_labels(&pose);
+        seg.set_initial(&render(&bg, Some(&labels), &mut rng, 7.0), &pose.init(8))
+            .expect("initial");
+        for k in 0..4 {
+            let out = seg
+                .process(&render(&bg, Some(&labels), &mut rng, 7.0))
+                .expect("process");
+            let score = iou(&out.silhouette, &labels);
+            assert!(
+                score >= 0.96,
+                "vote {sigmas}, {fraction}, frame {k}: silhouette IoU {score}"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_shirt_like_the_wall_in_shadow_is_found_by_the_vote_only() {
+    // The cluttered backdrop's wall is (185, 195, 190); this shirt is 0.88
+    // of it with 7 levels of tint: 2.4 spreads of chromaticity distortion,
+    // under the per-pixel test's 4, so without the vote it is the wall's
+    // shadow.
+    const SHIRT: [f32; 3] = [167.8, 166.6, 167.2];
+    let run = |cfg: &SegmentConfig| -> f32 {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let bg = backdrop(Backdrop::Cluttered, &mut rng);
+        let mut seg = Segmenter::new(cfg);
+        for _ in 0..5 {
+            seg.learn_background(&render(&bg, None, &mut rng, 4.0))
+                .expect("learn");
+        }
+        let pose = Pose::a_pose();
+        let labels = draw_labels(&pose);
+        let frame = render_dressed(&bg, Some(&labels), &mut rng, 4.0, SHIRT);
+        seg.set_initial(&frame, &pose.init(5)).expect("initial");
+        let mut worst = 1.0f32;
+        for k in 1..=4 {
+            let pose = Pose::a_pose().lerp(&Pose::arms_up(0.0), k as f32 / 8.0);
+            let labels = draw_labels(&pose);
+            let frame = render_dressed(&bg, Some(&labels), &mut rng, 4.0, SHIRT);
+            let out = seg.process(&frame).expect("process");
+            worst = worst.min(iou(&out.silhouette, &labels));
+        }
+        worst
+    };
+    let without = run(&SegmentConfig::default());
+    let with = run(&voting());
+    assert!(without < 0.8, "the per-pixel test alone: IoU {without}");
+    assert!(
+        with >= 0.95,
+        "with the vote: IoU {with} (without {without})"
+    );
 }
 
 #[test]

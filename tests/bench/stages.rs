@@ -44,7 +44,11 @@ fn record(second_person: bool) -> (tempfile::TempDir, Recording) {
 }
 
 fn segmenter(rec: &Recording) -> Segmenter {
-    let mut seg = Segmenter::new(&SegmentConfig::default());
+    segmenter_with(rec, &SegmentConfig::default())
+}
+
+fn segmenter_with(rec: &Recording, cfg: &SegmentConfig) -> Segmenter {
+    let mut seg = Segmenter::new(cfg);
     let init_frame = rec.init.frame as usize;
     for frame in &rec.frames[..init_frame] {
         seg.learn_background(frame).expect("background");
@@ -67,6 +71,25 @@ fn stages(c: &mut Criterion) {
                 iters,
                 moving.len(),
                 || segmenter(&rec),
+                |s, i| {
+                    s.process(&moving[i]).expect("segment");
+                },
+            )
+        })
+    });
+
+    // The shadow vote on (`segment.shadow_vote_chroma_sigmas`): what it
+    // adds to the stage where the scene's cast shadow is its only input.
+    let voting = SegmentConfig {
+        shadow_vote_chroma_sigmas: 1.5,
+        ..SegmentConfig::default()
+    };
+    group.bench_function("segment_shadow_vote", |b| {
+        b.iter_custom(|iters| {
+            timed_run(
+                iters,
+                moving.len(),
+                || segmenter_with(&rec, &voting),
                 |s, i| {
                     s.process(&moving[i]).expect("segment");
                 },

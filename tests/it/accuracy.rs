@@ -1208,6 +1208,45 @@ fn scene_effect() {
 /// Segmentation settings of `accuracy::segment_sweep`: (name, TOML).
 const SEGMENT_VARIANTS: &[(&str, &str)] = &[
     ("default (chroma 4, weak 2.5)", ""),
+    (
+        "vote 1.5, window 9, 0.7",
+        "[segment]\nshadow_vote_chroma_sigmas = 1.5\nshadow_vote_fraction = 0.7\n",
+    ),
+    (
+        "vote 1.75, window 9, 0.7",
+        "[segment]\nshadow_vote_chroma_sigmas = 1.75\nshadow_vote_fraction = 0.7\n",
+    ),
+    (
+        "vote 1.5, window 9, 0.6",
+        "[segment]\nshadow_vote_chroma_sigmas = 1.5\nshadow_vote_fraction = 0.6\n",
+    ),
+    (
+        "vote 1.5, window 15, 0.7",
+        "[segment]\nshadow_vote_chroma_sigmas = 1.5\nshadow_vote_window_px = 15\nshadow_vote_fraction = 0.7\n",
+    ),
+    (
+        "vote 1.25, window 9, 0.7",
+        "[segment]\nshadow_vote_chroma_sigmas = 1.25\nshadow_vote_fraction = 0.7\n",
+    ),
+    // The pairs below keep pure noise's vote share three of its spreads
+    // under the fraction (share exp(−v²/2), spread for about 12
+    // independent pixels in a window: sqrt(share (1 − share) / 12)).
+    (
+        "safe vote 1.5, window 9, 0.75",
+        "[segment]\nshadow_vote_chroma_sigmas = 1.5\nshadow_vote_fraction = 0.75\n",
+    ),
+    (
+        "safe vote 1.75, window 9, 0.6",
+        "[segment]\nshadow_vote_chroma_sigmas = 1.75\nshadow_vote_fraction = 0.6\n",
+    ),
+    (
+        "safe vote 2, window 9, 0.45",
+        "[segment]\nshadow_vote_chroma_sigmas = 2.0\nshadow_vote_fraction = 0.45\n",
+    ),
+    (
+        "safe vote 1.25, window 9, 0.9",
+        "[segment]\nshadow_vote_chroma_sigmas = 1.25\nshadow_vote_fraction = 0.9\n",
+    ),
     ("chroma 3, weak 2.5", "[segment]\nchroma_sigmas = 3.0\n"),
     (
         "chroma 3, weak 2",
@@ -1269,7 +1308,9 @@ const SEGMENT_VARIANTS: &[(&str, &str)] = &[
 /// `fit` take's mean 2D error (% h) and MPJPE (cm) per variant and scene,
 /// and the worst recording's 2D error:
 /// `cargo test --release --test it accuracy::segment_sweep -- --ignored --nocapture`
-/// (`MOCAPD_VARIANTS` filters the variants by name; `MOCAPD_SWEEP_DIR`).
+/// (`MOCAPD_VARIANTS` filters the variants by name; `MOCAPD_SWEEP_DIR`;
+/// `MOCAPD_SET=report`: the report set in its own scenes instead, for
+/// reporting a variant chosen here).
 #[test]
 #[ignore = "long measurement: the tuning set in two scenes, per segmentation setting"]
 fn segment_sweep() {
@@ -1287,13 +1328,24 @@ fn segment_sweep() {
     let (_keep, root) = sweep_root();
     // [variant][scene] → (2D sum, MPJPE sum, worst 2D, count)
     let mut sums = vec![[(0.0f32, 0.0f32, 0.0f32, 0usize); 2]; variants.len()];
-    for (i, clip) in TUNING_SET.iter().enumerate() {
+    // `MOCAPD_SET=report`: the report set in its own scenes only, to
+    // report a setting chosen on the tuning set (never to choose one).
+    let report = std::env::var("MOCAPD_SET").is_ok_and(|s| s == "report");
+    let (set, prefix) = if report {
+        (mocapd::eval::sets::REPORT_SET, "report")
+    } else {
+        (TUNING_SET, "tuning")
+    };
+    for (i, clip) in set.iter().enumerate() {
         let (varied, tag) = with_scene(clip, &scene);
         let dirs = [
-            (clip, root.join(format!("tuning{i}"))),
-            (&varied, root.join(format!("tuning{i}{tag}"))),
+            (clip, root.join(format!("{prefix}{i}"))),
+            (&varied, root.join(format!("{prefix}{i}{tag}"))),
         ];
         for (k, (c, dir)) in dirs.iter().enumerate() {
+            if report && k == 1 {
+                continue;
+            }
             if !dir.join("truth.jsonl").exists() && !render_set_clip(c, 1, dir) {
                 continue;
             }
@@ -1303,6 +1355,10 @@ fn segment_sweep() {
                     convert_with(dir, "plausible", "fit", toml, &format!("-seg{v}"));
                 let pct = mean_track_pct(&t.truth, &track, t.body_height_px);
                 let cm = t.mpjpe_cm(&take_joints(&take));
+                println!(
+                    "{} ({prefix}{i}, scene {k}), {}: {pct:.2} % h, {cm:.2} cm",
+                    c.name, variants[v].0
+                );
                 let s = &mut sums[v][k];
                 *s = (s.0 + pct, s.1 + cm, s.2.max(pct), s.3 + 1);
             }
