@@ -12,7 +12,7 @@
 //! over a neighbourhood, a third of the noise's shadow pixels are above
 //! the vote's threshold and nearly all of a shirt's.
 
-use opencv::core::{Mat, Point, Size, BORDER_CONSTANT, CV_32F, CV_8U};
+use opencv::core::{Mat, Point, Size, Vec2w, BORDER_CONSTANT, CV_16U, CV_8UC2};
 use opencv::imgproc;
 use opencv::prelude::*;
 
@@ -29,10 +29,10 @@ pub const MIN_SHADOW_SHARE: f32 = 0.25;
 /// Scratch planes of the vote, kept between frames.
 #[derive(Debug, Default)]
 pub struct Vote {
-    above: Mat,
-    shadow: Mat,
-    above_sum: Mat,
-    shadow_sum: Mat,
+    /// Per pixel of the box: (votes, shadow) as 0 or 1, two channels so
+    /// that one box filter sums both.
+    marks: Mat,
+    sums: Mat,
 }
 
 impl Vote {
@@ -66,57 +66,42 @@ impl Vote {
             return Ok(0);
         }
         let (w, h) = ((x1 - x0) as i32, (y1 - y0) as i32);
-        for m in [&mut self.above, &mut self.shadow] {
-            if (m.cols(), m.rows()) != (w, h) {
-                *m = Mat::new_rows_cols_with_default(h, w, CV_8U, 0.into())
-                    .map_err(cv_err("vote planes"))?;
-            }
+        if (self.marks.cols(), self.marks.rows()) != (w, h) {
+            self.marks = Mat::new_rows_cols_with_default(h, w, CV_8UC2, 0.into())
+                .map_err(cv_err("vote planes"))?;
         }
         {
-            let above = self.above.data_bytes_mut().map_err(cv_err("vote planes"))?;
-            let shadow = self
-                .shadow
-                .data_bytes_mut()
-                .map_err(cv_err("vote planes"))?;
+            let marks = self.marks.data_bytes_mut().map_err(cv_err("vote planes"))?;
             for y in y0..y1 {
                 let row = &codes.data[y * stride + x0..y * stride + x1];
-                let out = (y - y0) * w as usize..(y - y0 + 1) * w as usize;
-                for ((a, s), &c) in above[out.clone()].iter_mut().zip(&mut shadow[out]).zip(row) {
+                let out = 2 * (y - y0) * w as usize..2 * (y - y0 + 1) * w as usize;
+                for (m, &c) in marks[out].chunks_exact_mut(2).zip(row) {
                     // Weak foreground is above the vote's threshold too
                     // (its chromaticity threshold is higher, or it is
                     // darker than a shadow): it votes, and a passed vote
                     // makes it the person even away from the previous
                     // silhouette.
                     let vote = (c == code::VOTE) | (c == code::WEAK);
-                    *a = u8::from(vote);
-                    *s = u8::from(vote | (c == code::SHADOW));
+                    m[0] = u8::from(vote);
+                    m[1] = u8::from(vote | (c == code::SHADOW));
                 }
             }
         }
         let side = window as i32;
-        for (src, dst) in [
-            (&self.above, &mut self.above_sum),
-            (&self.shadow, &mut self.shadow_sum),
-        ] {
-            // Unnormalised: the sums themselves, zero beyond the box.
-            imgproc::box_filter(
-                src,
-                dst,
-                CV_32F,
-                Size::new(side, side),
-                Point::new(-1, -1),
-                false,
-                BORDER_CONSTANT,
-            )
-            .map_err(cv_err("vote sums"))?;
-        }
-        let above_sum = self
-            .above_sum
-            .data_typed::<f32>()
-            .map_err(cv_err("vote sums"))?;
-        let shadow_sum = self
-            .shadow_sum
-            .data_typed::<f32>()
+        // Unnormalised integer sums (at most 31² = 961), zero beyond the box.
+        imgproc::box_filter(
+            &self.marks,
+            &mut self.sums,
+            CV_16U,
+            Size::new(side, side),
+            Point::new(-1, -1),
+            false,
+            BORDER_CONSTANT,
+        )
+        .map_err(cv_err("vote sums"))?;
+        let sums = self
+            .sums
+            .data_typed::<Vec2w>()
             .map_err(cv_err("vote sums"))?;
         let min_shadow = MIN_SHADOW_SHARE * (side * side) as f32;
         let mut promoted = 0;
@@ -128,7 +113,7 @@ impl Vote {
                     continue;
                 }
                 let j = (y - y0) * w as usize + (x - x0);
-                let (votes, shadows) = (above_sum[j], shadow_sum[j]);
+                let (votes, shadows) = (f32::from(sums[j][0]), f32::from(sums[j][1]));
                 if shadows >= min_shadow && votes >= fraction * shadows {
                     codes.data[i] = code::FOREGROUND;
                     promoted += usize::from(foreground.data[i] == 0);
