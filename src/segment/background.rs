@@ -245,6 +245,26 @@ impl BackgroundModel {
         if !self.ready {
             self.finish()?;
         }
+        // The vote's test compiled in only when it is on: the default test
+        // then costs what it did before the vote (callgrind: 14 % more
+        // instructions in this pass with it compiled in and unused).
+        if t.vote_chroma_sigmas > 0.0 {
+            self.classify_rows::<true>(frame, t, out, roi);
+        } else {
+            self.classify_rows::<false>(frame, t, out, roi);
+        }
+        Ok(())
+    }
+
+    /// [`Self::classify_in`]'s pass over the rows, with or without the
+    /// shadow vote's test.
+    fn classify_rows<const VOTE: bool>(
+        &self,
+        frame: &ImageBgr8,
+        t: &BackgroundThresholds,
+        out: &mut ImageGray8,
+        roi: [u32; 4],
+    ) {
         let chroma_sq = t.chroma_sigmas * t.chroma_sigmas;
         let w = self.width as usize;
         let [x0, y0, x1, y1] = clip_roi(roi, self.width, self.height);
@@ -288,7 +308,7 @@ impl BackgroundModel {
                     e: std::array::from_fn(|c| k[c].map(|v| v as f32)),
                     inv: [ib, ig, ir],
                 };
-                classify_lanes(&lanes, t, chroma_sq, o);
+                classify_lanes::<VOTE>(&lanes, t, chroma_sq, o);
             }
             for (j, (o, px)) in o_chunks
                 .into_remainder()
@@ -298,7 +318,7 @@ impl BackgroundModel {
             {
                 let mean = planes.map(|p| p[tail + j] as f32);
                 let inv_sigma = inv_planes.map(|p| p[tail + j]);
-                *o = classify_pixel(
+                *o = classify_pixel::<VOTE>(
                     [px[0] as f32, px[1] as f32, px[2] as f32],
                     mean,
                     inv_sigma,
@@ -307,7 +327,6 @@ impl BackgroundModel {
                 );
             }
         }
-        Ok(())
     }
 
     /// Loads one byte of each cache line that the test of the pixels
@@ -391,9 +410,14 @@ struct Lanes {
 
 /// [`classify_pixel`] over the lanes, into `out`.
 #[inline]
-fn classify_lanes(l: &Lanes, t: &BackgroundThresholds, chroma_sq: f32, out: &mut [u8; LANES]) {
+fn classify_lanes<const VOTE: bool>(
+    l: &Lanes,
+    t: &BackgroundThresholds,
+    chroma_sq: f32,
+    out: &mut [u8; LANES],
+) {
     for (j, o) in out.iter_mut().enumerate() {
-        *o = classify_pixel(
+        *o = classify_pixel::<VOTE>(
             [l.i[0][j], l.i[1][j], l.i[2][j]],
             [l.e[0][j], l.e[1][j], l.e[2][j]],
             [l.inv[0][j], l.inv[1][j], l.inv[2][j]],
@@ -408,7 +432,7 @@ fn classify_lanes(l: &Lanes, t: &BackgroundThresholds, chroma_sq: f32, out: &mut
 /// tests on α are multiplied through by |E'|², and CD² comes from
 /// Pythagoras) so that the compiler can vectorise the frame loop.
 #[inline]
-fn classify_pixel(
+fn classify_pixel<const VOTE: bool>(
     i: [f32; 3],
     e: [f32; 3],
     inv_sigma: [f32; 3],
@@ -451,8 +475,8 @@ fn classify_pixel(
     };
     let weak = !dark & (weak_chroma_fg | weak_too_dark);
     let shadow = !dark & shadow;
-    let vote = (t.vote_chroma_sigmas > 0.0)
-        & (i_sq * norm_sq - dot * dot > t.vote_chroma_sigmas * t.vote_chroma_sigmas * norm_sq);
+    let vote =
+        VOTE && i_sq * norm_sq - dot * dot > t.vote_chroma_sigmas * t.vote_chroma_sigmas * norm_sq;
     if fg {
         code::FOREGROUND
     } else if weak {
@@ -563,7 +587,7 @@ mod tests {
         let mut seen = std::collections::BTreeSet::new();
         for p in 0..(w * h) as usize {
             let px = &now.data[3 * p..3 * p + 3];
-            let want = classify_pixel(
+            let want = classify_pixel::<false>(
                 [px[0] as f32, px[1] as f32, px[2] as f32],
                 m.planes.each_ref().map(|q| q[p] as f32),
                 m.inv_planes.each_ref().map(|q| q[p]),
