@@ -100,6 +100,17 @@ pub struct SegmentConfig {
     /// spreads, a shirt nearly all. Those above it are the person where at
     /// least `shadow_vote_fraction` of the shadow pixels around them are.
     pub shadow_vote_chroma_sigmas: f32,
+    /// With `shadow_vote_chroma_sigmas = 0`: turn the vote on (at
+    /// [`SHADOW_VOTE_CHROMA_SIGMAS`]) for a session whose clothes read as
+    /// the wall's shadow at its initial frame (a quarter or more of the
+    /// torso's sample band outside the silhouette). The default: on the
+    /// tuning set it changes nothing in its own scenes or at CRF 30 with
+    /// blur and takes the grey outfit from 7.93 to 3.19 % h (11.17 → 8.76
+    /// cm); on the report set it turns on for the two recordings whose
+    /// clothes the per-pixel test loses and leaves the other eleven exactly
+    /// as they were (tests/it/MEASUREMENTS.md, "The shadow vote"). `false`:
+    /// the per-pixel test alone, as before.
+    pub shadow_vote_auto: bool,
     /// Side of the shadow vote's square neighbourhood, pixels (odd).
     pub shadow_vote_window_px: u32,
     /// Share of a neighbourhood's shadow pixels that must be above
@@ -213,6 +224,7 @@ impl Default for SegmentConfig {
             max_hole_fraction: 0.01,
             min_person_area_fraction: 0.002,
             shadow_vote_chroma_sigmas: 0.0,
+            shadow_vote_auto: true,
             shadow_vote_window_px: SHADOW_VOTE_WINDOW_PX,
             shadow_vote_fraction: SHADOW_VOTE_FRACTION,
             skin_cr_min: 133,

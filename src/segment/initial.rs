@@ -51,13 +51,31 @@ impl Segmenter {
         init: &InitPoints,
     ) -> Result<(), SegmentError> {
         init.check_inside(frame.width, frame.height, "initial points")?;
-        let first = self.process(frame)?;
+        // Each session decides the automatic shadow vote afresh.
+        self.thresholds.vote_chroma_sigmas = self.cfg.shadow_vote_chroma_sigmas;
+        let mut first = self.process(frame)?;
         if first.area_px == 0 {
             return Err(SegmentError::NoPersonAtInit { frame: init.frame });
         }
+        let p = |j: Joint| init.points_in_image[j.index()];
+        if self.cfg.shadow_vote_auto && self.thresholds.vote_chroma_sigmas == 0.0 {
+            let height = body_height_at_init(&first, init);
+            let missing = torso_missing_share(&first.silhouette, init, height)?;
+            if missing >= AUTO_VOTE_MISSING_SHARE {
+                tracing::info!(
+                    missing_share = missing,
+                    "segment: the clothes at the initial frame read as the wall's shadow; \
+                     shadow vote on for this session"
+                );
+                self.thresholds.vote_chroma_sigmas = super::config::SHADOW_VOTE_CHROMA_SIGMAS;
+                first = self.process(frame)?;
+                if first.area_px == 0 {
+                    return Err(SegmentError::NoPersonAtInit { frame: init.frame });
+                }
+            }
+        }
         let height = body_height_at_init(&first, init);
         self.body_height_px = Some(height);
-        let p = |j: Joint| init.points_in_image[j.index()];
 
         // Skin: the subject's face and hands, within the broad box.
         let range = skin_range(&self.cfg);
@@ -206,6 +224,42 @@ fn body_height_at_init(first: &Segmentation, init: &InitPoints) -> f32 {
 
 /// Colours of the pixels inside both `silhouette` and `region` that pass
 /// `keep`.
+/// With `segment.shadow_vote_auto`: the vote turns on for a session when
+/// at least this share of the torso's sample band (the clothes the colour
+/// classes learn from) is outside the initial silhouette. With the initial
+/// points on the body the band lies inside it (a few per cent fall out at
+/// its edges); a shirt that reads as the wall's shadow leaves most of it
+/// out.
+pub(crate) const AUTO_VOTE_MISSING_SHARE: f32 = 0.25;
+
+/// The share of the torso's sample band outside `silhouette`.
+fn torso_missing_share(
+    silhouette: &ImageGray8,
+    init: &InitPoints,
+    height: f32,
+) -> Result<f32, SegmentError> {
+    let p = |j: Joint| init.points_in_image[j.index()];
+    let mut band = ImageGray8::new(silhouette.width, silhouette.height);
+    let neck_mid = p(Joint::Neck).lerp(p(Joint::Chest), 0.5);
+    let waist = p(Joint::Spine).lerp(p(Joint::Hips), 0.5);
+    let torso_w = TORSO_SAMPLE_WIDTH_OF_HEIGHT * height;
+    draw::band(&mut band, neck_mid, p(Joint::Chest), torso_w)?;
+    draw::band(&mut band, p(Joint::Chest), waist, torso_w)?;
+    let (inside, all) = band
+        .data
+        .iter()
+        .zip(&silhouette.data)
+        .filter(|(b, _)| **b != 0)
+        .fold((0u32, 0u32), |(i, a), (_, s)| {
+            (i + u32::from(*s != 0), a + 1)
+        });
+    Ok(if all == 0 {
+        0.0
+    } else {
+        1.0 - inside as f32 / all as f32
+    })
+}
+
 fn samples(
     frame: &ImageBgr8,
     silhouette: &ImageGray8,

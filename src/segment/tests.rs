@@ -530,13 +530,27 @@ fn a_shirt_like_the_wall_in_shadow_is_found_by_the_vote_only() {
         }
         worst
     };
-    let without = run(&SegmentConfig::default());
+    let without = run(&SegmentConfig {
+        shadow_vote_auto: false,
+        ..SegmentConfig::default()
+    });
     let with = run(&voting());
     assert!(without < 0.8, "the per-pixel test alone: IoU {without}");
     assert!(
         with >= 0.95,
         "with the vote: IoU {with} (without {without})"
     );
+    // The default: the vote turns itself on at the initial frame.
+    let auto = run(&SegmentConfig::default());
+    assert!(auto >= 0.95, "with the automatic vote: IoU {auto}");
+}
+
+#[test]
+fn the_automatic_vote_stays_off_where_the_clothes_contrast() {
+    for kind in [Backdrop::Wood, Backdrop::Cluttered] {
+        let s = scene(kind, &SegmentConfig::default());
+        assert_eq!(s.seg.thresholds.vote_chroma_sigmas, 0.0);
+    }
 }
 
 #[test]

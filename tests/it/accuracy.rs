@@ -1207,7 +1207,7 @@ fn scene_effect() {
 
 /// Segmentation settings of `accuracy::segment_sweep`: (name, TOML).
 const SEGMENT_VARIANTS: &[(&str, &str)] = &[
-    ("default (chroma 4, weak 2.5)", ""),
+    ("default (chroma 4, weak 2.5, automatic shadow vote)", ""),
     (
         "vote 1.5, window 9, 0.7",
         "[segment]\nshadow_vote_chroma_sigmas = 1.5\nshadow_vote_fraction = 0.7\n",
@@ -1227,6 +1227,10 @@ const SEGMENT_VARIANTS: &[(&str, &str)] = &[
     (
         "vote 1.25, window 9, 0.7",
         "[segment]\nshadow_vote_chroma_sigmas = 1.25\nshadow_vote_fraction = 0.7\n",
+    ),
+    (
+        "no vote (the per-pixel test alone, shadow_vote_auto = false)",
+        "[segment]\nshadow_vote_auto = false\n",
     ),
     // The pairs below keep pure noise's vote share three of its spreads
     // under the fraction (share exp(−v²/2), spread for about 12
