@@ -107,11 +107,7 @@ impl Segmenter {
 
         // Clothes: bands along the bones they cover.
         let mut upper = ImageGray8::new(frame.width, frame.height);
-        let neck_mid = p(Joint::Neck).lerp(p(Joint::Chest), 0.5);
-        let waist = p(Joint::Spine).lerp(p(Joint::Hips), 0.5);
-        let torso_w = TORSO_SAMPLE_WIDTH_OF_HEIGHT * height;
-        draw::band(&mut upper, neck_mid, p(Joint::Chest), torso_w)?;
-        draw::band(&mut upper, p(Joint::Chest), waist, torso_w)?;
+        draw_torso_band(&mut upper, init, height)?;
         for (shoulder, elbow, hand) in [
             (Joint::LeftUpperArm, Joint::LeftLowerArm, Joint::LeftHand),
             (Joint::RightUpperArm, Joint::RightLowerArm, Joint::RightHand),
@@ -222,8 +218,6 @@ fn body_height_at_init(first: &Segmentation, init: &InitPoints) -> f32 {
     }
 }
 
-/// Colours of the pixels inside both `silhouette` and `region` that pass
-/// `keep`.
 /// With `segment.shadow_vote_auto`: the vote turns on for a session when
 /// at least this share of the torso's sample band (the clothes the colour
 /// classes learn from) is outside the initial silhouette. With the initial
@@ -238,13 +232,8 @@ fn torso_missing_share(
     init: &InitPoints,
     height: f32,
 ) -> Result<f32, SegmentError> {
-    let p = |j: Joint| init.points_in_image[j.index()];
     let mut band = ImageGray8::new(silhouette.width, silhouette.height);
-    let neck_mid = p(Joint::Neck).lerp(p(Joint::Chest), 0.5);
-    let waist = p(Joint::Spine).lerp(p(Joint::Hips), 0.5);
-    let torso_w = TORSO_SAMPLE_WIDTH_OF_HEIGHT * height;
-    draw::band(&mut band, neck_mid, p(Joint::Chest), torso_w)?;
-    draw::band(&mut band, p(Joint::Chest), waist, torso_w)?;
+    draw_torso_band(&mut band, init, height)?;
     let (inside, all) = band
         .data
         .iter()
@@ -260,6 +249,23 @@ fn torso_missing_share(
     })
 }
 
+/// The torso's colour-sample band (mid-neck to mid-waist along the spine)
+/// drawn into `mask`.
+fn draw_torso_band(
+    mask: &mut ImageGray8,
+    init: &InitPoints,
+    height: f32,
+) -> Result<(), SegmentError> {
+    let p = |j: Joint| init.points_in_image[j.index()];
+    let neck_mid = p(Joint::Neck).lerp(p(Joint::Chest), 0.5);
+    let waist = p(Joint::Spine).lerp(p(Joint::Hips), 0.5);
+    let torso_w = TORSO_SAMPLE_WIDTH_OF_HEIGHT * height;
+    draw::band(mask, neck_mid, p(Joint::Chest), torso_w)?;
+    draw::band(mask, p(Joint::Chest), waist, torso_w)
+}
+
+/// Colours of the pixels inside both `silhouette` and `region` that pass
+/// `keep`.
 fn samples(
     frame: &ImageBgr8,
     silhouette: &ImageGray8,
