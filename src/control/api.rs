@@ -12,7 +12,7 @@
 //! | `POST /correct` (`{"joint", "point"}`) | 202, the joint re-seeded from the next frame; 409 when not tracking, 422 bad joint or point |
 //! | `POST /record/start` | 202; 409 when not tracking |
 //! | `POST /record/stop` | 202 |
-//! | `GET /takes`, `GET /takes/NAME` | the takes in `record.dir`; one take's file |
+//! | `GET /takes`, `GET /takes/NAME` | the takes in `record.dir`; one closed take's file (409 while it is being recorded) |
 //!
 //! Every error is `{"error": "..."}`: 401 without the configured bearer
 //! token, 404 unknown path, 405 wrong method, 408 a body not sent in

@@ -398,6 +398,22 @@ async fn take_file(
         Ok(path) => path,
         Err(reply) => return json_reply(reply),
     };
+    // The take being written still says `Frames: 0` (patched at its close),
+    // so a copy of it would import as an empty or broken take.
+    if shared
+        .ctx
+        .board
+        .take()
+        .is_some_and(|open| open.file_name() == path.file_name())
+    {
+        return json_reply(Reply::error(
+            409,
+            format!(
+                "take {name} is still being recorded; its frame count is written when it \
+                 closes: stop recording (POST /record/stop) and download it then"
+            ),
+        ));
+    }
     match std::fs::read(&path) {
         Ok(bytes) => (
             [

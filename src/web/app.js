@@ -250,10 +250,14 @@ async function refreshTakes() {
   }
   for (const take of takes) {
     const li = document.createElement('li');
-    const a = document.createElement('a');
-    // A link cannot carry a header: the token goes in the query.
-    a.href = withToken('/takes/' + encodeURIComponent(take.name));
-    a.download = take.name;
+    // The take being written has no link: its frame count is patched only
+    // when it closes, and the daemon refuses to serve it until then.
+    const a = document.createElement(take.recording ? 'span' : 'a');
+    if (!take.recording) {
+      // A link cannot carry a header: the token goes in the query.
+      a.href = withToken('/takes/' + encodeURIComponent(take.name));
+      a.download = take.name;
+    }
     a.textContent = take.name;
     const info = document.createElement('span');
     info.className = 'take-info';

@@ -211,6 +211,17 @@ fn a_correction_applies_to_the_next_frame_and_takes_list_and_download() {
     let listed = list["takes"].as_array().expect("takes");
     assert_eq!(listed.len(), 1, "{list}");
     assert_eq!(listed[0]["recording"], true);
+    // The take being written is not served: its `Frames:` still reads 0.
+    let open_name = listed[0]["name"].as_str().expect("name");
+    let open = get(port, &format!("/takes/{open_name}"));
+    assert_eq!(open.status, 409, "{}", open.json);
+    assert!(
+        open.json["error"]
+            .as_str()
+            .is_some_and(|m| m.contains("still being recorded")),
+        "{}",
+        open.json
+    );
     let missing = get(port, "/takes/..%2Fsecret.bvh");
     assert_eq!(missing.status, 404);
     post(port, "/record/stop", b"");
