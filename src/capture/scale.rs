@@ -152,7 +152,7 @@ pub fn yuyv_to_work(packed: &[u8], scale: &WorkScale) -> Result<ImageBgr8, Strin
 #[cfg(test)]
 mod tests {
     use super::*;
-    use opencv::core::Vector;
+    use crate::test_support::encode_jpeg;
 
     /// Vertical stripes 16 px wide alternating two colours, `width`×`height`.
     fn stripes(width: u32, height: u32) -> ImageBgr8 {
@@ -168,19 +168,6 @@ mod tests {
             }
         }
         image
-    }
-
-    fn encode_jpeg(image: &ImageBgr8) -> Vec<u8> {
-        let mat = Mat::new_rows_cols_with_bytes::<Vec3b>(
-            image.height as i32,
-            image.width as i32,
-            &image.data,
-        )
-        .expect("wrap");
-        let mut buf = Vector::<u8>::new();
-        let params = Vector::<i32>::from_slice(&[imgcodecs::IMWRITE_JPEG_QUALITY, 95]);
-        assert!(imgcodecs::imencode(".jpg", &mat, &mut buf, &params).expect("encode"));
-        buf.to_vec()
     }
 
     #[test]

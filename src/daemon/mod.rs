@@ -294,12 +294,22 @@ pub fn estimate(
     let camera = source
         .camera_controls()
         .filter(|_| config.capture.lock_controls);
-    let placer = AutoPlacer::new(&config.autoinit, config.subject.height_cm, reinit_on_leave);
     let segment = segment
         .with_scale(scale)
         .with_camera_controls(camera)
-        .with_auto_placer(placer)
         .with_preview(preview_tap.clone());
+    // The stillness test costs 1.5 % of a run's CPU on every frame with a
+    // person: only where an automatic start can be asked for (`--init
+    // auto`, or `POST /init {"auto": true}` through the API).
+    let segment = if auto_take || api.is_some() {
+        segment.with_auto_placer(AutoPlacer::new(
+            &config.autoinit,
+            config.subject.height_cm,
+            reinit_on_leave,
+        ))
+    } else {
+        segment
+    };
     let graph = Pipeline::source("capture", source)
         .stage("segment", segment, capture_edge)
         .stage(

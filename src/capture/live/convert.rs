@@ -128,7 +128,7 @@ pub fn mjpeg_to_bgr(data: &[u8]) -> Result<ImageBgr8, String> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use opencv::core::Vector;
+    use crate::test_support::encode_jpeg;
 
     /// BT.601 limited range, as OpenCV's YUV2BGR_YUYV computes it.
     fn bt601_bgr(y: u8, u: u8, v: u8) -> [u8; 3] {
@@ -205,19 +205,6 @@ mod tests {
             }
         }
         image
-    }
-
-    fn encode_jpeg(image: &ImageBgr8) -> Vec<u8> {
-        let mat = Mat::new_rows_cols_with_bytes::<Vec3b>(
-            image.height as i32,
-            image.width as i32,
-            &image.data,
-        )
-        .expect("wrap");
-        let mut buf = Vector::<u8>::new();
-        let params = Vector::<i32>::from_slice(&[imgcodecs::IMWRITE_JPEG_QUALITY, 95]);
-        assert!(imgcodecs::imencode(".jpg", &mat, &mut buf, &params).expect("encode"));
-        buf.to_vec()
     }
 
     #[test]
