@@ -137,10 +137,27 @@ pub struct CaptureConfig {
     /// the daemon waits for the subject (`POST /background` learns again).
     pub background_s: f64,
     /// Width in pixels of the image segmentation and tracking work on: a
-    /// wider input (a 1280×720 or 1920×1080 webcam) is decoded or scaled
-    /// to this width, keeping its aspect ratio; every output stays in the
-    /// input's pixels. 0: the input's own size.
+    /// larger input (a 1280×720 or 1920×1080 webcam) is decoded or scaled
+    /// to at least this width and `working_height`, keeping its aspect
+    /// ratio; every output stays in the input's pixels. 0: the input's own
+    /// size.
     pub working_width: u32,
+    /// Least height of the working image, pixels; 0 (the default): the
+    /// width alone decides. 480 works on a 16:9 camera at 854×480, not
+    /// 640×360, so that the subject is as many pixels tall as in the
+    /// 640×480 frames every pixel constant was chosen on: more accurate,
+    /// at more CPU (see [`DEFAULT_WORKING_HEIGHT`]).
+    pub working_height: u32,
+}
+
+impl CaptureConfig {
+    /// `working_width` and `working_height` together.
+    pub fn working_size(&self) -> crate::image::WorkingSize {
+        crate::image::WorkingSize {
+            width: self.working_width,
+            height: self.working_height,
+        }
+    }
 }
 
 /// `capture.format`.
@@ -208,6 +225,7 @@ impl Default for CaptureConfig {
             lock_controls: true,
             background_s: DEFAULT_BACKGROUND_S,
             working_width: DEFAULT_WORKING_WIDTH,
+            working_height: DEFAULT_WORKING_HEIGHT,
         }
     }
 }
@@ -257,6 +275,17 @@ const MAX_CAMERA_SIDE: u32 = 8192;
 /// webcam's 640 pixels, the width every stage's pixel constants and every
 /// accuracy figure were measured at (a 640×480 input is not scaled).
 pub const DEFAULT_WORKING_WIDTH: u32 = 640;
+
+/// `capture.working_height` by default: none, the width alone decides.
+/// 480 (a 16:9 camera worked on at 854×480) tracks a 1280×720 input as
+/// well as the same scene at 640×480, where 640×360 is 18–42 % worse in
+/// 2D on the CPU bench's scenes, but it costs 1.5–2× the CPU per frame
+/// at 1280×720 and 1920×1080 (tests/it/MEASUREMENTS.md, "A working
+/// height"): a trade for takes recorded offline, not a default for a
+/// daemon that shares the machine with a game.
+pub const DEFAULT_WORKING_HEIGHT: u32 = 0;
+/// Lowest working height: [`MIN_WORKING_WIDTH`]'s 4:3 height.
+const MIN_WORKING_HEIGHT: u32 = 120;
 
 /// Narrowest working image: a standing person in a 4:3 frame is then
 /// still about 100 pixels tall, where the segment stage's smallest blobs
@@ -309,6 +338,13 @@ impl Config {
         if !(1..=MAX_CAMERA_SIDE).contains(&w) || !(1..=MAX_CAMERA_SIDE).contains(&h) {
             problems.push(format!(
                 "capture.width/height = {w}x{h}: each must be between 1 and {MAX_CAMERA_SIDE}"
+            ));
+        }
+        let wh = self.capture.working_height;
+        if !(wh == 0 || (MIN_WORKING_HEIGHT..=MAX_CAMERA_SIDE).contains(&wh) && wh % 2 == 0) {
+            problems.push(format!(
+                "capture.working_height = {wh}: must be 0 (the width alone decides) or an even \
+                 number between {MIN_WORKING_HEIGHT} and {MAX_CAMERA_SIDE}"
             ));
         }
         let ww = self.capture.working_width;
@@ -430,12 +466,14 @@ mod tests {
 
     #[test]
     fn api_and_session_keys_are_validated() {
-        let text = "[api]\naddr = \"0.0.0.0:8080\"\nmax_body_bytes = 1\n[capture]\nbackground_s = 0.0\n[record]\nclose_after_lost_s = -1.0\n";
+        let text = "[api]\naddr = \"0.0.0.0:8080\"\nmax_body_bytes = 1\n[capture]\nbackground_s = 0.0\nworking_width = 641\nworking_height = 479\n[record]\nclose_after_lost_s = -1.0\n";
         let msg = Config::parse(text, "c.toml").expect_err("bad").to_string();
         for key in [
             "api.token",
             "api.max_body_bytes",
             "capture.background_s",
+            "capture.working_width",
+            "capture.working_height",
             "record.close_after_lost_s",
         ] {
             assert!(msg.contains(key), "{key} missing from: {msg}");

@@ -112,6 +112,24 @@ pub fn steps_on_mask(mask: &ImageGray8, from: Vec2, step: Vec2, max_steps: f32) 
     None
 }
 
+/// The least working size asked for (`capture.working_width` and
+/// `capture.working_height`; see [`WorkScale::for_input`]). A width of 0:
+/// the input's own size (the default); a height of 0: the width alone
+/// decides.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct WorkingSize {
+    pub width: u32,
+    pub height: u32,
+}
+
+impl WorkingSize {
+    /// The input's own size.
+    pub const INPUT: WorkingSize = WorkingSize {
+        width: 0,
+        height: 0,
+    };
+}
+
 /// The one place where the input's pixels and the working image's meet.
 ///
 /// Segmentation and tracking run on a working image of `work_size`,
@@ -139,20 +157,45 @@ impl WorkScale {
     }
 
     /// The working size for an input of `input_size` and a working width
-    /// of `working_width` pixels (`capture.working_width`): the input's
-    /// aspect ratio at that width, the height rounded to whole pixels. An
-    /// input no wider than `working_width`, or `working_width` 0, is worked
-    /// on at its own size (never scaled up).
+    /// of `working_width` pixels alone (no floor on the height): see
+    /// [`WorkScale::for_input`].
     pub fn from_working_width(input_size: (u32, u32), working_width: u32) -> WorkScale {
+        WorkScale::for_input(
+            input_size,
+            WorkingSize {
+                width: working_width,
+                height: 0,
+            },
+        )
+    }
+
+    /// The working size for an input of `input_size` (`capture.working_width`
+    /// and `capture.working_height`): the input's aspect ratio at the
+    /// smallest scale that is at least `working.width` wide and
+    /// `working.height` tall, the other side rounded to whole pixels (to an
+    /// even number when the height sets the scale, as 4:2:0 planes need).
+    /// An input that is no larger, or `working.width` 0, is worked on at
+    /// its own size (never scaled up).
+    pub fn for_input(input_size: (u32, u32), working: WorkingSize) -> WorkScale {
         let (width, height) = input_size;
-        if working_width == 0 || width <= working_width {
+        if working.width == 0 || width <= working.width || height <= working.height {
             return WorkScale::identity(width, height);
         }
-        let work_height =
-            (f64::from(height) * f64::from(working_width) / f64::from(width)).round() as u32;
+        let by_width = f64::from(working.width) / f64::from(width);
+        let by_height = f64::from(working.height) / f64::from(height);
+        let work_size = if by_width >= by_height {
+            let work_height = (f64::from(height) * by_width).round() as u32;
+            (working.width, work_height.max(1))
+        } else {
+            let work_width = (f64::from(width) * by_height).round() as u32;
+            (work_width + work_width % 2, working.height)
+        };
+        if work_size.0 >= width || work_size.1 >= height {
+            return WorkScale::identity(width, height);
+        }
         WorkScale {
             input_size,
-            work_size: (working_width, work_height.max(1)),
+            work_size,
         }
     }
 
@@ -189,6 +232,51 @@ impl WorkScale {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_working_height_sets_the_scale_of_wide_inputs_only() {
+        let at_480 = |input| {
+            WorkScale::for_input(
+                input,
+                WorkingSize {
+                    width: 640,
+                    height: 480,
+                },
+            )
+            .work_size
+        };
+        // 16:9: the height decides, the width rounded to an even number.
+        assert_eq!(at_480((1280, 720)), (854, 480));
+        assert_eq!(at_480((1920, 1080)), (854, 480));
+        // 4:3: both agree.
+        assert_eq!(at_480((1280, 960)), (640, 480));
+        // Portrait: the width decides.
+        assert_eq!(at_480((1080, 1920)), (640, 1138));
+        // Never scaled up, nor when one side is already within the floor.
+        assert_eq!(at_480((640, 480)), (640, 480));
+        assert_eq!(at_480((900, 400)), (900, 400));
+        // A little larger on both sides: down to the side that binds.
+        assert_eq!(at_480((700, 500)), (672, 480));
+        // Height 0 is the width alone, as before.
+        let by_width = WorkScale::for_input(
+            (1280, 720),
+            WorkingSize {
+                width: 640,
+                height: 0,
+            },
+        );
+        assert_eq!(by_width, WorkScale::from_working_width((1280, 720), 640));
+        assert_eq!(by_width.work_size, (640, 360));
+        // Width 0 is the input's own size whatever the height.
+        assert!(WorkScale::for_input(
+            (1920, 1080),
+            WorkingSize {
+                width: 0,
+                height: 480,
+            },
+        )
+        .is_identity());
+    }
 
     #[test]
     fn working_width_keeps_the_aspect_and_never_scales_up() {

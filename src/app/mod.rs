@@ -91,7 +91,7 @@ fn convert(args: &ConvertArgs) -> Result<(), AppError> {
         fps_override: fps_override(&config),
         pacing: Pacing::Fast,
         loop_playback: false,
-        working_width: config.capture.working_width,
+        working: config.capture.working_size(),
     };
     let source = capture::open_replay(&args.input, &options)?;
     let init = match &args.init {
@@ -284,7 +284,7 @@ fn open_file_source(path: &Path, config: &Config) -> Result<Box<dyn FrameSource>
             PacingConfig::Fast => Pacing::Fast,
         },
         loop_playback: config.capture.loop_playback,
-        working_width: config.capture.working_width,
+        working: config.capture.working_size(),
     };
     Ok(Box::new(capture::open_replay(path, &options)?))
 }
@@ -305,7 +305,7 @@ fn live_options(config: &Config) -> capture::live::LiveOptions {
     // The segment stage locks the controls when the background is learnt
     // (`SegmentStage::with_camera_controls`), not a timer.
     let mut options = capture::live::LiveOptions::new(request, None);
-    options.working_width = config.capture.working_width;
+    options.working = config.capture.working_size();
     options
 }
 

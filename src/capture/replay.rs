@@ -12,7 +12,7 @@ use super::folder::list_frames;
 use super::libav::LibavReader;
 use super::pacing::{Pacer, Pacing};
 use super::scale::{jpeg_to_work, mat_to_work};
-use crate::image::{ImageBgr8, WorkScale};
+use crate::image::{ImageBgr8, WorkScale, WorkingSize};
 use crate::pipeline::{Source, Sourced, StageError};
 
 /// Frame rate assumed for an image folder without `fps_override`, and for a
@@ -43,10 +43,9 @@ pub struct ReplayOptions {
     /// numbering goes on across passes (pass × frame count + index), so
     /// media time never goes back.
     pub loop_playback: bool,
-    /// Frames are decoded or scaled to this width (`capture.working_width`;
-    /// 0 or at least the input's width: the input's size), see
-    /// [`WorkScale::from_working_width`].
-    pub working_width: u32,
+    /// Frames are decoded or scaled to this size (`capture.working_width`
+    /// and `working_height`), see [`WorkScale::for_input`].
+    pub working: WorkingSize,
 }
 
 /// OpenCV's FFmpeg reader hands over the compressed packets instead of
@@ -127,7 +126,7 @@ pub fn open_replay(
     let (reader, container_fps, frame_count_hint, input_size) = if metadata.is_dir() {
         open_folder(path)?
     } else {
-        open_video(path, options.working_width)?
+        open_video(path, options.working)?
     };
     let fps = choose_fps(path, options.fps_override, container_fps);
     let mut source = ReplaySource {
@@ -136,7 +135,7 @@ pub fn open_replay(
         fps,
         // Until the first frame has fixed the size (a folder's, or a
         // video whose container states none).
-        scale: WorkScale::from_working_width(input_size, options.working_width),
+        scale: WorkScale::for_input(input_size, options.working),
         frame_count_hint,
         options: options.clone(),
         pacer: Pacer::new(fps),
@@ -150,8 +149,7 @@ pub fn open_replay(
     if input_size == (0, 0) {
         // A folder: the first image's size is the input's; it is scaled
         // here like every later one.
-        let scale =
-            WorkScale::from_working_width((first.width, first.height), options.working_width);
+        let scale = WorkScale::for_input((first.width, first.height), options.working);
         source.scale = scale;
         source.pending =
             Some(scale_image(&first, &scale).map_err(|reason| source.decode_error(reason))?);
@@ -179,9 +177,9 @@ fn choose_fps(path: &Path, fps_override: Option<f64>, container_fps: Option<f64>
 /// ((0, 0) until the first frame for a folder).
 type Opened = (Reader, Option<f64>, Option<u64>, (u32, u32));
 
-fn open_video(path: &Path, working_width: u32) -> Result<Opened, CaptureError> {
-    let (capture, fps, count, size, raw_jpeg) = open_capture(path, working_width)?;
-    let scale = WorkScale::from_working_width(size, working_width);
+fn open_video(path: &Path, working: WorkingSize) -> Result<Opened, CaptureError> {
+    let (capture, fps, count, size, raw_jpeg) = open_capture(path, working)?;
+    let scale = WorkScale::for_input(size, working);
     if !scale.is_identity() && !raw_jpeg {
         match LibavReader::open(path, Some(scale.work_size)) {
             Ok(reader) => return Ok((Reader::Libav(Box::new(reader)), fps, count, size)),
@@ -207,8 +205,8 @@ type OpenedCapture = (
 );
 
 /// Opens a video with the FFmpeg backend, as JPEG packets when it is an
-/// MJPEG stream wider than `working_width`.
-fn open_capture(path: &Path, working_width: u32) -> Result<OpenedCapture, CaptureError> {
+/// MJPEG stream to be scaled to `working`.
+fn open_capture(path: &Path, working: WorkingSize) -> Result<OpenedCapture, CaptureError> {
     // Tell "cannot read the file" (permissions) from "not a video".
     std::fs::File::open(path).map_err(|source| CaptureError::Unreadable {
         path: path.to_path_buf(),
@@ -244,7 +242,7 @@ fn open_capture(path: &Path, working_width: u32) -> Result<OpenedCapture, Captur
         dimension(videoio::CAP_PROP_FRAME_WIDTH),
         dimension(videoio::CAP_PROP_FRAME_HEIGHT),
     );
-    let scaled = !WorkScale::from_working_width(size, working_width).is_identity();
+    let scaled = !WorkScale::for_input(size, working).is_identity();
     let mut capture = capture;
     let raw_jpeg = scaled
         && is_mjpeg(&capture)
@@ -520,8 +518,7 @@ impl ReplaySource {
             Reader::Video { capture, raw_jpeg } => {
                 // Reopening is reliable where seeking to frame 0 is not for
                 // every container.
-                let (reopened, _, _, _, raw) =
-                    open_capture(&self.path, self.options.working_width)?;
+                let (reopened, _, _, _, raw) = open_capture(&self.path, self.options.working)?;
                 *capture = reopened;
                 *raw_jpeg = raw;
             }

@@ -12,7 +12,7 @@ use super::convert::convert_frame;
 use super::device::{CameraError, CaptureFormat, DeviceOpener, PixelFormat, VideoDevice};
 use super::negotiate::{negotiate, FormatRequest};
 use crate::capture::FrameSource;
-use crate::image::{ImageBgr8, WorkScale};
+use crate::image::{ImageBgr8, WorkScale, WorkingSize};
 use crate::pipeline::{Source, Sourced, StageError, POLL_INTERVAL};
 
 /// How long a dequeue waits for a frame. A 30 fps webcam delivers every
@@ -48,10 +48,9 @@ pub struct LiveOptions {
     /// seconds after the first frame (the background-learning time);
     /// `None`: only when asked through [`CameraControls`].
     pub lock_controls_after_s: Option<f64>,
-    /// Frames are converted to this width (`capture.working_width`; 0 or
-    /// at least the camera's width: the camera's size), see
-    /// [`WorkScale::from_working_width`].
-    pub working_width: u32,
+    /// Frames are converted to this size (`capture.working_width` and
+    /// `working_height`), see [`WorkScale::for_input`].
+    pub working: WorkingSize,
 }
 
 impl LiveOptions {
@@ -63,7 +62,7 @@ impl LiveOptions {
             backoff_initial: DEFAULT_BACKOFF_INITIAL,
             backoff_max: DEFAULT_BACKOFF_MAX,
             lock_controls_after_s: lock_after_s,
-            working_width: 0,
+            working: WorkingSize::INPUT,
         }
     }
 }
@@ -243,7 +242,7 @@ pub fn open_live<O: DeviceOpener>(
     let name = opener.name();
     let mut device = opener.open()?;
     let format = set_up(&mut device, &name, &options.request)?;
-    let scale = WorkScale::from_working_width((format.width, format.height), options.working_width);
+    let scale = WorkScale::for_input((format.width, format.height), options.working);
     Ok(LiveSource {
         name,
         device: Some(device),
@@ -537,7 +536,7 @@ mod tests {
             backoff_initial: Duration::from_millis(1),
             backoff_max: Duration::from_millis(4),
             lock_controls_after_s: lock_after_s,
-            working_width: 0,
+            working: WorkingSize::INPUT,
         }
     }
 
