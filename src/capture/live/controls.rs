@@ -142,11 +142,20 @@ impl ControlLock {
                 }
             }
         }
-        tracing::info!(
-            camera = name,
-            controls = self.saved.len(),
-            "locked automatic exposure / white balance / gain"
-        );
+        if self.saved.is_empty() {
+            // A camera replay, or a webcam without these controls: the
+            // picture may still drift when the subject walks in.
+            tracing::info!(
+                camera = name,
+                "no exposure / white balance / gain control to lock"
+            );
+        } else {
+            tracing::info!(
+                camera = name,
+                controls = self.saved.len(),
+                "locked automatic exposure / white balance / gain"
+            );
+        }
         Ok(self.saved.len())
     }
 
@@ -154,6 +163,7 @@ impl ControlLock {
     /// Every control is tried; the first failure is returned.
     pub fn unlock(&mut self, device: &mut dyn VideoDevice, name: &str) -> Result<(), CameraError> {
         let mut first_error = None;
+        let restoring = !self.saved.is_empty();
         for (id, original) in self.saved.drain(..).rev() {
             if let Err(e) = device.set_control(id, original) {
                 tracing::warn!(
@@ -163,7 +173,7 @@ impl ControlLock {
                 first_error.get_or_insert(e);
             }
         }
-        if first_error.is_none() {
+        if restoring && first_error.is_none() {
             tracing::info!(camera = name, "restored the camera's automatic controls");
         }
         first_error.map_or(Ok(()), Err)
