@@ -10,6 +10,9 @@
 //! - `mocapd convert FILE --init init.json`: user + sys CPU of the whole
 //!   process (start-up included) from `/usr/bin/time`, per frame, median of
 //!   `MOCAPD_CPU_RUNS` (default 3) runs;
+//! - that figure divided by the same scene's 640×480 H.264 figure, the two
+//!   converted alternately (the test machine's host changes speed within
+//!   minutes: the ratio holds where either figure alone does not);
 //! - `ffmpeg -threads 1 -i FILE -f null -`: the same for decoding alone;
 //! - the take's 2D error (% of body height) and 3D error (MPJPE, cm) against
 //!   the render's truth, beside those at 640×480 of the same scene.
@@ -82,11 +85,30 @@ fn main() {
     );
     println!();
     println!(
-        "| scene | input | format | frames | convert CPU ms/frame | decode alone ms/frame | convert − decode | 2D error % height | vs 640×480 | 3D MPJPE cm | vs 640×480 | 2D / 3D at the input's own size |"
+        "| scene | input | format | frames | convert CPU ms/frame | ÷ 640×480 H.264 | decode alone ms/frame | convert − decode | 2D error % height | vs 640×480 | 3D MPJPE cm | vs 640×480 | 2D / 3D at the input's own size |"
     );
-    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     for scene in &SCENES {
         let mut reference: Option<(f32, f32)> = None;
+        // The scene's 640×480 H.264 conversion, run beside every other
+        // file's (alternating): the test machine's host changes speed
+        // within minutes (README, "CPU per frame"), and the ratio of two
+        // figures taken side by side holds where either alone does not.
+        let reference_dir = render(&root, scene, SIZES[0].0, SIZES[0].1);
+        let reference_frames = read_truth(&reference_dir.join("truth.jsonl"))
+            .expect("truth")
+            .len() as f64;
+        let reference_convert = || {
+            let mut c = Command::new(&mocapd);
+            c.arg("convert")
+                .arg(reference_dir.join("video.mp4"))
+                .arg("--init")
+                .arg(reference_dir.join("init.json"))
+                .arg("--out")
+                .arg(root.join("reference-take.bvh"))
+                .arg("-q");
+            c
+        };
         for &(w, h) in &SIZES {
             let dir = render(&root, scene, w, h);
             let truth = read_truth(&dir.join("truth.jsonl")).expect("truth");
@@ -114,11 +136,21 @@ fn main() {
                     c
                 };
                 let frames = truth.len() as f64;
-                let convert_s = median(
-                    (0..runs)
-                        .map(|_| cpu_s(&mut convert(None), &root))
-                        .collect(),
-                );
+                let is_reference = (w, h) == SIZES[0] && format == "H.264";
+                let mut convert_runs = Vec::new();
+                let mut reference_runs = Vec::new();
+                for _ in 0..runs {
+                    convert_runs.push(cpu_s(&mut convert(None), &root));
+                    if !is_reference {
+                        reference_runs.push(cpu_s(&mut reference_convert(), &root));
+                    }
+                }
+                let convert_s = median(convert_runs);
+                let cpu_ratio = if is_reference {
+                    1.0
+                } else {
+                    (convert_s / frames) / (median(reference_runs) / reference_frames)
+                };
                 let (err_2d, err_3d) = errors(&dir, &truth, &track, &take);
                 let decode_s = median(
                     (0..runs)
@@ -140,14 +172,14 @@ fn main() {
                     let (a, b) = errors(&dir, &truth, &track, &take);
                     format!("{a:.2} / {b:.2}")
                 };
-                if (w, h) == SIZES[0] && format == "H.264" {
+                let convert_ms = 1e3 * convert_s / frames;
+                if is_reference {
                     reference = Some((err_2d, err_3d));
                 }
                 let (ref_2d, ref_3d) = reference.expect("640x480 first");
-                let convert_ms = 1e3 * convert_s / frames;
                 let decode_ms = 1e3 * decode_s / frames;
                 println!(
-                    "| {} | {w}×{h} | {format} | {frames} | {convert_ms:.2} | {decode_ms:.2} | {:.2} | {err_2d:.2} | {:+.0} % | {err_3d:.2} | {:+.0} % | {own} |",
+                    "| {} | {w}×{h} | {format} | {frames} | {convert_ms:.2} | {cpu_ratio:.2} | {decode_ms:.2} | {:.2} | {err_2d:.2} | {:+.0} % | {err_3d:.2} | {:+.0} % | {own} |",
                     scene.name,
                     convert_ms - decode_ms,
                     100.0 * (err_2d / ref_2d - 1.0),
