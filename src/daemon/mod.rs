@@ -298,9 +298,10 @@ pub fn estimate(
         .with_scale(scale)
         .with_camera_controls(camera)
         .with_preview(preview_tap.clone());
-    // The stillness test costs 1.5 % of a run's CPU on every frame with a
-    // person: only where an automatic start can be asked for (`--init
-    // auto`, or `POST /init {"auto": true}` through the API).
+    // The stillness test costs about 2 % of a run's instructions (every
+    // frame with a person in it): only where an automatic start can be
+    // asked for (`--init auto`, or `POST /init {"auto": true}` through the
+    // API).
     let segment = if auto_take || api.is_some() {
         segment.with_auto_placer(AutoPlacer::new(
             &config.autoinit,
