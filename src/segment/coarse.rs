@@ -240,9 +240,9 @@ fn roi(x0: usize, y0: usize, x1: usize, y1: usize) -> [u32; 4] {
     [x0, y0, x1, y1].map(|v| v as u32)
 }
 
-/// Whether a span of codes holds person ([`code::is_person`]).
-/// Whether a span holds person, or shadow pixels the shadow vote will
-/// decide (whose neighbours must then be tested too).
+/// Whether a span of codes holds person ([`code::is_person`]), or shadow
+/// pixels the shadow vote will decide (whose neighbours must then be
+/// tested too).
 fn has_person(codes: &[u8], near: &[u8]) -> bool {
     codes.iter().zip(near).fold(false, |any, (&c, &n)| {
         any | code::is_person(c, n) | (c == code::VOTE)

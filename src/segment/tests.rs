@@ -343,14 +343,20 @@ struct Scene {
     rng: ChaCha8Rng,
 }
 
+/// A segmenter that has learnt `bg` from five noisy empty frames.
+fn learnt(bg: &[[f32; 3]], cfg: &SegmentConfig, rng: &mut ChaCha8Rng) -> Segmenter {
+    let mut seg = Segmenter::new(cfg);
+    for _ in 0..5 {
+        seg.learn_background(&render(bg, None, rng, 4.0))
+            .expect("learn");
+    }
+    seg
+}
+
 fn scene(kind: Backdrop, cfg: &SegmentConfig) -> Scene {
     let mut rng = ChaCha8Rng::seed_from_u64(7);
     let bg = backdrop(kind, &mut rng);
-    let mut seg = Segmenter::new(cfg);
-    for _ in 0..5 {
-        seg.learn_background(&render(&bg, None, &mut rng, 4.0))
-            .expect("learn");
-    }
+    let mut seg = learnt(&bg, cfg, &mut rng);
     let init_pose = Pose::a_pose();
     let labels = draw_labels(&init_pose);
     let frame = render(&bg, Some(&labels), &mut rng, 4.0);
@@ -511,11 +517,7 @@ fn a_shirt_like_the_wall_in_shadow_is_found_by_the_vote_only() {
     let run = |cfg: &SegmentConfig| -> f32 {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let bg = backdrop(Backdrop::Cluttered, &mut rng);
-        let mut seg = Segmenter::new(cfg);
-        for _ in 0..5 {
-            seg.learn_background(&render(&bg, None, &mut rng, 4.0))
-                .expect("learn");
-        }
+        let mut seg = learnt(&bg, cfg, &mut rng);
         let pose = Pose::a_pose();
         let labels = draw_labels(&pose);
         let frame = render_dressed(&bg, Some(&labels), &mut rng, 4.0, SHIRT);
